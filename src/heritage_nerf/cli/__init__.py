@@ -1,0 +1,1 @@
+"""Command-line interface: thin subcommands that parse arguments, call the library, set exit codes."""

@@ -1,0 +1,5 @@
+"""Scene parsers: one per format, each returning a :class:`Scene`."""
+
+from heritage_nerf.data.scene import Scene, SceneError
+
+__all__ = ["Scene", "SceneError"]
