@@ -1,0 +1,24 @@
+"""Shared test fixtures."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def shared_root() -> Path:
+    """``$HNERF_SHARED`` or the repository's sibling ``../shared``."""
+    return Path(os.environ.get("HNERF_SHARED", REPO.parent / "shared"))
+
+
+@pytest.fixture(scope="session")
+def shared_datasets() -> Path:
+    """``<shared>/datasets`` (the real third-party test data), or skip the test when it is absent."""
+    d = shared_root() / "datasets"
+    if not d.is_dir():
+        pytest.skip(f"shared datasets not found at {d} (set HNERF_SHARED to the folder holding datasets/)")
+    return d
