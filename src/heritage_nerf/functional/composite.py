@@ -1,0 +1,45 @@
+"""Alpha compositing of depth-sorted hits and the straight-through binarisation.
+
+Hits are laid out as ``[R, K]`` rows (ray r's hits in depth order, padded; ``valid`` marks real
+entries). This is alpha compositing of surfaces, not density integration:
+``C = Σ_i T_i α_i c_i + T_K · background`` with ``T_i = Π_{j<i} (1 - α_j)``.
+"""
+
+from __future__ import annotations
+
+import torch
+
+
+def binarize(alpha: torch.Tensor) -> torch.Tensor:
+    """Straight-through estimator: forward ``1[α > 0.5]``, backward the identity (dα_b/dα = 1)."""
+    hard = (alpha > 0.5).to(alpha.dtype)
+    return alpha + (hard - alpha).detach()
+
+
+def transmittance(alpha: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Exclusive transmittance of each hit and what passes all of them.
+
+    Args: ``alpha`` ``[R, K]`` (0 at padding).
+    Returns: ``(T [R, K], T_final [R])`` with ``T[:, i] = Π_{j<i} (1 - α_j)``.
+    Uses a product, not exp(-Σ log): binary alphas of exactly 1 must give exactly 0.
+    """
+    one_minus = 1 - alpha
+    inclusive = torch.cumprod(one_minus, dim=1)
+    ones = alpha.new_ones(alpha.shape[0], 1)
+    excl = torch.cat([ones, inclusive[:, :-1]], dim=1)[:, :alpha.shape[1]]
+    final = inclusive[:, -1] if alpha.shape[1] else ones[:, 0]
+    return excl, final
+
+
+def composite(weights: torch.Tensor, values: torch.Tensor, t_final: torch.Tensor,
+              background: torch.Tensor | None = None) -> torch.Tensor:
+    """``Σ_i w_i v_i + T_final · background``.
+
+    Args: ``weights [R, K]``, ``values [R, K, C]``, ``t_final [R]``, ``background`` ``[C]`` or
+        ``[R, C]`` (None: nothing behind).
+    Returns: ``[R, C]``.
+    """
+    out = (weights[..., None] * values).sum(1)
+    if background is not None:
+        out = out + t_final[:, None] * background
+    return out

@@ -1,0 +1,32 @@
+"""Training losses (reference §1). Each returns a scalar tensor."""
+
+from __future__ import annotations
+
+import torch
+
+
+def rgb_loss(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """Mean squared error over ``[R, 3]`` colours."""
+    return ((pred - target) ** 2).mean()
+
+
+def offset_penalty(offsets: torch.Tensor, inside: float = 0.01, outside: float = 1000.0,
+                   limit: float = 0.5) -> torch.Tensor:
+    """Vertex-offset penalty: ``inside·|o|`` for components within the cell (``|o| <= limit``,
+    grid units) and ``outside·|o|`` beyond it, averaged over ``offsets [V, 3]``. The huge outer
+    weight pulls escaped vertices back; geometry additionally clamps them (functional/quads)."""
+    a = offsets.abs()
+    w = torch.where(a <= limit, torch.full_like(a, inside), torch.full_like(a, outside))
+    return (w * a).mean() if a.numel() else offsets.sum() * 0
+
+
+def sparsity_loss(alpha: torch.Tensor) -> torch.Tensor:
+    """L1 on the opacities of the hits ``[M]``: discourages floaters in empty space."""
+    return alpha.abs().mean() if alpha.numel() else alpha.sum() * 0
+
+
+def depth_loss(pred: torch.Tensor, target: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+    """Squared error of expected ray distance ``pred [R]`` against ``target [R]`` where ``valid``."""
+    if not bool(valid.any()):
+        return pred.sum() * 0
+    return ((pred - target)[valid] ** 2).mean()

@@ -1,0 +1,208 @@
+"""Compiled fast paths (``csrc/*.c``), loaded with ctypes: the ray / feature-mesh search
+(``trace.c``) and row gather / scatter-add for the big parameter tables (``rows.c``).
+
+The C files are compiled once with the system C compiler (about a second) into the user cache
+(``$HNERF_CACHE`` or ``~/.cache/heritage_nerf``), keyed by a hash of its source, so editing it
+rebuilds it. Where no compiler is available, :func:`available` is False and callers use the
+plain-torch reference in :mod:`heritage_nerf.functional.quads` (same results, slower); the test
+``tests/functional/test_quads.py`` checks that the two agree.
+
+``python -m heritage_nerf.functional.native build`` compiles it ahead of time (``make install``).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import threading
+from pathlib import Path
+
+import torch
+
+_SRCS = [Path(__file__).with_name("csrc") / name for name in ("trace.c", "rows.c", "trilerp.c")]
+_lock = threading.Lock()
+_lib: ctypes.CDLL | None = None
+_error: str | None = None
+
+
+def cache_dir() -> Path:
+    return Path(os.environ.get("HNERF_CACHE", Path.home() / ".cache" / "heritage_nerf"))
+
+
+def _library_path() -> Path:
+    digest = hashlib.sha256(b"".join(p.read_bytes() for p in _SRCS)).hexdigest()[:16]
+    return cache_dir() / "native" / f"hnerf-{digest}.so"
+
+
+def build(verbose: bool = False) -> Path:
+    """Compile the C sources if needed and return the shared library's path (atomic write)."""
+    out = _library_path()
+    if out.exists():
+        return out
+    cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
+    if not cc:
+        raise RuntimeError("no C compiler found (install gcc) -- falling back to plain torch")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(suffix=".so", dir=out.parent)
+    os.close(fd)
+    cmd = [cc, "-O3", "-fopenmp", "-shared", "-fPIC", *map(str, _SRCS), "-o", tmp, "-lm"]
+    try:
+        res = subprocess.run(cmd, capture_output=True, text=True)
+        if res.returncode != 0:  # retry without OpenMP (e.g. a compiler without libgomp)
+            cmd = [c for c in cmd if c != "-fopenmp"]
+            res = subprocess.run(cmd, capture_output=True, text=True)
+        if res.returncode != 0:
+            raise RuntimeError(f"compiling {[p.name for p in _SRCS]} failed:\n{res.stderr}")
+        if verbose and res.stderr:
+            print(res.stderr, file=sys.stderr)
+        os.replace(tmp, out)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return out
+
+
+def _load() -> ctypes.CDLL | None:
+    global _lib, _error
+    with _lock:
+        if _lib is not None or _error is not None:
+            return _lib
+        if os.environ.get("HNERF_NO_NATIVE"):
+            _error = "disabled by HNERF_NO_NATIVE"
+            return None
+        try:
+            lib = ctypes.CDLL(str(build()))
+        except (OSError, RuntimeError) as e:
+            _error = str(e)
+            return None
+        p = ctypes.c_void_p
+        lib.hnerf_trace.restype = ctypes.c_int
+        lib.hnerf_trace.argtypes = [ctypes.c_int, p, p, p, p, ctypes.c_int, p, ctypes.c_float, p,
+                                    ctypes.c_int, p, p, p, p]
+        lib.hnerf_gather_rows.restype = None
+        lib.hnerf_gather_rows.argtypes = [ctypes.c_int64, ctypes.c_int, p, p, p]
+        lib.hnerf_scatter_add_rows.restype = None
+        lib.hnerf_scatter_add_rows.argtypes = [ctypes.c_int64, ctypes.c_int, p, p, p, p]
+        i64, i32 = ctypes.c_int64, ctypes.c_int
+        lib.hnerf_trilerp_fwd.restype = None
+        lib.hnerf_trilerp_fwd.argtypes = [i64, i32, p, i64, i32, i32, p, p, p]
+        lib.hnerf_trilerp_bwd.restype = None
+        lib.hnerf_trilerp_bwd.argtypes = [i64, i32, p, i64, i32, i32, p, p, p, p, p, p]
+        _lib = lib
+        return lib
+
+
+def available() -> bool:
+    """True when the compiled tracer can be used."""
+    return _load() is not None
+
+
+def unavailable_reason() -> str | None:
+    _load()
+    return _error
+
+
+def _ptr(t: torch.Tensor) -> int:
+    return t.data_ptr()
+
+
+def trace(origins: torch.Tensor, dirs: torch.Tensor, t_near: torch.Tensor, t_far: torch.Tensor,
+          offsets: torch.Tensor, limit: float, occupancy: torch.Tensor, res: int, cap: int):
+    """Find every ray / quad-triangle intersection in occupied cells, in depth order.
+
+    Args:
+        origins, dirs: ``[R, 3]`` float32 ray origins and directions **in grid units**
+            (any direction length; ``t`` is in the same parametrisation).
+        t_near, t_far: ``[R]`` float32 segment of each ray inside the grid.
+        offsets: ``[res**3, 3]`` float32 vertex offsets in grid units; the vertex of a cell is
+            its centre plus the offset clamped to ``(-limit, limit)``.
+        occupancy: ``[res**3]`` bool / uint8, cells to search.
+        res: grid resolution N.
+        cap: maximum hits kept per ray.
+
+    Returns:
+        ``(qt [R, K] int32, cell [R, K] int32, t [R, K] float32, count [R] int32, overflowed)``
+        with ``K = min(cap, max count)``; entries past ``count[r]`` are undefined.
+        ``qt = 2 * quad_id + triangle``; ``overflowed`` is the number of rays cut at ``cap``.
+    """
+    lib = _load()
+    if lib is None:
+        raise RuntimeError(f"native tracer unavailable: {_error}")
+    R = origins.shape[0]
+    o = origins.detach().to(torch.float32).contiguous()
+    d = dirs.detach().to(torch.float32).contiguous()
+    tn = t_near.detach().to(torch.float32).contiguous()
+    tf = t_far.detach().to(torch.float32).contiguous()
+    v = offsets.detach().to(torch.float32).contiguous()
+    occ = occupancy.detach().to(torch.uint8).contiguous()
+    qt = torch.empty(R, cap, dtype=torch.int32)
+    cell = torch.empty(R, cap, dtype=torch.int32)
+    t = torch.empty(R, cap, dtype=torch.float32)
+    count = torch.empty(R, dtype=torch.int32)
+    over = lib.hnerf_trace(R, _ptr(o), _ptr(d), _ptr(tn), _ptr(tf), res, _ptr(v), limit, _ptr(occ), cap,
+                           _ptr(qt), _ptr(cell), _ptr(t), _ptr(count))
+    k = int(count.max()) if R else 0
+    return qt[:, :k], cell[:, :k], t[:, :k], count, int(over)
+
+
+def gather_rows(table: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
+    """``table [T, C]`` float32 contiguous, ``idx [M]`` int64 -> ``[M, C]`` rows (no autograd)."""
+    lib = _load()
+    idx = idx.contiguous()
+    out = torch.empty(idx.shape[0], table.shape[1], dtype=torch.float32)
+    lib.hnerf_gather_rows(idx.shape[0], table.shape[1], _ptr(table), _ptr(idx), _ptr(out))
+    return out
+
+
+def scatter_add_rows(g: torch.Tensor, idx: torch.Tensor, grad: torch.Tensor, touched: torch.Tensor) -> None:
+    """``grad[idx[m]] += g[m]`` and ``touched[idx[m]] = 1`` in place (``grad [T, C]`` float32,
+    ``touched [T]`` uint8, both contiguous)."""
+    lib = _load()
+    g = g.to(torch.float32).contiguous()
+    idx = idx.contiguous()
+    lib.hnerf_scatter_add_rows(idx.shape[0], g.shape[1], _ptr(g), _ptr(idx), _ptr(grad), _ptr(touched))
+
+
+def trilerp_forward(table: torch.Tensor, cell: torch.Tensor, frac: torch.Tensor, res: int,
+                    hashed: bool) -> torch.Tensor:
+    """Fused :func:`heritage_nerf.functional.hashgrid.interpolate` (``[M, F]``, no autograd)."""
+    lib = _load()
+    M, F = cell.shape[0], table.shape[1]
+    out = torch.empty(M, F, dtype=torch.float32)
+    lib.hnerf_trilerp_fwd(M, F, _ptr(table), table.shape[0], res, int(hashed), _ptr(cell), _ptr(frac), _ptr(out))
+    return out
+
+
+def trilerp_backward(table, cell, frac, res: int, hashed: bool, gout, gtable=None, touched=None,
+                     want_frac: bool = True):
+    """Backward of :func:`trilerp_forward`: accumulates ``w * gout`` into ``gtable`` (marking
+    ``touched``) when given, and returns ``d<out, gout>/d frac`` ``[M, 3]`` (or None)."""
+    lib = _load()
+    M, F = cell.shape[0], table.shape[1]
+    gout = gout.to(torch.float32).contiguous()
+    gfrac = torch.empty(M, 3, dtype=torch.float32) if want_frac else None
+    lib.hnerf_trilerp_bwd(M, F, _ptr(table), table.shape[0], res, int(hashed), _ptr(cell), _ptr(frac),
+                          _ptr(gout), _ptr(gtable) if gtable is not None else None,
+                          _ptr(touched) if touched is not None else None,
+                          _ptr(gfrac) if gfrac is not None else None)
+    return gfrac
+
+
+def _main(argv: list[str]) -> int:
+    if argv[:1] == ["build"]:
+        try:
+            print(f"native kernels: {build(verbose=True)}")
+        except RuntimeError as e:
+            print(f"native kernels not built ({e}); the plain-torch path will be used", file=sys.stderr)
+        return 0
+    print("usage: python -m heritage_nerf.functional.native build", file=sys.stderr)
+    return 2
+
+
+if __name__ == "__main__":
+    sys.exit(_main(sys.argv[1:]))

@@ -1,0 +1,229 @@
+"""The quad grid: vertex positions, quad indexing, and exact ray / quad intersection.
+
+Geometry (all in *grid units*: cell ``(i, j, k)`` spans ``[i, i+1] x [j, j+1] x [k, k+1]``):
+
+- each of the ``N^3`` cells owns one vertex, its centre plus an offset in ``(-0.5, 0.5)^3``;
+- a quad of axis ``a`` with corner cell ``c`` joins the vertices of cells
+  ``c, c+e_u, c+e_u+e_v, c+e_v`` (``u = (a+1) % 3``, ``v = (a+2) % 3``), i.e. it is the face dual
+  to the grid edge along ``a`` shared by those four cells; it is valid when ``c_u, c_v <= N-2``;
+- quad id = ``a * N^3 + flat(c)`` with ``flat(i, j, k) = (i*N + j)*N + k``; a hit also says which
+  triangle, ``qt = 2 * quad_id + tri``, with ``T0 = (V00, V10, V11)`` and ``T1 = (V00, V11, V01)``;
+- the quad's own coordinates ``(s, t)`` in ``[0, 1]^2`` run along ``V00 -> V10`` and
+  ``V00 -> V01``; on T0 ``(s, t) = (b1 + b2, b2)``, on T1 ``(s, t) = (b1, b1 + b2)``, where
+  ``(b1, b2)`` are the barycentrics of the triangle's 2nd and 3rd vertex. Texel patches (baking)
+  and the viewer use the same ``(s, t)``.
+
+The discrete search (which triangles a ray hits, in depth order, skipping unoccupied cells) is
+done by :func:`trace` -- the compiled kernel when available, else :func:`trace_reference`.
+Gradients to the vertex offsets come from :func:`ray_triangle`, which recomputes the found hits
+differentiably.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from heritage_nerf.functional import native
+
+# Offsets are clamped just inside the cell so that a quad provably stays inside its four cells,
+# which is what makes the per-cell search exact.
+OFFSET_LIMIT = 0.5 - 1e-4
+
+
+def flat_index(ijk: torch.Tensor, res: int) -> torch.Tensor:
+    """``[..., 3]`` integer cell coords -> ``[...]`` flat index ``(i*N + j)*N + k``."""
+    return (ijk[..., 0] * res + ijk[..., 1]) * res + ijk[..., 2]
+
+
+def unflatten_index(idx: torch.Tensor, res: int) -> torch.Tensor:
+    """``[...]`` flat cell index -> ``[..., 3]`` integer coords."""
+    return torch.stack([idx // (res * res), (idx // res) % res, idx % res], dim=-1)
+
+
+def cell_centres(res: int, device=None) -> torch.Tensor:
+    """``[N^3, 3]`` float32 centres of all cells in grid units, in flat order."""
+    r = torch.arange(res, device=device, dtype=torch.float32) + 0.5
+    g = torch.stack(torch.meshgrid(r, r, r, indexing="ij"), dim=-1)
+    return g.reshape(-1, 3)
+
+
+def vertex_positions(offsets: torch.Tensor, centres: torch.Tensor) -> torch.Tensor:
+    """Vertex of every cell: ``centres [V, 3] + clamp(offsets [V, 3])`` (grid units)."""
+    return centres + offsets.clamp(-OFFSET_LIMIT, OFFSET_LIMIT)
+
+
+def quad_corner_cells(quad_id: torch.Tensor, res: int) -> torch.Tensor:
+    """``[M]`` quad ids -> ``[M, 4]`` flat cells of its vertices ``V00, V10, V11, V01``."""
+    n3 = res ** 3
+    axis = quad_id // n3
+    c = unflatten_index(quad_id % n3, res)
+    eye = torch.eye(3, dtype=c.dtype, device=c.device)
+    eu = eye[(axis + 1) % 3]
+    ev = eye[(axis + 2) % 3]
+    corners = torch.stack([c, c + eu, c + eu + ev, c + ev], dim=1)
+    return flat_index(corners, res)
+
+
+def triangle_corner_cells(qt: torch.Tensor, res: int) -> torch.Tensor:
+    """``[M]`` hit codes ``2*quad+tri`` -> ``[M, 3]`` flat cells of the triangle's vertices."""
+    quad = quad_corner_cells(qt // 2, res)
+    tri = (qt % 2).bool()
+    t0 = quad[:, [0, 1, 2]]
+    t1 = quad[:, [0, 2, 3]]
+    return torch.where(tri[:, None], t1, t0)
+
+
+def ray_triangle(o: torch.Tensor, d: torch.Tensor, p0: torch.Tensor, p1: torch.Tensor,
+                 p2: torch.Tensor, eps: float = 1e-12):
+    """Möller–Trumbore intersection, differentiable in every input.
+
+    Args: ``o, d, p0, p1, p2``: ``[M, 3]``.
+    Returns: ``(t, b1, b2)`` each ``[M]``: hit ``o + t d = p0 + b1 (p1-p0) + b2 (p2-p0)``.
+        Rays parallel to the triangle get ``t = inf``. Callers check the barycentric range.
+    """
+    e1 = p1 - p0
+    e2 = p2 - p0
+    pv = torch.cross(d, e2, dim=-1)
+    det = (e1 * pv).sum(-1)
+    ok = det.abs() > eps
+    inv = 1.0 / torch.where(ok, det, torch.ones_like(det))
+    s = o - p0
+    b1 = (s * pv).sum(-1) * inv
+    q = torch.cross(s, e1, dim=-1)
+    b2 = (d * q).sum(-1) * inv
+    t = (e2 * q).sum(-1) * inv
+    t = torch.where(ok, t, torch.full_like(t, float("inf")))
+    return t, b1, b2
+
+
+def quad_st(tri: torch.Tensor, b1: torch.Tensor, b2: torch.Tensor):
+    """Quad coordinates ``(s, t)`` ``[M]`` from the triangle index and its barycentrics."""
+    tri = tri.bool()
+    s = torch.where(tri, b1, b1 + b2)
+    t = torch.where(tri, b1 + b2, b2)
+    return s, t
+
+
+def quad_point(corners: torch.Tensor, s: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+    """Point at ``(s, t)`` on quads with vertices ``corners [M, 4, 3]`` (V00, V10, V11, V01).
+
+    Piecewise linear over the two triangles, the inverse of :func:`quad_st`: on T0 (``s >= t``)
+    ``p = V00 + (s - t)(V10 - V00) + t (V11 - V00)``; on T1 ``p = V00 + s (V11 - V00) + (t - s)(V01 - V00)``.
+    """
+    v00, v10, v11, v01 = corners.unbind(1)
+    on_t0 = (s >= t)[:, None]
+    s_, t_ = s[:, None], t[:, None]
+    p0 = v00 + (s_ - t_) * (v10 - v00) + t_ * (v11 - v00)
+    p1 = v00 + s_ * (v11 - v00) + (t_ - s_) * (v01 - v00)
+    return torch.where(on_t0, p0, p1)
+
+
+def trace(origins, dirs, t_near, t_far, offsets, occupancy, res: int, cap: int = 1024,
+          use_native: bool | None = None):
+    """Every hit of rays with the quads in occupied cells, in depth order (no gradients).
+
+    Args:
+        origins, dirs: ``[R, 3]`` rays in grid units.
+        t_near, t_far: ``[R]`` the part of each ray to search.
+        offsets: ``[N^3, 3]`` vertex offsets (grid units, clamped here), occupancy: ``[N^3]`` bool.
+        cap: at most this many hits per ray are kept (the nearest).
+        use_native: force (True) or forbid (False) the compiled kernel; default: when available.
+
+    Returns: ``(qt [R, K] int64, cell [R, K] int64, t [R, K], valid [R, K] bool, overflowed)``.
+    """
+    want = native.available() if use_native is None else use_native
+    dev = origins.device
+    if want and dev.type == "cpu":
+        qt, cell, t, count, over = native.trace(origins, dirs, t_near, t_far, offsets, OFFSET_LIMIT,
+                                                occupancy, res, cap)
+    else:
+        verts = vertex_positions(offsets.detach(), cell_centres(res, offsets.device))
+        qt, cell, t, count, over = trace_reference(origins, dirs, t_near, t_far, verts, occupancy, res, cap)
+    k = qt.shape[1]
+    valid = torch.arange(k, device=count.device)[None, :] < count[:, None].long()
+    qt = torch.where(valid, qt.long(), torch.zeros((), dtype=torch.long))
+    cell = torch.where(valid, cell.long(), torch.zeros((), dtype=torch.long))
+    t = torch.where(valid, t, torch.zeros((), dtype=t.dtype))
+    return qt.to(dev), cell.to(dev), t.to(dev), valid.to(dev), over
+
+
+def _cells_on_rays(o, d, t_near, t_far, res):
+    """All cells each ray crosses inside ``[t_near, t_far)``: ``(ray, cell_ijk, t0, t1)`` packed."""
+    R = o.shape[0]
+    planes = torch.arange(res + 1, device=o.device, dtype=o.dtype)
+    with torch.no_grad():
+        safe_d = torch.where(d.abs() > 1e-12, d, torch.full_like(d, 1e-12))
+        tc = (planes[None, None, :] - o[:, :, None]) / safe_d[:, :, None]  # [R, 3, N+1]
+        tc = tc.reshape(R, -1)
+        inside = (tc > t_near[:, None]) & (tc < t_far[:, None])
+        tc = torch.where(inside, tc, torch.full_like(tc, float("inf")))
+        ts = torch.cat([t_near[:, None], tc, t_far[:, None]], dim=1).sort(dim=1).values
+        ts = torch.where(torch.isinf(ts), t_far[:, None].expand_as(ts), ts)
+        t0, t1 = ts[:, :-1], ts[:, 1:]
+        seg = t1 > t0
+        mid = 0.5 * (t0 + t1)
+        p = o[:, None, :] + mid[..., None] * d[:, None, :]
+        ijk = p.floor().long()
+        seg &= ((ijk >= 0) & (ijk < res)).all(-1)
+        ray = torch.arange(R, device=o.device)[:, None].expand_as(t0)
+        return ray[seg], ijk[seg], t0[seg], t1[seg]
+
+
+def trace_reference(origins, dirs, t_near, t_far, verts, occupancy, res: int, cap: int = 1024,
+                    chunk: int = 256):
+    """Plain-torch version of the compiled search: same outputs as :func:`native.trace`."""
+    dev = origins.device
+    R = origins.shape[0]
+    out_ray, out_qt, out_cell, out_t = [], [], [], []
+    eye = torch.eye(3, dtype=torch.long, device=dev)
+    n3 = res ** 3
+    with torch.no_grad():
+        for s in range(0, R, chunk):
+            o, d = origins[s:s + chunk].float(), dirs[s:s + chunk].float()
+            ray, ijk, t0, t1 = _cells_on_rays(o, d, t_near[s:s + chunk].float(), t_far[s:s + chunk].float(), res)
+            cf = flat_index(ijk, res)
+            keep = occupancy[cf].bool()
+            ray, ijk, t0, t1, cf = ray[keep], ijk[keep], t0[keep], t1[keep], cf[keep]
+            for a in range(3):
+                u, v = (a + 1) % 3, (a + 2) % 3
+                for du in (0, 1):
+                    for dv in (0, 1):
+                        q = ijk - du * eye[u] - dv * eye[v]
+                        ok = (q[:, u] >= 0) & (q[:, v] >= 0) & (q[:, u] <= res - 2) & (q[:, v] <= res - 2)
+                        quad = a * n3 + flat_index(q.clamp(0, res - 1), res)
+                        for tri in (0, 1):
+                            qt = 2 * quad + tri
+                            vc = triangle_corner_cells(qt, res).clamp(0, n3 - 1)  # invalid: masked by ok
+                            p = verts[vc]  # [M, 3, 3]
+                            t, b1, b2 = ray_triangle(o[ray], d[ray], p[:, 0], p[:, 1], p[:, 2])
+                            hit = ok & (b1 >= 0) & (b1 <= 1) & (b2 >= 0) & (b1 + b2 <= 1) & (t >= t0) & (t < t1)
+                            out_ray.append(ray[hit] + s)
+                            out_qt.append(qt[hit])
+                            out_cell.append(cf[hit])
+                            out_t.append(t[hit])
+        ray = torch.cat(out_ray) if out_ray else torch.zeros(0, dtype=torch.long, device=dev)
+        qt = torch.cat(out_qt) if out_qt else torch.zeros(0, dtype=torch.long, device=dev)
+        cell = torch.cat(out_cell) if out_cell else torch.zeros(0, dtype=torch.long, device=dev)
+        t = torch.cat(out_t) if out_t else torch.zeros(0, device=dev)
+        return _pad_by_ray(ray, qt, cell, t, R, cap)
+
+
+def _pad_by_ray(ray, qt, cell, t, R, cap):
+    """Packed hits -> rows per ray sorted by depth, at most ``cap`` each (native layout)."""
+    dev = t.device
+    order = torch.argsort(t, stable=True)  # by depth, then (stable) by ray: a lexicographic sort
+    order = order[torch.argsort(ray[order], stable=True)]
+    ray, qt, cell, t = ray[order], qt[order], cell[order], t[order]
+    count = torch.bincount(ray, minlength=R)
+    start = torch.cumsum(count, 0) - count
+    pos = torch.arange(ray.shape[0], device=dev) - start[ray]
+    over = int((count > cap).sum())
+    keep = pos < cap
+    k = int(min(cap, int(count.max()) if R and ray.numel() else 0))
+    out_qt = torch.zeros(R, k, dtype=torch.int32, device=dev)
+    out_cell = torch.zeros(R, k, dtype=torch.int32, device=dev)
+    out_t = torch.zeros(R, k, dtype=torch.float32, device=dev)
+    out_qt[ray[keep], pos[keep]] = qt[keep].int()
+    out_cell[ray[keep], pos[keep]] = cell[keep].int()
+    out_t[ray[keep], pos[keep]] = t[keep].float()
+    return out_qt, out_cell, out_t, count.clamp(max=cap).int(), over

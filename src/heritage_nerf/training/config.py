@@ -1,0 +1,116 @@
+"""Training configuration: typed dataclasses, named presets, JSON round trip."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import asdict, dataclass, field
+
+from heritage_nerf.models.feature_mesh import ModelConfig
+
+
+@dataclass
+class TrainConfig:
+    """Everything that decides a training run (saved as ``RUN_DIR/config.json``)."""
+
+    model: ModelConfig = field(default_factory=ModelConfig)
+    """Shape of the feature mesh."""
+    steps: int = 20000
+    """Optimiser steps for the whole schedule (the run ends at this or at ``minutes``)."""
+    minutes: float | None = None
+    """Wall-clock budget for the whole schedule; stages are placed by elapsed fraction."""
+    hits_per_step: int = 1 << 17
+    """Target ray-quad hits per step; the number of rays adapts to keep to it."""
+    min_rays: int = 256
+    """Fewest rays in a step (early, when every cell is still occupied)."""
+    max_rays: int = 8192
+    """Most rays in a step (late, when empty space is skipped)."""
+    lr_table: float = 1e-2
+    """Adam learning rate of the feature table."""
+    lr_offsets: float = 1e-3
+    """Adam learning rate of the vertex offsets (grid units)."""
+    lr_mlp: float = 3e-3
+    """Adam learning rate of the three MLPs (and the learned background)."""
+    lr_final: float = 0.1
+    """Learning rates decay exponentially to this fraction of their start by the end."""
+    stage1_end: float = 0.4
+    """Fraction of the schedule trained with continuous opacity only."""
+    stage2_end: float = 0.75
+    """End of the joint stage (binary loss weight rising 0 -> 1); after it, opacity is frozen
+    and the binary model alone is fine-tuned with 2x2 supersampling."""
+    quantize_final: bool = True
+    """In the last stage, see what baking produces: nearest texel of the quad patch, 8-bit features."""
+    supersample: int = 2
+    """Sub-samples per pixel side in the last stage (and in the shipped model)."""
+    offset_weight: float = 1.0
+    """Scale of the vertex-offset penalty (0.01 inside / 1000 outside the cell)."""
+    sparsity_weight: float = 1e-4
+    """L1 on hit opacities, against floaters."""
+    depth_weight: float = 0.004
+    """Weight of the depth loss when the scene has depth (per squared world unit)."""
+    occ_threshold: float = 0.01
+    """Cells whose max opacity falls below this are skipped while opacity trains."""
+    occ_threshold_binary: float = 0.2
+    """Threshold once opacity is frozen; binary hits need opacity > 0.5, so this leaves margin."""
+    occ_every: int = 16
+    """Steps between occupancy updates."""
+    occ_decay: float = 0.9
+    """Per-update decay of a cell's remembered max opacity."""
+    seed: int = 0
+    """Seed of every random choice (rays, initialisation, occupancy samples)."""
+    checkpoint_minutes: float = 5.0
+    """Save a checkpoint at least this often."""
+    log_every: int = 25
+    """Steps between progress / metric events."""
+    preview_every: float = 0.0
+    """Seconds between preview renders sent to the event sink (0 = none)."""
+    preview_size: int = 128
+    """Longest side of preview renders."""
+
+    def to_json(self) -> str:
+        return json.dumps(asdict(self), indent=2, sort_keys=True)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "TrainConfig":
+        d = dict(d)
+        model = ModelConfig(**_known(ModelConfig, d.pop("model", {})))
+        return cls(model=model, **_known(cls, d))
+
+    @classmethod
+    def from_json(cls, text: str) -> "TrainConfig":
+        return cls.from_dict(json.loads(text))
+
+
+def _known(klass, d: dict) -> dict:
+    names = {f.name for f in dataclasses.fields(klass)}
+    unknown = set(d) - names
+    if unknown:
+        raise ValueError(f"unknown {klass.__name__} fields: {sorted(unknown)}")
+    return dict(d)
+
+
+def _tiny() -> TrainConfig:
+    return TrainConfig(model=ModelConfig(resolution=32, feature_dim=8, hidden=16), steps=300,
+                       hits_per_step=1 << 14, min_rays=128, max_rays=2048, lr_table=2e-2,
+                       lr_mlp=5e-3, occ_every=8, log_every=25, checkpoint_minutes=60)
+
+
+def _fast() -> TrainConfig:
+    return TrainConfig(model=ModelConfig(resolution=128), steps=100000, minutes=5.0,
+                       hits_per_step=1 << 17)
+
+
+def _quality() -> TrainConfig:
+    return TrainConfig(model=ModelConfig(resolution=128, feature_dim=16, hidden=64), steps=30000,
+                       hits_per_step=1 << 20, min_rays=4096, max_rays=1 << 16)
+
+
+PRESETS = {"tiny": _tiny, "fast": _fast, "quality": _quality}
+"""Named presets: ``tiny`` (tests, seconds), ``fast`` (minutes on a CPU), ``quality`` (a GPU)."""
+
+
+def preset(name: str) -> TrainConfig:
+    """A fresh config of the named preset (``KeyError`` names the valid ones)."""
+    if name not in PRESETS:
+        raise KeyError(f"unknown preset {name!r}; choose one of {', '.join(PRESETS)}")
+    return PRESETS[name]()

@@ -1,0 +1,243 @@
+"""The training loop: stages, ray batches, losses, occupancy, checkpoints, events.
+
+Stages (by fraction ``p`` of the schedule, steps or wall-clock, whichever is further along):
+
+1. ``p < stage1_end``: continuous opacity, RGB loss (+ depth, offsets, sparsity);
+2. ``p < stage2_end``: continuous and binary (straight-through) losses blended,
+   ``(1 - w) L_c + w L_b`` with ``w`` rising linearly 0 -> 1;
+3. the rest: opacity frozen (geometry fixed), the binary model alone fine-tuned with 2x2
+   supersampling and, if enabled, at the baked texel resolution with 8-bit features.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import torch
+
+from heritage_nerf.functional import losses
+from heritage_nerf.functional.rays import camera_rays, subpixel_offsets
+from heritage_nerf.functional.rowgrad import gather_rows
+from heritage_nerf.models.feature_mesh import FeatureMesh
+from heritage_nerf.training import events as ev
+from heritage_nerf.training.config import TrainConfig
+from heritage_nerf.training.optim import RowSparseAdam
+
+STAGE_NAMES = {1: "continuous opacity", 2: "continuous + binary", 3: "binary, opacity frozen, supersampled"}
+
+
+def build_model(scene, cfg: TrainConfig, device) -> FeatureMesh:
+    """A fresh model whose cube encloses the scene box."""
+    centre, half = scene.cube()
+    return FeatureMesh(cfg.model, centre, half).to(device)
+
+
+class Trainer:
+    """Trains a :class:`FeatureMesh` on a scene; ``run()`` returns when the schedule is done.
+
+    Args:
+        scene: the training :class:`~heritage_nerf.data.scene.Scene`.
+        cfg: the run's configuration.
+        device: torch device.
+        sink: callable receiving :mod:`~heritage_nerf.training.events` events.
+        save: ``save(trainer)`` writes a checkpoint (called periodically, at the end, on Ctrl-C).
+    """
+
+    def __init__(self, scene, cfg: TrainConfig, device="cpu", sink=ev.null_sink, save=None):
+        self.cfg = cfg
+        self.device = torch.device(device)
+        self.sink = sink
+        self.save = save
+        torch.manual_seed(cfg.seed)
+        self.gen = torch.Generator(self.device).manual_seed(cfg.seed)
+        self.model = build_model(scene, cfg, self.device)
+        dev = self.device
+        self.images = scene.images.to(dev)
+        self.c2w = scene.c2w.to(dev).float()
+        self.intr = scene.intrinsics.to(dev).float()
+        self.dist = None if scene.distortion is None else scene.distortion.to(dev).float()
+        self.depths = None if scene.depths is None else scene.depths.to(dev)
+        self.fixed_bg = None if scene.background is None else scene.background.to(dev).float()
+        # Real scenes: a learned constant background behind the cube (shipped with the asset).
+        self.bg_logit = torch.nn.Parameter(torch.zeros(3, device=dev))
+        sinks = self.model.use_row_sparse_grads()
+        self.sparse_opt = RowSparseAdam([(self.model.table, sinks["table"], cfg.lr_table),
+                                         (self.model.offsets, sinks["offsets"], cfg.lr_offsets)])
+        mlp = [*self.model.opacity_mlp.parameters(), *self.model.texture_mlp.parameters(),
+               *self.model.colour_mlp.parameters(), self.bg_logit]
+        self.opt = torch.optim.Adam(mlp, lr=cfg.lr_mlp, betas=(0.9, 0.99), eps=1e-15)
+        self.step = 0
+        self.elapsed = 0.0
+        self.stage = 1
+        self.n_rays = cfg.min_rays
+        self.occupied = 1.0
+
+    # ------------------------------------------------------------------ schedule
+    @property
+    def background(self) -> torch.Tensor:
+        return self.fixed_bg if self.fixed_bg is not None else torch.sigmoid(self.bg_logit).detach()
+
+    def fraction(self) -> float:
+        f = self.step / max(1, self.cfg.steps)
+        if self.cfg.minutes:
+            f = max(f, self.elapsed / (60.0 * self.cfg.minutes))
+        return min(1.0, f)
+
+    def stage_for(self, f: float) -> int:
+        return 1 if f < self.cfg.stage1_end else (2 if f < self.cfg.stage2_end else 3)
+
+    def done(self) -> bool:
+        return self.fraction() >= 1.0
+
+    def _enter_stage(self, stage: int) -> None:
+        if stage == 3 and not self.model.opacity_frozen:
+            self.model.freeze_opacity()
+            # Opacity is final: refresh the grid thoroughly once, at the binary threshold.
+            self.model.occ_value.zero_()
+            self.occupied = self.model.update_occupancy(self.cfg.occ_threshold_binary, decay=0.0,
+                                                        samples=8, generator=self.gen)
+        self.stage = stage
+        self.sink(ev.StageChanged(stage, self.step, STAGE_NAMES[stage]))
+
+    # ------------------------------------------------------------------ one step
+    def _sample(self, n_pix: int, s: int):
+        """Random pixels of random training images -> rays (``s*s`` sub-rays each) and targets."""
+        dev = self.device
+        n_img, h, w = self.images.shape[:3]
+        img = torch.randint(0, n_img, (n_pix,), device=dev, generator=self.gen)
+        px = torch.randint(0, w, (n_pix,), device=dev, generator=self.gen)
+        py = torch.randint(0, h, (n_pix,), device=dev, generator=self.gen)
+        target = self.images[img, py, px]
+        base = torch.stack([px, py], -1).float()
+        if s == 1:  # jitter inside the pixel: the target is the pixel's area average
+            uv = base + torch.rand(n_pix, 2, device=dev, generator=self.gen)
+        else:
+            uv = (base[:, None, :] + subpixel_offsets(s, dev)[None]).reshape(-1, 2)
+            img = img.repeat_interleave(s * s)
+        dist = None if self.dist is None else self.dist[img]
+        o, d = camera_rays(self.c2w[img], self.intr[img], uv, dist)
+        depth = None
+        if self.depths is not None and s == 1:
+            z = self.depths[img, py, px]
+            forward = -self.c2w[img, :3, 2]
+            depth = z / (d * forward).sum(-1).clamp(min=1e-6)  # z-depth -> distance along the ray
+        return o, d, target, depth
+
+    def train_step(self) -> dict:
+        cfg, m = self.cfg, self.model
+        f = self.fraction()
+        stage = self.stage_for(f)
+        if stage != self.stage or (self.step == 0 and stage == 1):
+            self._enter_stage(stage)
+        s = cfg.supersample if stage == 3 else 1
+        n_pix = max(1, self.n_rays // (s * s))
+        o, d, target, depth = self._sample(n_pix, s)
+        bg = self.fixed_bg if self.fixed_bg is not None else torch.sigmoid(self.bg_logit)
+        out = m.render(o, d, bg, continuous=stage < 3, binary=stage > 1, supersample=s,
+                       quantize=stage == 3 and cfg.quantize_final)
+        loss = torch.zeros((), device=self.device)
+        if stage == 1:
+            loss_main = losses.rgb_loss(out["rgb"], target)
+            loss = loss_main
+        elif stage == 2:
+            w = (f - cfg.stage1_end) / max(1e-9, cfg.stage2_end - cfg.stage1_end)
+            loss_b = losses.rgb_loss(out["rgb_binary"], target)
+            loss_main = loss_b
+            loss = (1 - w) * losses.rgb_loss(out["rgb"], target) + w * loss_b
+        else:
+            loss_main = losses.rgb_loss(out["rgb_binary"], target)
+            loss = loss_main
+        if stage < 3:
+            if depth is not None and cfg.depth_weight > 0:
+                valid = depth > 0
+                loss = loss + cfg.depth_weight * losses.depth_loss(out["depth"], depth, valid)
+            if cfg.sparsity_weight > 0:
+                loss = loss + cfg.sparsity_weight * losses.sparsity_loss(out["alpha"])
+            if cfg.offset_weight > 0 and out["hits"] and m.offsets.requires_grad:
+                # the penalty on the offsets this batch used (a full-grid mean would touch every row)
+                used = gather_rows(m.offsets, out["vertex_cells"], m.sinks["offsets"])
+                loss = loss + cfg.offset_weight * losses.offset_penalty(used)
+        lr_scale = cfg.lr_final ** f
+        for g in self.opt.param_groups:
+            g["lr"] = cfg.lr_mlp * lr_scale
+        self.sparse_opt.set_lr_scale(lr_scale)
+        self.opt.zero_grad(set_to_none=True)
+        if loss.requires_grad:
+            loss.backward()
+            self.opt.step()
+            self.sparse_opt.step()
+        # keep the number of hits per step near the target
+        hits = max(1, out["hits"])
+        ratio = cfg.hits_per_step / hits
+        self.n_rays = int(min(cfg.max_rays, max(cfg.min_rays, self.n_rays * min(2.0, max(0.5, ratio)))))
+        if stage < 3 and self.step % cfg.occ_every == 0:
+            self.occupied = m.update_occupancy(cfg.occ_threshold, cfg.occ_decay, generator=self.gen)
+        self.step += 1
+        mse = float(loss_main.detach())
+        return {"loss": float(loss.detach()), "psnr": -10 * math.log10(max(mse, 1e-10)), "rays": o.shape[0],
+                "hits_per_ray": out["hits"] / max(1, o.shape[0]), "stage": stage}
+
+    # ------------------------------------------------------------------ loop
+    def run(self) -> dict:
+        """Train until the schedule is done (or Ctrl-C, which saves a checkpoint and returns)."""
+        cfg = self.cfg
+        budget = 60.0 * cfg.minutes if cfg.minutes else None
+        self.sink(ev.Started(cfg.steps, budget, self.step, self.images.shape[0], cfg.model.resolution,
+                             str(self.device)))
+        last_save = time.monotonic()
+        stats: dict = {}
+        interrupted = False
+        t_prev = time.monotonic()
+        try:
+            while not self.done():
+                stats = self.train_step()
+                now = time.monotonic()
+                self.elapsed += now - t_prev
+                t_prev = now
+                if self.step % cfg.log_every == 0 or self.done():
+                    self._progress(stats)
+                if self.save and now - last_save > 60.0 * cfg.checkpoint_minutes and not self.done():
+                    self.save(self)
+                    last_save = time.monotonic()
+                    t_prev = last_save  # saving is not training time
+        except KeyboardInterrupt:
+            interrupted = True
+        if self.stage == 3 or not interrupted:
+            if not self.model.opacity_frozen and not interrupted:
+                self._enter_stage(3)  # a run cut short by --steps still ships a finished model
+        if self.save:
+            self.save(self)
+        self.sink(ev.Finished(self.step, self.elapsed, interrupted))
+        return {"step": self.step, "elapsed": self.elapsed, "interrupted": interrupted, **stats}
+
+    def _progress(self, stats: dict) -> None:
+        f = self.fraction()
+        eta = self.elapsed * (1 - f) / f if f > 0 else float("nan")
+        self.sink(ev.Progress(step=self.step, total_steps=self.cfg.steps, stage=stats.get("stage", self.stage),
+                              fraction=f, elapsed=self.elapsed, eta=eta, loss=stats.get("loss", float("nan")),
+                              psnr=stats.get("psnr", float("nan")), rays=stats.get("rays", 0),
+                              hits_per_ray=stats.get("hits_per_ray", 0.0), occupancy=self.occupied))
+
+    # ------------------------------------------------------------------ state
+    def state_dict(self) -> dict:
+        return {"model": self.model.state_dict(), "opt": self.opt.state_dict(),
+                "sparse_opt": self.sparse_opt.state_dict(), "bg_logit": self.bg_logit.detach(),
+                "step": self.step, "elapsed": self.elapsed, "stage": self.stage, "n_rays": self.n_rays,
+                "rng": self.gen.get_state(), "torch_rng": torch.get_rng_state()}
+
+    def load_state_dict(self, sd: dict) -> None:
+        frozen = sd["model"]["frozen_table"]
+        if frozen.shape[0] > 0:
+            self.model.freeze_opacity()
+            self.model.frozen_table = frozen.to(self.device)
+        self.model.load_state_dict(sd["model"])
+        self.opt.load_state_dict(sd["opt"])
+        self.sparse_opt.load_state_dict(sd["sparse_opt"])
+        with torch.no_grad():
+            self.bg_logit.copy_(sd["bg_logit"])
+        self.step, self.elapsed, self.stage = int(sd["step"]), float(sd["elapsed"]), int(sd["stage"])
+        self.n_rays = int(sd["n_rays"])
+        self.gen.set_state(sd["rng"])
+        torch.set_rng_state(sd["torch_rng"])
+        self.occupied = float(self.model.occupancy.float().mean())
