@@ -1,0 +1,263 @@
+"""Structure from motion with pycolmap: SIFT features, matching, incremental mapping, largest model.
+
+Features are extracted one image at a time and pairs are matched in chunks, so each step can report
+progress; intrinsics are shared by giving every image of one device the camera of the first
+(``ImageReaderOptions.existing_camera_id``). Matching pairs are listed here (all pairs, or
+neighbours plus a loop closure) and handed to ``pycolmap.match_image_pairs``.
+
+Note: pycolmap's extension exports its own zlib symbols; importing it before the system zlib is
+loaded corrupts Pillow's PNG encoder (heap corruption in ``ImagingZipEncode``). ``import zlib`` here,
+before pycolmap, prevents that.
+"""
+
+from __future__ import annotations
+
+import zlib  # noqa: F401  (must be loaded before pycolmap; see the module docstring)
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from PIL import Image  # noqa: F401  (Pillow's codecs too, for the same reason)
+
+from heritage_nerf.capture.geometry import camera_intrinsics, camera_params_string
+from heritage_nerf.capture.options import CaptureError, CaptureOptions
+
+SEQUENTIAL_OVERLAP = 10  # neighbours matched on each side in sequential mode
+LOOP_CLOSURE = 5  # first/last frames matched against each other in sequential mode
+MATCH_CHUNKS = 20  # matching is split into about this many calls (one progress tick each)
+
+
+@dataclass
+class SfmImage:
+    """An image for SfM: its file name in ``images_dir``, focal prior (px) and device key."""
+
+    name: str
+    width: int
+    height: int
+    focal_px: float | None = None
+    device: tuple = ()
+
+
+@dataclass
+class SfmResult:
+    """The largest model COLMAP made.
+
+    Attributes:
+        names: registered image names, in input order.
+        w2c: ``[N, 3, 4]`` world-to-camera, OpenCV axes, COLMAP world.
+        camera_of: camera id of each registered image.
+        cameras: camera id -> intrinsics dict (see :func:`geometry.camera_intrinsics`).
+        points / colors / errors: ``[P, 3]`` float64, ``[P, 3]`` uint8, ``[P]`` px.
+        mean_reprojection_error: pixels.
+        num_models: models the mapper made.
+        unregistered: input names not in the model.
+        model_dir: where the kept model is written (COLMAP binary).
+    """
+
+    names: list[str]
+    w2c: np.ndarray
+    camera_of: list[int]
+    cameras: dict[int, dict]
+    points: np.ndarray
+    colors: np.ndarray
+    errors: np.ndarray
+    mean_reprojection_error: float
+    num_models: int
+    unregistered: list[str]
+    model_dir: Path
+
+
+def _pycolmap(options: CaptureOptions):
+    import pycolmap
+
+    pycolmap.logging.minloglevel = 0 if options.verbose else 2
+    pycolmap.set_random_seed(options.seed)
+    return pycolmap
+
+
+def _device(pycolmap, name: str):
+    if name == "cuda" and not pycolmap.has_cuda:
+        raise CaptureError("--device cuda: this pycolmap was built without CUDA", ["Use --device cpu or auto."])
+    return {"auto": pycolmap.Device.auto, "cpu": pycolmap.Device.cpu, "cuda": pycolmap.Device.cuda}[name]
+
+
+def camera_groups(images: list[SfmImage], sharing: str) -> list[list[int]]:
+    """Indices of ``images`` that share intrinsics: all, each alone, or by device key (``"auto"``)."""
+    if sharing == "single":
+        return [list(range(len(images)))]
+    if sharing == "per_image":
+        return [[i] for i in range(len(images))]
+    groups: dict[tuple, list[int]] = {}
+    for i, im in enumerate(images):
+        groups.setdefault(tuple(im.device) or (im.width, im.height), []).append(i)
+    return list(groups.values())
+
+
+def image_pairs(n: int, matcher: str, overlap: int = SEQUENTIAL_OVERLAP, loop: int = LOOP_CLOSURE) -> list[tuple[int, int]]:
+    """Pairs ``(i, j)``, ``i < j``, to match among ``n`` images.
+
+    ``exhaustive``: all ``n (n-1) / 2`` pairs. ``sequential``: ``j - i <= overlap``, plus
+    ``j - i = 2^k`` (quadratic overlap, helps bridge a blurred stretch), plus every pair between the
+    first and last ``loop`` images (closes an orbit).
+    """
+    if matcher == "exhaustive":
+        return [(i, j) for i in range(n) for j in range(i + 1, n)]
+    pairs = set()
+    for i in range(n):
+        for j in range(i + 1, min(n, i + overlap + 1)):
+            pairs.add((i, j))
+        k = 1
+        while i + 2**k < n and 2**k <= 8 * overlap:
+            pairs.add((i, i + 2**k))
+            k += 1
+    for i in range(min(loop, n)):
+        for j in range(max(0, n - loop), n):
+            if i < j:
+                pairs.add((i, j))
+    return sorted(pairs)
+
+
+def extract(pycolmap, db: Path, images_dir: Path, images: list[SfmImage], options: CaptureOptions, progress=None) -> int:
+    """SIFT features of every image into ``db``; returns the number of cameras made."""
+    ext = pycolmap.FeatureExtractionOptions()
+    ext.num_threads = options.threads()
+    ext.sift.max_num_features = options.max_features
+    device = _device(pycolmap, options.device)
+    groups = camera_groups(images, options.camera_sharing)
+    done = 0
+    for group in groups:
+        camera_id = -1
+        for i in group:
+            im = images[i]
+            ro = pycolmap.ImageReaderOptions()
+            ro.camera_model = options.camera_model
+            if im.focal_px:
+                ro.camera_params = camera_params_string(options.camera_model, im.focal_px, im.width, im.height)
+            ro.existing_camera_id = camera_id
+            pycolmap.extract_features(
+                db, images_dir, image_names=[im.name], camera_mode=pycolmap.CameraMode.SINGLE,
+                reader_options=ro, extraction_options=ext, device=device,
+            )
+            if camera_id < 0:
+                database = pycolmap.Database.open(str(db))
+                try:
+                    camera_id = database.read_image_with_name(im.name).camera_id
+                finally:
+                    database.close()
+            done += 1
+            if progress:
+                progress("features", done, len(images))
+    return len(groups)
+
+
+def match(pycolmap, db: Path, work: Path, names: list[str], matcher: str, options: CaptureOptions, progress=None) -> int:
+    """Match and geometrically verify the pairs of :func:`image_pairs`; returns the number of pairs."""
+    pairs = image_pairs(len(names), matcher)
+    mo = pycolmap.FeatureMatchingOptions()
+    mo.num_threads = options.threads()
+    device = _device(pycolmap, options.device)
+    size = max(1, -(-len(pairs) // MATCH_CHUNKS))
+    pair_file = work / "pairs.txt"
+    for start in range(0, len(pairs), size):
+        chunk = pairs[start : start + size]
+        pair_file.write_text("".join(f"{names[i]} {names[j]}\n" for i, j in chunk))
+        po = pycolmap.ImportedPairingOptions()
+        po.match_list_path = pair_file
+        pycolmap.match_image_pairs(db, matching_options=mo, pairing_options=po, device=device)
+        if progress:
+            progress("matching", min(len(pairs), start + size), len(pairs))
+    pair_file.unlink(missing_ok=True)
+    return len(pairs)
+
+
+def map_images(pycolmap, db: Path, images_dir: Path, work: Path, names: list[str], options: CaptureOptions, progress=None):
+    """Incremental mapping; returns ``(largest reconstruction or None, number of models)``."""
+    opts = pycolmap.IncrementalPipelineOptions()
+    opts.num_threads = options.threads()
+    opts.random_seed = options.seed
+    opts.min_model_size = 3
+    out = work / "sparse"
+    out.mkdir(parents=True, exist_ok=True)
+    count = [0]
+
+    def tick():
+        count[0] += 1
+        if progress:
+            progress("mapping", min(count[0], len(names)), len(names))
+
+    models = pycolmap.incremental_mapping(db, images_dir, out, options=opts, next_image_callback=tick)
+    if not models:
+        return None, 0
+    best_key = max(models, key=lambda k: (models[k].num_reg_images(), models[k].num_points3D()))
+    best = models[best_key]
+    shutil.rmtree(out)
+    (out / "0").mkdir(parents=True)
+    best.write(out / "0")
+    if progress:
+        progress("mapping", len(names), len(names))
+    return best, len(models)
+
+
+def run_sfm(images_dir: Path, images: list[SfmImage], work: Path, options: CaptureOptions, matcher: str,
+            report=None, progress=None) -> SfmResult:
+    """Features, matching and mapping of ``images`` (files in ``images_dir``); workspace in ``work``.
+
+    Raises :class:`CaptureError` when no model could be made. ``report``: a CaptureReport whose
+    ``step`` timer and counters are filled in.
+    """
+    pycolmap = _pycolmap(options)
+    work.mkdir(parents=True, exist_ok=True)
+    db = work / "database.db"
+    names = [im.name for im in images]
+    timer = report.step if report is not None else _no_timer
+    with timer("features"):
+        n_cameras = extract(pycolmap, db, images_dir, images, options, progress)
+    with timer("matching"):
+        match(pycolmap, db, work, names, matcher, options, progress)
+    with timer("mapping"):
+        rec, n_models = map_images(pycolmap, db, images_dir, work, names, options, progress)
+    if report is not None:
+        report.cameras, report.models = n_cameras, n_models
+    if not options.keep_database:
+        db.unlink(missing_ok=True)
+    if rec is None or rec.num_reg_images() == 0:
+        from heritage_nerf.capture.report import ADVICE_BLUR, ADVICE_OVERLAP, ADVICE_TEXTURE
+
+        advice = [ADVICE_OVERLAP, ADVICE_BLUR, ADVICE_TEXTURE]
+        raise CaptureError(
+            f"SfM could not relate the {len(images)} images to each other (no model); no scene was written",
+            advice, report,
+        )
+    return _result(rec, names, n_models, work / "sparse" / "0")
+
+
+def _result(rec, names: list[str], n_models: int, model_dir: Path) -> SfmResult:
+    by_name = {img.name: img for img in rec.images.values() if img.has_pose}
+    reg = [n for n in names if n in by_name]
+    w2c = np.stack([np.asarray(by_name[n].cam_from_world().matrix(), np.float64) for n in reg])
+    camera_of = [int(by_name[n].camera_id) for n in reg]
+    cameras = {}
+    for cid in sorted(set(camera_of)):
+        cam = rec.cameras[cid]
+        cameras[cid] = camera_intrinsics(cam.model.name, cam.params, cam.width, cam.height)
+    pts = list(rec.points3D.values())
+    points = np.array([p.xyz for p in pts], np.float64).reshape(-1, 3)
+    colors = np.array([p.color for p in pts], np.uint8).reshape(-1, 3)
+    errors = np.array([p.error for p in pts], np.float64)
+    return SfmResult(
+        names=reg, w2c=w2c, camera_of=camera_of, cameras=cameras, points=points, colors=colors,
+        errors=errors, mean_reprojection_error=float(rec.compute_mean_reprojection_error()),
+        num_models=n_models, unregistered=[n for n in names if n not in by_name], model_dir=model_dir,
+    )
+
+
+class _no_timer:
+    def __init__(self, name):
+        pass
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False

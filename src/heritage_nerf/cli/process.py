@@ -1,0 +1,107 @@
+"""``hnerf process``: photos, a video or RGB-D frames -> a scene directory for ``hnerf train``.
+
+Thin: parse, call :mod:`heritage_nerf.capture`, print the health report. A capture that cannot work
+prints one message and its advice on stderr and exits with code 2, leaving no scene directory.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from heritage_nerf.capture.options import CAMERA_MODELS, KINDS, MATCHERS, CaptureError, CaptureOptions
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "process",
+        help="photos, a video or RGB-D frames -> a posed scene (COLMAP SfM)",
+        description="Turn photos, a video or RGB-D frames into a scene that `hnerf train` accepts. "
+        "Writes SCENE_DIR/transforms.json, images/, sparse_points.ply and capture_report.json.",
+    )
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--images", metavar="DIR", help="folder of photos (JPEG, PNG, ...)")
+    src.add_argument("--video", metavar="FILE", help="video file (decoded with PyAV)")
+    src.add_argument("--rgbd", metavar="DIR", help="RGB-D frames with poses (7-Scenes or ScanNet layout)")
+    p.add_argument("--out", metavar="SCENE_DIR", required=True, help="scene directory to write")
+    p.add_argument("--frames", type=int, metavar="N", help="video: frames to keep (default 100); rgbd: frames to keep (default all)")
+    p.add_argument("--max-size", type=int, default=1600, metavar="PX", help="longest image side written (default 1600)")
+    p.add_argument("--matcher", choices=MATCHERS, help="default: exhaustive for photos, sequential for video")
+    p.add_argument("--camera-model", choices=CAMERA_MODELS, default="OPENCV", help="COLMAP camera model (default OPENCV)")
+    p.add_argument("--camera-sharing", choices=("auto", "single", "per_image"), default="auto",
+                   help="intrinsics per device (auto), one for all, or one per image")
+    p.add_argument("--kind", choices=KINDS, default="auto", help="scene kind written as hnerf_kind (default: guessed)")
+    p.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto", help="where SIFT runs")
+    p.add_argument("--threads", type=int, default=0, help="CPU threads (default: all cores)")
+    p.add_argument("--max-features", type=int, default=8192, help="SIFT features per image (default 8192)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing SCENE_DIR")
+    p.add_argument("--keep-database", action="store_true", help="keep COLMAP's database.db in SCENE_DIR/colmap")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.add_argument("--verbose", action="store_true", help="show COLMAP's log")
+    p.set_defaults(func=run)
+
+
+def options_from_args(args: argparse.Namespace) -> CaptureOptions:
+    return CaptureOptions(
+        max_size=args.max_size, frames=args.frames, matcher=args.matcher, camera_model=args.camera_model,
+        camera_sharing=args.camera_sharing, kind=args.kind, device=args.device, num_threads=args.threads,
+        max_features=args.max_features, overwrite=args.overwrite, keep_database=args.keep_database,
+        verbose=args.verbose,
+    )
+
+
+class TqdmProgress:
+    """``progress(step, done, total)`` callback drawing one tqdm bar per step on stderr."""
+
+    def __init__(self, enabled: bool = True):
+        self.enabled = enabled
+        self.bar = None
+        self.step = None
+
+    def __call__(self, step: str, done: int, total: int) -> None:
+        if not self.enabled:
+            return
+        from tqdm import tqdm
+
+        if step != self.step:
+            self.close()
+            self.step = step
+            self.bar = tqdm(total=total, desc=f"{step:>9}", unit="it", file=sys.stderr, leave=True,
+                            dynamic_ncols=True)
+        if self.bar.total != total:
+            self.bar.total = total
+        self.bar.n = done
+        self.bar.refresh()
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
+
+
+def run(args: argparse.Namespace) -> int:
+    from heritage_nerf import capture
+
+    options = options_from_args(args)
+    progress = TqdmProgress(enabled=not args.quiet)
+    try:
+        if args.images:
+            report = capture.process_images(args.images, args.out, options, progress)
+        elif args.video:
+            report = capture.process_video(args.video, args.out, options, progress)
+        else:
+            report = capture.process_rgbd(args.rgbd, args.out, options, progress)
+    except CaptureError as e:
+        progress.close()
+        if e.report is not None:
+            print(e.report.format(), file=sys.stderr)
+        print(f"hnerf process: error: {e.message}", file=sys.stderr)
+        for line in e.advice:
+            print(f"  - {line}", file=sys.stderr)
+        return 2
+    progress.close()
+    print(report.format())
+    for line in report.advice:
+        print(f"  note: {line}")
+    print(f"scene written to {args.out}")
+    return 0
