@@ -10,7 +10,8 @@ Two layouts are recognised:
   the depth size and the depth intrinsics are used for both.
 
 Depth 0 (and 65535, 7-Scenes' original marker) is invalid and written as 0. Frames whose pose is not
-finite (ScanNet writes ``-inf`` for lost tracking) are skipped and listed.
+finite (ScanNet writes ``-inf`` for lost tracking) are skipped and listed; rotations are snapped to
+the nearest orthonormal matrix.
 """
 
 from __future__ import annotations
@@ -73,6 +74,8 @@ def _pose(path: Path) -> np.ndarray | None:
     r = m[:3, :3]
     if abs(np.linalg.det(r) - 1.0) > 1e-2:
         return None
+    u, _, vt = np.linalg.svd(r)  # 7-Scenes rotations are orthonormal to ~1e-4 only: snap to SO(3)
+    m[:3, :3] = u @ vt
     return m
 
 
