@@ -154,8 +154,12 @@ def score_video(path: Path, progress=None) -> tuple[list[float], float]:
     return scores, fps
 
 
-def extract_frames(path: Path, n: int, max_size: int, progress=None) -> VideoFrames:
-    """Decode ``path`` and keep ``n`` frames chosen by :func:`select_frames`."""
+def extract_frames(path: Path, n: int, max_size: int, progress=None, sink=None) -> VideoFrames:
+    """Decode ``path`` and keep ``n`` frames chosen by :func:`select_frames`.
+
+    ``sink(index, image)``, when given, receives each kept frame instead of it being held in memory
+    (``VideoFrames.images`` is then empty).
+    """
     scores, fps = score_video(path, progress=progress)
     if not scores:
         raise CaptureError(
@@ -165,19 +169,24 @@ def extract_frames(path: Path, n: int, max_size: int, progress=None) -> VideoFra
     chosen = select_frames(scores, n)
     wanted = set(chosen)
     images: dict[int, Image.Image] = {}
+    got: set[int] = set()
     for i, frame in enumerate(_frames(path)):
         if i in wanted:
-            image = _upright(frame.to_image().convert("RGB"), _rotation(frame))
-            images[i] = resize_to_max(image, max_size)[0]
+            image = resize_to_max(_upright(frame.to_image().convert("RGB"), _rotation(frame)), max_size)[0]
+            if sink is not None:
+                sink(i, image)
+            else:
+                images[i] = image
+            got.add(i)
             if progress:
-                progress("extract", len(images), len(chosen))
+                progress("extract", len(got), len(chosen))
         if i >= chosen[-1]:
             break
-    missing = [i for i in chosen if i not in images]
+    missing = [i for i in chosen if i not in got]
     if missing:  # a second decode that disagrees with the first: a broken stream
         raise CaptureError(f"{path.name}: frames {missing[:5]} decoded once but not twice; the file is damaged")
     return VideoFrames(
-        images=[images[i] for i in chosen], indices=chosen,
+        images=[images[i] for i in chosen if i in images], indices=chosen,
         sharpness=[scores[i] for i in chosen], num_frames=len(scores), fps=fps,
     )
 

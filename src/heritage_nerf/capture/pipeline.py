@@ -65,7 +65,9 @@ def process_images(src_dir: str | Path, out_dir: str | Path, options: CaptureOpt
             for i, im in enumerate(loaded):
                 stage.write_image(im.name, im.image)
                 _tick(progress, "writing", i + 1, len(loaded))
-        sfm_images = [SfmImage(im.name, im.image.width, im.image.height, im.focal_px, im.device) for im in loaded]
+        # one camera per device and focal length (a zoom lens at two settings is two cameras)
+        sfm_images = [SfmImage(im.name, im.image.width, im.image.height, im.focal_px,
+                               im.device + (round(im.focal_px, 1) if im.focal_px else None,)) for im in loaded]
         return _sfm_scene(stage, sfm_images, report, options, matcher, progress)
 
 
@@ -80,26 +82,26 @@ def process_video(video: str | Path, out_dir: str | Path, options: CaptureOption
     stage = SceneStaging(out_dir, options.overwrite)
     report = CaptureReport("video", str(path), extra=dict(options.extra))
     n = options.frames or DEFAULT_VIDEO_FRAMES
-    with report.step("frames"):
-        vf = video_frames.extract_frames(path, n, options.max_size, progress)
-    report.video = {"num_frames": vf.num_frames, "fps": vf.fps, "indices": vf.indices,
-                    "sharpness": [round(s, 2) for s in vf.sharpness]}
-    if len(vf.images) < MIN_IMAGES:
-        raise CaptureError(
-            f"{path.name} has only {vf.num_frames} decodable frame(s); SfM needs at least {MIN_IMAGES}",
-            ["Record a longer video that moves around the object."], report,
-        )
     matcher = options.matcher or "sequential"
     if options.camera_sharing == "auto":  # one video, one device
         options = replace(options, camera_sharing="single")
     with stage:
-        sfm_images = []
+        sfm_images: list[SfmImage] = []
+
+        def keep(idx, image):  # frames go straight to disk, not held in memory
+            name = f"frame_{idx:06d}.png"
+            stage.write_image(name, image)
+            sfm_images.append(SfmImage(name, image.width, image.height, None, ("video", image.width, image.height)))
+
         with report.step("frames"):
-            for k, (idx, image) in enumerate(zip(vf.indices, vf.images)):
-                name = f"frame_{idx:06d}.png"
-                stage.write_image(name, image)
-                sfm_images.append(SfmImage(name, image.width, image.height, None, ("video", image.width, image.height)))
-                _tick(progress, "writing", k + 1, len(vf.images))
+            vf = video_frames.extract_frames(path, n, options.max_size, progress, sink=keep)
+        report.video = {"num_frames": vf.num_frames, "fps": vf.fps, "indices": vf.indices,
+                        "sharpness": [round(s, 2) for s in vf.sharpness]}
+        if len(sfm_images) < MIN_IMAGES:
+            raise CaptureError(
+                f"{path.name} has only {vf.num_frames} decodable frame(s); SfM needs at least {MIN_IMAGES}",
+                ["Record a longer video that moves around the object."], report,
+            )
         return _sfm_scene(stage, sfm_images, report, options, matcher, progress)
 
 
@@ -112,7 +114,7 @@ def _sfm_scene(stage: SceneStaging, images: list[SfmImage], report: CaptureRepor
     report.points = len(res.points)
     report.unregistered = res.unregistered
     check_health(report, options.min_registered, options.min_registered_ratio)
-    with report.step("writing"):
+    with report.step("normalise"):
         c2w = w2c_opencv_to_c2w_opengl(res.w2c)
         kind = guess_kind(c2w) if options.kind == "auto" else options.kind
         report.kind = kind
@@ -124,7 +126,7 @@ def _sfm_scene(stage: SceneStaging, images: list[SfmImage], report: CaptureRepor
         cameras = [res.cameras[c] for c in res.camera_of]
         transforms = make_transforms(frames, cameras, kind, aabb, norm.to_json("arbitrary (SfM, no metric scale)"),
                                      report.source)
-        stage.commit(transforms, norm.apply_points(res.points), res.colors, report)
+    stage.commit(transforms, norm.apply_points(res.points), res.colors, report)
     return report
 
 
@@ -163,7 +165,7 @@ def process_rgbd(src_dir: str | Path, out_dir: str | Path, options: CaptureOptio
         points, colors = np.concatenate(pts), np.concatenate(cols)
         report.points = len(points)
         check_health(report, options.min_registered, options.min_registered_ratio)
-        with report.step("writing"):
+        with report.step("normalise"):
             c2w = c2w_opencv_to_opengl(np.stack([f.pop("c2w_cv") for f in frames]))
             kind = "room" if options.kind == "auto" else options.kind
             report.kind = kind
@@ -172,7 +174,7 @@ def process_rgbd(src_dir: str | Path, out_dir: str | Path, options: CaptureOptio
                 f["transform_matrix"] = _nested(m)
             transforms = make_transforms(frames, cameras, kind, aabb, norm.to_json("metres"), "rgbd",
                                          depth_scale=norm.scale)
-            stage.commit(transforms, norm.apply_points(points), colors, report)
+        stage.commit(transforms, norm.apply_points(points), colors, report)
     return report
 
 

@@ -88,7 +88,9 @@ def _load() -> ctypes.CDLL | None:
         lib.hnerf_gather_rows.argtypes = [ctypes.c_int64, ctypes.c_int, p, p, p]
         lib.hnerf_scatter_add_rows.restype = None
         lib.hnerf_scatter_add_rows.argtypes = [ctypes.c_int64, ctypes.c_int, p, p, p, p]
-        i64, i32 = ctypes.c_int64, ctypes.c_int
+        i64, i32, f32 = ctypes.c_int64, ctypes.c_int, ctypes.c_float
+        lib.hnerf_row_adam.restype = i64
+        lib.hnerf_row_adam.argtypes = [i64, i32, p, p, p, p, p, f32, f32, f32, f32, f32, f32, i32]
         lib.hnerf_trilerp_fwd.restype = None
         lib.hnerf_trilerp_fwd.argtypes = [i64, i32, p, i64, i32, i32, p, p, p]
         lib.hnerf_trilerp_bwd.restype = None
@@ -166,6 +168,14 @@ def scatter_add_rows(g: torch.Tensor, idx: torch.Tensor, grad: torch.Tensor, tou
     g = g.to(torch.float32).contiguous()
     idx = idx.contiguous()
     lib.hnerf_scatter_add_rows(idx.shape[0], g.shape[1], _ptr(g), _ptr(idx), _ptr(grad), _ptr(touched))
+
+
+def row_adam(param, grad, m, v, touched, lr, b1, b2, bc1, bc2, eps, update=True) -> int:
+    """In-place lazy Adam on the rows marked in ``touched`` (then cleared, with their grad).
+    All tensors float32 contiguous ``[T, C]`` (``touched``: uint8 ``[T]``)."""
+    lib = _load()
+    return int(lib.hnerf_row_adam(param.shape[0], param.shape[1], _ptr(param), _ptr(grad), _ptr(m),
+                                  _ptr(v), _ptr(touched), lr, b1, b2, bc1, bc2, eps, int(update)))
 
 
 def trilerp_forward(table: torch.Tensor, cell: torch.Tensor, frac: torch.Tensor, res: int,

@@ -79,8 +79,11 @@ class FeatureMesh(nn.Module):
         self.texture_mlp = MLP([cfg.feature_dim, cfg.hidden, TEXTURE_DIM])
         self.colour_mlp = ColourMLP(TEXTURE_DIM, cfg.colour_hidden, cfg.colour_layers)
         self.register_buffer("occupancy", torch.ones(n ** 3, dtype=torch.bool))
-        self.register_buffer("occ_value", torch.ones(n ** 3))
+        # once opacity is frozen: the (sparser) grid that binary rendering searches
+        self.register_buffer("occupancy_binary", torch.zeros(0, dtype=torch.bool))
+        self.register_buffer("occ_value", torch.zeros(n ** 3))  # all cells searched until the first update
         self.register_buffer("frozen_table", torch.zeros(0, cfg.feature_dim))
+        self.register_buffer("carve", torch.zeros(0, dtype=torch.bool))
         self.sinks: dict[str, RowGrad] = {}  # row-sparse gradient buffers, set by the trainer
 
     def use_row_sparse_grads(self) -> dict[str, RowGrad]:
@@ -149,25 +152,54 @@ class FeatureMesh(nn.Module):
     # ---------------------------------------------------------------- occupancy
     @torch.no_grad()
     def update_occupancy(self, threshold: float, decay: float = 0.95, samples: int = 1,
-                         chunk: int = 1 << 18, generator: torch.Generator | None = None) -> float:
+                         fraction: float = 1.0, chunk: int = 1 << 18,
+                         generator: torch.Generator | None = None) -> float:
         """Refresh the occupancy grid from the current opacity field.
 
-        Each cell's value becomes ``max(decay * old, max opacity at `samples` random points)``;
-        a cell is searched when its value exceeds ``threshold``. Random points (not only the
-        centre) matter: a thin surface can cross a cell anywhere. Returns the occupied fraction.
+        Every cell's remembered value decays by ``decay``; a random ``fraction`` of the cells
+        (all of them when 1) is evaluated and takes ``max(decayed, max opacity at `samples`
+        random points in the cell)``. Random points matter: a thin surface can cross a cell
+        anywhere. A cell is searched when its value exceeds ``threshold`` and the coarse carve
+        mask (if any) keeps it. Returns the occupied fraction.
         """
         n3 = self.res ** 3
         dev = self.table.device
-        for s in range(0, n3, chunk):
-            idx = torch.arange(s, min(s + chunk, n3), device=dev)
+        self.occ_value.mul_(decay)
+        if fraction >= 1.0:
+            cells = torch.arange(n3, device=dev)
+        else:
+            k = max(1, int(fraction * n3))
+            cells = torch.randint(0, n3, (k,), device=dev, generator=generator)
+        if self.carve.numel():
+            cells = cells[self.carve[cells]]
+        for s in range(0, cells.shape[0], chunk):
+            idx = cells[s:s + chunk]
             ijk = quads.unflatten_index(idx, self.res)
             best = torch.zeros(idx.shape[0], device=dev)
             for _ in range(samples):
                 frac = torch.rand(idx.shape[0], 3, device=dev, generator=generator)
                 best = torch.maximum(best, self.alpha_at(ijk, frac))
-            self.occ_value[s:s + idx.shape[0]] = torch.maximum(self.occ_value[s:s + idx.shape[0]] * decay, best)
-        self.occupancy = self.occ_value > threshold
-        return float(self.occupancy.float().mean())
+            self.occ_value[idx] = torch.maximum(self.occ_value[idx], best)
+        occ = self.occ_value > threshold
+        if self.carve.numel():
+            occ &= self.carve
+        self.occupancy = occ
+        return float(occ.float().mean())
+
+    def set_binary_occupancy(self, threshold: float) -> float:
+        """Fix the binary model's search grid: cells whose max opacity exceeds ``threshold``
+        (binary hits need > 0.5; a lower threshold leaves a margin for sampling)."""
+        occ = self.occ_value > threshold
+        if self.carve.numel():
+            occ &= self.carve
+        self.occupancy_binary = occ
+        return float(occ.float().mean())
+
+    def set_carve(self, mask: torch.Tensor) -> None:
+        """Restrict the search for good to cells ``mask [N^3]`` (bool) -- the space a coarse
+        model saw surfaces in. Everything else stays empty."""
+        self.carve = mask.to(self.occupancy.device).bool()
+        self.occupancy &= self.carve
 
     # ---------------------------------------------------------------- rendering
     def render(self, origins: torch.Tensor, dirs: torch.Tensor, background: torch.Tensor | None = None,
@@ -191,7 +223,8 @@ class FeatureMesh(nn.Module):
         Returns: dict with ``rgb``, ``depth``, ``acc`` (continuous, ``[R, 3]``/``[R]``) and
         ``rgb_binary``, ``depth_binary``, ``acc_binary`` (per pixel), plus ``hits`` (number of
         ray-quad hits), ``alpha`` (``[M]`` opacity of all hits), ``vertex_cells`` (flat cells of
-        the vertices used) and ``overflow`` (rays cut at ``max_hits``).
+        the vertices used), ``overflow`` (rays cut at ``max_hits``) and, for the continuous
+        model, ``hit_cell`` / ``hit_weight`` (``[M]`` flat cell and compositing weight of each hit).
         """
         R = origins.shape[0]
         dev = origins.device
@@ -199,24 +232,33 @@ class FeatureMesh(nn.Module):
         n = self.res
         tn, tf = ray_box(og, dg, torch.zeros(3, device=dev), torch.full((3,), float(n), device=dev), near)
         cap = self.cfg.max_hits or 4 * n
-        qt, cell, _, valid, over = quads.trace(og, dg, tn, tf, self.offsets, self.occupancy, n, cap)
-        ri, ki = valid.nonzero(as_tuple=True)
-        qt_h = qt[ri, ki]
+        occ = self.occupancy
+        if binary and not continuous and self.occupancy_binary.numel():
+            occ = self.occupancy_binary
+        qt, cell, _, valid, over = quads.trace(og, dg, tn, tf, self.offsets, occ, n, cap)
+        K = valid.shape[1]
+        # Hits are addressed by their flat index in the [R, K] layout: index_select / index_copy
+        # on one dimension are far cheaper on the CPU than 2-D advanced indexing.
+        lin = valid.reshape(-1).nonzero()[:, 0]
+        ri = lin // max(K, 1)
+        qt_h = qt.reshape(-1).index_select(0, lin)
         tri_cells = quads.triangle_corner_cells(qt_h, n)
         p = self.vertices_of(tri_cells)  # [M, 3, 3], differentiable
-        t_h, b1, b2 = quads.ray_triangle(og[ri], dg[ri], p[:, 0], p[:, 1], p[:, 2])
+        og_h, dg_h = og.index_select(0, ri), dg.index_select(0, ri)
+        t_h, b1, b2 = quads.ray_triangle(og_h, dg_h, p[:, 0], p[:, 1], p[:, 2])
         if quantize:
             cijk, frac = self._texel_points(qt_h, b1, b2)
         else:
-            cijk = quads.unflatten_index(cell[ri, ki], n)
-            x = og[ri] + t_h[:, None] * dg[ri]
+            cell_h = cell.reshape(-1).index_select(0, lin)
+            cijk = quads.unflatten_index(cell_h, n)
+            x = og_h + t_h[:, None] * dg_h
             frac = (x - cijk).clamp(0, 1)
         h = self.features(cijk, frac)
         alpha_h = self.alpha_at(cijk, frac, h)
-        K = valid.shape[1]
-        alpha = torch.zeros(R, K, device=dev, dtype=alpha_h.dtype).index_put((ri, ki), alpha_h)
-        tgrid = torch.zeros(R, K, device=dev, dtype=t_h.dtype).index_put((ri, ki), t_h)
-        out = {"hits": int(ri.shape[0]), "alpha": alpha_h, "overflow": over,
+        scatter = lambda v, width=None: _scatter(v, lin, R, K, width)  # noqa: E731
+        alpha = scatter(alpha_h)
+        tgrid = scatter(t_h)
+        out = {"hits": int(lin.shape[0]), "alpha": alpha_h, "overflow": over,
                "vertex_cells": tri_cells.reshape(-1)}
 
         need = torch.zeros(R, K, dtype=torch.bool, device=dev)
@@ -224,6 +266,8 @@ class FeatureMesh(nn.Module):
             T, T_final = comp.transmittance(alpha)
             w = T * alpha
             need |= valid & (T > colour_eps)
+            out["hit_cell"] = cell.reshape(-1).index_select(0, lin)
+            out["hit_weight"] = w.detach().reshape(-1).index_select(0, lin)
         if binary:
             ab = comp.binarize(alpha)
             Tb, Tb_final = comp.transmittance(ab)
@@ -233,14 +277,16 @@ class FeatureMesh(nn.Module):
                 need |= valid & (wb > 0.5)  # the first opaque hit only
             else:
                 need |= valid & (Tb > 0.5)  # hits up to the first opaque one carry alpha gradients
-        sel = need[ri, ki]
-        rs, ks = ri[sel], ki[sel]
-        f = self.texture_at(h[sel], quantize)
-        feats = torch.zeros(R, K, TEXTURE_DIM, device=dev, dtype=f.dtype).index_put((rs, ks), f)
+        sel = need.reshape(-1).index_select(0, lin)
+        sel_idx = sel.nonzero()[:, 0]
+        lin_s = lin.index_select(0, sel_idx)
+        dirs_s = dirs.index_select(0, lin_s // max(K, 1))
+        f = self.texture_at(h.index_select(0, sel_idx), quantize)
+        feats = _scatter(f, lin_s, R, K, TEXTURE_DIM)
 
         if continuous:
-            rgb_h = self.colour_mlp.rgb(f, dirs[rs])
-            colours = torch.zeros(R, K, 3, device=dev, dtype=f.dtype).index_put((rs, ks), rgb_h)
+            rgb_h = self.colour_mlp.rgb(f, dirs_s)
+            colours = _scatter(rgb_h, lin_s, R, K, 3)
             out["rgb"] = comp.composite(w, colours, T_final, background)
             out["depth"] = (w * tgrid).sum(1)
             out["acc"] = 1 - T_final
@@ -249,8 +295,8 @@ class FeatureMesh(nn.Module):
                 out.update(self._pixel_shade(wb, feats, dirs, tgrid, supersample, background))
             else:
                 if not continuous:
-                    rgb_h = self.colour_mlp.rgb(f, dirs[rs])
-                    colours = torch.zeros(R, K, 3, device=dev, dtype=f.dtype).index_put((rs, ks), rgb_h)
+                    rgb_h = self.colour_mlp.rgb(f, dirs_s)
+                    colours = _scatter(rgb_h, lin_s, R, K, 3)
                 out["rgb_binary"] = comp.composite(wb, colours, Tb_final, background)
                 out["depth_binary"] = (wb * tgrid).sum(1)
                 out["acc_binary"] = 1 - Tb_final
@@ -291,3 +337,11 @@ class FeatureMesh(nn.Module):
         x = quads.quad_point(corners, s, t)
         cijk = x.floor().long().clamp(0, n - 1)
         return cijk, (x - cijk).clamp(0, 1)
+
+
+def _scatter(values: torch.Tensor, lin: torch.Tensor, R: int, K: int, width: int | None = None):
+    """Packed per-hit ``values [M]`` / ``[M, C]`` -> ``[R, K]`` / ``[R, K, C]`` zeros elsewhere
+    (differentiable in ``values``)."""
+    shape = (R * K,) if width is None else (R * K, width)
+    out = values.new_zeros(shape).index_copy(0, lin, values)
+    return out.reshape(R, K) if width is None else out.reshape(R, K, width)

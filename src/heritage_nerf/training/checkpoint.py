@@ -9,37 +9,21 @@ leaves the previous checkpoint intact -- never a half-written one.
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
 
 import torch
+
+from heritage_nerf.files import write_atomic
 
 STATE = "state.pt"
 META = "meta.json"
 
 
-def atomic_write_bytes(path: Path, write) -> None:
-    """Call ``write(file)`` on a temp file next to ``path``, then move it over ``path``."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def save(ckpt_dir: Path, state: dict, meta: dict) -> Path:
     """Write ``state`` (tensors) and ``meta`` (JSON-able) into ``ckpt_dir``."""
     ckpt_dir = Path(ckpt_dir)
-    atomic_write_bytes(ckpt_dir / STATE, lambda f: torch.save(state, f))
-    atomic_write_bytes(ckpt_dir / META, lambda f: f.write(json.dumps(meta, indent=2).encode()))
+    write_atomic(ckpt_dir / STATE, write=lambda f: torch.save(state, f))
+    write_atomic(ckpt_dir / META, json.dumps(meta, indent=2).encode())
     return ckpt_dir
 
 

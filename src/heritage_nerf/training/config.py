@@ -33,8 +33,16 @@ class TrainConfig:
     """Adam learning rate of the three MLPs (and the learned background)."""
     lr_final: float = 0.1
     """Learning rates decay exponentially to this fraction of their start by the end."""
+    carve_resolution: int = 32
+    """Resolution of the coarse carving stage (0 = no carving: the fine grid starts full)."""
+    carve_steps: int = 300
+    """Steps of the coarse carving stage ..."""
+    carve_max_fraction: float = 0.25
+    """... or this fraction of the schedule, whichever comes first."""
+    carve_threshold: float = 0.02
+    """A coarse cell is kept when some training ray gave a hit in it at least this weight."""
     stage1_end: float = 0.4
-    """Fraction of the schedule trained with continuous opacity only."""
+    """Fraction of the schedule trained with continuous opacity only (carving included)."""
     stage2_end: float = 0.75
     """End of the joint stage (binary loss weight rising 0 -> 1); after it, opacity is frozen
     and the binary model alone is fine-tuned with 2x2 supersampling."""
@@ -54,7 +62,7 @@ class TrainConfig:
     """Threshold once opacity is frozen; binary hits need opacity > 0.5, so this leaves margin."""
     occ_every: int = 16
     """Steps between occupancy updates."""
-    occ_decay: float = 0.9
+    occ_decay: float = 0.5
     """Per-update decay of a cell's remembered max opacity."""
     seed: int = 0
     """Seed of every random choice (rays, initialisation, occupancy samples)."""
@@ -91,6 +99,7 @@ def _known(klass, d: dict) -> dict:
 
 def _tiny() -> TrainConfig:
     return TrainConfig(model=ModelConfig(resolution=32, feature_dim=8, hidden=16), steps=300,
+                       carve_resolution=0,
                        hits_per_step=1 << 14, min_rays=128, max_rays=2048, lr_table=2e-2,
                        lr_mlp=5e-3, occ_every=8, log_every=25, checkpoint_minutes=60)
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import torch
 
+from heritage_nerf.functional import native
 from heritage_nerf.functional.rowgrad import RowGrad
 
 
@@ -33,6 +34,11 @@ class RowSparseAdam:
         bc2 = 1 - b2 ** self.step_count
         for g, st in zip(self.groups, self.state):
             sink: RowGrad = g["sink"]
+            p = g["param"]
+            if p.device.type == "cpu" and p.dtype == torch.float32 and native.available():
+                native.row_adam(p.data, sink.grad, st["m"], st["v"], sink.touched, g["lr"], b1, b2,
+                                bc1, bc2, self.eps, update=p.requires_grad)
+                continue
             rows = sink.rows()
             if rows.numel() == 0:
                 continue

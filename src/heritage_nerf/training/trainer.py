@@ -2,6 +2,8 @@
 
 Stages (by fraction ``p`` of the schedule, steps or wall-clock, whichever is further along):
 
+0. ``p < carve_end``: a coarse model of the same kind finds where surfaces can be
+   (training/carve.py); the fine model then searches only there;
 1. ``p < stage1_end``: continuous opacity, RGB loss (+ depth, offsets, sparsity);
 2. ``p < stage2_end``: continuous and binary (straight-through) losses blended,
    ``(1 - w) L_c + w L_b`` with ``w`` rising linearly 0 -> 1;
@@ -20,11 +22,12 @@ from heritage_nerf.functional import losses
 from heritage_nerf.functional.rays import camera_rays, subpixel_offsets
 from heritage_nerf.functional.rowgrad import gather_rows
 from heritage_nerf.models.feature_mesh import FeatureMesh
+from heritage_nerf.training import carve
 from heritage_nerf.training import events as ev
 from heritage_nerf.training.config import TrainConfig
 from heritage_nerf.training.optim import RowSparseAdam
 
-STAGE_NAMES = {1: "continuous opacity", 2: "continuous + binary", 3: "binary, opacity frozen, supersampled"}
+STAGE_NAMES = {0: "coarse carving", 1: "continuous opacity", 2: "continuous + binary", 3: "binary, opacity frozen, supersampled"}
 
 
 def build_model(scene, cfg: TrainConfig, device) -> FeatureMesh:
@@ -58,20 +61,33 @@ class Trainer:
         self.intr = scene.intrinsics.to(dev).float()
         self.dist = None if scene.distortion is None else scene.distortion.to(dev).float()
         self.depths = None if scene.depths is None else scene.depths.to(dev)
+        # With an alpha mask, train over random backgrounds: fog in empty space can no longer
+        # pass for the background colour, so opacity must really go to zero there.
+        self.masks = None if scene.masks is None or scene.background is None else scene.masks.to(dev)
         self.fixed_bg = None if scene.background is None else scene.background.to(dev).float()
         # Real scenes: a learned constant background behind the cube (shipped with the asset).
         self.bg_logit = torch.nn.Parameter(torch.zeros(3, device=dev))
-        sinks = self.model.use_row_sparse_grads()
-        self.sparse_opt = RowSparseAdam([(self.model.table, sinks["table"], cfg.lr_table),
-                                         (self.model.offsets, sinks["offsets"], cfg.lr_offsets)])
-        mlp = [*self.model.opacity_mlp.parameters(), *self.model.texture_mlp.parameters(),
-               *self.model.colour_mlp.parameters(), self.bg_logit]
-        self.opt = torch.optim.Adam(mlp, lr=cfg.lr_mlp, betas=(0.9, 0.99), eps=1e-15)
+        self.sparse_opt, self.opt = self._optimizers(self.model)
+        self.coarse = None  # the carving stage's model, while it lasts
+        self.weight_max = None
+        if cfg.carve_resolution > 0 and cfg.carve_steps > 0:
+            self.coarse = carve.make_coarse(self.model, cfg, cfg.carve_resolution)
+            self.coarse_opts = self._optimizers(self.coarse)
+            self.weight_max = carve.WeightMax(cfg.carve_resolution, dev)
         self.step = 0
         self.elapsed = 0.0
-        self.stage = 1
+        self.stage = -1
         self.n_rays = cfg.min_rays
         self.occupied = 1.0
+
+    def _optimizers(self, model: FeatureMesh):
+        cfg = self.cfg
+        sinks = model.use_row_sparse_grads()
+        sparse = RowSparseAdam([(model.table, sinks["table"], cfg.lr_table),
+                                (model.offsets, sinks["offsets"], cfg.lr_offsets)])
+        mlp = [*model.opacity_mlp.parameters(), *model.texture_mlp.parameters(),
+               *model.colour_mlp.parameters(), self.bg_logit]
+        return sparse, torch.optim.Adam(mlp, lr=cfg.lr_mlp, betas=(0.9, 0.99), eps=1e-15)
 
     # ------------------------------------------------------------------ schedule
     @property
@@ -85,30 +101,50 @@ class Trainer:
         return min(1.0, f)
 
     def stage_for(self, f: float) -> int:
+        if self.coarse is not None and f < self.cfg.carve_max_fraction and self.step < self.cfg.carve_steps:
+            return 0
         return 1 if f < self.cfg.stage1_end else (2 if f < self.cfg.stage2_end else 3)
 
     def done(self) -> bool:
         return self.fraction() >= 1.0
 
     def _enter_stage(self, stage: int) -> None:
+        if stage >= 1 and self.coarse is not None:
+            self._finish_carving()
         if stage == 3 and not self.model.opacity_frozen:
             self.model.freeze_opacity()
             # Opacity is final: refresh the grid thoroughly once, at the binary threshold.
             self.model.occ_value.zero_()
-            self.occupied = self.model.update_occupancy(self.cfg.occ_threshold_binary, decay=0.0,
-                                                        samples=8, generator=self.gen)
+            self.model.update_occupancy(self.cfg.occ_threshold, decay=0.0, samples=8, generator=self.gen)
+            self.occupied = self.model.set_binary_occupancy(self.cfg.occ_threshold_binary)
         self.stage = stage
         self.sink(ev.StageChanged(stage, self.step, STAGE_NAMES[stage]))
 
+    def _finish_carving(self) -> None:
+        cfg = self.cfg
+        mask = carve.carve_mask(self.weight_max.value, cfg.carve_resolution, cfg.model.resolution,
+                                cfg.carve_threshold)
+        carve.warm_start(self.model, self.coarse)
+        self.model.set_carve(mask)
+        self.model.occ_value.zero_()
+        self.occupied = self.model.update_occupancy(cfg.occ_threshold, 0.0, generator=self.gen)
+        self.coarse = self.coarse_opts = self.weight_max = None
+        self.n_rays = self.cfg.min_rays
+
     # ------------------------------------------------------------------ one step
     def _sample(self, n_pix: int, s: int):
-        """Random pixels of random training images -> rays (``s*s`` sub-rays each) and targets."""
+        """Random pixels of random training images -> rays (``s*s`` sub-rays each), targets,
+        ray distances from depth maps (or None) and per-pixel backgrounds (or None)."""
         dev = self.device
         n_img, h, w = self.images.shape[:3]
         img = torch.randint(0, n_img, (n_pix,), device=dev, generator=self.gen)
         px = torch.randint(0, w, (n_pix,), device=dev, generator=self.gen)
         py = torch.randint(0, h, (n_pix,), device=dev, generator=self.gen)
         target = self.images[img, py, px]
+        bg = None
+        if self.masks is not None:
+            bg = torch.rand(n_pix, 3, device=dev, generator=self.gen)
+            target = target + (1 - self.masks[img, py, px])[:, None] * (bg - self.fixed_bg)
         base = torch.stack([px, py], -1).float()
         if s == 1:  # jitter inside the pixel: the target is the pixel's area average
             uv = base + torch.rand(n_pix, 2, device=dev, generator=self.gen)
@@ -122,22 +158,31 @@ class Trainer:
             z = self.depths[img, py, px]
             forward = -self.c2w[img, :3, 2]
             depth = z / (d * forward).sum(-1).clamp(min=1e-6)  # z-depth -> distance along the ray
-        return o, d, target, depth
+        return o, d, target, depth, bg
 
     def train_step(self) -> dict:
         cfg, m = self.cfg, self.model
         f = self.fraction()
         stage = self.stage_for(f)
-        if stage != self.stage or (self.step == 0 and stage == 1):
+        if stage != self.stage:
             self._enter_stage(stage)
+        if stage == 0:
+            m = self.coarse
+            sparse_opt, opt = self.coarse_opts
+        else:
+            sparse_opt, opt = self.sparse_opt, self.opt
         s = cfg.supersample if stage == 3 else 1
         n_pix = max(1, self.n_rays // (s * s))
-        o, d, target, depth = self._sample(n_pix, s)
-        bg = self.fixed_bg if self.fixed_bg is not None else torch.sigmoid(self.bg_logit)
-        out = m.render(o, d, bg, continuous=stage < 3, binary=stage > 1, supersample=s,
-                       quantize=stage == 3 and cfg.quantize_final)
+        o, d, target, depth, bg = self._sample(n_pix, s)
+        if bg is None:
+            bg = self.fixed_bg if self.fixed_bg is not None else torch.sigmoid(self.bg_logit)
+        out = m.render(o, d, bg, continuous=stage < 3, binary=stage >= 2,
+                       supersample=s, quantize=stage == 3 and cfg.quantize_final)
         loss = torch.zeros((), device=self.device)
-        if stage == 1:
+        if stage == 0 and (self.step >= cfg.carve_steps // 2 or f > 0.5 * cfg.carve_max_fraction):
+            # the second half of carving records where the compositing weight goes
+            self.weight_max.add(out["hit_cell"], out["hit_weight"])
+        if stage <= 1:
             loss_main = losses.rgb_loss(out["rgb"], target)
             loss = loss_main
         elif stage == 2:
@@ -159,20 +204,23 @@ class Trainer:
                 used = gather_rows(m.offsets, out["vertex_cells"], m.sinks["offsets"])
                 loss = loss + cfg.offset_weight * losses.offset_penalty(used)
         lr_scale = cfg.lr_final ** f
-        for g in self.opt.param_groups:
+        for g in opt.param_groups:
             g["lr"] = cfg.lr_mlp * lr_scale
-        self.sparse_opt.set_lr_scale(lr_scale)
-        self.opt.zero_grad(set_to_none=True)
+        sparse_opt.set_lr_scale(lr_scale)
+        opt.zero_grad(set_to_none=True)
         if loss.requires_grad:
             loss.backward()
-            self.opt.step()
-            self.sparse_opt.step()
+            opt.step()
+            sparse_opt.step()
         # keep the number of hits per step near the target
         hits = max(1, out["hits"])
         ratio = cfg.hits_per_step / hits
         self.n_rays = int(min(cfg.max_rays, max(cfg.min_rays, self.n_rays * min(2.0, max(0.5, ratio)))))
-        if stage < 3 and self.step % cfg.occ_every == 0:
-            self.occupied = m.update_occupancy(cfg.occ_threshold, cfg.occ_decay, generator=self.gen)
+        every = cfg.occ_every // 2 if self.step < 4 * cfg.occ_every else cfg.occ_every
+        if stage < 3 and self.step % every == 0:
+            frac = 1.0 if m.res <= 64 else 0.25  # a random quarter of a big grid per update
+            self.occupied = m.update_occupancy(cfg.occ_threshold, cfg.occ_decay, fraction=frac,
+                                               generator=self.gen)
         self.step += 1
         mse = float(loss_main.detach())
         return {"loss": float(loss.detach()), "psnr": -10 * math.log10(max(mse, 1e-10)), "rays": o.shape[0],
@@ -224,9 +272,21 @@ class Trainer:
         return {"model": self.model.state_dict(), "opt": self.opt.state_dict(),
                 "sparse_opt": self.sparse_opt.state_dict(), "bg_logit": self.bg_logit.detach(),
                 "step": self.step, "elapsed": self.elapsed, "stage": self.stage, "n_rays": self.n_rays,
-                "rng": self.gen.get_state(), "torch_rng": torch.get_rng_state()}
+                "rng": self.gen.get_state(), "torch_rng": torch.get_rng_state(),
+                "coarse": None if self.coarse is None else {
+                    "model": self.coarse.state_dict(), "opt": self.coarse_opts[1].state_dict(),
+                    "sparse_opt": self.coarse_opts[0].state_dict(), "weight_max": self.weight_max.value}}
 
     def load_state_dict(self, sd: dict) -> None:
+        if sd.get("coarse") is None:
+            self.coarse = self.coarse_opts = self.weight_max = None
+        elif self.coarse is not None:
+            self.coarse.load_state_dict(sd["coarse"]["model"])
+            self.coarse_opts[1].load_state_dict(sd["coarse"]["opt"])
+            self.coarse_opts[0].load_state_dict(sd["coarse"]["sparse_opt"])
+            self.weight_max.value.copy_(sd["coarse"]["weight_max"])
+        self.model.carve = sd["model"]["carve"].to(self.device)
+        self.model.occupancy_binary = sd["model"]["occupancy_binary"].to(self.device)
         frozen = sd["model"]["frozen_table"]
         if frozen.shape[0] > 0:
             self.model.freeze_opacity()

@@ -5,6 +5,7 @@
  * which rows were touched, so the optimiser can update only those rows (optim/row_sparse.py).
  */
 #include <stdint.h>
+#include <math.h>
 #include <string.h>
 
 void hnerf_gather_rows(int64_t M, int C, const float *table, const int64_t *idx, float *out) {
@@ -21,4 +22,30 @@ void hnerf_scatter_add_rows(int64_t M, int C, const float *g, const int64_t *idx
     for (int c = 0; c < C; ++c) dst[c] += src[c];
     touched[idx[m]] = 1;
   }
+}
+
+/* Lazy Adam on the touched rows of a [T, C] table, then clear their gradient and mark.
+ * Same update as training/optim.py's torch path: m = b1 m + (1-b1) g; v = b2 v + (1-b2) g^2;
+ * p -= lr * (m / bc1) / (sqrt(v / bc2) + eps). Returns the number of rows updated. */
+int64_t hnerf_row_adam(int64_t T, int C, float *param, float *grad, float *m, float *v,
+                       uint8_t *touched, float lr, float b1, float b2, float bc1, float bc2,
+                       float eps, int update) {
+  int64_t n = 0;
+#pragma omp parallel for schedule(static) reduction(+ : n)
+  for (int64_t r = 0; r < T; ++r) {
+    if (!touched[r]) continue;
+    touched[r] = 0;
+    ++n;
+    float *p = param + r * C, *g = grad + r * C, *mr = m + r * C, *vr = v + r * C;
+    for (int c = 0; c < C; ++c) {
+      if (update) {
+        float gc = g[c];
+        mr[c] = b1 * mr[c] + (1.0f - b1) * gc;
+        vr[c] = b2 * vr[c] + (1.0f - b2) * gc * gc;
+        p[c] -= lr * (mr[c] / bc1) / (sqrtf(vr[c] / bc2) + eps);
+      }
+      g[c] = 0.0f;
+    }
+  }
+  return n;
 }

@@ -1,0 +1,81 @@
+"""Coarse carving: find where surfaces can be before the full-resolution model starts.
+
+At 128^3 with every cell occupied a ray crosses ~150 quads, so the first steps of the fine model
+cost seconds each on a CPU and empty space is learned slowly. Instead, the same method is first
+trained briefly at a coarse resolution (32^3: ~35 hits per ray, steps 10-20x cheaper); every
+coarse cell that carried real compositing weight for some training ray in the second half of
+that stage is kept, the mask is dilated by one coarse cell (a margin for thin parts and for the
+fine vertices' offsets), and it is upsampled to the fine grid. The fine model then only searches
+inside that shell, starting from the coarse model's features (:func:`warm_start`). Cells outside it were either seen through (empty) or hidden behind surfaces
+from every training view -- skipping them cannot change what the training views see.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+
+from heritage_nerf.models.feature_mesh import FeatureMesh
+
+
+class WeightMax:
+    """Running per-cell max of hit compositing weights ``[N^3]``."""
+
+    def __init__(self, res: int, device):
+        self.res = res
+        self.value = torch.zeros(res ** 3, device=device)
+
+    def add(self, cells: torch.Tensor, weights: torch.Tensor) -> None:
+        self.value.scatter_reduce_(0, cells, weights.float(), reduce="amax")
+
+
+def carve_mask(weight_max: torch.Tensor, coarse_res: int, fine_res: int, threshold: float,
+               dilate: int = 1) -> torch.Tensor:
+    """Fine-grid mask ``[fine^3]`` bool from coarse per-cell max weights ``[coarse^3]``.
+
+    Cells with max weight above ``threshold`` are kept, dilated by ``dilate`` coarse cells, and
+    each coarse cell covers the fine cells whose centres fall inside it.
+    """
+    occ = (weight_max > threshold).float().reshape(1, 1, coarse_res, coarse_res, coarse_res)
+    if dilate > 0:
+        occ = F.max_pool3d(occ, kernel_size=2 * dilate + 1, stride=1, padding=dilate)
+    centres = (torch.arange(fine_res, device=weight_max.device, dtype=torch.float32) + 0.5) * coarse_res / fine_res
+    idx = centres.floor().long().clamp(0, coarse_res - 1)
+    fine = occ[0, 0][idx][:, idx][:, :, idx]
+    return fine.reshape(-1) > 0.5
+
+
+def coarse_model_config(cfg, res: int):
+    """The fine model's config at a coarse resolution."""
+    from dataclasses import replace
+
+    return replace(cfg.model, resolution=res, table_size=0, max_hits=0)
+
+
+def make_coarse(fine: FeatureMesh, cfg, res: int) -> FeatureMesh:
+    """A coarse model over the same cube as ``fine``."""
+    m = FeatureMesh(coarse_model_config(cfg, res), fine.centre, float(fine.half_size))
+    return m.to(fine.table.device)
+
+
+@torch.no_grad()
+def warm_start(fine: FeatureMesh, coarse: FeatureMesh, chunk: int = 1 << 18) -> None:
+    """Start the fine model from the coarse one: fine corner features are the coarse feature
+    field sampled at the fine corners (exact, since a trilinear field restricted to a sub-cell is
+    trilinear), and the three MLPs are copied. Offsets start at zero."""
+    nf, nc = fine.res, coarse.res
+    m = nf + 1
+    total = m ** 3
+    dev = fine.table.device
+    for s in range(0, total, chunk):
+        idx = torch.arange(s, min(s + chunk, total), device=dev)
+        v = torch.stack([idx % m, (idx // m) % m, idx // (m * m)], dim=-1)  # direct slot order
+        x = v.float() * (nc / nf)
+        cell = x.floor().long().clamp(0, nc - 1)
+        feats = coarse.features(cell, (x - cell).clamp(0, 1))
+        from heritage_nerf.functional.hashgrid import corner_slots
+
+        fine.table.data[corner_slots(v, m, fine.table.shape[0])] = feats
+    fine.opacity_mlp.load_state_dict(coarse.opacity_mlp.state_dict())
+    fine.texture_mlp.load_state_dict(coarse.texture_mlp.state_dict())
+    fine.colour_mlp.load_state_dict(coarse.colour_mlp.state_dict())

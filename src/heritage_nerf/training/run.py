@@ -1,0 +1,160 @@
+"""Training runs on disk: the library entry points that the CLI and a server call.
+
+A run directory holds ``config.json`` (what was trained on, with which configuration),
+``checkpoint/`` (see training/checkpoint.py) and ``metrics.jsonl`` (one JSON line per event).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+
+from heritage_nerf.data import SceneError, load_scene
+from heritage_nerf.files import write_atomic
+from heritage_nerf.models.feature_mesh import FeatureMesh
+from heritage_nerf.training import checkpoint
+from heritage_nerf.training import events as ev
+from heritage_nerf.training.config import TrainConfig, preset as get_preset
+from heritage_nerf.training.trainer import Trainer
+
+RUN_FORMAT = 1
+
+
+class RunError(ValueError):
+    """A run directory cannot be used as asked; the message says what to do."""
+
+
+def resolve_device(device: str = "auto") -> torch.device:
+    """``auto`` -> CUDA when available, else CPU; ``cuda`` without a GPU is an error."""
+    if device == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if device.startswith("cuda") and not torch.cuda.is_available():
+        raise RunError("--device cuda asked for, but no CUDA device is available (use --device cpu)")
+    if device not in ("cpu",) and not device.startswith("cuda"):
+        raise RunError(f"unknown device {device!r}: use auto, cpu or cuda")
+    return torch.device(device)
+
+
+@dataclass
+class RunInfo:
+    """What ``config.json`` records."""
+
+    path: Path
+    config: TrainConfig
+    data: str
+    downscale: int
+    preset: str
+
+    @property
+    def checkpoint_dir(self) -> Path:
+        return self.path / "checkpoint"
+
+
+def read_run(run_dir: str | Path) -> RunInfo:
+    """Parse ``RUN_DIR/config.json`` (``RunError`` if it is not a run directory)."""
+    run_dir = Path(run_dir)
+    cfg_path = run_dir / "config.json"
+    if not cfg_path.is_file():
+        raise RunError(f"{run_dir} is not a training run (no config.json); train one with hnerf train")
+    try:
+        d = json.loads(cfg_path.read_text())
+        return RunInfo(run_dir, TrainConfig.from_dict(d["train"]), d["data"]["path"],
+                       int(d["data"].get("downscale", 1)), d.get("preset", ""))
+    except (KeyError, ValueError, TypeError) as e:
+        raise RunError(f"{cfg_path} is unreadable ({e}); it was not written by this version of hnerf")
+
+
+def train(data: str | Path, out: str | Path, *, preset: str = "fast", minutes: float | None = None,
+          steps: int | None = None, downscale: int = 1, device: str = "auto", resume: bool = False,
+          sink=None, overrides: dict | None = None) -> dict:
+    """Train a feature mesh on the scene at ``data``, writing the run to ``out``.
+
+    Args:
+        data: scene directory (any format :func:`heritage_nerf.data.load_scene` reads).
+        out: run directory; created only once the scene has loaded.
+        preset: ``tiny`` / ``fast`` / ``quality`` (ignored on resume: the saved config is used).
+        minutes, steps: budget of the whole schedule (override the preset's).
+        downscale: integer image downscale at load time.
+        device: ``auto`` / ``cpu`` / ``cuda``.
+        resume: continue the run in ``out`` from its checkpoint.
+        sink: receives training events (progress, stages, checkpoints); None = quiet.
+        overrides: extra :class:`TrainConfig` fields (``{"model": {...}}`` for model ones).
+
+    Returns: the trainer's summary (step, elapsed seconds, interrupted, last stats).
+    """
+    out = Path(out)
+    dev = resolve_device(device)
+    if resume:
+        info = read_run(out)
+        if not checkpoint.exists(info.checkpoint_dir):
+            raise RunError(f"{out} has no checkpoint to resume from; start it again without --resume")
+        cfg, data, downscale, preset = info.config, info.data, info.downscale, info.preset
+    else:
+        if checkpoint.exists(out / "checkpoint") or (out / "config.json").exists():
+            raise RunError(f"{out} already holds a run: use --resume to continue it, or choose another --out")
+        try:
+            cfg = get_preset(preset)
+        except KeyError as e:
+            raise RunError(str(e.args[0]))
+        if minutes is not None:
+            cfg.minutes = minutes
+        if steps is not None:
+            cfg.steps = steps
+            if minutes is None:
+                cfg.minutes = None  # an explicit step count alone decides the schedule
+        if overrides:
+            d = json.loads(cfg.to_json())
+            model = d.pop("model")
+            model.update(overrides.pop("model", {}))
+            d.update(overrides)
+            cfg = TrainConfig.from_dict({**d, "model": model})
+    scene = load_scene(data, "train", downscale)  # raises SceneError before anything is written
+    if scene.num_images == 0:
+        raise SceneError(f"{data}: no training images")
+    out.mkdir(parents=True, exist_ok=True)
+    if not resume:
+        record = {"format": RUN_FORMAT, "preset": preset, "created": time.strftime("%Y-%m-%dT%H:%M:%S"),
+                  "data": {"path": str(Path(data).resolve()), "downscale": downscale},
+                  "train": json.loads(cfg.to_json())}
+        write_atomic(out / "config.json", json.dumps(record, indent=2).encode())
+    metrics = ev.MetricsFile(out / "metrics.jsonl")
+    sinks = ev.MultiSink(metrics, sink)
+
+    def save(tr: Trainer) -> None:
+        path = checkpoint.save(out / "checkpoint", tr.state_dict(),
+                               {"step": tr.step, "elapsed": tr.elapsed, "stage": tr.stage,
+                                "finished": tr.done(), "device": str(tr.device),
+                                "scene_box": scene.scene_box.tolist(), "images": scene.num_images})
+        sinks(ev.CheckpointSaved(tr.step, str(path)))
+
+    trainer = Trainer(scene, cfg, dev, sinks, save)
+    if resume:
+        state, _ = checkpoint.load(out / "checkpoint", map_location=dev)
+        trainer.load_state_dict(state)
+    return trainer.run()
+
+
+def load_model(run_dir: str | Path, device: str = "auto") -> tuple[FeatureMesh, RunInfo, dict, dict]:
+    """The trained model of a run: ``(model, info, checkpoint meta, extra state)``; extra has
+    ``background`` (the learned or fixed background colour, ``[3]``)."""
+    info = read_run(run_dir)
+    dev = resolve_device(device)
+    if not checkpoint.exists(info.checkpoint_dir):
+        raise RunError(f"{run_dir} has no checkpoint yet (training never saved one)")
+    state, meta = checkpoint.load(info.checkpoint_dir, map_location=dev)
+    sd = state["model"]
+    centre, half = sd["centre"], float(sd["half_size"])
+    model = FeatureMesh(info.config.model, centre, half)
+    if sd["frozen_table"].shape[0] > 0:
+        model.frozen_table = torch.empty_like(sd["frozen_table"])
+    model.carve = torch.empty_like(sd["carve"])
+    model.occupancy_binary = torch.empty_like(sd["occupancy_binary"])
+    model.load_state_dict(sd)
+    model.requires_grad_(False)
+    model.to(dev).eval()
+    extra = {"background": torch.sigmoid(state["bg_logit"].float())}
+    return model, info, meta, extra
