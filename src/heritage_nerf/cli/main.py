@@ -16,8 +16,7 @@ import sys
 COMMANDS = ["process", "train", "eval", "render", "bake", "view", "compare"]
 
 
-class UsageError(Exception):
-    """Bad input from the user: printed as one line, exit code 2."""
+from heritage_nerf.cli.errors import UsageError  # noqa: E402  (re-exported for subcommands)
 
 
 def build_parser() -> argparse.ArgumentParser:
