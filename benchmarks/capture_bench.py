@@ -4,6 +4,8 @@ Cases (each skipped with a note when its dataset is missing):
 
 - ``castle``: sceaux_castle, 11 photos (exhaustive matching); focal compared with images/K.txt.
 - ``statue``: vggsfm_examples/statue, 9 photos.
+- ``british_museum``: vggsfm_examples/british_museum, 10 internet photos of mixed sizes and cameras
+  (one set of intrinsics per image size; per-frame intrinsics in transforms.json).
 - ``fox``: instant_ngp_fox, 50 photos; camera centres aligned to its transforms.json by a similarity
   (Umeyama) and the error given in % of the reference cameras' extent (largest distance between two
   reference camera centres); also the rotation error after alignment.
@@ -37,7 +39,7 @@ from heritage_nerf.capture import CaptureError, CaptureOptions, process_images, 
 from heritage_nerf.capture.frames import encode_video  # noqa: E402
 from heritage_nerf.capture.geometry import umeyama  # noqa: E402
 
-CASES = ("castle", "statue", "fox", "fox_video", "kitchen")
+CASES = ("castle", "statue", "british_museum", "fox", "fox_video", "kitchen")
 
 
 def datasets_dir() -> Path:
@@ -85,6 +87,10 @@ def run_case(name: str, ds: Path, work: Path, max_size: int) -> dict:
         row["note"] = f"focal {t['fl_x']:.0f} px vs K.txt {k[0, 0] * scale:.0f} px ({100 * (t['fl_x'] / (k[0, 0] * scale) - 1):+.1f} %)"
     elif name == "statue":
         report = process_images(ds / "vggsfm_examples" / "statue" / "images", out, opts)
+    elif name == "british_museum":
+        report = process_images(ds / "vggsfm_examples" / "british_museum" / "images", out, opts)
+        t = json.loads((out / "transforms.json").read_text())
+        row["note"] = f"{report.cameras} cameras, per_frame_intrinsics={t['per_frame_intrinsics']}"
     elif name == "fox":
         fox = ds / "instant_ngp_fox" / "fox"
         report = process_images(fox / "images", out, opts)

@@ -10,7 +10,7 @@ import pytest
 from capture_helpers import texture
 from heritage_nerf.capture.options import CaptureError, CaptureOptions
 from heritage_nerf.capture.report import CaptureReport, check_health
-from heritage_nerf.capture.sfm import SfmImage, camera_groups, image_pairs
+from heritage_nerf.capture.sfm import SfmImage, camera_groups, image_pairs, weak_images
 from heritage_nerf.capture.writer import SceneStaging, make_transforms, read_ply, write_ply
 
 CAM = {"camera_model": "OPENCV", "fl_x": 50.0, "fl_y": 50.0, "cx": 16.0, "cy": 12.0, "w": 32, "h": 24,
@@ -105,3 +105,10 @@ def test_options_validate():
     for bad in ({"matcher": "vocab"}, {"camera_model": "OPENCV_FISHEYE"}, {"max_size": 10}, {"kind": "x"}):
         with pytest.raises(CaptureError):
             CaptureOptions(**bad).validate()
+
+
+def test_weak_registrations():
+    # median of (1000, 900, 94, 1100) is 950 -> limit max(15, 95) = 95: only c is weak
+    assert weak_images({"a": 1000, "b": 900, "c": 94, "d": 1100}) == ["c"]
+    assert weak_images({"a": 40, "b": 30, "c": 10}) == ["c"]  # the floor of 15 points
+    assert weak_images({"a": 5, "b": 1000}) == []  # too few images to judge

@@ -113,6 +113,10 @@ def _sfm_scene(stage: SceneStaging, images: list[SfmImage], report: CaptureRepor
     report.mean_reprojection_error = round(res.mean_reprojection_error, 4)
     report.points = len(res.points)
     report.unregistered = res.unregistered
+    if res.weak:
+        report.extra["weak_registrations"] = res.weak
+        report.advice.append(f"left out {len(res.weak)} image(s) that SfM placed on too few points to trust: "
+                             + ", ".join(res.weak[:5]))
     check_health(report, options.min_registered, options.min_registered_ratio)
     with report.step("normalise"):
         c2w = w2c_opencv_to_c2w_opengl(res.w2c)

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import zlib  # noqa: F401  (must be loaded before pycolmap; see the module docstring)
 import shutil
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +26,8 @@ from heritage_nerf.capture.options import CaptureError, CaptureOptions
 SEQUENTIAL_OVERLAP = 10  # neighbours matched on each side in sequential mode
 LOOP_CLOSURE = 5  # first/last frames matched against each other in sequential mode
 MATCH_CHUNKS = 20  # matching is split into about this many calls (one progress tick each)
+WEAK_MIN_POINTS = 15  # a registered image seen by fewer 3D points than this is not trusted ...
+WEAK_RATIO = 0.1  # ... nor one seen by fewer than this share of the median image's points
 
 
 @dataclass
@@ -51,8 +53,9 @@ class SfmResult:
         points / colors / errors: ``[P, 3]`` float64, ``[P, 3]`` uint8, ``[P]`` px.
         mean_reprojection_error: pixels.
         num_models: models the mapper made.
-        unregistered: input names not in the model.
-        model_dir: where the kept model is written (COLMAP binary).
+        unregistered: input names not in the model, or left out as weak.
+        model_dir: where the kept model is written (COLMAP binary; weak images are still in it).
+        weak: registered by COLMAP but seen by too few points to trust (see :func:`weak_images`).
     """
 
     names: list[str]
@@ -66,6 +69,7 @@ class SfmResult:
     num_models: int
     unregistered: list[str]
     model_dir: Path
+    weak: list[str] = field(default_factory=list)
 
 
 def _pycolmap(options: CaptureOptions):
@@ -232,10 +236,21 @@ def run_sfm(images_dir: Path, images: list[SfmImage], work: Path, options: Captu
     return _result(rec, names, n_models, work / "sparse" / "0")
 
 
+def weak_images(counts: dict[str, int]) -> list[str]:
+    """Registered images seen by too few 3D points to trust: fewer than ``max(WEAK_MIN_POINTS,
+    WEAK_RATIO * median)``. Such a pose usually comes from a repetitive texture (wallpaper, tiles)
+    and is wrong; it is left out of the scene and reported."""
+    if len(counts) < 3:
+        return []
+    limit = max(WEAK_MIN_POINTS, WEAK_RATIO * float(np.median(list(counts.values()))))
+    return [n for n, c in counts.items() if c < limit]
+
+
 def _result(rec, names: list[str], n_models: int, model_dir: Path) -> SfmResult:
     by_name = {img.name: img for img in rec.images.values() if img.has_pose}
-    reg = [n for n in names if n in by_name]
-    w2c = np.stack([np.asarray(by_name[n].cam_from_world().matrix(), np.float64) for n in reg])
+    weak = set(weak_images({n: int(im.num_points3D) for n, im in by_name.items()}))
+    reg = [n for n in names if n in by_name and n not in weak]
+    w2c = np.array([np.asarray(by_name[n].cam_from_world().matrix(), np.float64) for n in reg]).reshape(-1, 3, 4)
     camera_of = [int(by_name[n].camera_id) for n in reg]
     cameras = {}
     for cid in sorted(set(camera_of)):
@@ -248,7 +263,8 @@ def _result(rec, names: list[str], n_models: int, model_dir: Path) -> SfmResult:
     return SfmResult(
         names=reg, w2c=w2c, camera_of=camera_of, cameras=cameras, points=points, colors=colors,
         errors=errors, mean_reprojection_error=float(rec.compute_mean_reprojection_error()),
-        num_models=n_models, unregistered=[n for n in names if n not in by_name], model_dir=model_dir,
+        num_models=n_models, unregistered=[n for n in names if n not in reg], model_dir=model_dir,
+        weak=sorted(weak),
     )
 
 
