@@ -243,12 +243,10 @@ def test_trace_native_and_reference_agree():
     assert torch.allclose(a[2], b[2], atol=1e-5)
 
 
-CAP_BUG = ("BUG: native trace.c cell_hits drops a hit once count == cap even when it is nearer than "
-           "hits already kept from the same cell (the per-cell insertion sort runs only while count < cap), "
-           "so with overflow the kept hits are not the nearest")
+# Regression: the native kernel once dropped a nearer hit of the last cell once the row was full.
 CAP_PATHS = [pytest.param(True, id="native", marks=[
-    pytest.mark.skipif(not native.available(), reason="native kernels unavailable"),
-    pytest.mark.xfail(strict=True, reason=CAP_BUG)]), pytest.param(False, id="reference")]
+    pytest.mark.skipif(not native.available(), reason="native kernels unavailable")]),
+    pytest.param(False, id="reference")]
 
 
 @pytest.mark.parametrize("use_native", CAP_PATHS)

@@ -78,9 +78,16 @@ static int cell_hits(int N, const float *offsets, float lim, const float *o, con
           float t;
           int hit = tri == 0 ? tri_hit(o, d, p00, p10, p11, &t) : tri_hit(o, d, p00, p11, p01, &t);
           if (!hit || t < t0 || t >= t1) continue;
-          if (count >= cap) { *overflow = 1; continue; }
-          /* insertion into this cell's sorted run */
-          int pos = count;
+          /* insertion into this cell's sorted run; when full, the farthest hit of this cell
+           * gives way to a nearer one (earlier cells' hits are all nearer) */
+          int pos;
+          if (count < cap) {
+            pos = count++;
+          } else {
+            *overflow = 1;
+            if (count - 1 < start || t >= t_out[count - 1]) continue;
+            pos = count - 1;
+          }
           while (pos > start && t_out[pos - 1] > t) {
             t_out[pos] = t_out[pos - 1];
             qt[pos] = qt[pos - 1];
@@ -90,7 +97,6 @@ static int cell_hits(int N, const float *offsets, float lim, const float *o, con
           t_out[pos] = t;
           qt[pos] = 2 * quad_id + tri;
           cell_out[pos] = cell_flat;
-          ++count;
         }
       }
     }

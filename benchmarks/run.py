@@ -1,0 +1,21 @@
+"""``make bench``: every benchmark, each writing its section of ``benchmarks/results.md``."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+
+STEPS = [
+    [sys.executable, str(HERE / "train_bench.py"), "--minutes", "2,5,10", "--size", "100"],
+    [sys.executable, str(HERE / "capture_bench.py")],
+]
+
+if __name__ == "__main__":
+    for cmd in STEPS:
+        print("+", " ".join(cmd), flush=True)
+        rc = subprocess.call(cmd)
+        if rc != 0:
+            sys.exit(rc)

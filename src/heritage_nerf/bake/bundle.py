@@ -1,0 +1,225 @@
+"""Bake a training run into an asset directory -- the one module of bake/ that writes files.
+
+:func:`bake_run` loads the run, finds the visible quads (bake/visibility), evaluates their texel
+patches (bake/textures), lays them out in pages (bake/atlas) and encodes every file in memory
+(bake/obj, bake/mlp, PNG, bake/manifest). Only then are the files written, into a temporary
+directory ``ASSET_DIR.tmp-XXXX`` next to the target, which is renamed into place at the end:
+an asset directory is complete or absent. Any error removes the temporary directory (and any
+parent directories this call created).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import statistics
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import torch
+
+from heritage_nerf.bake import atlas, manifest as mf
+from heritage_nerf.bake.mlp import mlp_bytes, mlp_layout
+from heritage_nerf.bake.obj import obj_bytes
+from heritage_nerf.bake.textures import bake_patches, pack_features, rgba_png
+from heritage_nerf.bake.visibility import find_visible, sphere_cameras
+from heritage_nerf.files import write_atomic
+from heritage_nerf.functional import quads
+
+DEFAULT_EXTRA_VIEWS = 128
+
+
+class BakeError(ValueError):
+    """The run cannot be baked as asked (no checkpoint, output not writable, nothing visible)."""
+
+
+@dataclass
+class BakeReport:
+    """What :func:`bake_run` did."""
+
+    out: Path
+    counts: dict
+    """``candidates``, ``hit``, ``kept`` quads, ``occupied_texels``, ``views``, ``rays``."""
+    pages: int
+    bytes: dict
+    """``{file name: size}`` of every file, the manifest included."""
+    seconds: float
+    timings: dict = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def total_mb(self) -> float:
+        return sum(self.bytes.values()) / 1e6
+
+
+def bake_run(run_dir, out_dir, patch: int | None = None, page: int = 4096, progress=None, *,
+             data=None, extra_views: int | None = None, device: str = "auto",
+             force: bool = False) -> BakeReport:
+    """Bake the run in ``run_dir`` into the asset directory ``out_dir``.
+
+    Args:
+        run_dir: a training run directory with a checkpoint.
+        out_dir: asset directory to create; must not exist or be empty (unless ``force``).
+        patch: texels per quad side (default: the run's ``model.patch``, which the last training
+            stage was quantised for -- another value no longer matches the trained model exactly).
+        page: largest atlas page side, texels.
+        progress: optional ``progress(phase, done, total)`` with phase ``visibility`` / ``textures``.
+        data: scene directory for the training cameras (default: the run's).
+        extra_views: cameras on a sphere around object scenes (default 128; 0 = none; other
+            scene kinds never get them).
+        device: ``auto`` / ``cpu`` / ``cuda``.
+        force: replace an existing non-empty ``out_dir``.
+    Raises: :class:`BakeError` (and ``SceneError`` for an unreadable scene); nothing is left behind.
+    """
+    from heritage_nerf.data import load_scene
+    from heritage_nerf.models.views import scene_camera
+    from heritage_nerf.training.run import RunError, load_model
+
+    t_start = time.monotonic()
+    out = Path(out_dir)
+    try:
+        model, info, meta, extra = load_model(run_dir, device)
+    except RunError as e:
+        raise BakeError(str(e)) from None
+    cfg = info.config
+    patch = int(patch or cfg.model.patch)
+    notes = []
+    if patch != cfg.model.patch and cfg.quantize_final:
+        notes.append(f"patch {patch} differs from the trained {cfg.model.patch}: the asset will not match "
+                     "the quantisation-aware model exactly")
+    atlas.plan_pages(1, patch, page)  # argument errors before any work
+    _check_target(out, force)
+    tmp, made = _make_temp(out)
+    try:
+        scene = load_scene(data or info.data, "train", info.downscale)
+        timings = {}
+        t0 = time.monotonic()
+        cams = [scene_camera(scene, i) for i in range(scene.num_images)]
+        n_extra = (DEFAULT_EXTRA_VIEWS if extra_views is None else extra_views) if scene.kind == "object" else 0
+        if n_extra:
+            centre = model.centre.cpu()
+            radius = statistics.median(float((c.c2w[:3, 3] - centre).norm()) for c in cams)
+            cams += sphere_cameras(centre, radius, cams[0], n_extra)
+        vis = find_visible(model, cams, cfg.supersample,
+                           progress=(lambda d, n: progress("visibility", d, n)) if progress else None)
+        timings["visibility"] = time.monotonic() - t0
+        if vis.kept.numel() == 0:
+            raise BakeError(f"nothing to bake: no ray from the {vis.views} baking cameras hits an opaque "
+                            f"quad of {run_dir} (is the run trained?)")
+        t0 = time.monotonic()
+        occ, feats = bake_patches(model, vis.kept, patch,
+                                  progress=(lambda d, n: progress("textures", d, n)) if progress else None)
+        kept = vis.kept.to(model.table.device)
+        with torch.no_grad():
+            corners = model.to_world(model.vertices_of(quads.quad_corner_cells(kept, model.res)))
+        corners = corners.cpu().double().numpy()
+        timings["textures"] = time.monotonic() - t0
+        t0 = time.monotonic()
+        files, pages = {}, []
+        for pg in atlas.plan_pages(kept.shape[0], patch, page):
+            names = mf.page_files(pg.index)
+            sl = slice(pg.first, pg.first + pg.count)
+            f0, f1 = pack_features(occ[sl], feats[sl])
+            files[names["obj"]] = obj_bytes(corners[sl], atlas.corner_uvs(pg),
+                                            [f"heritage-nerf asset page {pg.index}: {pg.count} quads"])
+            files[names["feat0"]] = rgba_png(atlas.page_image(pg, f0))
+            files[names["feat1"]] = rgba_png(atlas.page_image(pg, f1))
+            pages.append({**names, "quads": pg.count, "width": pg.width, "height": pg.height})
+        files[mf.MLP_FILE] = mlp_bytes(model.colour_mlp, len(pages))
+        timings["encode"] = time.monotonic() - t0
+        bg = scene.background if scene.background is not None else extra["background"]
+        counts = {"candidates": vis.candidates, "hit": vis.hit, "kept": int(kept.shape[0]),
+                  "triangles": 2 * int(kept.shape[0]), "occupied_texels": int(occ.sum()),
+                  "views": vis.views, "extra_views": n_extra, "rays": vis.rays, "overflow_rays": vis.overflow}
+        source = {"run": str(Path(run_dir).resolve()), "step": int(meta.get("step", 0)),
+                  "stage": meta.get("stage"), "finished": meta.get("finished"), "preset": info.preset,
+                  "data": str(data or info.data), "downscale": info.downscale,
+                  "trained_patch": cfg.model.patch, "quantize_final": cfg.quantize_final,
+                  "baked": time.strftime("%Y-%m-%dT%H:%M:%S")}
+        man = mf.build_manifest(pages=pages, grid=model.res, scene_box=scene.scene_box.tolist(),
+                                centre=model.centre.tolist(), half=float(model.half_size), patch=patch,
+                                mlp=mlp_layout(model.colour_mlp), background=torch.as_tensor(bg).tolist(),
+                                supersample=cfg.supersample, counts=counts, source=source,
+                                sizes={k: len(v) for k, v in files.items()})
+        files[mf.MANIFEST] = json.dumps(man, indent=2).encode()
+        t0 = time.monotonic()
+        for name, blob in files.items():
+            write_atomic(tmp / name, blob)
+        _fsync_dir(tmp)
+        _move_into_place(tmp, out, force)
+        timings["write"] = time.monotonic() - t0
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        for d in made:
+            try:
+                d.rmdir()
+            except OSError:
+                pass
+        raise
+    return BakeReport(out, counts, len(pages), {k: len(v) for k, v in files.items()},
+                      time.monotonic() - t_start, timings, notes)
+
+
+def _check_target(out: Path, force: bool) -> None:
+    if out.is_dir():
+        if any(out.iterdir()) and not force:
+            raise BakeError(f"{out} already exists and is not empty (use --force to replace it)")
+    elif out.exists() or out.is_symlink():
+        raise BakeError(f"{out} exists and is not a directory")
+
+
+def _make_temp(out: Path) -> tuple[Path, list[Path]]:
+    """Create ``out``'s missing parents and the temporary sibling ``out.tmp-XXXX``; returns it
+    and the parents created (deepest first), or raises :class:`BakeError`."""
+    made = []
+    parent = out.absolute().parent
+    p = parent
+    while not p.exists():
+        made.append(p)
+        p = p.parent
+    try:
+        for d in reversed(made):
+            d.mkdir()
+        tmp = Path(tempfile.mkdtemp(prefix=f"{out.name}.tmp-", dir=parent))
+    except OSError as e:
+        for d in made:
+            try:
+                d.rmdir()
+            except OSError:
+                pass
+        raise BakeError(f"cannot write the asset to {out}: {e.strerror or e}") from None
+    return tmp, made
+
+
+def _fsync_dir(path: Path) -> None:
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def _move_into_place(tmp: Path, out: Path, force: bool) -> None:
+    """Rename the finished ``tmp`` to ``out`` (replacing an empty directory, or with ``force``
+    a full one, which is moved aside first and deleted once the new one is in place)."""
+    old = None
+    if out.is_dir() and any(out.iterdir()):
+        if not force:
+            raise BakeError(f"{out} appeared while baking and is not empty")
+        old = Path(tempfile.mkdtemp(prefix=f"{out.name}.old-", dir=out.absolute().parent))
+        os.replace(out, old / out.name)
+    elif out.is_dir():
+        out.rmdir()
+    os.replace(tmp, out)
+    _fsync_dir(out.absolute().parent)
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+

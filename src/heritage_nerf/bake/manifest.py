@@ -1,0 +1,77 @@
+"""``manifest.json``: the one description of a baked asset that the viewer and the tools read.
+
+The full contract (every key, units, the UV and texture conventions) is docs/asset-format.md;
+this module builds the dictionary and checks one on load. Bump :data:`VERSION` on any change a
+reader of the previous version would misread.
+"""
+
+from __future__ import annotations
+
+FORMAT = "heritage-nerf-asset"
+VERSION = 1
+MANIFEST = "manifest.json"
+MLP_FILE = "mlp.json"
+VIEW_DIR = "world, unit, from camera to point"
+
+# how the viewer must load and sample the feature textures
+TEXTURE_RULES = {
+    "filter": "nearest", "mipmaps": False, "flip_y": True, "premultiply_alpha": False,
+    "color_space": "none", "occupied": "feat0.r > 0",
+}
+UV_RULE = ("u = (x0 + 0.5 + s*(P-1)) / W, v = 1 - (y0 + 0.5 + t*(P-1)) / H; texel = "
+           "(floor(u*W), floor((1-v)*H)) from the top-left of the PNG")
+
+
+class AssetError(ValueError):
+    """A directory is not a readable baked asset; the message says why."""
+
+
+def page_files(i: int) -> dict:
+    """The published file names of page ``i``."""
+    return {"obj": f"shape{i}.obj", "feat0": f"shape{i}.pngfeat0.png", "feat1": f"shape{i}.pngfeat1.png"}
+
+
+def build_manifest(*, pages: list[dict], grid: int, scene_box, centre, half: float, patch: int,
+                   mlp: dict, background, supersample: int, counts: dict, source: dict,
+                   sizes: dict) -> dict:
+    """Assemble the manifest (see docs/asset-format.md for each key).
+
+    ``pages``: ``[{"obj", "feat0", "feat1", "quads", "width", "height"}]``; ``sizes``:
+    ``{file name: bytes}`` of every file but the manifest itself.
+    """
+    return {
+        "format": FORMAT,
+        "version": VERSION,
+        "pages": pages,
+        "grid": int(grid),
+        "scene_box": [[float(x) for x in row] for row in scene_box],
+        "cube": {"centre": [float(x) for x in centre], "half": float(half)},
+        "patch": int(patch),
+        "triangles": "per quad: T0 = (V00, V10, V11), T1 = (V00, V11, V01); two-sided",
+        "uv": UV_RULE,
+        "texture": dict(TEXTURE_RULES),
+        "mlp": mlp,
+        "view_dir": VIEW_DIR,
+        "background": [float(x) for x in background],
+        "supersample": int(supersample),
+        "counts": counts,
+        "source": source,
+        "bytes": dict(sizes),
+        "total_mb": round(sum(sizes.values()) / 1e6, 3),
+    }
+
+
+def check_manifest(d: dict, where: str = "manifest.json") -> dict:
+    """Raise :class:`AssetError` unless ``d`` is a manifest this version reads; returns ``d``."""
+    if not isinstance(d, dict) or d.get("format") != FORMAT:
+        raise AssetError(f"{where} is not a {FORMAT} manifest")
+    if d.get("version") != VERSION:
+        raise AssetError(f"{where} has format version {d.get('version')}; this hnerf reads version {VERSION}")
+    missing = [k for k in ("pages", "grid", "patch", "mlp", "background", "supersample") if k not in d]
+    if missing:
+        raise AssetError(f"{where} lacks {', '.join(missing)}")
+    for i, p in enumerate(d["pages"]):
+        for k in ("obj", "feat0", "feat1", "quads", "width", "height"):
+            if k not in p:
+                raise AssetError(f"{where}: page {i} lacks {k!r}")
+    return d
