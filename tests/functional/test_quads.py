@@ -284,3 +284,27 @@ def test_trace_cap_keeps_nearest_and_counts_overflow(use_native):
         k = int(vc[r].sum())
         assert qc[r, :k].tolist() == qt[r, :k].tolist(), f"ray {r}: cap did not keep the nearest hits"
         assert torch.allclose(tc[r, :k], t[r, :k])
+
+
+@pytest.mark.skipif(not native.available(), reason="native kernels unavailable")
+def test_hit_geometry_native_matches_reference_values_and_offset_gradients():
+    torch.manual_seed(5)
+    N = 8
+    off = ((torch.rand(N ** 3, 3) - 0.5) * 0.8).requires_grad_(True)
+    o = torch.rand(64, 3) * N * 3 - N
+    d = torch.rand(64, 3) * N - o
+    d = d / d.norm(dim=1, keepdim=True)
+    tn, tf = ray_box(o, d, torch.zeros(3), torch.full((3,), float(N)))
+    qt, cell, _, valid, _ = quads.trace(o, d, tn, tf, off.detach(), torch.ones(N ** 3, dtype=torch.bool), N)
+    r, k = valid.nonzero(as_tuple=True)
+    args = (qt[r, k], cell[r, k], r, o, d)
+    assert args[0].numel() > 50
+    fast = quads.hit_geometry(*args, off, N)
+    ref = quads.hit_geometry_reference(*args, off, N)
+    for a, b in zip(fast, ref):
+        assert torch.allclose(a, b, atol=2e-5), (a - b).abs().max()
+    g_t, g_f = torch.randn_like(ref[0]), torch.randn_like(ref[3])
+    ga = torch.autograd.grad((fast[0] * g_t).sum() + (fast[3] * g_f).sum(), off)[0]
+    gb = torch.autograd.grad((ref[0] * g_t).sum() + (ref[3] * g_f).sum(), off)[0]
+    assert float(gb.abs().sum()) > 0
+    assert torch.allclose(ga, gb, atol=1e-4, rtol=1e-3), (ga - gb).abs().max()

@@ -63,7 +63,7 @@ def test_render_shapes_and_finite(kw, P):
     o, d = make_rays(12)
     out = m.render(o, d, BG, **kw)
     M = out["hits"]
-    assert M > 12 and out["alpha"].shape == (M,) and out["vertex_cells"].shape == (3 * M,)
+    assert M > 12 and out["alpha"].shape == (M,) and out["hit_qt"].shape == (M,)
     assert out["overflow"] == 0
     if kw.get("continuous", True):
         assert out["rgb"].shape == (12, 3) and out["depth"].shape == (12,) and out["acc"].shape == (12,)
@@ -162,7 +162,8 @@ def test_row_sparse_sinks_match_plain_gradients():
         assert float(want.abs().sum()) > 0
         assert torch.allclose(sinks[name].grad, want, atol=1e-7, rtol=1e-5), name
         assert bool((sinks[name].touched.bool() | (want == 0).all(1)).all())  # rows with gradient are touched
-    assert set(sinks["offsets"].rows().tolist()) == set(out_a["vertex_cells"].tolist())
+    used = quads.triangle_corner_cells(out_a["hit_qt"], a.res).reshape(-1)
+    assert set(sinks["offsets"].rows().tolist()) == set(used.tolist())
     for (name, pa), (_, pb) in zip(a.named_parameters(), b.named_parameters()):
         if pb.grad is not None and name not in ("table", "offsets"):
             assert torch.allclose(pa.grad, pb.grad, atol=1e-7, rtol=1e-5), name

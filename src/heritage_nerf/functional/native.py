@@ -24,7 +24,7 @@ from pathlib import Path
 
 import torch
 
-_SRCS = [Path(__file__).with_name("csrc") / name for name in ("trace.c", "rows.c", "trilerp.c")]
+_SRCS = [Path(__file__).with_name("csrc") / name for name in ("trace.c", "rows.c", "trilerp.c", "hits.c")]
 _lock = threading.Lock()
 _lib: ctypes.CDLL | None = None
 _error: str | None = None
@@ -89,6 +89,10 @@ def _load() -> ctypes.CDLL | None:
         lib.hnerf_scatter_add_rows.restype = None
         lib.hnerf_scatter_add_rows.argtypes = [ctypes.c_int64, ctypes.c_int, p, p, p, p]
         i64, i32, f32 = ctypes.c_int64, ctypes.c_int, ctypes.c_float
+        lib.hnerf_hits_fwd.restype = None
+        lib.hnerf_hits_fwd.argtypes = [i64, i32, p, f32, p, p, p, p, p, p, p, p]
+        lib.hnerf_hits_bwd.restype = None
+        lib.hnerf_hits_bwd.argtypes = [i64, i32, p, f32, p, p, p, p, p, p, p, p, p, p, p]
         lib.hnerf_row_adam.restype = i64
         lib.hnerf_row_adam.argtypes = [i64, i32, p, p, p, p, p, f32, f32, f32, f32, f32, f32, i32]
         lib.hnerf_trilerp_fwd.restype = None
@@ -168,6 +172,28 @@ def scatter_add_rows(g: torch.Tensor, idx: torch.Tensor, grad: torch.Tensor, tou
     g = g.to(torch.float32).contiguous()
     idx = idx.contiguous()
     lib.hnerf_scatter_add_rows(idx.shape[0], g.shape[1], _ptr(g), _ptr(idx), _ptr(grad), _ptr(touched))
+
+
+def hits_forward(offsets, limit, qt, cell, ray, og, dg, res):
+    """Fused exact hit geometry (see csrc/hits.c): ``(t [M], b [M, 2], frac [M, 3])``."""
+    lib = _load()
+    M = qt.shape[0]
+    t = torch.empty(M, dtype=torch.float32)
+    b = torch.empty(M, 2, dtype=torch.float32)
+    frac = torch.empty(M, 3, dtype=torch.float32)
+    lib.hnerf_hits_fwd(M, res, _ptr(offsets), limit, _ptr(qt), _ptr(cell), _ptr(ray), _ptr(og), _ptr(dg),
+                       _ptr(t), _ptr(b), _ptr(frac))
+    return t, b, frac
+
+
+def hits_backward(offsets, limit, qt, cell, ray, og, dg, res, t, b, g_t, g_frac, grad, touched) -> None:
+    """Accumulate the offsets' gradient of :func:`hits_forward` into ``grad`` / ``touched``."""
+    lib = _load()
+    g_t = None if g_t is None else g_t.to(torch.float32).contiguous()
+    g_frac = None if g_frac is None else g_frac.to(torch.float32).contiguous()
+    lib.hnerf_hits_bwd(qt.shape[0], res, _ptr(offsets), limit, _ptr(qt), _ptr(cell), _ptr(ray), _ptr(og),
+                       _ptr(dg), _ptr(t), _ptr(b), None if g_t is None else _ptr(g_t),
+                       None if g_frac is None else _ptr(g_frac), _ptr(grad), _ptr(touched))
 
 
 def row_adam(param, grad, m, v, touched, lr, b1, b2, bc1, bc2, eps, update=True) -> int:

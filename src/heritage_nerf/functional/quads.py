@@ -118,6 +118,66 @@ def quad_point(corners: torch.Tensor, s: torch.Tensor, t: torch.Tensor) -> torch
     return torch.where(on_t0, p0, p1)
 
 
+def hit_geometry(qt: torch.Tensor, cell: torch.Tensor, ray: torch.Tensor, og: torch.Tensor,
+                 dg: torch.Tensor, offsets: torch.Tensor, res: int, sink=None):
+    """Exact geometry of found hits, differentiable in the vertex offsets.
+
+    Args:
+        qt, cell, ray: ``[M]`` int64 hit code, flat cell holding the hit, and ray index.
+        og, dg: ``[R, 3]`` rays in grid units.
+        offsets: ``[N^3, 3]`` vertex offsets (the parameter).
+        sink: a :class:`~heritage_nerf.functional.rowgrad.RowGrad` for the offsets' gradient
+            (None: ordinary autograd).
+    Returns: ``(t [M], b1 [M], b2 [M], frac [M, 3])``: ray distance, barycentrics of the
+        triangle's 2nd and 3rd vertex, and the hit's position inside ``cell`` (clamped to [0, 1]).
+    """
+    if offsets.device.type == "cpu" and native.available():
+        t, b, frac = _HitGeometry.apply(offsets, qt.contiguous(), cell.contiguous(), ray.contiguous(),
+                                        og.detach().float().contiguous(), dg.detach().float().contiguous(),
+                                        res, sink)
+        return t, b[:, 0], b[:, 1], frac
+    return hit_geometry_reference(qt, cell, ray, og, dg, offsets, res, sink)
+
+
+def hit_geometry_reference(qt, cell, ray, og, dg, offsets, res: int, sink=None):
+    """Plain-torch :func:`hit_geometry`."""
+    from heritage_nerf.functional.rowgrad import gather_rows
+
+    vc = triangle_corner_cells(qt, res)
+    off = gather_rows(offsets, vc.reshape(-1), sink)
+    centre = unflatten_index(vc.reshape(-1), res).to(off.dtype) + 0.5
+    p = vertex_positions(off, centre).reshape(-1, 3, 3)
+    og_h, dg_h = og.index_select(0, ray), dg.index_select(0, ray)
+    t, b1, b2 = ray_triangle(og_h, dg_h, p[:, 0], p[:, 1], p[:, 2])
+    x = og_h + t[:, None] * dg_h
+    frac = (x - unflatten_index(cell, res)).clamp(0, 1)
+    return t, b1, b2, frac
+
+
+class _HitGeometry(torch.autograd.Function):
+    @staticmethod
+    def forward(ctx, offsets, qt, cell, ray, og, dg, res, sink):
+        off = offsets.detach().contiguous()
+        t, b, frac = native.hits_forward(off, OFFSET_LIMIT, qt, cell, ray, og, dg, res)
+        ctx.save_for_backward(off, qt, cell, ray, og, dg, t, b)
+        ctx.res, ctx.sink = res, sink
+        ctx.mark_non_differentiable(b)
+        return t, b, frac
+
+    @staticmethod
+    def backward(ctx, g_t, g_b, g_frac):
+        off, qt, cell, ray, og, dg, t, b = ctx.saved_tensors
+        if not ctx.needs_input_grad[0]:
+            return (None,) * 8
+        if ctx.sink is not None:
+            grad, touched, dense = ctx.sink.grad, ctx.sink.touched, None
+        else:
+            dense = torch.zeros_like(off)
+            grad, touched = dense, torch.zeros(off.shape[0], dtype=torch.uint8)
+        native.hits_backward(off, OFFSET_LIMIT, qt, cell, ray, og, dg, ctx.res, t, b, g_t, g_frac, grad, touched)
+        return dense, None, None, None, None, None, None, None
+
+
 def trace(origins, dirs, t_near, t_far, offsets, occupancy, res: int, cap: int = 1024,
           use_native: bool | None = None):
     """Every hit of rays with the quads in occupied cells, in depth order (no gradients).

@@ -222,8 +222,8 @@ class FeatureMesh(nn.Module):
 
         Returns: dict with ``rgb``, ``depth``, ``acc`` (continuous, ``[R, 3]``/``[R]``) and
         ``rgb_binary``, ``depth_binary``, ``acc_binary`` (per pixel), plus ``hits`` (number of
-        ray-quad hits), ``alpha`` (``[M]`` opacity of all hits), ``vertex_cells`` (flat cells of
-        the vertices used), ``overflow`` (rays cut at ``max_hits``) and, for the continuous
+        ray-quad hits), ``alpha`` (``[M]`` opacity of all hits), ``hit_qt`` (``[M]`` triangle
+        codes of the hits), ``overflow`` (rays cut at ``max_hits``) and, for the continuous
         model, ``hit_cell`` / ``hit_weight`` (``[M]`` flat cell and compositing weight of each hit).
         """
         R = origins.shape[0]
@@ -242,31 +242,26 @@ class FeatureMesh(nn.Module):
         lin = valid.reshape(-1).nonzero()[:, 0]
         ri = lin // max(K, 1)
         qt_h = qt.reshape(-1).index_select(0, lin)
-        tri_cells = quads.triangle_corner_cells(qt_h, n)
-        p = self.vertices_of(tri_cells)  # [M, 3, 3], differentiable
-        og_h, dg_h = og.index_select(0, ri), dg.index_select(0, ri)
-        t_h, b1, b2 = quads.ray_triangle(og_h, dg_h, p[:, 0], p[:, 1], p[:, 2])
+        cell_h = cell.reshape(-1).index_select(0, lin)
+        t_h, b1, b2, frac = quads.hit_geometry(qt_h, cell_h, ri, og, dg, self.offsets, n,
+                                               self.sinks.get("offsets"))
         if quantize:
             cijk, frac = self._texel_points(qt_h, b1, b2)
         else:
-            cell_h = cell.reshape(-1).index_select(0, lin)
             cijk = quads.unflatten_index(cell_h, n)
-            x = og_h + t_h[:, None] * dg_h
-            frac = (x - cijk).clamp(0, 1)
         h = self.features(cijk, frac)
         alpha_h = self.alpha_at(cijk, frac, h)
         scatter = lambda v, width=None: _scatter(v, lin, R, K, width)  # noqa: E731
         alpha = scatter(alpha_h)
         tgrid = scatter(t_h)
-        out = {"hits": int(lin.shape[0]), "alpha": alpha_h, "overflow": over,
-               "vertex_cells": tri_cells.reshape(-1)}
+        out = {"hits": int(lin.shape[0]), "alpha": alpha_h, "overflow": over, "hit_qt": qt_h}
 
         need = torch.zeros(R, K, dtype=torch.bool, device=dev)
         if continuous:
             T, T_final = comp.transmittance(alpha)
             w = T * alpha
             need |= valid & (T > colour_eps)
-            out["hit_cell"] = cell.reshape(-1).index_select(0, lin)
+            out["hit_cell"] = cell_h
             out["hit_weight"] = w.detach().reshape(-1).index_select(0, lin)
         if binary:
             ab = comp.binarize(alpha)

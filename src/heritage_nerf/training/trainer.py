@@ -18,7 +18,7 @@ import time
 
 import torch
 
-from heritage_nerf.functional import losses
+from heritage_nerf.functional import losses, quads
 from heritage_nerf.functional.rays import camera_rays, subpixel_offsets
 from heritage_nerf.functional.rowgrad import gather_rows
 from heritage_nerf.models.feature_mesh import FeatureMesh
@@ -201,7 +201,8 @@ class Trainer:
                 loss = loss + cfg.sparsity_weight * losses.sparsity_loss(out["alpha"])
             if cfg.offset_weight > 0 and out["hits"] and m.offsets.requires_grad:
                 # the penalty on the offsets this batch used (a full-grid mean would touch every row)
-                used = gather_rows(m.offsets, out["vertex_cells"], m.sinks["offsets"])
+                cells = quads.triangle_corner_cells(out["hit_qt"], m.res).reshape(-1)
+                used = gather_rows(m.offsets, cells, m.sinks["offsets"])
                 loss = loss + cfg.offset_weight * losses.offset_penalty(used)
         lr_scale = cfg.lr_final ** f
         for g in opt.param_groups:
