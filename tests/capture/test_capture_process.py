@@ -38,6 +38,7 @@ def _check_scene(out, n_frames):
     return t
 
 
+@pytest.mark.shared_data
 def test_statue_photos_all_registered_with_a_skipped_truncated_file(datasets, tmp_path, capsys):
     src = tmp_path / "photos"
     shutil.copytree(need(datasets / "vggsfm_examples" / "statue" / "images"), src)
@@ -62,6 +63,7 @@ def test_statue_photos_all_registered_with_a_skipped_truncated_file(datasets, tm
     assert scene.num_images == 9 and scene.kind == t["hnerf_kind"]
 
 
+@pytest.mark.shared_data
 def test_fox_video_registers_the_chosen_frames(fox_video, tmp_path):
     out = tmp_path / "fox"
     rc = main(["process", "--video", str(fox_video), "--out", str(out), "--frames", "8",
@@ -76,6 +78,7 @@ def test_fox_video_registers_the_chosen_frames(fox_video, tmp_path):
     assert t["fl_x"] == t["fl_y"]
 
 
+@pytest.mark.shared_data
 def test_rgbd_subset_has_metric_depth(datasets, tmp_path):
     src = need(datasets / "7scenes_redkitchen_tsdf_fusion" / "data")
     out = tmp_path / "kitchen"
@@ -116,7 +119,7 @@ def _fails(argv, capsys, match):
     return err
 
 
-def test_bad_inputs_exit_2_and_leave_nothing(datasets, tmp_path, capsys):
+def test_bad_inputs_exit_2_and_leave_nothing(tmp_path, capsys):
     out = str(tmp_path / "scene")
     empty = tmp_path / "empty"
     empty.mkdir()
@@ -141,8 +144,8 @@ def test_bad_inputs_exit_2_and_leave_nothing(datasets, tmp_path, capsys):
 
     two = tmp_path / "two"
     two.mkdir()
-    shutil.copy(need(datasets / "sceaux_castle" / "images" / "100_7100.JPG"), two)
-    shutil.copy(need(datasets / "instant_ngp_fox" / "fox" / "images" / "0001.jpg"), two)
+    texture(64, 48, seed=1).save(two / "temple.jpg")
+    texture(48, 64, seed=2).save(two / "carving.png")
     err = _fails(["process", "--images", str(two), "--out", out, "--quiet"], capsys, "only 2 usable image")
     assert "overlap" in err
 
@@ -151,6 +154,7 @@ def test_bad_inputs_exit_2_and_leave_nothing(datasets, tmp_path, capsys):
     _fails(["process", "--rgbd", str(not_rgbd), "--out", out, "--quiet"], capsys, "not an RGB-D capture")
 
 
+@pytest.mark.shared_data
 def test_unrelated_photos_fail_in_sfm(datasets, tmp_path, capsys):
     src = tmp_path / "mixed"
     src.mkdir()
