@@ -75,7 +75,7 @@ class SfmResult:
 def _pycolmap(options: CaptureOptions):
     import pycolmap
 
-    pycolmap.logging.minloglevel = 0 if options.verbose else 2
+    pycolmap.logging.minloglevel = 0 if options.verbose else 3  # our messages say what failed
     pycolmap.set_random_seed(options.seed)
     return pycolmap
 
