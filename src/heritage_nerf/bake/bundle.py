@@ -90,7 +90,10 @@ def bake_run(run_dir, out_dir, patch: int | None = None, page: int = 4096, progr
     if patch != cfg.model.patch and cfg.quantize_final:
         notes.append(f"patch {patch} differs from the trained {cfg.model.patch}: the asset will not match "
                      "the quantisation-aware model exactly")
-    atlas.plan_pages(1, patch, page)  # argument errors before any work
+    try:
+        atlas.plan_pages(1, patch, page)  # argument errors before any work
+    except ValueError as e:
+        raise BakeError(str(e)) from None
     _check_target(out, force)
     tmp, made = _make_temp(out)
     try:
@@ -118,16 +121,7 @@ def bake_run(run_dir, out_dir, patch: int | None = None, page: int = 4096, progr
         corners = corners.cpu().double().numpy()
         timings["textures"] = time.monotonic() - t0
         t0 = time.monotonic()
-        files, pages = {}, []
-        for pg in atlas.plan_pages(kept.shape[0], patch, page):
-            names = mf.page_files(pg.index)
-            sl = slice(pg.first, pg.first + pg.count)
-            f0, f1 = pack_features(occ[sl], feats[sl])
-            files[names["obj"]] = obj_bytes(corners[sl], atlas.corner_uvs(pg),
-                                            [f"heritage-nerf asset page {pg.index}: {pg.count} quads"])
-            files[names["feat0"]] = rgba_png(atlas.page_image(pg, f0))
-            files[names["feat1"]] = rgba_png(atlas.page_image(pg, f1))
-            pages.append({**names, "quads": pg.count, "width": pg.width, "height": pg.height})
+        files, pages = encode_pages(corners, occ, feats, patch, page)
         files[mf.MLP_FILE] = mlp_bytes(model.colour_mlp, len(pages))
         timings["encode"] = time.monotonic() - t0
         bg = scene.background if scene.background is not None else extra["background"]
@@ -136,7 +130,7 @@ def bake_run(run_dir, out_dir, patch: int | None = None, page: int = 4096, progr
                   "views": vis.views, "extra_views": n_extra, "rays": vis.rays, "overflow_rays": vis.overflow}
         source = {"run": str(Path(run_dir).resolve()), "step": int(meta.get("step", 0)),
                   "stage": meta.get("stage"), "finished": meta.get("finished"), "preset": info.preset,
-                  "data": str(data or info.data), "downscale": info.downscale,
+                  "data": str(Path(data).resolve()) if data else info.data, "downscale": info.downscale,
                   "trained_patch": cfg.model.patch, "quantize_final": cfg.quantize_final,
                   "baked": time.strftime("%Y-%m-%dT%H:%M:%S")}
         man = mf.build_manifest(pages=pages, grid=model.res, scene_box=scene.scene_box.tolist(),
@@ -146,21 +140,69 @@ def bake_run(run_dir, out_dir, patch: int | None = None, page: int = 4096, progr
                                 sizes={k: len(v) for k, v in files.items()})
         files[mf.MANIFEST] = json.dumps(man, indent=2).encode()
         t0 = time.monotonic()
-        for name, blob in files.items():
-            write_atomic(tmp / name, blob)
-        _fsync_dir(tmp)
+        _write_files(tmp, files)
         _move_into_place(tmp, out, force)
         timings["write"] = time.monotonic() - t0
     except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        for d in made:
-            try:
-                d.rmdir()
-            except OSError:
-                pass
+        _cleanup(tmp, made)
         raise
     return BakeReport(out, counts, len(pages), {k: len(v) for k, v in files.items()},
                       time.monotonic() - t_start, timings, notes)
+
+
+def encode_pages(corners, occ: torch.Tensor, feats: torch.Tensor, patch: int, page: int):
+    """OBJ and feature PNG bytes of every atlas page.
+
+    Args: ``corners [Q, 4, 3]`` world corners V00, V10, V11, V01 of the kept quads (array),
+        ``occ [Q, P, P]`` bool and ``feats [Q, P, P, 8]`` uint8 texel values (bake/textures).
+    Returns: ``(files {name: bytes}, pages [manifest page entries])``.
+    """
+    files, pages = {}, []
+    for pg in atlas.plan_pages(len(corners), patch, page):
+        names = mf.page_files(pg.index)
+        sl = slice(pg.first, pg.first + pg.count)
+        f0, f1 = pack_features(occ[sl], feats[sl])
+        files[names["obj"]] = obj_bytes(corners[sl], atlas.corner_uvs(pg),
+                                        [f"heritage-nerf asset page {pg.index}: {pg.count} quads"])
+        files[names["feat0"]] = rgba_png(atlas.page_image(pg, f0))
+        files[names["feat1"]] = rgba_png(atlas.page_image(pg, f1))
+        pages.append({**names, "quads": pg.count, "width": pg.width, "height": pg.height})
+    return files, pages
+
+
+def write_asset(out_dir, files: dict[str, bytes], force: bool = False) -> Path:
+    """Write ``files`` (``{name: bytes}``) as the directory ``out_dir``, atomically (complete or
+    absent); refuses a non-empty ``out_dir`` unless ``force``. Returns the path."""
+    out = Path(out_dir)
+    _check_target(out, force)
+    tmp, made = _make_temp(out)
+    try:
+        _write_files(tmp, files)
+        _move_into_place(tmp, out, force)
+    except BaseException:
+        _cleanup(tmp, made)
+        raise
+    return out
+
+
+def _write_files(tmp: Path, files: dict[str, bytes]) -> None:
+    mask = _umask()
+    for name, blob in files.items():
+        if "/" in name or name.startswith("."):
+            raise BakeError(f"bad asset file name {name!r}")
+        os.chmod(write_atomic(tmp / name, blob), 0o644 & ~mask)
+    os.chmod(tmp, 0o755 & ~mask)  # mkdtemp and write_atomic make private files: an asset is served
+    _fsync_dir(tmp)
+
+
+def _cleanup(tmp: Path | None, made: list[Path]) -> None:
+    if tmp is not None:
+        shutil.rmtree(tmp, ignore_errors=True)
+    for d in made:
+        try:
+            d.rmdir()
+        except OSError:
+            pass
 
 
 def _check_target(out: Path, force: bool) -> None:
@@ -185,13 +227,15 @@ def _make_temp(out: Path) -> tuple[Path, list[Path]]:
             d.mkdir()
         tmp = Path(tempfile.mkdtemp(prefix=f"{out.name}.tmp-", dir=parent))
     except OSError as e:
-        for d in made:
-            try:
-                d.rmdir()
-            except OSError:
-                pass
+        _cleanup(None, made)
         raise BakeError(f"cannot write the asset to {out}: {e.strerror or e}") from None
     return tmp, made
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 def _fsync_dir(path: Path) -> None:

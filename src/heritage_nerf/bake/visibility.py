@@ -107,7 +107,8 @@ def sphere_cameras(centre: torch.Tensor, radius: float, template: Camera, n: int
 def first_opaque(model, origins: torch.Tensor, dirs: torch.Tensor):
     """First opaque hit of world rays ``origins, dirs [R, 3]`` (unit ``dirs``) on the binary model.
 
-    Returns: ``(first [R] int64 quad id or -1, hit [H] int64 ids of every quad hit, overflow)``.
+    Returns: ``(first [R] int64 quad id or -1, hit [M] int64 quad ids of every hit (repeats),
+    overflow)``.
     """
     n, dev = model.res, origins.device
     og, dg = model.to_grid(origins, dirs)
@@ -131,7 +132,7 @@ def first_opaque(model, origins: torch.Tensor, dirs: torch.Tensor):
     best = big.scatter_reduce(0, ri[opaque], pos[opaque], reduce="amin")
     win = (opaque & (pos == best[ri])).nonzero()[:, 0]
     first[ri[win]] = qt_h[win] // 2
-    return first, torch.unique(qt_h // 2), over
+    return first, qt_h // 2, over
 
 
 @torch.no_grad()
