@@ -1,0 +1,66 @@
+"""``hnerf bake``: turn a trained run into a real-time asset directory."""
+
+from __future__ import annotations
+
+import sys
+
+from heritage_nerf.cli.main import UsageError
+
+
+def register(sub) -> None:
+    p = sub.add_parser("bake", help="bake a run into a real-time asset",
+                       description="Bake a trained run into an asset directory (OBJ pages, feature PNGs, "
+                                   "mlp.json, manifest.json) that the browser viewer renders.")
+    p.add_argument("--run", required=True, help="run directory (with a checkpoint)")
+    p.add_argument("--out", required=True, help="asset directory to create (must not exist or be empty)")
+    p.add_argument("--patch", type=int, help="texels per quad side (default: the run's, 17)")
+    p.add_argument("--page", type=int, default=4096, help="largest atlas page side in texels (default 4096)")
+    p.add_argument("--data", help="scene directory for the training cameras (default: the run's)")
+    p.add_argument("--extra-views", type=int,
+                   help="cameras on a sphere around object scenes, for their back (default 128; 0 = none)")
+    p.add_argument("--device", default="auto", help="auto | cpu | cuda")
+    p.add_argument("--force", action="store_true", help="replace an existing non-empty --out")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from tqdm import tqdm
+
+    from heritage_nerf.bake import BakeError, bake_run
+    from heritage_nerf.training import RunError
+
+    if args.patch is not None and args.patch < 2:
+        raise UsageError("--patch must be at least 2")
+    if args.page < 2:
+        raise UsageError("--page must be at least 2")
+    if args.extra_views is not None and args.extra_views < 0:
+        raise UsageError("--extra-views must be 0 or more")
+    bars: dict = {}
+
+    def progress(phase, done, total):
+        bar = bars.get(phase)
+        if bar is None:
+            unit = "view" if phase == "visibility" else "quad"
+            bar = bars[phase] = tqdm(total=total, desc=phase, unit=unit, file=sys.stderr, leave=False,
+                                     disable=None)
+        bar.update(done - bar.n)
+
+    try:
+        rep = bake_run(args.run, args.out, patch=args.patch, page=args.page, progress=progress,
+                       data=args.data, extra_views=args.extra_views, device=args.device, force=args.force)
+    except (BakeError, RunError) as e:
+        raise UsageError(str(e))
+    finally:
+        for bar in bars.values():
+            bar.close()
+    c = rep.counts
+    for note in rep.notes:
+        print(f"note: {note}", file=sys.stderr)
+    print(f"baked {args.run} -> {rep.out}")
+    print(f"quads: {c['candidates']} candidates, {c['hit']} hit, {c['kept']} kept "
+          f"({c['views']} views incl. {c['extra_views']} extra, {c['rays']} rays)")
+    sizes = ", ".join(f"{k} {v / 1e6:.2f}" for k, v in rep.bytes.items())
+    print(f"pages: {rep.pages}; files (MB): {sizes}")
+    print(f"total {rep.total_mb:.2f} MB in {rep.seconds:.1f} s "
+          f"({', '.join(f'{k} {v:.1f} s' for k, v in rep.timings.items())})")
+    return 0
