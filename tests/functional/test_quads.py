@@ -308,3 +308,26 @@ def test_hit_geometry_native_matches_reference_values_and_offset_gradients():
     gb = torch.autograd.grad((ref[0] * g_t).sum() + (ref[3] * g_f).sum(), off)[0]
     assert float(gb.abs().sum()) > 0
     assert torch.allclose(ga, gb, atol=1e-4, rtol=1e-3), (ga - gb).abs().max()
+
+
+@pytest.mark.skipif(not native.available(), reason="native kernels unavailable")
+@pytest.mark.parametrize("N", [16, 20])
+def test_macro_block_skipping_finds_the_same_hits(N):
+    """Jumping over empty blocks must not change the hits (sparse clusters of occupied cells)."""
+    torch.manual_seed(N)
+    off = (torch.rand(N ** 3, 3) - 0.5) * 0.9
+    occ = torch.zeros(N, N, N, dtype=torch.bool)
+    occ[2:5, 3:9, 1:4] = True
+    occ[10:12, 10:16, 12:14] = True
+    occ[torch.rand(N, N, N) < 0.01] = True
+    occ = occ.reshape(-1)
+    o = torch.rand(400, 3) * N * 3 - N
+    d = torch.rand(400, 3) * N - o
+    d = d / d.norm(dim=1, keepdim=True)
+    tn, tf = ray_box(o, d, torch.zeros(3), torch.full((3,), float(N)))
+    macro = quads.macro_occupancy(occ, N, quads.macro_block(N))
+    assert 0 < int(macro.sum()) < macro.numel()
+    a = quads.trace(o, d, tn, tf, off, occ, N)
+    b = quads.trace(o, d, tn, tf, off, occ, N, macro=macro)
+    assert int(a[3].sum()) > 100
+    assert torch.equal(a[3], b[3]) and torch.equal(a[0], b[0]) and torch.allclose(a[2], b[2])

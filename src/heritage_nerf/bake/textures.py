@@ -40,14 +40,22 @@ def snap(s: torch.Tensor, t: torch.Tensor, patch: int) -> tuple[torch.Tensor, to
     return torch.round(s.clamp(0, 1) * m) / m, torch.round(t.clamp(0, 1) * m) / m
 
 
-def texel_points(model, quad_ids: torch.Tensor, s: torch.Tensor, t: torch.Tensor):
+def quad_corners(model, quad_ids: torch.Tensor) -> torch.Tensor:
+    """``[M, 4, 3]`` grid-unit corners V00, V10, V11, V01 of quads ``quad_ids [M]``."""
+    return model.vertices_of(quads.quad_corner_cells(quad_ids, model.res))
+
+
+def texel_points(model, quad_ids: torch.Tensor, s: torch.Tensor, t: torch.Tensor,
+                 corners: torch.Tensor | None = None):
     """Cell and in-cell position of the points at ``(s, t)`` on quads ``quad_ids``.
 
-    Args: ``quad_ids, s, t`` ``[M]`` (``s, t`` already snapped to texel centres).
+    Args: ``quad_ids, s, t`` ``[M]`` (``s, t`` already snapped to texel centres); ``corners``
+        ``[M, 4, 3]`` their :func:`quad_corners` if already known.
     Returns: ``(cell [M, 3] int64, frac [M, 3])`` -- the inputs of ``model.features``.
     """
     n = model.res
-    corners = model.vertices_of(quads.quad_corner_cells(quad_ids, n))  # [M, 4, 3] grid units
+    if corners is None:
+        corners = quad_corners(model, quad_ids)
     x = quads.quad_point(corners, s, t)
     cijk = x.floor().long().clamp(0, n - 1)
     return cijk, (x - cijk).clamp(0, 1)
@@ -109,7 +117,7 @@ def pack_features(occupied: torch.Tensor, features: torch.Tensor) -> tuple[np.nd
     return np.ascontiguousarray(f[..., :4]), np.ascontiguousarray(f[..., 4:])
 
 
-def rgba_png(image: np.ndarray, level: int = 9) -> bytes:
+def rgba_png(image: np.ndarray, level: int = 6) -> bytes:
     """``[H, W, 4]`` uint8 -> lossless RGBA PNG bytes (straight, not premultiplied, alpha)."""
     from PIL import Image
 

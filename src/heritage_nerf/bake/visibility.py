@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import torch
 
-from heritage_nerf.bake.textures import snap, texel_points
+from heritage_nerf.bake.textures import quad_corners, snap, texel_points
 from heritage_nerf.functional import quads
 from heritage_nerf.functional.rays import ray_box
 from heritage_nerf.models.views import Camera, camera_ray_batch
@@ -104,8 +104,11 @@ def sphere_cameras(centre: torch.Tensor, radius: float, template: Camera, n: int
 
 
 @torch.no_grad()
-def first_opaque(model, origins: torch.Tensor, dirs: torch.Tensor):
+def first_opaque(model, origins: torch.Tensor, dirs: torch.Tensor, window: int = 4):
     """First opaque hit of world rays ``origins, dirs [R, 3]`` (unit ``dirs``) on the binary model.
+
+    Hits are examined in depth order in growing windows (``window``, then twice as many, ...),
+    and only for rays still without an opaque hit: most rays stop at their first few hits.
 
     Returns: ``(first [R] int64 quad id or -1, hit [M] int64 quad ids of every hit (repeats),
     overflow)``.
@@ -117,22 +120,38 @@ def first_opaque(model, origins: torch.Tensor, dirs: torch.Tensor):
     qt, _, _, valid, over = quads.trace(og, dg, tn, tf, model.offsets, search_grid(model), n, cap)
     R, K = valid.shape
     first = torch.full((R,), -1, dtype=torch.long, device=dev)
-    lin = valid.reshape(-1).nonzero()[:, 0]
-    if lin.numel() == 0:
-        return first, lin, over
-    ri, pos = lin // K, lin % K
-    qt_h = qt.reshape(-1).index_select(0, lin)
-    p = model.vertices_of(quads.triangle_corner_cells(qt_h, n))
-    _, b1, b2 = quads.ray_triangle(og.index_select(0, ri), dg.index_select(0, ri), p[:, 0], p[:, 1], p[:, 2])
+    hit = qt[valid] // 2
+    open_ = torch.ones(R, dtype=torch.bool, device=dev)
+    k0 = 0
+    while k0 < K:
+        k1 = min(K, k0 + window)
+        rk = (valid[:, k0:k1] & open_[:, None]).nonzero()
+        if rk.numel():
+            ri, pos = rk[:, 0], rk[:, 1] + k0
+            qt_h = qt[ri, pos]
+            opaque = _opaque(model, og.index_select(0, ri), dg.index_select(0, ri), qt_h)
+            best = torch.full((R,), K, dtype=torch.long, device=dev)
+            best = best.scatter_reduce(0, ri[opaque], pos[opaque], reduce="amin")
+            win = (opaque & (pos == best[ri])).nonzero()[:, 0]
+            first[ri[win]] = qt_h[win] // 2
+            open_ &= best == K
+        k0, window = k1, 2 * window
+        if not bool((valid[:, k0:] & open_[:, None]).any()):
+            break
+    return first, hit, over
+
+
+def _opaque(model, og: torch.Tensor, dg: torch.Tensor, qt_h: torch.Tensor) -> torch.Tensor:
+    """``[M]`` bool: binary opacity at the nearest texel of hits ``qt_h`` of grid rays ``og, dg``."""
+    q = qt_h // 2
+    corners = quad_corners(model, q)
+    tri1 = (qt_h % 2).bool()[:, None]
+    p1 = torch.where(tri1, corners[:, 2], corners[:, 1])  # T0 = (V00, V10, V11), T1 = (V00, V11, V01)
+    p2 = torch.where(tri1, corners[:, 3], corners[:, 2])
+    _, b1, b2 = quads.ray_triangle(og, dg, corners[:, 0], p1, p2)
     s, t = snap(*quads.quad_st(qt_h % 2, b1, b2), model.cfg.patch)
-    cell, frac = texel_points(model, qt_h // 2, s, t)
-    h = model.features(cell, frac)
-    opaque = model.alpha_at(cell, frac, h) > 0.5
-    big = torch.full((R,), K, dtype=torch.long, device=dev)
-    best = big.scatter_reduce(0, ri[opaque], pos[opaque], reduce="amin")
-    win = (opaque & (pos == best[ri])).nonzero()[:, 0]
-    first[ri[win]] = qt_h[win] // 2
-    return first, qt_h // 2, over
+    cell, frac = texel_points(model, q, s, t, corners)
+    return model.alpha_at(cell, frac) > 0.5  # what render() computes (the frozen table once frozen)
 
 
 @torch.no_grad()

@@ -82,8 +82,8 @@ def _load() -> ctypes.CDLL | None:
             return None
         p = ctypes.c_void_p
         lib.hnerf_trace.restype = ctypes.c_int
-        lib.hnerf_trace.argtypes = [ctypes.c_int, p, p, p, p, ctypes.c_int, p, ctypes.c_float, p,
-                                    ctypes.c_int, p, p, p, p]
+        lib.hnerf_trace.argtypes = [ctypes.c_int, p, p, p, p, ctypes.c_int, p, ctypes.c_float, p, p,
+                                    ctypes.c_int, ctypes.c_int, p, p, p, p]
         lib.hnerf_gather_rows.restype = None
         lib.hnerf_gather_rows.argtypes = [ctypes.c_int64, ctypes.c_int, p, p, p]
         lib.hnerf_scatter_add_rows.restype = None
@@ -118,7 +118,8 @@ def _ptr(t: torch.Tensor) -> int:
 
 
 def trace(origins: torch.Tensor, dirs: torch.Tensor, t_near: torch.Tensor, t_far: torch.Tensor,
-          offsets: torch.Tensor, limit: float, occupancy: torch.Tensor, res: int, cap: int):
+          offsets: torch.Tensor, limit: float, occupancy: torch.Tensor, res: int, cap: int,
+          macro: torch.Tensor | None = None, block: int = 0):
     """Find every ray / quad-triangle intersection in occupied cells, in depth order.
 
     Args:
@@ -128,6 +129,8 @@ def trace(origins: torch.Tensor, dirs: torch.Tensor, t_near: torch.Tensor, t_far
         offsets: ``[res**3, 3]`` float32 vertex offsets in grid units; the vertex of a cell is
             its centre plus the offset clamped to ``(-limit, limit)``.
         occupancy: ``[res**3]`` bool / uint8, cells to search.
+        macro, block: optional ``[M^3]`` uint8 occupancy of ``block^3`` blocks of cells
+            (``M = ceil(res / block)``): a block marked 0 must hold no occupied cell.
         res: grid resolution N.
         cap: maximum hits kept per ray.
 
@@ -150,7 +153,9 @@ def trace(origins: torch.Tensor, dirs: torch.Tensor, t_near: torch.Tensor, t_far
     cell = torch.empty(R, cap, dtype=torch.int32)
     t = torch.empty(R, cap, dtype=torch.float32)
     count = torch.empty(R, dtype=torch.int32)
-    over = lib.hnerf_trace(R, _ptr(o), _ptr(d), _ptr(tn), _ptr(tf), res, _ptr(v), limit, _ptr(occ), cap,
+    mac = None if macro is None or block <= 0 else macro.detach().to(torch.uint8).contiguous()
+    over = lib.hnerf_trace(R, _ptr(o), _ptr(d), _ptr(tn), _ptr(tf), res, _ptr(v), limit, _ptr(occ),
+                           None if mac is None else _ptr(mac), block if mac is not None else 0, cap,
                            _ptr(qt), _ptr(cell), _ptr(t), _ptr(count))
     k = int(count.max()) if R else 0
     return qt[:, :k], cell[:, :k], t[:, :k], count, int(over)

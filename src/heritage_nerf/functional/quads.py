@@ -178,8 +178,24 @@ class _HitGeometry(torch.autograd.Function):
         return dense, None, None, None, None, None, None, None
 
 
+def macro_occupancy(occupancy: torch.Tensor, res: int, block: int) -> torch.Tensor:
+    """``[M^3]`` bool: which ``block^3`` blocks of cells hold an occupied cell (``M = ceil(N/block)``).
+    The tracer jumps over empty blocks in one step."""
+    m = -(-res // block)
+    occ = occupancy.reshape(1, 1, res, res, res).float()
+    pad = m * block - res
+    if pad:
+        occ = torch.nn.functional.pad(occ, (0, pad, 0, pad, 0, pad))
+    return torch.nn.functional.max_pool3d(occ, block).reshape(-1) > 0
+
+
+def macro_block(res: int) -> int:
+    """Block size for :func:`macro_occupancy`: 16 blocks per axis (at least 2 cells each)."""
+    return max(2, res // 16)
+
+
 def trace(origins, dirs, t_near, t_far, offsets, occupancy, res: int, cap: int = 1024,
-          use_native: bool | None = None):
+          use_native: bool | None = None, macro: torch.Tensor | None = None):
     """Every hit of rays with the quads in occupied cells, in depth order (no gradients).
 
     Args:
@@ -187,6 +203,8 @@ def trace(origins, dirs, t_near, t_far, offsets, occupancy, res: int, cap: int =
         t_near, t_far: ``[R]`` the part of each ray to search.
         offsets: ``[N^3, 3]`` vertex offsets (grid units, clamped here), occupancy: ``[N^3]`` bool.
         cap: at most this many hits per ray are kept (the nearest).
+        macro: optional :func:`macro_occupancy` of ``occupancy`` (block :func:`macro_block`),
+            a speed-up of the compiled search only.
         use_native: force (True) or forbid (False) the compiled kernel; default: when available.
 
     Returns: ``(qt [R, K] int64, cell [R, K] int64, t [R, K], valid [R, K] bool, overflowed)``.
@@ -195,7 +213,7 @@ def trace(origins, dirs, t_near, t_far, offsets, occupancy, res: int, cap: int =
     dev = origins.device
     if want and dev.type == "cpu":
         qt, cell, t, count, over = native.trace(origins, dirs, t_near, t_far, offsets, OFFSET_LIMIT,
-                                                occupancy, res, cap)
+                                                occupancy, res, cap, macro, macro_block(res))
     else:
         verts = vertex_positions(offsets.detach(), cell_centres(res, offsets.device))
         qt, cell, t, count, over = trace_reference(origins, dirs, t_near, t_far, verts, occupancy, res, cap)

@@ -186,6 +186,15 @@ class FeatureMesh(nn.Module):
         self.occupancy = occ
         return float(occ.float().mean())
 
+    def _macro(self, occ: torch.Tensor) -> torch.Tensor:
+        """Block occupancy of ``occ`` for the tracer, cached until ``occ`` changes."""
+        key = (id(occ), occ._version, occ.data_ptr())
+        cache = self.__dict__.setdefault("_macro_cache", {})
+        if key not in cache:
+            cache.clear()
+            cache[key] = quads.macro_occupancy(occ, self.res, quads.macro_block(self.res))
+        return cache[key]
+
     def set_binary_occupancy(self, threshold: float) -> float:
         """Fix the binary model's search grid: cells whose max opacity exceeds ``threshold``
         (binary hits need > 0.5; a lower threshold leaves a margin for sampling)."""
@@ -235,7 +244,8 @@ class FeatureMesh(nn.Module):
         occ = self.occupancy
         if binary and not continuous and self.occupancy_binary.numel():
             occ = self.occupancy_binary
-        qt, cell, _, valid, over = quads.trace(og, dg, tn, tf, self.offsets, occ, n, cap)
+        qt, cell, _, valid, over = quads.trace(og, dg, tn, tf, self.offsets, occ, n, cap,
+                                               macro=self._macro(occ))
         K = valid.shape[1]
         # Hits are addressed by their flat index in the [R, K] layout: index_select / index_copy
         # on one dimension are far cheaper on the CPU than 2-D advanced indexing.

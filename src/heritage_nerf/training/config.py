@@ -25,11 +25,12 @@ class TrainConfig:
     """Fewest rays in a step (early, when every cell is still occupied)."""
     max_rays: int = 8192
     """Most rays in a step (late, when empty space is skipped)."""
-    lr_table: float = 1e-2
-    """Adam learning rate of the feature table."""
+    lr_table: float = 0.1
+    """Adam learning rate of the feature table (high: a single-resolution table needs large
+    feature moves for empty space to become transparent within tens of steps)."""
     lr_offsets: float = 1e-3
     """Adam learning rate of the vertex offsets (grid units)."""
-    lr_mlp: float = 3e-3
+    lr_mlp: float = 0.02
     """Adam learning rate of the three MLPs (and the learned background)."""
     lr_final: float = 0.1
     """Learning rates decay exponentially to this fraction of their start by the end."""
@@ -39,6 +40,8 @@ class TrainConfig:
     """Steps of the coarse carving stage ..."""
     carve_max_fraction: float = 0.25
     """... or this fraction of the schedule, whichever comes first."""
+    carve_hits_per_step: int = 1 << 15
+    """Target hits per step while carving (its grid starts full: smaller steps, more of them)."""
     carve_threshold: float = 0.02
     """A coarse cell is kept when some training ray gave a hit in it at least this weight."""
     stage1_end: float = 0.4
@@ -100,8 +103,8 @@ def _known(klass, d: dict) -> dict:
 def _tiny() -> TrainConfig:
     return TrainConfig(model=ModelConfig(resolution=32, feature_dim=8, hidden=16), steps=300,
                        carve_resolution=0,
-                       hits_per_step=1 << 14, min_rays=128, max_rays=2048, lr_table=2e-2,
-                       lr_mlp=5e-3, occ_every=8, log_every=25, checkpoint_minutes=60)
+                       hits_per_step=1 << 14, min_rays=128, max_rays=2048, occ_every=8, log_every=25,
+                       checkpoint_minutes=60)
 
 
 def _fast() -> TrainConfig:

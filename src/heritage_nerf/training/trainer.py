@@ -215,7 +215,8 @@ class Trainer:
             sparse_opt.step()
         # keep the number of hits per step near the target
         hits = max(1, out["hits"])
-        ratio = cfg.hits_per_step / hits
+        target = cfg.carve_hits_per_step if stage == 0 else cfg.hits_per_step
+        ratio = target / hits
         self.n_rays = int(min(cfg.max_rays, max(cfg.min_rays, self.n_rays * min(2.0, max(0.5, ratio)))))
         every = cfg.occ_every // 2 if self.step < 4 * cfg.occ_every else cfg.occ_every
         if stage < 3 and self.step % every == 0:

@@ -31,30 +31,33 @@ static inline void vertex(int N, const float *offsets, float lim, const int *c, 
   for (int k = 0; k < 3; ++k) p[k] = ((float)c[k] + 0.5f) + clampf(o[k], lim);
 }
 
-/* Moller-Trumbore; writes t and returns 1 when the ray hits the triangle (closed barycentrics). */
+/* Moller-Trumbore; writes t and returns 1 when the ray hits the triangle (closed barycentrics).
+ * Branch-free until the end: the outcome is unpredictable, and mispredictions cost more than
+ * the few extra multiplications. */
 static inline int tri_hit(const float *o, const float *d, const float *p0, const float *p1,
                           const float *p2, float *t_out) {
-  float e1[3] = {p1[0] - p0[0], p1[1] - p0[1], p1[2] - p0[2]};
-  float e2[3] = {p2[0] - p0[0], p2[1] - p0[1], p2[2] - p0[2]};
-  float pv[3] = {d[1] * e2[2] - d[2] * e2[1], d[2] * e2[0] - d[0] * e2[2], d[0] * e2[1] - d[1] * e2[0]};
-  float det = e1[0] * pv[0] + e1[1] * pv[1] + e1[2] * pv[2];
-  if (fabsf(det) < EPS_DET) return 0;
+  float e1x = p1[0] - p0[0], e1y = p1[1] - p0[1], e1z = p1[2] - p0[2];
+  float e2x = p2[0] - p0[0], e2y = p2[1] - p0[1], e2z = p2[2] - p0[2];
+  float pvx = d[1] * e2z - d[2] * e2y, pvy = d[2] * e2x - d[0] * e2z, pvz = d[0] * e2y - d[1] * e2x;
+  float det = e1x * pvx + e1y * pvy + e1z * pvz;
+  float sx = o[0] - p0[0], sy = o[1] - p0[1], sz = o[2] - p0[2];
+  float qx = sy * e1z - sz * e1y, qy = sz * e1x - sx * e1z, qz = sx * e1y - sy * e1x;
   float inv = 1.0f / det;
-  float s[3] = {o[0] - p0[0], o[1] - p0[1], o[2] - p0[2]};
-  float b1 = (s[0] * pv[0] + s[1] * pv[1] + s[2] * pv[2]) * inv;
-  if (b1 < 0.0f || b1 > 1.0f) return 0;
-  float q[3] = {s[1] * e1[2] - s[2] * e1[1], s[2] * e1[0] - s[0] * e1[2], s[0] * e1[1] - s[1] * e1[0]};
-  float b2 = (d[0] * q[0] + d[1] * q[1] + d[2] * q[2]) * inv;
-  if (b2 < 0.0f || b1 + b2 > 1.0f) return 0;
-  *t_out = (e2[0] * q[0] + e2[1] * q[1] + e2[2] * q[2]) * inv;
-  return 1;
+  float b1 = (sx * pvx + sy * pvy + sz * pvz) * inv;
+  float b2 = (d[0] * qx + d[1] * qy + d[2] * qz) * inv;
+  *t_out = (e2x * qx + e2y * qy + e2z * qz) * inv;
+  return (fabsf(det) >= EPS_DET) & (b1 >= 0.0f) & (b1 <= 1.0f) & (b2 >= 0.0f) & (b1 + b2 <= 1.0f);
 }
 
-/* Hits of one ray inside one cell, appended in depth order. Returns the new count. */
+/* Hits of one ray inside one cell, appended in depth order. Returns the new count.
+ * The 12 candidate quads use the vertices of the cells c + delta with delta in {-1,0,1}^3 and at
+ * least one zero component (19 cells); each is computed once per cell visit. */
 static int cell_hits(int N, const float *offsets, float lim, const float *o, const float *d, const int *c,
                      int cell_flat, float t0, float t1, int count, int cap, int32_t *qt,
                      int32_t *cell_out, float *t_out, int *overflow) {
   int start = count;
+  float vcache[27][3];
+  uint32_t have = 0;
   for (int a = 0; a < 3; ++a) {
     int u = (a + 1) % 3, v = (a + 2) % 3;
     for (int du = 0; du < 2; ++du) {
@@ -63,20 +66,24 @@ static int cell_hits(int N, const float *offsets, float lim, const float *o, con
         q[u] -= du;
         q[v] -= dv;
         if (q[u] < 0 || q[v] < 0 || q[u] > N - 2 || q[v] > N - 2) continue;
-        int c10[3] = {q[0], q[1], q[2]}, c11[3], c01[3] = {q[0], q[1], q[2]};
-        c10[u] += 1;
-        c01[v] += 1;
-        c11[0] = c10[0]; c11[1] = c10[1]; c11[2] = c10[2];
-        c11[v] += 1;
-        float p00[3], p10[3], p11[3], p01[3];
-        vertex(N, offsets, lim, q, p00);
-        vertex(N, offsets, lim, c10, p10);
-        vertex(N, offsets, lim, c11, p11);
-        vertex(N, offsets, lim, c01, p01);
+        /* corners V00, V10, V11, V01 as offsets from c in {-1,0,1}^3 */
+        float *p[4];
+        for (int corner = 0; corner < 4; ++corner) {
+          int e[3] = {q[0] - c[0], q[1] - c[1], q[2] - c[2]};
+          if (corner == 1 || corner == 2) e[u] += 1;
+          if (corner == 2 || corner == 3) e[v] += 1;
+          int slot = (e[0] + 1) * 9 + (e[1] + 1) * 3 + (e[2] + 1);
+          if (!(have & (1u << slot))) {
+            int cc[3] = {c[0] + e[0], c[1] + e[1], c[2] + e[2]};
+            vertex(N, offsets, lim, cc, vcache[slot]);
+            have |= 1u << slot;
+          }
+          p[corner] = vcache[slot];
+        }
         int32_t quad_id = a * N * N * N + flat(N, q[0], q[1], q[2]);
         for (int tri = 0; tri < 2; ++tri) {
           float t;
-          int hit = tri == 0 ? tri_hit(o, d, p00, p10, p11, &t) : tri_hit(o, d, p00, p11, p01, &t);
+          int hit = tri == 0 ? tri_hit(o, d, p[0], p[1], p[2], &t) : tri_hit(o, d, p[0], p[2], p[3], &t);
           if (!hit || t < t0 || t >= t1) continue;
           /* insertion into this cell's sorted run; when full, the farthest hit of this cell
            * gives way to a nearer one (earlier cells' hits are all nearer) */
@@ -104,10 +111,13 @@ static int cell_hits(int N, const float *offsets, float lim, const float *o, con
   return count;
 }
 
+/* macro: occupancy of BxBxB blocks of cells (M = ceil(N / B) per axis), any cell occupied. A ray
+ * jumps over an empty block in one step instead of walking its cells. Pass B = 0 for none. */
 int hnerf_trace(int R, const float *orig, const float *dir, const float *tnear, const float *tfar,
-                int N, const float *offsets, float lim, const uint8_t *occ, int cap, int32_t *out_qt,
-                int32_t *out_cell, float *out_t, int32_t *out_count) {
+                int N, const float *offsets, float lim, const uint8_t *occ, const uint8_t *macro, int B,
+                int cap, int32_t *out_qt, int32_t *out_cell, float *out_t, int32_t *out_count) {
   int overflowed = 0;
+  int M = B > 0 ? (N + B - 1) / B : 0;
 #pragma omp parallel for schedule(dynamic, 64) reduction(+ : overflowed)
   for (int r = 0; r < R; ++r) {
     const float *o = orig + 3 * (int64_t)r;
@@ -118,22 +128,45 @@ int hnerf_trace(int R, const float *orig, const float *dir, const float *tnear, 
     int count = 0, overflow = 0;
     float t = tnear[r], t_end = tfar[r];
     if (!(t < t_end)) { out_count[r] = 0; continue; }
-    /* start cell: nudge inside to avoid landing exactly on the box face */
     int c[3], step[3];
-    float tmax[3];
+    float inv[3], tmax[3];
     for (int k = 0; k < 3; ++k) {
-      float p = o[k] + t * d[k];
-      int ci = (int)floorf(p);
-      if (ci < 0) ci = 0;
-      if (ci > N - 1) ci = N - 1;
-      c[k] = ci;
+      int ci = (int)floorf(o[k] + t * d[k]);
+      c[k] = ci < 0 ? 0 : (ci > N - 1 ? N - 1 : ci);
       step[k] = d[k] > 0.0f ? 1 : (d[k] < 0.0f ? -1 : 0);
-      tmax[k] = INFINITY;
+      inv[k] = step[k] != 0 ? 1.0f / d[k] : 0.0f;
     }
     while (t < t_end) {
-      /* recompute the boundaries from the cell index (no drift from accumulation) */
+      if (M) {
+        int b[3] = {c[0] / B, c[1] / B, c[2] / B};
+        if (!macro[(b[0] * M + b[1]) * M + b[2]]) {
+          /* leave the empty block: exit t over the three axes, then the cell just past it */
+          float tb = INFINITY;
+          int axis = 0;
+          for (int k = 0; k < 3; ++k) {
+            if (step[k] == 0) continue;
+            int edge = (b[k] + (step[k] > 0)) * B;
+            if (edge > N) edge = N;
+            float tk = ((float)edge - o[k]) * inv[k];
+            if (tk < tb) { tb = tk; axis = k; }
+          }
+          if (!(tb < t_end)) break;
+          if (tb > t) t = tb;
+          int next = step[axis] > 0 ? (b[axis] + 1) * B : b[axis] * B - 1;
+          if (next < 0 || next >= N) break;
+          for (int k = 0; k < 3; ++k) {
+            if (k == axis) { c[k] = next; continue; }
+            int ci = (int)floorf(o[k] + t * d[k]);
+            ci = ci < 0 ? 0 : (ci > N - 1 ? N - 1 : ci);
+            /* never step backwards (rounding at a block edge): the walk stays monotone */
+            if ((step[k] > 0 && ci > c[k]) || (step[k] < 0 && ci < c[k])) c[k] = ci;
+          }
+          continue;
+        }
+      }
+      /* boundaries recomputed from the cell index (no drift from accumulation) */
       for (int k = 0; k < 3; ++k)
-        if (step[k] != 0) tmax[k] = ((float)(c[k] + (step[k] > 0)) - o[k]) / d[k];
+        tmax[k] = step[k] != 0 ? ((float)(c[k] + (step[k] > 0)) - o[k]) * inv[k] : INFINITY;
       int axis = tmax[0] < tmax[1] ? (tmax[0] < tmax[2] ? 0 : 2) : (tmax[1] < tmax[2] ? 1 : 2);
       float t_exit = tmax[axis] < t_end ? tmax[axis] : t_end;
       if (t_exit > t) {

@@ -1,0 +1,196 @@
+"""End to end: a tiny trained run is baked; the files parse back with the counts the manifest
+states; the reference render of the asset matches the binary model's render; bad runs and bad
+outputs give one clear error and leave nothing behind; the CLI entry points work.
+
+The run (``tiny`` preset, 200 steps on lego_100 at 50 x 50 px, about a minute) and its asset are
+made once per session.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from PIL import Image
+
+from heritage_nerf.bake import BakeError, bake_run
+from heritage_nerf.bake.visibility import candidate_mask, search_grid
+
+REPO = Path(__file__).resolve().parents[2]
+SAMPLE = REPO / "samples" / "lego_100"
+DOWNSCALE = 2
+
+
+@pytest.fixture(scope="session")
+def tiny_run(tmp_path_factory) -> Path:
+    from heritage_nerf.training import train
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        out = tmp_path_factory.mktemp("bake") / "run"
+        train(SAMPLE, out, preset="tiny", steps=200, downscale=DOWNSCALE, device="cpu", sink=None,
+              overrides={"max_rays": 1024, "hits_per_step": 8192})
+    finally:
+        torch.set_num_threads(before)
+    return out
+
+
+@pytest.fixture(scope="session")
+def tiny_asset(tiny_run, tmp_path_factory):
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        out = tmp_path_factory.mktemp("asset") / "lego"
+        report = bake_run(tiny_run, out, extra_views=32, device="cpu")
+    finally:
+        torch.set_num_threads(before)
+    return out, report
+
+
+def _manifest(asset: Path) -> dict:
+    return json.loads((asset / "manifest.json").read_text())
+
+
+def test_files_parse_back_with_the_stated_counts(tiny_asset):
+    trimesh = pytest.importorskip("trimesh")
+    asset, report = tiny_asset
+    man = _manifest(asset)
+    assert man["format"] == "heritage-nerf-asset" and man["version"] == 1
+    assert sorted(p.name for p in asset.iterdir()) == sorted(
+        ["manifest.json", "mlp.json"] + [p[k] for p in man["pages"] for k in ("obj", "feat0", "feat1")])
+    kept = man["counts"]["kept"]
+    assert kept > 0 and sum(p["quads"] for p in man["pages"]) == kept
+    occupied = 0
+    for i, p in enumerate(man["pages"]):
+        assert p["obj"] == f"shape{i}.obj" and p["feat0"] == f"shape{i}.pngfeat0.png"
+        mesh = trimesh.load(asset / p["obj"], process=False, maintain_order=True)
+        assert mesh.vertices.shape == (4 * p["quads"], 3) and mesh.faces.shape == (2 * p["quads"], 3)
+        assert mesh.visual.uv.shape == (4 * p["quads"], 2)
+        assert (mesh.visual.uv >= 0).all() and (mesh.visual.uv <= 1).all()
+        lo, hi = np.array(man["scene_box"])
+        assert (mesh.vertices >= lo - 1e-4).all() and (mesh.vertices <= hi + 1e-4).all()
+        for k in ("feat0", "feat1"):
+            with Image.open(asset / p[k]) as im:
+                assert im.mode == "RGBA" and im.size == (p["width"], p["height"])
+        f0 = np.asarray(Image.open(asset / p["feat0"]))
+        f1 = np.asarray(Image.open(asset / p["feat1"]))
+        empty = f0[..., 0] == 0
+        assert (f0[empty] == 0).all() and (f1[empty] == 0).all()
+        occupied += int((~empty).sum())
+    assert occupied == man["counts"]["occupied_texels"]
+    mlp = json.loads((asset / "mlp.json").read_text())
+    assert mlp["obj_num"] == len(man["pages"])
+    widths = [len(mlp["0_weights"])] + [len(mlp[f"{i}_bias"]) for i in range(len(man["mlp"]["layers"]) - 1)]
+    assert widths == man["mlp"]["layers"] == [11, 16, 16, 3]
+    assert man["bytes"] == {k: v for k, v in report.bytes.items() if k != "manifest.json"}
+    assert report.total_mb == pytest.approx(sum(f.stat().st_size for f in asset.iterdir()) / 1e6)
+
+
+def test_counts_are_consistent(tiny_run, tiny_asset):
+    from heritage_nerf.training import load_model
+
+    asset, _ = tiny_asset
+    c = _manifest(asset)["counts"]
+    assert 0 < c["kept"] <= c["hit"] <= c["candidates"]
+    model, *_ = load_model(tiny_run, "cpu")
+    assert c["candidates"] == int(candidate_mask(search_grid(model), model.res).sum())
+    P = _manifest(asset)["patch"]
+    assert c["kept"] <= c["occupied_texels"] <= c["kept"] * P * P
+    assert c["views"] == 100 + 32 and c["extra_views"] == 32 and c["rays"] == c["views"] * 50 * 50 * 4
+
+
+def test_reference_render_matches_the_binary_model(tiny_run, tiny_asset):
+    from heritage_nerf.data import load_scene
+    from heritage_nerf.eval.metrics import psnr
+    from heritage_nerf.eval.run_eval import shipped_render_options
+    from heritage_nerf.models.views import render_view, scene_camera
+    from heritage_nerf.render import load_asset, render_asset
+    from heritage_nerf.training import load_model
+
+    asset_dir, _ = tiny_asset
+    model, info, _, _ = load_model(tiny_run, "cpu")
+    assert shipped_render_options(info.config) == {"supersample": 2, "quantize": True}
+    asset = load_asset(asset_dir)
+    scene = load_scene(SAMPLE, "test", DOWNSCALE)
+    for i in (0, 3):
+        cam = scene_camera(scene, i)
+        want = render_view(model, cam, scene.background, binary=True, supersample=2, quantize=True)
+        got = render_asset(asset, cam)
+        assert float(want["acc_binary"].mean()) > 0.05  # the model shows something
+        assert psnr(got["rgb"], want["rgb_binary"]) >= 35.0
+        assert (got["acc"] - want["acc_binary"]).abs().mean() < 0.01
+
+
+def test_run_without_checkpoint_is_refused_and_leaves_nothing(tiny_run, tmp_path):
+    run = tmp_path / "run"
+    run.mkdir()
+    shutil.copy(tiny_run / "config.json", run / "config.json")
+    out = tmp_path / "assets" / "x"
+    with pytest.raises(BakeError, match="no checkpoint"):
+        bake_run(run, out)
+    with pytest.raises(BakeError, match="not a training run"):
+        bake_run(tmp_path / "nowhere", out)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
+
+
+def test_unwritable_output_is_refused_and_leaves_nothing(tiny_run, tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a directory")
+    with pytest.raises(BakeError, match="cannot write"):
+        bake_run(tiny_run, blocker / "asset", extra_views=0)
+    with pytest.raises(BakeError, match="not a directory"):
+        bake_run(tiny_run, blocker, extra_views=0)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
+
+
+def test_existing_asset_is_kept_unless_forced(tiny_run, tmp_path):
+    out = tmp_path / "asset"
+    out.mkdir()
+    (out / "precious.txt").write_text("x")
+    with pytest.raises(BakeError, match="not empty"):
+        bake_run(tiny_run, out, extra_views=0)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["asset"]
+    assert (out / "precious.txt").exists()
+
+
+def test_cli_bake_eval_and_render(tiny_run, tiny_asset, tmp_path, capsys):
+    from heritage_nerf.cli.eval_asset import run_asset
+    from heritage_nerf.cli.main import UsageError, main
+    from heritage_nerf.render import cli_render_asset
+
+    assert main(["bake", "--run", str(tmp_path / "nowhere"), "--out", str(tmp_path / "a")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "not a training run" in err[0]
+    out = tmp_path / "forced"
+    out.mkdir()
+    (out / "old").write_text("x")
+    torch.set_num_threads(1)
+    assert main(["bake", "--run", str(tiny_run), "--out", str(out), "--extra-views", "0", "--force",
+                 "--device", "cpu"]) == 0
+    text = capsys.readouterr().out
+    assert "kept" in text and "MB" in text and not (out / "old").exists()
+    assert _manifest(out)["counts"]["extra_views"] == 0
+
+    asset, _ = tiny_asset
+    args = argparse.Namespace(asset=str(asset), data=None, split="test", downscale=None, json=True, device="cpu")
+    assert run_asset(args) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert set(res["baked"]) == {"psnr", "ssim", "lpips"} and res["views"] == 25
+    assert 0 < res["asset_mb"] < 20 and res["baked"]["psnr"] > 12
+    with pytest.raises(UsageError, match="not a baked asset"):
+        run_asset(argparse.Namespace(**{**vars(args), "asset": str(tmp_path)}))
+
+    frames = tmp_path / "frames"
+    rargs = argparse.Namespace(asset=str(asset), data=str(SAMPLE), split="val", downscale=None, out=str(frames),
+                               device="cpu")
+    assert cli_render_asset(rargs) == 0
+    names = sorted(p.name for p in frames.iterdir())
+    assert len(names) == 10 and "r_0.png" in names and "r_10.png" in names
+    with Image.open(frames / "r_0.png") as im:
+        assert im.size == (50, 50) and im.mode == "RGB"
