@@ -4,6 +4,8 @@ VENV    := .venv
 BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 export PIP_DISABLE_PIP_VERSION_CHECK := 1
+# OpenMP threads must sleep, not spin, while waiting (see src/heritage_nerf/__init__.py)
+export OMP_WAIT_POLICY ?= PASSIVE
 
 .PHONY: install demo test test-all bench lint clean
 
