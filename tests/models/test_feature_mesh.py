@@ -140,6 +140,9 @@ def test_gradients_reach_every_parameter():
     o, d = make_rays(12)
     _loss(m.render(o, d, BG)).backward()
     for name, p in m.named_parameters():
+        if name.startswith("snap_"):  # the frozen snapshot of the continuous model
+            assert not p.requires_grad and p.grad is None, name
+            continue
         assert p.grad is not None, name
         assert bool(torch.isfinite(p.grad).all()), name
         if name.endswith("weight") or name in ("table", "offsets"):
@@ -214,3 +217,19 @@ def test_colour_mlp_export_layout_and_numpy_forward():
     with torch.no_grad():
         want = mlp.rgb(f, d).numpy()
     assert np.allclose(rgb, want, atol=1e-6)
+
+
+def test_frozen_continuous_model_is_the_snapshot():
+    """After freeze_opacity, fine-tuning texture features must not change the continuous model."""
+    m = make_model()
+    o, d = make_rays(12)
+    before = m.render(o, d, BG, binary=False)["rgb"]
+    m.freeze_opacity()
+    with torch.no_grad():
+        m.table.add_(0.3 * torch.randn_like(m.table))
+        for p in m.colour_mlp.parameters():
+            p.add_(0.3)
+    after = m.render(o, d, BG, binary=False)["rgb"]
+    assert torch.allclose(before, after, atol=1e-6)
+    moved = m.render(o, d, BG, continuous=False)["rgb_binary"]
+    assert moved.shape == (12, 3)

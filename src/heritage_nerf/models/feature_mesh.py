@@ -78,6 +78,10 @@ class FeatureMesh(nn.Module):
                                out_bias=math.log(cfg.init_opacity / (1 - cfg.init_opacity)))
         self.texture_mlp = MLP([cfg.feature_dim, cfg.hidden, TEXTURE_DIM])
         self.colour_mlp = ColourMLP(TEXTURE_DIM, cfg.colour_hidden, cfg.colour_layers)
+        # The continuous model as it was when opacity froze (with frozen_table): the last stage
+        # fine-tunes texture and colour for the binary model only, so it would drift otherwise.
+        self.snap_texture_mlp = MLP([cfg.feature_dim, cfg.hidden, TEXTURE_DIM]).requires_grad_(False)
+        self.snap_colour_mlp = ColourMLP(TEXTURE_DIM, cfg.colour_hidden, cfg.colour_layers).requires_grad_(False)
         self.register_buffer("occupancy", torch.ones(n ** 3, dtype=torch.bool))
         # once opacity is frozen: the (sparser) grid that binary rendering searches
         self.register_buffer("occupancy_binary", torch.zeros(0, dtype=torch.bool))
@@ -123,6 +127,8 @@ class FeatureMesh(nn.Module):
     def freeze_opacity(self) -> None:
         """Snapshot the table for the opacity branch: geometry is fixed from now on."""
         self.frozen_table = self.table.detach().clone()
+        self.snap_texture_mlp.load_state_dict(self.texture_mlp.state_dict())
+        self.snap_colour_mlp.load_state_dict(self.colour_mlp.state_dict())
         self.offsets.requires_grad_(False)
         for p in self.opacity_mlp.parameters():
             p.requires_grad_(False)
@@ -141,10 +147,10 @@ class FeatureMesh(nn.Module):
             h = self.features(cell, frac)
         return torch.sigmoid(self.opacity_mlp(h)[:, 0])
 
-    def texture_at(self, h: torch.Tensor, quantize: bool = False) -> torch.Tensor:
+    def texture_at(self, h: torch.Tensor, quantize: bool = False, mlp=None) -> torch.Tensor:
         """``[M, 8]`` texture features in [0, 1]; ``quantize`` rounds them to 8 bits with a
         straight-through gradient (what baking stores)."""
-        f = torch.sigmoid(self.texture_mlp(h))
+        f = torch.sigmoid((mlp or self.texture_mlp)(h))
         if quantize:
             f = f + (torch.round(f * 255) / 255 - f).detach()
         return f
@@ -235,6 +241,16 @@ class FeatureMesh(nn.Module):
         codes of the hits), ``overflow`` (rays cut at ``max_hits``) and, for the continuous
         model, ``hit_cell`` / ``hit_weight`` (``[M]`` flat cell and compositing weight of each hit).
         """
+        if self.opacity_frozen and continuous and binary:
+            if supersample > 1:
+                raise ValueError("render the continuous and the supersampled binary model separately")
+            a = self.render(origins, dirs, background, continuous=True, binary=False, near=near,
+                            colour_eps=colour_eps)
+            b = self.render(origins, dirs, background, continuous=False, binary=True,
+                            supersample=supersample, quantize=quantize, near=near)
+            return {**a, **{k: v for k, v in b.items() if k.endswith("_binary")}}
+        # once opacity is frozen, "continuous" means the snapshot taken at that moment
+        snap = self.opacity_frozen and continuous
         R = origins.shape[0]
         dev = origins.device
         og, dg = self.to_grid(origins, dirs)
@@ -259,7 +275,7 @@ class FeatureMesh(nn.Module):
             cijk, frac = self._texel_points(qt_h, b1, b2)
         else:
             cijk = quads.unflatten_index(cell_h, n)
-        h = self.features(cijk, frac)
+        h = self.features(cijk, frac, self.frozen_table if snap else None)
         alpha_h = self.alpha_at(cijk, frac, h)
         scatter = lambda v, width=None: _scatter(v, lin, R, K, width)  # noqa: E731
         alpha = scatter(alpha_h)
@@ -286,11 +302,12 @@ class FeatureMesh(nn.Module):
         sel_idx = sel.nonzero()[:, 0]
         lin_s = lin.index_select(0, sel_idx)
         dirs_s = dirs.index_select(0, lin_s // max(K, 1))
-        f = self.texture_at(h.index_select(0, sel_idx), quantize)
+        f = self.texture_at(h.index_select(0, sel_idx), quantize, self.snap_texture_mlp if snap else None)
+        colour_mlp = self.snap_colour_mlp if snap else self.colour_mlp
         feats = _scatter(f, lin_s, R, K, TEXTURE_DIM)
 
         if continuous:
-            rgb_h = self.colour_mlp.rgb(f, dirs_s)
+            rgb_h = colour_mlp.rgb(f, dirs_s)
             colours = _scatter(rgb_h, lin_s, R, K, 3)
             out["rgb"] = comp.composite(w, colours, T_final, background)
             out["depth"] = (w * tgrid).sum(1)
