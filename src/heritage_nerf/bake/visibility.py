@@ -104,11 +104,13 @@ def sphere_cameras(centre: torch.Tensor, radius: float, template: Camera, n: int
 
 
 @torch.no_grad()
-def first_opaque(model, origins: torch.Tensor, dirs: torch.Tensor, window: int = 4):
+def first_opaque(model, origins: torch.Tensor, dirs: torch.Tensor, window: int = 4,
+                 macro: torch.Tensor | None = None):
     """First opaque hit of world rays ``origins, dirs [R, 3]`` (unit ``dirs``) on the binary model.
 
     Hits are examined in depth order in growing windows (``window``, then twice as many, ...),
     and only for rays still without an opaque hit: most rays stop at their first few hits.
+    ``macro``: the search grid's ``quads.macro_occupancy`` (a speed-up of the tracer), if known.
 
     Returns: ``(first [R] int64 quad id or -1, hit [M] int64 quad ids of every hit (repeats),
     overflow)``.
@@ -117,7 +119,8 @@ def first_opaque(model, origins: torch.Tensor, dirs: torch.Tensor, window: int =
     og, dg = model.to_grid(origins, dirs)
     tn, tf = ray_box(og, dg, torch.zeros(3, device=dev), torch.full((3,), float(n), device=dev), 0.0)
     cap = model.cfg.max_hits or 4 * n
-    qt, _, _, valid, over = quads.trace(og, dg, tn, tf, model.offsets, search_grid(model), n, cap)
+    qt, _, _, valid, over = quads.trace(og, dg, tn, tf, model.offsets, search_grid(model), n, cap,
+                                        macro=macro)
     R, K = valid.shape
     first = torch.full((R,), -1, dtype=torch.long, device=dev)
     hit = qt[valid] // 2
@@ -171,10 +174,11 @@ def find_visible(model, cameras: list[Camera], supersample: int = 2, chunk: int 
     kept = torch.zeros(3 * n ** 3, dtype=torch.bool, device=dev)
     hit = torch.zeros_like(kept)
     rays = overflow = 0
+    macro = quads.macro_occupancy(search_grid(model), n, quads.macro_block(n))
     for i, cam in enumerate(cameras):
         o, d = camera_ray_batch(cam, dev, supersample)
         for a in range(0, o.shape[0], chunk):
-            first, h, over = first_opaque(model, o[a:a + chunk], d[a:a + chunk])
+            first, h, over = first_opaque(model, o[a:a + chunk], d[a:a + chunk], macro=macro)
             kept[first[first >= 0]] = True
             hit[h] = True
             overflow += int(over)
