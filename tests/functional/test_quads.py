@@ -331,3 +331,19 @@ def test_macro_block_skipping_finds_the_same_hits(N):
     b = quads.trace(o, d, tn, tf, off, occ, N, macro=macro)
     assert int(a[3].sum()) > 100
     assert torch.equal(a[3], b[3]) and torch.equal(a[0], b[0]) and torch.allclose(a[2], b[2])
+
+
+@pytest.mark.skipif(not native.available(), reason="native kernels unavailable")
+def test_cap_hint_gives_the_same_hits():
+    torch.manual_seed(2)
+    N = 10
+    off = (torch.rand(N ** 3, 3) - 0.5) * 0.9
+    occ = torch.rand(N ** 3) < 0.6
+    o = torch.rand(300, 3) * N * 3 - N
+    d = torch.rand(300, 3) * N - o
+    d = d / d.norm(dim=1, keepdim=True)
+    tn, tf = ray_box(o, d, torch.zeros(3), torch.full((3,), float(N)))
+    a = quads.trace(o, d, tn, tf, off, occ, N, cap=200)
+    b = quads.trace(o, d, tn, tf, off, occ, N, cap=200, cap_hint=3)
+    assert int(a[3].sum(1).max()) > 3  # the hint really was too small for some rays
+    assert torch.equal(a[3], b[3]) and torch.equal(a[0], b[0]) and torch.equal(a[2], b[2])

@@ -195,7 +195,7 @@ def macro_block(res: int) -> int:
 
 
 def trace(origins, dirs, t_near, t_far, offsets, occupancy, res: int, cap: int = 1024,
-          use_native: bool | None = None, macro: torch.Tensor | None = None):
+          use_native: bool | None = None, macro: torch.Tensor | None = None, cap_hint: int = 0):
     """Every hit of rays with the quads in occupied cells, in depth order (no gradients).
 
     Args:
@@ -205,6 +205,9 @@ def trace(origins, dirs, t_near, t_far, offsets, occupancy, res: int, cap: int =
         cap: at most this many hits per ray are kept (the nearest).
         macro: optional :func:`macro_occupancy` of ``occupancy`` (block :func:`macro_block`),
             a speed-up of the compiled search only.
+        cap_hint: expected most hits of a ray: the compiled search first keeps this many per ray
+            (small output rows are much cheaper) and searches the rays that filled them again
+            with ``cap``. Same result either way.
         use_native: force (True) or forbid (False) the compiled kernel; default: when available.
 
     Returns: ``(qt [R, K] int64, cell [R, K] int64, t [R, K], valid [R, K] bool, overflowed)``.
@@ -212,8 +215,18 @@ def trace(origins, dirs, t_near, t_far, offsets, occupancy, res: int, cap: int =
     want = native.available() if use_native is None else use_native
     dev = origins.device
     if want and dev.type == "cpu":
+        first = min(cap, cap_hint) if cap_hint > 0 else cap
         qt, cell, t, count, over = native.trace(origins, dirs, t_near, t_far, offsets, OFFSET_LIMIT,
-                                                occupancy, res, cap, macro, macro_block(res))
+                                                occupancy, res, first, macro, macro_block(res))
+        if over and first < cap:
+            redo = (count >= first).nonzero()[:, 0]
+            q2, c2, t2, n2, over = native.trace(origins[redo], dirs[redo], t_near[redo], t_far[redo],
+                                                offsets, OFFSET_LIMIT, occupancy, res, cap, macro,
+                                                macro_block(res))
+            k = max(qt.shape[1], q2.shape[1])
+            qt, cell, t = (torch.nn.functional.pad(x, (0, k - x.shape[1])) for x in (qt, cell, t))
+            qt[redo, :q2.shape[1]], cell[redo, :q2.shape[1]], t[redo, :q2.shape[1]] = q2, c2, t2
+            count[redo] = n2
     else:
         verts = vertex_positions(offsets.detach(), cell_centres(res, offsets.device))
         qt, cell, t, count, over = trace_reference(origins, dirs, t_near, t_far, verts, occupancy, res, cap)

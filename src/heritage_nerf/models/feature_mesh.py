@@ -260,8 +260,11 @@ class FeatureMesh(nn.Module):
         occ = self.occupancy
         if binary and not continuous and self.occupancy_binary.numel():
             occ = self.occupancy_binary
+        hint = self.__dict__.get("_cap_hint", 64)
         qt, cell, _, valid, over = quads.trace(og, dg, tn, tf, self.offsets, occ, n, cap,
-                                               macro=self._macro(occ))
+                                               macro=self._macro(occ), cap_hint=hint)
+        # next time, rows a little wider than this batch's longest (rays are alike step to step)
+        self.__dict__["_cap_hint"] = max(16, 2 * valid.shape[1])
         K = valid.shape[1]
         # Hits are addressed by their flat index in the [R, K] layout: index_select / index_copy
         # on one dimension are far cheaper on the CPU than 2-D advanced indexing.

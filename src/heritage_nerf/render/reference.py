@@ -69,7 +69,7 @@ def shade(layers, feats: torch.Tensor, covered: torch.Tensor, dirs: torch.Tensor
 
 @torch.no_grad()
 def render_asset(asset: Asset, camera: Camera, supersample: int | None = None,
-                 background: torch.Tensor | None = None, max_pairs: int = 1 << 22) -> dict:
+                 background: torch.Tensor | None = None, max_pairs: int = 1 << 21) -> dict:
     """Render ``asset`` from ``camera`` on the asset's device.
 
     Args:

@@ -58,6 +58,16 @@ static int cell_hits(int N, const float *offsets, float lim, const float *o, con
   int start = count;
   float vcache[27][3];
   uint32_t have = 0;
+  /* The 19 neighbour vertices are scattered over a 25 MB array: request them all at once so
+   * the cache misses overlap instead of stalling one after another. */
+  for (int e0 = -1; e0 <= 1; ++e0)
+    for (int e1 = -1; e1 <= 1; ++e1)
+      for (int e2 = -1; e2 <= 1; ++e2) {
+        if (e0 && e1 && e2) continue;
+        int x = c[0] + e0, y = c[1] + e1, z = c[2] + e2;
+        if (x < 0 || y < 0 || z < 0 || x >= N || y >= N || z >= N) continue;
+        __builtin_prefetch(offsets + 3 * (int64_t)flat(N, x, y, z));
+      }
   for (int a = 0; a < 3; ++a) {
     int u = (a + 1) % 3, v = (a + 2) % 3;
     for (int du = 0; du < 2; ++du) {
