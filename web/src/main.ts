@@ -1,0 +1,150 @@
+/**
+ * Page entry: reads the URL options, loads the asset, builds the overlays and exposes
+ * `window.heritageViewer` for tests and automation (docs/viewer.md).
+ *
+ * URL options: `asset=URL` (default `asset/`, where `hnerf view` serves it), `ui=0` (no
+ * overlays), `output=rgb|depth|plain`, `scale=S` (resolution scale), `up=z|y|x,y,z` (orbit up,
+ * default +z), `path=URL` (a camera-path JSON to load).
+ */
+
+import './style.css';
+
+import { loadAsset } from './asset';
+import { CameraPath, parseCameraPath, samplePath, type Pose } from './camera-path';
+import { PathPlayer, download, recordPath } from './player';
+import { LoadingOverlay, PathPanel, SettingsPanel, StatsOverlay, showError } from './ui';
+import { Viewer, type CameraSpec, type OutputMode, type ViewerStats } from './viewer';
+
+export interface HeritageViewerApi {
+  ready: Promise<void>;
+  error: string | null;
+  setCamera(spec: CameraSpec): void;
+  getCamera(): CameraSpec;
+  renderFrame(): void;
+  stats(): ViewerStats;
+  setOutput(mode: OutputMode): void;
+  setResolutionScale(s: number): void;
+  depthRange(): [number, number];
+  loadCameraPath(json: unknown): void;
+  getCameraPath(): unknown;
+  play(loop?: boolean): void;
+  pause(): void;
+  seek(t: number): void;
+  /** Evaluate a camera path JSON at the given times without touching the view. */
+  samplePath(json: unknown, times: number[]): Pose[];
+  record(opts?: { download?: boolean }): Promise<{ bytes: number; mimeType: string; seconds: number }>;
+  benchmark(frames?: number): number;
+  viewer: Viewer;
+}
+
+declare global {
+  interface Window {
+    heritageViewer: HeritageViewerApi;
+  }
+}
+
+function parseUp(s: string | null): [number, number, number] {
+  if (!s || s === 'z') return [0, 0, 1];
+  if (s === 'y') return [0, 1, 0];
+  const v = s.split(',').map(Number);
+  return v.length === 3 && v.every(Number.isFinite) ? (v as [number, number, number]) : [0, 0, 1];
+}
+
+function nextFrame(): Promise<void> {
+  return new Promise((r) => requestAnimationFrame(() => r()));
+}
+
+const params = new URLSearchParams(location.search);
+const showUi = params.get('ui') !== '0';
+const app = document.getElementById('app') as HTMLElement;
+if (!showUi) document.body.classList.add('hv-no-ui');
+
+let resolveReady!: () => void;
+let rejectReady!: (e: Error) => void;
+const ready = new Promise<void>((res, rej) => { resolveReady = res; rejectReady = rej; });
+ready.catch(() => {});
+
+function fail(title: string, e: unknown): void {
+  const msg = e instanceof Error ? e.message : String(e);
+  api.error = msg;
+  showError(app, title, msg);
+  rejectReady(new Error(msg));
+}
+
+const probe = document.createElement('canvas').getContext('webgl2');
+const viewer = probe ? new Viewer(app, { up: parseUp(params.get('up')) }) : (null as unknown as Viewer);
+const player = probe ? new PathPlayer(viewer) : (null as unknown as PathPlayer);
+
+const api: HeritageViewerApi = {
+  ready,
+  error: null,
+  setCamera: (spec) => viewer.setCamera(spec),
+  getCamera: () => viewer.getCamera(),
+  renderFrame: () => viewer.renderFrame(),
+  stats: () => viewer.stats(),
+  setOutput: (mode) => viewer.setOutput(mode),
+  setResolutionScale: (s) => viewer.setResolutionScale(s),
+  depthRange: () => viewer.depthRange(),
+  loadCameraPath: (json) => player.setPath(CameraPath.fromJSON(typeof json === 'string' ? JSON.parse(json) : json)),
+  getCameraPath: () => player.path.toJSON(),
+  play: (loop = true) => player.play({ loop }),
+  pause: () => player.pause(),
+  seek: (t) => player.seek(t),
+  samplePath: (json, times) => {
+    const p = parseCameraPath(typeof json === 'string' ? JSON.parse(json) : json);
+    return times.map((t) => samplePath(p, t));
+  },
+  record: async (opts = {}) => {
+    const r = await recordPath(viewer, player);
+    if (opts.download) download(r.blob, r.mimeType.includes('mp4') ? 'camera-path.mp4' : 'camera-path.webm');
+    return { bytes: r.blob.size, mimeType: r.mimeType, seconds: r.seconds };
+  },
+  benchmark: (frames) => viewer.benchmark(frames),
+  viewer,
+};
+window.heritageViewer = api;
+
+async function boot(): Promise<void> {
+  if (!probe) {
+    fail('WebGL 2 is not available', 'This browser or machine has no WebGL 2, which the viewer needs.');
+    return;
+  }
+  const assetUrl = params.get('asset') ?? 'asset/';
+  const loading = showUi ? new LoadingOverlay(app) : null;
+  let asset;
+  try {
+    asset = await loadAsset(assetUrl, (l, t, what) => loading?.progress(l, t, what));
+  } catch (e) {
+    loading?.close();
+    fail('Could not open the asset', e);
+    return;
+  }
+  loading?.close();
+  try {
+    viewer.setAsset(asset);
+    const output = params.get('output');
+    if (output) viewer.setOutput(output as OutputMode);
+    const scale = params.get('scale');
+    if (scale) viewer.setResolutionScale(Number(scale));
+    if (showUi) {
+      new StatsOverlay(app, viewer);
+      new SettingsPanel(app, viewer);
+      new PathPanel(app, viewer, player);
+    }
+    const pathUrl = params.get('path');
+    if (pathUrl) {
+      const res = await fetch(pathUrl);
+      if (!res.ok) throw new Error(`${pathUrl}: ${res.status} ${res.statusText}`);
+      api.loadCameraPath(await res.json());
+    }
+    window.addEventListener('resize', () => viewer.resize());
+    viewer.start();
+    await nextFrame();
+    await nextFrame();
+    resolveReady();
+  } catch (e) {
+    fail('The viewer failed to start', e);
+  }
+}
+
+void boot();
