@@ -13,15 +13,17 @@ install: $(STAMP)
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
-	$(BIN)/pip install -q --upgrade pip
 	$(BIN)/pip install -q -e '.[dev]'
 	$(BIN)/python -m heritage_nerf.eval.lpips_weights fetch
 	$(BIN)/python -m heritage_nerf.functional.native build
 	touch $(STAMP)
 
+DEMO_MINUTES ?= 3
 # Train on the bundled lego sample for a few minutes on CPU, then evaluate it.
+# runs/demo is the demo's own scratch run: a new demo replaces it.
 demo: install
-	$(BIN)/hnerf train --data samples/lego_100 --out runs/demo --preset fast --minutes 3
+	rm -rf runs/demo
+	$(BIN)/hnerf train --data samples/lego_100 --out runs/demo --preset fast --minutes $(DEMO_MINUTES)
 	$(BIN)/hnerf eval --run runs/demo
 
 # Every test except those marked slow (the default for CI).
@@ -35,7 +37,7 @@ bench: install
 	$(BIN)/python benchmarks/run.py
 
 lint: install
-	$(BIN)/python -m ruff check src tests || true
+	$(BIN)/python -m ruff check src tests
 
 clean:
 	rm -rf $(VENV) build runs .pytest_cache
