@@ -193,10 +193,13 @@ class Trainer:
         else:
             loss_main = losses.rgb_loss(out["rgb_binary"], target)
             loss = loss_main
+        extra = {}
         if stage < 3:
             if depth is not None and cfg.depth_weight > 0:
                 valid = depth > 0
-                loss = loss + cfg.depth_weight * losses.depth_loss(out["depth"], depth, valid)
+                dl = losses.depth_loss(out["depth"], depth, valid)
+                extra["depth_rmse"] = float(dl.detach()) ** 0.5
+                loss = loss + cfg.depth_weight * dl
             if cfg.sparsity_weight > 0:
                 loss = loss + cfg.sparsity_weight * losses.sparsity_loss(out["alpha"])
             if cfg.offset_weight > 0 and out["hits"] and m.offsets.requires_grad:
@@ -226,6 +229,7 @@ class Trainer:
         self.step += 1
         mse = float(loss_main.detach())
         return {"loss": float(loss.detach()), "psnr": -10 * math.log10(max(mse, 1e-10)), "rays": o.shape[0],
+                "extra": extra,
                 "hits_per_ray": out["hits"] / max(1, o.shape[0]), "stage": stage}
 
     # ------------------------------------------------------------------ loop
@@ -267,7 +271,8 @@ class Trainer:
         self.sink(ev.Progress(step=self.step, total_steps=self.cfg.steps, stage=stats.get("stage", self.stage),
                               fraction=f, elapsed=self.elapsed, eta=eta, loss=stats.get("loss", float("nan")),
                               psnr=stats.get("psnr", float("nan")), rays=stats.get("rays", 0),
-                              hits_per_ray=stats.get("hits_per_ray", 0.0), occupancy=self.occupied))
+                              hits_per_ray=stats.get("hits_per_ray", 0.0), occupancy=self.occupied,
+                              extra=stats.get("extra", {})))
 
     # ------------------------------------------------------------------ state
     def state_dict(self) -> dict:
