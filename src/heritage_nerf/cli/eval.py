@@ -10,8 +10,10 @@ from heritage_nerf.cli.main import UsageError
 
 def register(sub) -> None:
     p = sub.add_parser("eval", help="evaluate a run (PSNR, SSIM, LPIPS)",
-                       description="Evaluate the continuous and binary models of a run on a split.")
+                       description="Evaluate the continuous and binary models of a run, or a baked "
+                                   "asset, on a split.")
     p.add_argument("--run", help="run directory")
+    p.add_argument("--asset", help="baked asset directory (see hnerf bake) instead of a run")
     p.add_argument("--data", help="scene directory (default: the run's)")
     p.add_argument("--split", default="test", help="split to evaluate (default: test)")
     p.add_argument("--downscale", type=int, help="downscale at load time (default: the run's)")
@@ -25,8 +27,12 @@ def run(args) -> int:
 
     from heritage_nerf.training import RunError
 
-    if not args.run:
-        raise UsageError("give --run RUN_DIR")
+    if bool(args.run) == bool(args.asset):
+        raise UsageError("give exactly one of --run RUN_DIR or --asset ASSET_DIR")
+    if args.asset:
+        from heritage_nerf.cli.eval_asset import run_asset
+
+        return run_asset(args)
     bar = tqdm(total=0, desc="eval", unit="view", file=sys.stderr, leave=False, disable=None)
 
     def progress(done, total):

@@ -15,6 +15,7 @@ def register(sub) -> None:
                        description="Render the views of a split with a trained run (one PNG per view, "
                                    "named after the view's image).")
     p.add_argument("--run", help="run directory")
+    p.add_argument("--asset", help="baked asset directory (rendered with the reference renderer)")
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--data", help="scene directory (default: the run's)")
     p.add_argument("--split", default="test", help="split whose cameras to render (default: test)")
@@ -39,8 +40,16 @@ def run(args) -> int:
     from heritage_nerf.models.views import render_view, scene_camera
     from heritage_nerf.training import RunError, load_model
 
-    if not args.run:
-        raise UsageError("give --run RUN_DIR")
+    if bool(args.run) == bool(args.asset):
+        raise UsageError("give exactly one of --run RUN_DIR or --asset ASSET_DIR")
+    if args.asset:
+        from heritage_nerf.bake.manifest import AssetError
+        from heritage_nerf.render.cli import cli_render_asset
+
+        try:
+            return cli_render_asset(args)
+        except AssetError as e:
+            raise UsageError(str(e))
     try:
         model, info, _, extra = load_model(args.run, args.device)
     except RunError as e:
