@@ -141,6 +141,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--max-size", type=int, default=1600)
     p.add_argument("--json", type=Path, help="also save the rows as JSON")
     p.add_argument("--keep", type=Path, help="write the scenes here instead of a temporary folder")
+    p.add_argument("--no-write", action="store_true", help="do not update benchmarks/results.md")
     args = p.parse_args(argv)
     ds = datasets_dir()
     if not ds.is_dir():
@@ -156,8 +157,15 @@ def main(argv: list[str] | None = None) -> int:
                 rows.append(run_case(name, ds, work, args.max_size))
             except (CaptureError, FileNotFoundError) as e:
                 rows.append({"case": name, "error": str(e).splitlines()[0]})
-    print(f"capture benchmark (max size {args.max_size} px, {os.cpu_count()} CPU threads, pycolmap on CPU)\n")
+    head = f"capture benchmark (max size {args.max_size} px, {os.cpu_count()} CPU threads, pycolmap on CPU)"
+    print(head + "\n")
     print(table(rows))
+    if not args.no_write:
+        sys.path.insert(0, str(REPO / "benchmarks"))
+        from results import update_section
+
+        update_section("capture", f"{head}. Command: `.venv/bin/python benchmarks/capture_bench.py`.\n\n"
+                       + table(rows), title="Capture: hnerf process on real data")
     if args.json:
         args.json.write_text(json.dumps(rows, indent=2, default=float))
     return 0
