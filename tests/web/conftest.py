@@ -1,0 +1,38 @@
+"""Fixtures of the viewer tests: a hand-made asset directory (no training) for the server tests."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+
+def make_quad_asset(root, P: int = 3):
+    """A valid one-quad asset (see tests/render/test_render_asset.py for the layout)."""
+    from heritage_nerf.bake import atlas, manifest as mf
+    from heritage_nerf.bake.bundle import write_asset
+    from heritage_nerf.bake.obj import obj_bytes
+    from heritage_nerf.bake.textures import rgba_png
+
+    pg = atlas.plan_pages(1, P, 64)[0]
+    corners = np.array([[[-1.0, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]]])
+    f0 = np.full((1, P, P, 4), 100, np.uint8)
+    f1 = np.full((1, P, P, 4), 50, np.uint8)
+    mlp = {"0_weights": np.eye(11, 3).tolist(), "0_bias": [0.0, 0.0, 0.0], "obj_num": 1}
+    pages = [{**mf.page_files(0), "quads": 1, "width": pg.width, "height": pg.height}]
+    files = {"shape0.obj": obj_bytes(corners, atlas.corner_uvs(pg)),
+             "shape0.pngfeat0.png": rgba_png(atlas.page_image(pg, f0)),
+             "shape0.pngfeat1.png": rgba_png(atlas.page_image(pg, f1)),
+             "mlp.json": json.dumps(mlp).encode()}
+    man = mf.build_manifest(pages=pages, grid=1, scene_box=[[-1, -1, -1], [1, 1, 1]], centre=[0, 0, 0],
+                            half=1.0, patch=P, mlp={"file": "mlp.json", "layers": [11, 3]},
+                            background=[1.0, 1.0, 1.0], supersample=2, counts={"kept": 1, "triangles": 2},
+                            source={}, sizes={k: len(v) for k, v in files.items()})
+    files["manifest.json"] = json.dumps(man).encode()
+    return write_asset(root, files)
+
+
+@pytest.fixture
+def quad_asset(tmp_path):
+    return make_quad_asset(tmp_path / "quad")
