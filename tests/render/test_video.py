@@ -9,7 +9,8 @@ import json
 import numpy as np
 import pytest
 
-from heritage_nerf.bake import atlas, manifest as mf
+from heritage_nerf.bake import atlas
+from heritage_nerf.bake import manifest as mf
 from heritage_nerf.bake.bundle import write_asset
 from heritage_nerf.bake.obj import obj_bytes
 from heritage_nerf.bake.textures import rgba_png
@@ -29,10 +30,10 @@ def quad_asset(tmp_path_factory):
     corners = np.array([[[-1.0, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]]])
     f0 = np.zeros((P, P, 4), np.uint8)
     f1 = np.zeros((P, P, 4), np.uint8)
-    for l in range(P):
+    for row in range(P):
         for k in range(P):
-            f0[l, k, 0] = 20 + 50 * k
-            f1[l, k, 0] = 30 + 40 * l
+            f0[row, k, 0] = 20 + 50 * k
+            f1[row, k, 0] = 30 + 40 * row
     w = np.zeros((11, 3))
     w[0, 0], w[4, 1] = 6.0, 6.0
     mlp = {"0_weights": w.tolist(), "0_bias": [-3.0, -3.0, 0.0], "obj_num": 1}
@@ -128,7 +129,8 @@ def test_cli_helper(quad_asset, tmp_path, capsys):
     bad = [
         (_args(camera_path=str(pj), out=str(tmp_path / "x.mp4")), "--asset"),
         (_args(asset=str(quad_asset), camera_path=str(pj), out=str(tmp_path / "x")), "mp4"),
-        (_args(asset=str(quad_asset), camera_path=str(tmp_path / "none.json"), out=str(tmp_path / "x.mp4")), "no such file"),
+        (_args(asset=str(quad_asset), camera_path=str(tmp_path / "none.json"), out=str(tmp_path / "x.mp4")),
+         "no such file"),
         (_args(asset=str(quad_asset), camera_path=str(pj), out=str(tmp_path / "x.mp4"), width=15), "even"),
         (_args(asset=str(tmp_path), camera_path=str(pj), out=str(tmp_path / "x.mp4")), "not a baked asset"),
     ]

@@ -10,7 +10,8 @@ import pytest
 
 def make_quad_asset(root, P: int = 3):
     """A valid one-quad asset (see tests/render/test_render_asset.py for the layout)."""
-    from heritage_nerf.bake import atlas, manifest as mf
+    from heritage_nerf.bake import atlas
+    from heritage_nerf.bake import manifest as mf
     from heritage_nerf.bake.bundle import write_asset
     from heritage_nerf.bake.obj import obj_bytes
     from heritage_nerf.bake.textures import rgba_png

@@ -131,7 +131,8 @@ def scene_camera(i: int):
 
 
 def show(page, c2w: list[float], fov: float) -> np.ndarray:
-    page.evaluate("([c, f]) => { heritageViewer.setCamera({c2w: c, fovY: f}); heritageViewer.renderFrame(); }", [c2w, fov])
+    page.evaluate("([c, f]) => { heritageViewer.setCamera({c2w: c, fovY: f}); heritageViewer.renderFrame(); }",
+                  [c2w, fov])
     return canvas_rgb(page)
 
 
