@@ -14,6 +14,10 @@ if ! command -v /usr/bin/chromium >/dev/null 2>&1; then
   $SUDO apt-get install -y -q chromium
 fi
 
+if [ ! -x "$VENV_PY" ]; then
+  echo "ci_browser_deps.sh: $VENV_PY not found (run 'make install' first)" >&2
+  exit 1
+fi
 if ! "$VENV_PY" -c "import playwright.sync_api" >/dev/null 2>&1; then
   "$VENV_PY" -m pip install -q "playwright>=1.45"
 fi

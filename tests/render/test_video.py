@@ -138,3 +138,19 @@ def test_cli_helper(quad_asset, tmp_path, capsys):
         with pytest.raises(UsageError, match=match):
             run_camera_path(args)
     assert not (tmp_path / "x.mp4").exists()
+
+
+def test_hnerf_render_camera_path(quad_asset, tmp_path):
+    """``hnerf render --asset A --camera-path P --out v.mp4`` (once cli/render.py is wired to cli/video)."""
+    from heritage_nerf.cli.main import build_parser, main
+
+    if "--camera-path" not in build_parser()._subparsers._group_actions[0].choices["render"].format_help():
+        pytest.skip("hnerf render has no --camera-path yet (cli/render.py: add_arguments / run_camera_path)")
+    pj = _path(16, 12).save(tmp_path / "p.json")
+    out = tmp_path / "v.mp4"
+    assert main(["render", "--asset", str(quad_asset), "--camera-path", str(pj), "--out", str(out),
+                 "--width", "20", "--height", "14", "--device", "cpu"]) == 0
+    frames, _, _ = _decode(out)
+    assert len(frames) == 12 and frames[0].shape == (14, 20, 3)
+    assert main(["render", "--asset", str(quad_asset), "--camera-path", str(pj), "--out", str(out),
+                 "--width", "21"]) == 2
