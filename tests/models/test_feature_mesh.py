@@ -190,9 +190,26 @@ def test_update_occupancy_threshold_and_carve():
     assert torch.equal(m.occupancy, mask)
     frac = m.update_occupancy(threshold=0.05, generator=g)
     assert torch.equal(m.occupancy, mask) and abs(frac - float(mask.float().mean())) < 1e-6
-    assert bool((m.occ_value[~mask] == 0).all())  # carved-away cells are never evaluated
     assert bool((m.occ_value[mask] > 0.05).all())
     assert m.set_binary_occupancy(0.05) == frac and torch.equal(m.occupancy_binary, mask)
+
+
+def test_corner_alpha_max_is_the_max_over_each_cells_corners():
+    m = make_model(textured=False)
+    base = float(torch.sigmoid(m.opacity_mlp(m.table[:1]))[0, 0])
+    with torch.no_grad():  # raise the opacity of corner (2, 3, 4) only
+        slot = hashgrid.corner_slots(torch.tensor([2, 3, 4]), N + 1, m.table.shape[0])
+        for scale in (3.0, -3.0, 10.0, -10.0):
+            m.table[slot] = scale * torch.ones(m.table.shape[1])
+            high = float(torch.sigmoid(m.opacity_mlp(m.table[slot][None]))[0, 0])
+            if high > base + 0.05:
+                break
+    assert high > base + 0.05
+    v = m.corner_alpha_max().reshape(N, N, N)
+    touching = torch.zeros(N, N, N, dtype=torch.bool)
+    touching[1:3, 2:4, 3:5] = True  # the 8 cells that have (2, 3, 4) as a corner
+    assert torch.allclose(v[touching], torch.full((8,), high), atol=1e-6)
+    assert torch.allclose(v[~touching], torch.full((N ** 3 - 8,), base), atol=1e-4)  # table init noise
 
 
 def test_colour_mlp_export_layout_and_numpy_forward():

@@ -157,20 +157,41 @@ class FeatureMesh(nn.Module):
 
     # ---------------------------------------------------------------- occupancy
     @torch.no_grad()
+    def corner_alpha_max(self, chunk: int = 1 << 17) -> torch.Tensor:
+        """``[N^3]`` max opacity over each cell's 8 corners (the corner features themselves).
+
+        Deterministic and cheap: every corner is evaluated once ((N+1)^3 MLP calls) and a
+        2x2x2 max-pool gives each cell its corners' max. Inside a cell the features are convex
+        combinations of the corner features, so this tracks the cell's opacity closely.
+        """
+        m = self.res + 1
+        dev = self.table.device
+        table = self.frozen_table if self.opacity_frozen else self.table
+        out = torch.empty(m ** 3, device=dev)
+        for s in range(0, m ** 3, chunk):
+            idx = torch.arange(s, min(s + chunk, m ** 3), device=dev)
+            v = torch.stack([idx // (m * m), (idx // m) % m, idx % m], dim=-1)  # x slowest
+            h = table[hashgrid.corner_slots(v, m, table.shape[0])]
+            out[idx] = torch.sigmoid(self.opacity_mlp(h)[:, 0])
+        g = out.reshape(1, 1, m, m, m)
+        return torch.nn.functional.max_pool3d(g, kernel_size=2, stride=1).reshape(-1)
+
+    @torch.no_grad()
     def update_occupancy(self, threshold: float, decay: float = 0.95, samples: int = 1,
                          fraction: float = 1.0, chunk: int = 1 << 18,
                          generator: torch.Generator | None = None) -> float:
         """Refresh the occupancy grid from the current opacity field.
 
-        Every cell's remembered value decays by ``decay``; a random ``fraction`` of the cells
-        (all of them when 1) is evaluated and takes ``max(decayed, max opacity at `samples`
-        random points in the cell)``. Random points matter: a thin surface can cross a cell
-        anywhere. A cell is searched when its value exceeds ``threshold`` and the coarse carve
-        mask (if any) keeps it. Returns the occupied fraction.
+        Every cell's remembered value decays by ``decay`` and is raised to the max opacity at
+        its 8 corners (:meth:`corner_alpha_max`) and, for a random ``fraction`` of the cells, at
+        ``samples`` random points inside (a thin surface can cross a cell anywhere). A cell is
+        searched when its value exceeds ``threshold`` and the coarse carve mask (if any) keeps
+        it. Returns the occupied fraction.
         """
         n3 = self.res ** 3
         dev = self.table.device
         self.occ_value.mul_(decay)
+        torch.maximum(self.occ_value, self.corner_alpha_max(), out=self.occ_value)
         if fraction >= 1.0:
             cells = torch.arange(n3, device=dev)
         else:

@@ -5,8 +5,8 @@ Stages (by fraction ``p`` of the schedule, steps or wall-clock, whichever is fur
 0. ``p < carve_end``: a coarse model of the same kind finds where surfaces can be
    (training/carve.py); the fine model then searches only there;
 1. ``p < stage1_end``: continuous opacity, RGB loss (+ depth, offsets, sparsity);
-2. ``p < stage2_end``: continuous and binary (straight-through) losses blended,
-   ``(1 - w) L_c + w L_b`` with ``w`` rising linearly 0 -> 1;
+2. ``p < stage2_end``: continuous and binary (straight-through) losses summed,
+   ``L_c + w L_b`` with ``w`` rising linearly 0 -> 1;
 3. the rest: opacity frozen (geometry fixed), the binary model alone fine-tuned with 2x2
    supersampling and, if enabled, at the baked texel resolution with 8-bit features.
 """
@@ -186,10 +186,12 @@ class Trainer:
             loss_main = losses.rgb_loss(out["rgb"], target)
             loss = loss_main
         elif stage == 2:
+            # Joint training sums the two losses, the binary one phased in: the continuous
+            # model stays a real model (reported by eval) while opacity learns to binarise.
             w = (f - cfg.stage1_end) / max(1e-9, cfg.stage2_end - cfg.stage1_end)
             loss_b = losses.rgb_loss(out["rgb_binary"], target)
             loss_main = loss_b
-            loss = (1 - w) * losses.rgb_loss(out["rgb"], target) + w * loss_b
+            loss = losses.rgb_loss(out["rgb"], target) + w * loss_b
         else:
             loss_main = losses.rgb_loss(out["rgb_binary"], target)
             loss = loss_main
