@@ -152,7 +152,10 @@ class FeatureMesh(nn.Module):
         straight-through gradient (what baking stores)."""
         f = torch.sigmoid((mlp or self.texture_mlp)(h))
         if quantize:
-            f = f + (torch.round(f * 255) / 255 - f).detach()
+            q = torch.round(f * 255)
+            # the asset marks occupied texels with feat0.R >= 1, so feature 0 is stored >= 1/255
+            q = torch.cat([q[:, :1].clamp(min=1), q[:, 1:]], dim=1)
+            f = f + (q / 255 - f).detach()
         return f
 
     # ---------------------------------------------------------------- occupancy

@@ -153,6 +153,9 @@ def load_model(run_dir: str | Path, device: str = "auto") -> tuple[FeatureMesh, 
         model.frozen_table = torch.empty_like(sd["frozen_table"])
     model.carve = torch.empty_like(sd["carve"])
     model.occupancy_binary = torch.empty_like(sd["occupancy_binary"])
+    for name in ("texture_mlp", "colour_mlp"):  # runs saved before the continuous snapshot existed
+        if not any(k.startswith(f"snap_{name}.") for k in sd):
+            sd.update({f"snap_{k}": v for k, v in sd.items() if k.startswith(f"{name}.")})
     model.load_state_dict(sd)
     model.requires_grad_(False)
     model.to(dev).eval()
