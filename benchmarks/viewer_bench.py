@@ -72,12 +72,50 @@ def measure(page, mode: str, frames: int, seconds: float) -> dict:
             "triangles": s["triangles"], "draw_calls": s["drawCalls"], "size": f"{s['width']}×{s['height']}"}
 
 
+def psnr_rows(browser, url: str, asset: Path, man: dict, views: list[int], size: int) -> list[tuple[int, float]]:
+    """Browser canvas vs ``render_asset`` at ``size`` x ``size`` for test views of the asset's scene."""
+    import io
+    import math
+
+    import numpy as np
+    import torch
+    from PIL import Image
+
+    from heritage_nerf.data import load_scene
+    from heritage_nerf.files import to_uint8
+    from heritage_nerf.models.views import Camera
+    from heritage_nerf.render import load_asset, render_asset
+
+    scene = load_scene(man["source"]["data"], "test", 1)
+    ref = load_asset(asset)
+    page = browser.new_page(viewport={"width": size, "height": size}, device_scale_factor=1)
+    page.goto(url + "?ui=0")
+    page.evaluate("heritageViewer.ready")
+    page.evaluate("heritageViewer.viewer.stop()")
+    out = []
+    for i in views:
+        fy = float(scene.intrinsics[i][1]) * size / scene.height
+        fov = math.degrees(2 * math.atan(size / (2 * fy)))
+        c2w = scene.c2w[i].double()
+        page.evaluate("([c, f]) => { heritageViewer.setCamera({c2w: c, fovY: f}); heritageViewer.renderFrame(); }",
+                      [c2w.T.reshape(-1).tolist(), fov])
+        got = np.asarray(Image.open(io.BytesIO(page.locator("canvas").screenshot())).convert("RGB"), np.float64)
+        cam = Camera(c2w.float(), torch.tensor([fy, fy, size / 2, size / 2]), size, size)
+        want = to_uint8(render_asset(ref, cam)["rgb"].clamp(0, 1)).astype(np.float64)
+        out.append((i, 10 * math.log10(255.0 ** 2 / max(((got - want) ** 2).mean(), 1e-9))))
+    page.close()
+    return out
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--asset", help="baked asset directory (default: the demo's)")
     ap.add_argument("--size", type=int, default=800, help="canvas side in pixels (default 800)")
     ap.add_argument("--frames", type=int, default=20, help="frames per sync measure (default 20)")
     ap.add_argument("--seconds", type=float, default=4.0, help="rAF loop time per mode (default 4)")
+    ap.add_argument("--psnr-views", default="0,3,7",
+                    help="test views compared with the reference renderer ('' for none; default 0,3,7)")
+    ap.add_argument("--psnr-size", type=int, default=200, help="image side for that comparison (default 200)")
     ap.add_argument("--no-write", action="store_true", help="print only; leave results.md alone")
     ap.add_argument("--json", help="also write the figures to this file")
     args = ap.parse_args()
@@ -102,12 +140,18 @@ def main() -> int:
             rows.append(measure(page, mode, args.frames, args.seconds))
             print(json.dumps(rows[-1]), flush=True)
         version = browser.version
+        page.close()
+        views = [int(v) for v in args.psnr_views.split(",") if v.strip()]
+        psnrs = psnr_rows(browser, srv.url, asset, man, views, args.psnr_size) if views else []
         browser.close()
 
     label = dict(MODES)
     ceiling = rows[-1]["sync_fps"]
+    src = man.get("source", {})
     lines = [
-        f"Asset `{asset.name}`: {man['counts'].get('kept', '?')} quads, {rows[0]['triangles']:,} triangles, "
+        f"Asset `{asset.name}` (run preset `{src.get('preset', '?')}`, step {src.get('step', '?')}, "
+        f"{Path(str(src.get('data', '?'))).name} at downscale {src.get('downscale', '?')}): "
+        f"{man['counts'].get('kept', '?')} quads, {rows[0]['triangles']:,} triangles, "
         f"{len(man['pages'])} page(s), {man.get('total_mb', '?')} MB; loaded and first frame drawn in {load_s:.1f} s.",
         f"Chromium {version} headless, WebGL renderer `{gl}`; {os.cpu_count()} CPU cores ({platform.machine()}), "
         "shared with other work.",
@@ -122,6 +166,10 @@ def main() -> int:
     lines += ["", "sync: back-to-back frames with a 1-pixel readback each (orbiting camera); rAF: the "
               "viewer's own loop, what its fps read-out shows. Software rendering: a GPU is far faster; "
               "the ratio to the ceiling is the meaningful figure here."]
+    if psnrs:
+        lines += ["", f"Browser canvas vs reference renderer (`render_asset`), test views at "
+                  f"{args.psnr_size}×{args.psnr_size}: "
+                  + ", ".join(f"view {i}: {p:.1f} dB" for i, p in psnrs) + "."]
     md = "\n".join(lines)
     print(md)
     if args.json:
