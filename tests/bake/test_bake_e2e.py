@@ -20,6 +20,7 @@ from PIL import Image
 
 from heritage_nerf.bake import BakeError, bake_run
 from heritage_nerf.bake.visibility import candidate_mask, search_grid
+from heritage_nerf.render.asset import parse_obj
 
 REPO = Path(__file__).resolve().parents[2]
 SAMPLE = REPO / "samples" / "lego_100"
@@ -69,7 +70,11 @@ def test_files_parse_back_with_the_stated_counts(tiny_asset):
     occupied = 0
     for i, p in enumerate(man["pages"]):
         assert p["obj"] == f"shape{i}.obj" and p["feat0"] == f"shape{i}.pngfeat0.png"
-        mesh = trimesh.load(asset / p["obj"], process=False, maintain_order=True)
+        v, vt, faces = parse_obj((asset / p["obj"]).read_bytes())
+        assert vt.shape == (4 * p["quads"], 2) and faces.shape == (2 * p["quads"], 3, 2)
+        assert len(v) <= 4 * p["quads"] and len(np.unique(v, axis=0)) == len(v)  # shared corners once
+        # a third-party loader splits vertices per (position, UV) pair: 4 per quad again
+        mesh = trimesh.load(asset / p["obj"], process=False)
         assert mesh.vertices.shape == (4 * p["quads"], 3) and mesh.faces.shape == (2 * p["quads"], 3)
         assert mesh.visual.uv.shape == (4 * p["quads"], 2)
         assert (mesh.visual.uv >= 0).all() and (mesh.visual.uv <= 1).all()

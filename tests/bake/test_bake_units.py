@@ -66,16 +66,21 @@ def test_page_image_places_patches_row_major():
 def test_obj_layout_parses_back():
     g = np.random.default_rng(1)
     pos, uv = g.random((3, 4, 3)) * 2 - 1, g.random((3, 4, 2))
+    pos[1, 0] = pos[0, 1]  # quads 0 and 1 share a corner: written once
+    pos[2, 3] = pos[0, 2]
     data = obj_bytes(pos, uv, ["a comment"])
     assert data.startswith(b"# a comment\n")
     v, vt, faces = parse_obj(data)
-    np.testing.assert_allclose(v, pos.reshape(-1, 3), atol=1e-6)
-    np.testing.assert_allclose(vt, uv.reshape(-1, 2), atol=1e-7)
-    assert (faces[..., 0] == faces[..., 1]).all() and (faces[..., 0] == quad_faces(3)).all()
+    assert v.shape == (10, 3) and vt.shape == (12, 2)
+    np.testing.assert_allclose(vt, uv.reshape(-1, 2), atol=1e-6)
+    assert (faces[..., 1] == quad_faces(3)).all()  # every quad corner has its own UV
+    # each face corner's position is the quad corner it stands for
+    np.testing.assert_allclose(v[faces[..., 0]], pos.reshape(-1, 3)[quad_faces(3)], atol=1e-5)
     assert quad_faces(1).tolist() == [[0, 1, 2], [0, 2, 3]]  # T0 = (V00, V10, V11), T1 = (V00, V11, V01)
     trimesh = pytest.importorskip("trimesh")
-    mesh = trimesh.load(io.BytesIO(data), file_type="obj", process=False, maintain_order=True)
+    mesh = trimesh.load(io.BytesIO(data), file_type="obj", process=False)  # splits per (v, vt) pair
     assert mesh.vertices.shape == (12, 3) and mesh.faces.shape == (6, 3)
+    np.testing.assert_allclose(mesh.vertices[mesh.faces], pos.reshape(-1, 3)[quad_faces(3)], atol=1e-5)
 
 
 # ------------------------------------------------------------------ textures

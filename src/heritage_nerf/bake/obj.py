@@ -1,10 +1,11 @@
 """Wavefront OBJ of one atlas page: positions, UVs and two triangles per quad, as bytes.
 
-Layout (what :func:`heritage_nerf.render.asset.parse_obj` and the viewer read): quad ``q`` of the
-page owns vertices ``4q+1 .. 4q+4`` (1-based, OBJ) = its corners V00, V10, V11, V01 in world
-units, with UVs of the same indices; its faces are ``T0 = (V00, V10, V11)`` and
-``T1 = (V00, V11, V01)`` (the training diagonal), written ``f a/a b/b c/c``. No normals:
-quads are two-sided (the viewer must not cull back faces).
+Layout (what :func:`heritage_nerf.render.asset.parse_obj` and the viewer read): each distinct
+corner position is written once (neighbouring quads share the grid vertex between them), while
+every quad owns 4 UVs ``4q+1 .. 4q+4`` (1-based, OBJ) for its corners V00, V10, V11, V01; its
+faces are ``T0 = (V00, V10, V11)`` and ``T1 = (V00, V11, V01)`` (the training diagonal), written
+``f p/u p/u p/u`` with position and UV indices. No normals: quads are two-sided (the viewer must
+not cull back faces). Sharing positions makes the file about a third smaller.
 """
 
 from __future__ import annotations
@@ -13,8 +14,8 @@ import io
 
 import numpy as np
 
-POSITION_FORMAT = "%.6f"
-UV_FORMAT = "%.7f"
+POSITION_FORMAT = "%.5f"  # 1e-5 world units: far below a texel
+UV_FORMAT = "%.6f"  # 1e-6 of a page of at most 4096 texels: < 1/200 texel
 
 
 def quad_faces(n_quads: int) -> np.ndarray:
@@ -41,8 +42,11 @@ def obj_bytes(positions: np.ndarray, uvs: np.ndarray, header: list[str] | None =
     for line in header or []:
         buf.write(f"# {line}\n")
     if n:
-        np.savetxt(buf, positions.reshape(-1, 3), fmt="v " + " ".join([POSITION_FORMAT] * 3))
+        unique, inverse = np.unique(positions.reshape(-1, 3), axis=0, return_inverse=True)
+        np.savetxt(buf, unique, fmt="v " + " ".join([POSITION_FORMAT] * 3))
         np.savetxt(buf, uvs.reshape(-1, 2), fmt="vt " + " ".join([UV_FORMAT] * 2))
-        f = quad_faces(n) + 1
-        np.savetxt(buf, np.repeat(f, 2, axis=1), fmt="f %d/%d %d/%d %d/%d")
+        corners = quad_faces(n)  # [2n, 3] indices of (quad, corner) = UV indices
+        pos = inverse.reshape(-1)[corners]
+        f = np.stack([pos, corners], axis=-1).reshape(-1, 6) + 1
+        np.savetxt(buf, f, fmt="f %d/%d %d/%d %d/%d")
     return buf.getvalue().encode("ascii")
