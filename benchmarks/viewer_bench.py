@@ -6,8 +6,8 @@ Two measures per mode:
 
 - ``sync``: ``heritageViewer.benchmark(N)``, N back-to-back frames with the camera orbiting, each
   finished with a 1-pixel readback (what the GPU can do, no vsync);
-- ``rAF``: the viewer's own requestAnimationFrame loop for a few seconds (what the fps read-out
-  shows).
+- ``loop``: the viewer's own render loop for a few seconds (what its fps read-out shows): one
+  frame per animation frame, at most one in flight (fenced), so it counts finished frames.
 
 The asset: ``--asset DIR``, else ``runs/demo-asset``, else ``runs/demo`` (``make demo``) baked into
 ``runs/demo-asset``. Writes section ``viewer`` of benchmarks/results.md unless ``--no-write``.
@@ -66,7 +66,7 @@ def measure(page, mode: str, frames: int, seconds: float) -> dict:
     page.evaluate("heritageViewer.viewer.frameAll()")
     page.evaluate("heritageViewer.benchmark(2)")  # warm up (shader compile, uploads)
     ms = page.evaluate("n => heritageViewer.benchmark(n)", frames)
-    time.sleep(seconds)  # the rAF loop keeps running
+    time.sleep(seconds)  # the render loop keeps running
     s = page.evaluate("heritageViewer.stats()")
     return {"mode": mode, "sync_ms": ms, "sync_fps": 1000.0 / ms, "raf_fps": s["fps"],
             "triangles": s["triangles"], "draw_calls": s["drawCalls"], "size": f"{s['width']}×{s['height']}"}
@@ -112,7 +112,7 @@ def main() -> int:
     ap.add_argument("--asset", help="baked asset directory (default: the demo's)")
     ap.add_argument("--size", type=int, default=800, help="canvas side in pixels (default 800)")
     ap.add_argument("--frames", type=int, default=20, help="frames per sync measure (default 20)")
-    ap.add_argument("--seconds", type=float, default=4.0, help="rAF loop time per mode (default 4)")
+    ap.add_argument("--seconds", type=float, default=4.0, help="render-loop time per mode (default 4)")
     ap.add_argument("--psnr-views", default="0,3,7",
                     help="test views compared with the reference renderer ('' for none; default 0,3,7)")
     ap.add_argument("--psnr-size", type=int, default=200, help="image side for that comparison (default 200)")
@@ -156,15 +156,15 @@ def main() -> int:
         f"Chromium {version} headless, WebGL renderer `{gl}`; {os.cpu_count()} CPU cores ({platform.machine()}), "
         "shared with other work.",
         "",
-        "| what | canvas | triangles | draw calls | ms / frame (sync) | fps (sync) | fps (rAF loop) | of ceiling |",
+        "| what | canvas | triangles | draw calls | ms / frame (sync) | fps (sync) | fps (render loop) | of ceiling |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         lines.append(f"| {label[r['mode']]} | {r['size']} | {r['triangles']:,} | {r['draw_calls']} | "
                      f"{r['sync_ms']:.0f} | {r['sync_fps']:.2f} | {r['raf_fps']:.2f} | "
                      f"{100 * r['sync_fps'] / ceiling:.0f} % |")
-    lines += ["", "sync: back-to-back frames with a 1-pixel readback each (orbiting camera); rAF: the "
-              "viewer's own loop, what its fps read-out shows. Software rendering: a GPU is far faster; "
+    lines += ["", "sync: back-to-back frames with a 1-pixel readback each (orbiting camera); render loop: "
+              "the viewer's own fenced requestAnimationFrame loop, what its fps read-out shows. Software rendering: a GPU is far faster; "
               "the ratio to the ceiling is the meaningful figure here."]
     if psnrs:
         lines += ["", f"Browser canvas vs reference renderer (`render_asset`), test views at "

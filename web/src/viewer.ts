@@ -303,18 +303,39 @@ export class Viewer {
     return this.fitClipPlanes();
   }
 
+  /**
+   * The render loop: one frame per animation frame, but never more than one frame in flight.
+   * A fence marks the end of each frame's GPU work; the next frame is issued, and the last one
+   * counted for the fps read-out, only once it has signalled. So the read-out is what the GPU
+   * really draws (a software rasteriser would otherwise queue frames far faster than it draws them).
+   */
   start(): void {
     if (this.running) return;
     this.running = true;
     this.lastTick = performance.now();
+    const gl = this.renderer.getContext() as WebGL2RenderingContext;
+    let fence: WebGLSync | null = null;
     const tick = (now: number) => {
-      if (!this.running) return;
+      if (!this.running) {
+        if (fence) gl.deleteSync(fence);
+        return;
+      }
+      if (fence) {
+        if (gl.clientWaitSync(fence, 0, 0) === gl.TIMEOUT_EXPIRED) {
+          requestAnimationFrame(tick);
+          return;
+        }
+        gl.deleteSync(fence);
+        fence = null;
+        this.frameStamps.push(now);
+        while (this.frameStamps.length > 2 && now - this.frameStamps[0] > 1000) this.frameStamps.shift();
+      }
       const dt = Math.max(0, (now - this.lastTick) / 1000);
       this.lastTick = now;
       for (const f of this.beforeFrame) f(dt);
       this.renderFrame();
-      this.frameStamps.push(now);
-      while (this.frameStamps.length > 2 && now - this.frameStamps[0] > 1000) this.frameStamps.shift();
+      fence = gl.fenceSync(gl.SYNC_GPU_COMMANDS_COMPLETE, 0);
+      gl.flush();
       requestAnimationFrame(tick);
     };
     requestAnimationFrame(tick);
