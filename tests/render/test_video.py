@@ -141,11 +141,9 @@ def test_cli_helper(quad_asset, tmp_path, capsys):
 
 
 def test_hnerf_render_camera_path(quad_asset, tmp_path):
-    """``hnerf render --asset A --camera-path P --out v.mp4`` (once cli/render.py is wired to cli/video)."""
-    from heritage_nerf.cli.main import build_parser, main
+    """``hnerf render --asset A --camera-path P --out v.mp4``; a bad size exits 2."""
+    from heritage_nerf.cli.main import main
 
-    if "--camera-path" not in build_parser()._subparsers._group_actions[0].choices["render"].format_help():
-        pytest.skip("hnerf render has no --camera-path yet (cli/render.py: add_arguments / run_camera_path)")
     pj = _path(16, 12).save(tmp_path / "p.json")
     out = tmp_path / "v.mp4"
     assert main(["render", "--asset", str(quad_asset), "--camera-path", str(pj), "--out", str(out),

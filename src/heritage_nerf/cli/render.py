@@ -1,10 +1,12 @@
-"""``hnerf render``: render a run's views of a split to PNG files."""
+"""``hnerf render``: render a run's (or a baked asset's) views of a split to PNG files, or a camera
+path of an asset to an MP4 video (``--camera-path``, see cli/video.py)."""
 
 from __future__ import annotations
 
 import sys
 from pathlib import Path
 
+from heritage_nerf.cli import video
 from heritage_nerf.cli.main import UsageError
 
 OUTPUTS = ("rgb", "depth", "alpha")
@@ -16,7 +18,7 @@ def register(sub) -> None:
                                    "named after the view's image).")
     p.add_argument("--run", help="run directory")
     p.add_argument("--asset", help="baked asset directory (rendered with the reference renderer)")
-    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--out", required=True, help="output directory (with --camera-path: the .mp4 file)")
     p.add_argument("--data", help="scene directory (default: the run's)")
     p.add_argument("--split", default="test", help="split whose cameras to render (default: test)")
     p.add_argument("--downscale", type=int, help="downscale at load time (default: the run's)")
@@ -27,6 +29,7 @@ def register(sub) -> None:
     p.add_argument("--depth-scale", type=float, default=1000.0,
                    help="depth PNG value per world unit (default 1000: millimetres for metric scenes)")
     p.add_argument("--device", default="auto", help="auto | cpu | cuda")
+    video.add_arguments(p)
     p.set_defaults(func=run)
 
 
@@ -42,6 +45,8 @@ def run(args) -> int:
 
     if bool(args.run) == bool(args.asset):
         raise UsageError("give exactly one of --run RUN_DIR or --asset ASSET_DIR")
+    if args.camera_path:
+        return video.run_camera_path(args)
     if args.asset:
         from heritage_nerf.bake.manifest import AssetError
         from heritage_nerf.render.cli import cli_render_asset
