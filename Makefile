@@ -7,7 +7,7 @@ export PIP_DISABLE_PIP_VERSION_CHECK := 1
 # OpenMP threads must sleep, not spin, while waiting (see src/heritage_nerf/__init__.py)
 export OMP_WAIT_POLICY ?= PASSIVE
 
-.PHONY: install demo test test-all bench lint clean
+.PHONY: install browser-deps demo demo-train test test-all bench lint clean
 
 install: $(STAMP)
 
@@ -18,19 +18,34 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m heritage_nerf.functional.native build
 	touch $(STAMP)
 
+# The real-browser tests drive Debian's Chromium (apt) with playwright (in .[dev]). Without root or
+# sudo the install is skipped with a warning (those tests then skip, saying why); in CI (CI=true)
+# a failed install is an error.
+browser-deps: install
+	@bash scripts/ci_browser_deps.sh || { if [ "$${CI:-}" = "true" ]; then exit 1; fi; \
+	  echo "warning: Chromium not installed: the browser tests will skip (see scripts/ci_browser_deps.sh)" >&2; }
+
 DEMO_MINUTES ?= 3
-# Train on the bundled lego sample for a few minutes on CPU, then evaluate it.
-# runs/demo is the demo's own scratch run: a new demo replaces it.
-demo: install
-	rm -rf runs/demo
+DEMO_PORT ?= 8000
+# Train on the bundled lego sample for a few minutes on CPU, evaluate it, bake the asset and
+# serve the viewer on it (Ctrl-C stops the server). runs/demo and runs/demo-asset are the demo's
+# own scratch directories: a new demo replaces them.
+demo: demo-train
+	$(BIN)/hnerf view runs/demo-asset --port $(DEMO_PORT)
+
+# Everything of the demo but the server.
+demo-train: install
+	rm -rf runs/demo runs/demo-asset
 	$(BIN)/hnerf train --data samples/lego_100 --out runs/demo --preset fast --minutes $(DEMO_MINUTES)
 	$(BIN)/hnerf eval --run runs/demo
+	$(BIN)/hnerf bake --run runs/demo --out runs/demo-asset
+	@echo "baked asset: runs/demo-asset"
 
 # Every test except those marked slow (the default for CI).
-test: install
+test: install browser-deps
 	$(BIN)/python -m pytest -q -m "not slow" tests
 
-test-all: install
+test-all: install browser-deps
 	$(BIN)/python -m pytest -q tests
 
 bench: install

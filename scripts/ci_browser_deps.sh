@@ -19,7 +19,7 @@ if [ ! -x "$VENV_PY" ]; then
   exit 1
 fi
 if ! "$VENV_PY" -c "import playwright.sync_api" >/dev/null 2>&1; then
-  "$VENV_PY" -m pip install -q "playwright>=1.45"
+  "$VENV_PY" -m pip install -q "playwright>=1.45"  # normally already there from .[dev]
 fi
 
 /usr/bin/chromium --version || true

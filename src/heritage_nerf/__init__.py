@@ -2,9 +2,15 @@
 
 Public API (what the CLI and a server drive):
 
+- :func:`heritage_nerf.capture.process_images` / ``process_video`` / ``process_rgbd`` -- a posed
+  scene directory from a capture (with a progress callback).
 - :func:`heritage_nerf.data.load_scene` -- read a scene directory into a :class:`Scene`.
 - :func:`heritage_nerf.training.train` -- train with an event sink.
-- :func:`heritage_nerf.eval.evaluate_run` -- PSNR / SSIM / LPIPS of a run.
+- :func:`heritage_nerf.eval.run_eval.evaluate_run` -- PSNR / SSIM / LPIPS of a run.
+- :func:`heritage_nerf.bake.bake_run` -- bake a run into a browser asset.
+- :func:`heritage_nerf.render.render_asset` / ``evaluate_asset`` and
+  :func:`heritage_nerf.render.video.render_path_video` -- reference renders, scores and videos.
+- :func:`heritage_nerf.viewer.serve` -- the web viewer on an asset.
 """
 
 import os as _os
