@@ -18,9 +18,9 @@ Usage::
     .venv/bin/python benchmarks/capture_bench.py [--cases castle,fox] [--max-size 1600] [--json out.json]
 """
 
-from __future__ import annotations
+from __future__ import annotations  # noqa: I001  (zlib must come first)
 
-import zlib  # noqa: F401, I001  (before pycolmap; see heritage_nerf.capture.sfm)
+import zlib  # noqa: F401  (before pycolmap; see heritage_nerf.capture.sfm)
 
 import argparse
 import json
@@ -84,7 +84,8 @@ def run_case(name: str, ds: Path, work: Path, max_size: int) -> dict:
         k = np.loadtxt(ds / "sceaux_castle" / "images" / "K.txt")
         t = json.loads((out / "transforms.json").read_text())
         scale = t["w"] / 2832.0
-        row["note"] = f"focal {t['fl_x']:.0f} px vs K.txt {k[0, 0] * scale:.0f} px ({100 * (t['fl_x'] / (k[0, 0] * scale) - 1):+.1f} %)"
+        ref = k[0, 0] * scale
+        row["note"] = f"focal {t['fl_x']:.0f} px vs K.txt {ref:.0f} px ({100 * (t['fl_x'] / ref - 1):+.1f} %)"
     elif name == "statue":
         report = process_images(ds / "vggsfm_examples" / "statue" / "images", out, opts)
     elif name == "british_museum":
@@ -114,7 +115,8 @@ def run_case(name: str, ds: Path, work: Path, max_size: int) -> dict:
 
 def table(rows: list[dict]) -> str:
     lines = [
-        "| case | registered / in | reproj. error (px) | points | pose error (% of extent, RMS / max) | rot. error (°) | seconds per step | total s |",
+        "| case | registered / in | reproj. error (px) | points | pose error (% of extent, RMS / max) "
+        "| rot. error (°) | seconds per step | total s |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for row in rows:

@@ -10,6 +10,8 @@ HERE = Path(__file__).resolve().parent
 
 STEPS = [
     [sys.executable, str(HERE / "train_bench.py"), "--minutes", "2,5,10", "--size", "100"],
+    [sys.executable, str(HERE / "bake_bench.py"), "--minutes", "5"],  # keeps runs/bench-asset
+    [sys.executable, str(HERE / "viewer_bench.py"), "--asset", str(HERE.parent / "runs" / "bench-asset")],
     [sys.executable, str(HERE / "capture_bench.py")],
 ]
 

@@ -68,8 +68,9 @@ def table(rows: list[dict], device: str) -> str:
              "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         b, c = r["binary"], r["continuous"]
-        lines.append(f"| {r['size']}×{r['size']} | {r['minutes']:g} min | {r['steps']} | {r['steps_per_s']:.1f} | "
-                     f"{b['psnr']:.2f} | {b['ssim']:.3f} | {b['lpips']:.3f} | {c['psnr']:.2f} | {r['peak_gb']:.2f} GB |")
+        lines.append(f"| {r['size']}×{r['size']} | {r['minutes']:g} min | {r['steps']} | "
+                     f"{r['steps_per_s']:.1f} | {b['psnr']:.2f} | "
+                     f"{b['ssim']:.3f} | {b['lpips']:.3f} | {c['psnr']:.2f} | {r['peak_gb']:.2f} GB |")
     return "\n".join(lines)
 
 

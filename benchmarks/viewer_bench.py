@@ -164,7 +164,8 @@ def main() -> int:
                      f"{r['sync_ms']:.0f} | {r['sync_fps']:.2f} | {r['raf_fps']:.2f} | "
                      f"{100 * r['sync_fps'] / ceiling:.0f} % |")
     lines += ["", "sync: back-to-back frames with a 1-pixel readback each (orbiting camera); render loop: "
-              "the viewer's own fenced requestAnimationFrame loop, what its fps read-out shows. Software rendering: a GPU is far faster; "
+              "the viewer's own fenced requestAnimationFrame loop, what its fps read-out shows. "
+              "Software rendering: a GPU is far faster; "
               "the ratio to the ceiling is the meaningful figure here."]
     if psnrs:
         lines += ["", f"Browser canvas vs reference renderer (`render_asset`), test views at "

@@ -108,7 +108,11 @@ def _tiny() -> TrainConfig:
 
 
 def _fast() -> TrainConfig:
-    return TrainConfig(model=ModelConfig(resolution=128), steps=100000, minutes=5.0,
+    # 64^3 and 5x5 texels: measured on lego at 100x100 for 5 minutes, 64^3 matches 96^3 in test
+    # PSNR (26.4 dB both) with 17 % more steps, and bakes to 43k quads / 11 MB instead of 101k
+    # quads / 27 MB (128^3, patch 17: 163k quads / 110 MB). A quad then covers ~1.2 px of a
+    # 100 px view, so 5 texels per side are already finer than the images.
+    return TrainConfig(model=ModelConfig(resolution=64, patch=5), steps=100000, minutes=5.0,
                        hits_per_step=1 << 17)
 
 
@@ -118,7 +122,8 @@ def _quality() -> TrainConfig:
 
 
 PRESETS = {"tiny": _tiny, "fast": _fast, "quality": _quality}
-"""Named presets: ``tiny`` (tests, seconds), ``fast`` (minutes on a CPU), ``quality`` (a GPU)."""
+"""Named presets: ``tiny`` (tests, seconds; 32³), ``fast`` (minutes on a CPU; 64³, 5×5 texels per
+quad, sized for images of a few hundred pixels), ``quality`` (a GPU; the paper's 128³, 17×17)."""
 
 
 def preset(name: str) -> TrainConfig:
