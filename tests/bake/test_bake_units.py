@@ -15,8 +15,7 @@ import torch
 
 from heritage_nerf.bake import atlas
 from heritage_nerf.bake.obj import obj_bytes, quad_faces
-from heritage_nerf.bake.textures import (bake_patches, pack_features, rgba_png, snap, texel_coords,
-                                         texel_points)
+from heritage_nerf.bake.textures import bake_patches, pack_features, rgba_png, snap, texel_coords, texel_points
 from heritage_nerf.bake.visibility import candidate_mask, first_opaque, look_at, sphere_cameras
 from heritage_nerf.functional import quads
 from heritage_nerf.models.feature_mesh import FeatureMesh, ModelConfig

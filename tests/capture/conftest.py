@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
-import zlib  # noqa: F401, I001  (before anything imports pycolmap; see heritage_nerf.capture.sfm)
-
 import os
+import zlib  # noqa: F401  (before anything imports pycolmap; see heritage_nerf.capture.sfm)
 from pathlib import Path
 
 import pytest

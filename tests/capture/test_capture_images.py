@@ -7,8 +7,9 @@ import math
 import pytest
 from PIL import Image
 
-from capture_helpers import texture
 from heritage_nerf.capture.images import exif_focal_px, load_folder, load_image, resize_to_max, to_rgb, unique_name
+
+from capture_helpers import texture
 
 
 def _jpeg_with_exif(path, size=(80, 40), orientation=1, f35=None):

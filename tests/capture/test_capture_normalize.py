@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from capture_helpers import look_at
 from heritage_nerf.capture.normalize import (
     Normalization,
     compute_normalization,
@@ -13,6 +12,8 @@ from heritage_nerf.capture.normalize import (
     guess_kind,
     rotation_to_z,
 )
+
+from capture_helpers import look_at
 
 RZ90 = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
 

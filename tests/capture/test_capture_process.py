@@ -12,8 +12,9 @@ import shutil
 import numpy as np
 import pytest
 
-from capture_helpers import need, texture
 from heritage_nerf.cli.main import main
+
+from capture_helpers import need, texture
 
 SMALL = ["--max-size", "640", "--max-features", "4096", "--quiet"]
 

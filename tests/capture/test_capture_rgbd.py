@@ -8,9 +8,10 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from capture_helpers import texture
 from heritage_nerf.capture import CaptureError, CaptureOptions, process_rgbd
 from heritage_nerf.capture.rgbd import backproject, find_frames
+
+from capture_helpers import texture
 
 
 def _scannet(root, n=5, bad=(2,), size=(64, 48)):

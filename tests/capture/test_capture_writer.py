@@ -7,11 +7,12 @@ import json
 import numpy as np
 import pytest
 
-from capture_helpers import texture
 from heritage_nerf.capture.options import CaptureError, CaptureOptions
 from heritage_nerf.capture.report import CaptureReport, check_health
 from heritage_nerf.capture.sfm import SfmImage, camera_groups, image_pairs, weak_images
 from heritage_nerf.capture.writer import SceneStaging, make_transforms, read_ply, write_ply
+
+from capture_helpers import texture
 
 CAM = {"camera_model": "OPENCV", "fl_x": 50.0, "fl_y": 50.0, "cx": 16.0, "cy": 12.0, "w": 32, "h": 24,
        "k1": 0.0, "k2": 0.0, "p1": 0.0, "p2": 0.0}

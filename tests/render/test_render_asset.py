@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 import torch
 
-from heritage_nerf.bake import atlas, manifest as mf
+from heritage_nerf.bake import atlas
+from heritage_nerf.bake import manifest as mf
 from heritage_nerf.bake.bundle import write_asset
 from heritage_nerf.bake.obj import obj_bytes
 from heritage_nerf.bake.textures import rgba_png
@@ -24,13 +25,13 @@ BG = [0.0, 0.0, 1.0]
 
 
 def _features() -> tuple[np.ndarray, np.ndarray]:
-    """3x3 patch [row l, column k]: column k = 2 empty; feature 0 = 40 (k + 1) + l, feature 4 = 100."""
+    """3x3 patch [row j, column k]: column k = 2 empty; feature 0 = 40 (k + 1) + j, feature 4 = 100."""
     f0 = np.zeros((P, P, 4), np.uint8)
     f1 = np.zeros((P, P, 4), np.uint8)
-    for l in range(P):
+    for j in range(P):
         for k in range(2):
-            f0[l, k, 0] = 40 * (k + 1) + l
-            f1[l, k, 0] = 100
+            f0[j, k, 0] = 40 * (k + 1) + j
+            f1[j, k, 0] = 100
     return f0, f1
 
 
@@ -82,11 +83,11 @@ def test_every_pixel_by_hand(tmp_path):
         for col in range(n):
             x = -1 + 2 * (col + 0.5) / n  # world x of the pixel centre
             y = 1 - 2 * (row + 0.5) / n  # image rows go down, world y up
-            k, l = round((x + 1) / 2 * (P - 1)), round((y + 1) / 2 * (P - 1))
+            k, j = round((x + 1) / 2 * (P - 1)), round((y + 1) / 2 * (P - 1))
             if k == 2:
                 want, cov = np.array(BG), 0.0
             else:
-                want = sig(np.array([f0[l, k, 0] / 255, f1[l, k, 0] / 255, -20.0]))
+                want = sig(np.array([f0[j, k, 0] / 255, f1[j, k, 0] / 255, -20.0]))
                 cov = 1.0
             assert out["acc"][row, col].item() == cov
             np.testing.assert_allclose(out["rgb"][row, col].numpy(), want, atol=1e-6)

@@ -21,7 +21,8 @@ from pathlib import Path
 
 import torch
 
-from heritage_nerf.bake import atlas, manifest as mf
+from heritage_nerf.bake import atlas
+from heritage_nerf.bake import manifest as mf
 from heritage_nerf.bake.mlp import mlp_bytes, mlp_layout
 from heritage_nerf.bake.obj import obj_bytes
 from heritage_nerf.bake.textures import bake_patches, pack_features, rgba_png

@@ -149,7 +149,8 @@ def process_rgbd(src_dir: str | Path, out_dir: str | Path, options: CaptureOptio
     report.images_in = report.images_registered = len(found)
     report.camera_model, report.cameras = "PINHOLE", 1
     if len(found) < options.min_registered:
-        raise CaptureError(f"only {len(found)} usable RGB-D frame(s) in {src_dir}; need at least {options.min_registered}",
+        raise CaptureError(f"only {len(found)} usable RGB-D frame(s) in {src_dir}; "
+                           f"need at least {options.min_registered}",
                            ["Check that every frame has colour, depth and a valid pose file."], report)
     with stage:
         frames, cameras, pts, cols = [], [], [], []

@@ -90,7 +90,8 @@ def _seven_scenes(folder: Path) -> tuple[list[RgbdFrame], list[dict]]:
     frames, skipped = [], []
     for depth in sorted(folder.glob("frame-*.depth.png"), key=lambda p: _natural(p.name)):
         stem = depth.name[: -len(".depth.png")]
-        color = next((folder / f"{stem}.color{ext}" for ext in (".jpg", ".png") if (folder / f"{stem}.color{ext}").exists()), None)
+        color = next((folder / f"{stem}.color{ext}" for ext in (".jpg", ".png")
+                      if (folder / f"{stem}.color{ext}").exists()), None)
         pose_file = folder / f"{stem}.pose.txt"
         if color is None or not pose_file.exists():
             skipped.append({"file": depth.name, "reason": "no matching .color image or .pose.txt"})
@@ -107,12 +108,14 @@ def _scannet(folder: Path) -> tuple[list[RgbdFrame], list[dict]]:
     intr = folder / "intrinsic"
     k_file = next((p for p in (intr / "intrinsic_depth.txt", intr / "intrinsic_color.txt") if p.exists()), None)
     if k_file is None:
-        raise CaptureError(f"{folder}/intrinsic has no intrinsic_depth.txt", ["Export the intrinsics with ScanNet's SensReader."])
+        raise CaptureError(f"{folder}/intrinsic has no intrinsic_depth.txt",
+                           ["Export the intrinsics with ScanNet's SensReader."])
     k = read_matrix(k_file)[:3, :3]
     frames, skipped = [], []
     for depth in sorted((folder / "depth").glob("*.png"), key=lambda p: _natural(p.name)):
         stem = depth.stem
-        color = next((folder / "color" / f"{stem}{ext}" for ext in (".jpg", ".png") if (folder / "color" / f"{stem}{ext}").exists()), None)
+        color = next((folder / "color" / f"{stem}{ext}" for ext in (".jpg", ".png")
+                      if (folder / "color" / f"{stem}{ext}").exists()), None)
         pose_file = folder / "pose" / f"{stem}.txt"
         if color is None or not pose_file.exists():
             skipped.append({"file": f"depth/{depth.name}", "reason": "no matching color/ image or pose/ file"})
@@ -130,7 +133,8 @@ def load_frame(frame: RgbdFrame, max_size: int) -> tuple[Image.Image, np.ndarray
     with Image.open(frame.depth) as d:
         depth = np.array(d)
     if depth.ndim != 2 or depth.dtype not in (np.uint16, np.int32, np.uint8):
-        raise CaptureError(f"{frame.depth}: expected a 16-bit single-channel depth PNG, got {depth.dtype} {depth.shape}")
+        raise CaptureError(f"{frame.depth}: expected a 16-bit single-channel depth PNG, "
+                           f"got {depth.dtype} {depth.shape}")
     depth = depth.astype(np.int64)
     depth[(depth <= 0) | (depth >= 65535)] = 0
     depth = depth.astype(np.uint16)

@@ -12,8 +12,8 @@ before pycolmap, prevents that.
 
 from __future__ import annotations
 
-import zlib  # noqa: F401  (must be loaded before pycolmap; see the module docstring)
 import shutil
+import zlib  # noqa: F401  (must be loaded before pycolmap; see the module docstring)
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -98,7 +98,8 @@ def camera_groups(images: list[SfmImage], sharing: str) -> list[list[int]]:
     return list(groups.values())
 
 
-def image_pairs(n: int, matcher: str, overlap: int = SEQUENTIAL_OVERLAP, loop: int = LOOP_CLOSURE) -> list[tuple[int, int]]:
+def image_pairs(n: int, matcher: str, overlap: int = SEQUENTIAL_OVERLAP,
+                loop: int = LOOP_CLOSURE) -> list[tuple[int, int]]:
     """Pairs ``(i, j)``, ``i < j``, to match among ``n`` images.
 
     ``exhaustive``: all ``n (n-1) / 2`` pairs. ``sequential``: ``j - i <= overlap``, plus
@@ -122,7 +123,8 @@ def image_pairs(n: int, matcher: str, overlap: int = SEQUENTIAL_OVERLAP, loop: i
     return sorted(pairs)
 
 
-def extract(pycolmap, db: Path, images_dir: Path, images: list[SfmImage], options: CaptureOptions, progress=None) -> int:
+def extract(pycolmap, db: Path, images_dir: Path, images: list[SfmImage], options: CaptureOptions,
+            progress=None) -> int:
     """SIFT features of every image into ``db``; returns the number of cameras made."""
     ext = pycolmap.FeatureExtractionOptions()
     ext.num_threads = options.threads()
@@ -155,7 +157,8 @@ def extract(pycolmap, db: Path, images_dir: Path, images: list[SfmImage], option
     return len(groups)
 
 
-def match(pycolmap, db: Path, work: Path, names: list[str], matcher: str, options: CaptureOptions, progress=None) -> int:
+def match(pycolmap, db: Path, work: Path, names: list[str], matcher: str, options: CaptureOptions,
+          progress=None) -> int:
     """Match and geometrically verify the pairs of :func:`image_pairs`; returns the number of pairs."""
     pairs = image_pairs(len(names), matcher)
     mo = pycolmap.FeatureMatchingOptions()
@@ -175,7 +178,8 @@ def match(pycolmap, db: Path, work: Path, names: list[str], matcher: str, option
     return len(pairs)
 
 
-def map_images(pycolmap, db: Path, images_dir: Path, work: Path, names: list[str], options: CaptureOptions, progress=None):
+def map_images(pycolmap, db: Path, images_dir: Path, work: Path, names: list[str], options: CaptureOptions,
+               progress=None):
     """Incremental mapping; returns ``(largest reconstruction or None, number of models)``."""
     opts = pycolmap.IncrementalPipelineOptions()
     opts.num_threads = options.threads()

@@ -123,7 +123,8 @@ def read_ply(path: Path) -> tuple[np.ndarray, np.ndarray]:
     data = Path(path).read_bytes()
     end = data.index(b"end_header\n") + len(b"end_header\n")
     n = int(next(line.split()[-1] for line in data[:end].decode().splitlines() if line.startswith("element vertex")))
-    rec = np.frombuffer(data[end:], dtype=[("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("r", "u1"), ("g", "u1"), ("b", "u1")], count=n)
+    rec = np.frombuffer(data[end:], count=n,
+                        dtype=[("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("r", "u1"), ("g", "u1"), ("b", "u1")])
     return np.stack([rec["x"], rec["y"], rec["z"]], 1), np.stack([rec["r"], rec["g"], rec["b"]], 1)
 
 

@@ -24,10 +24,12 @@ def register(subparsers) -> None:
     src.add_argument("--video", metavar="FILE", help="video file (decoded with PyAV)")
     src.add_argument("--rgbd", metavar="DIR", help="RGB-D frames with poses (7-Scenes or ScanNet layout)")
     p.add_argument("--out", metavar="SCENE_DIR", required=True, help="scene directory to write")
-    p.add_argument("--frames", type=int, metavar="N", help="video: frames to keep (default 100); rgbd: frames to keep (default all)")
+    p.add_argument("--frames", type=int, metavar="N",
+                   help="video: frames to keep (default 100); rgbd: frames to keep (default all)")
     p.add_argument("--max-size", type=int, default=1600, metavar="PX", help="longest image side written (default 1600)")
     p.add_argument("--matcher", choices=MATCHERS, help="default: exhaustive for photos, sequential for video")
-    p.add_argument("--camera-model", choices=CAMERA_MODELS, default="OPENCV", help="COLMAP camera model (default OPENCV)")
+    p.add_argument("--camera-model", choices=CAMERA_MODELS, default="OPENCV",
+                   help="COLMAP camera model (default OPENCV)")
     p.add_argument("--camera-sharing", choices=("auto", "single", "per_image"), default="auto",
                    help="intrinsics per device (auto), one for all, or one per image")
     p.add_argument("--kind", choices=KINDS, default="auto", help="scene kind written as hnerf_kind (default: guessed)")

@@ -159,7 +159,8 @@ def load_asset(root, device="cpu") -> Asset:
         uvs=torch.cat(uvs) if uvs else torch.zeros(0, 3, 2),
         page=torch.cat(pages) if pages else torch.zeros(0, dtype=torch.long),
         texels=torch.cat(tex) if tex else torch.zeros(0, 8, dtype=torch.uint8),
-        page_start=torch.tensor(starts, dtype=torch.long), page_size=torch.tensor(sizes, dtype=torch.long).reshape(-1, 2),
+        page_start=torch.tensor(starts, dtype=torch.long),
+        page_size=torch.tensor(sizes, dtype=torch.long).reshape(-1, 2),
         layers=layers, background=torch.tensor(man["background"], dtype=torch.float32),
         supersample=int(man["supersample"]))
     return asset.to(device)

@@ -6,8 +6,9 @@ trained briefly at a coarse resolution (32^3: ~35 hits per ray, steps 10-20x che
 coarse cell that carried real compositing weight for some training ray in the second half of
 that stage is kept, the mask is dilated by one coarse cell (a margin for thin parts and for the
 fine vertices' offsets), and it is upsampled to the fine grid. The fine model then only searches
-inside that shell, starting from the coarse model's features (:func:`warm_start`). Cells outside it were either seen through (empty) or hidden behind surfaces
-from every training view -- skipping them cannot change what the training views see.
+inside that shell, starting from the coarse model's features (:func:`warm_start`). Cells outside
+it were either seen through (empty) or hidden behind surfaces from every training view --
+skipping them cannot change what the training views see.
 """
 
 from __future__ import annotations

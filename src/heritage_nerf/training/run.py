@@ -18,7 +18,8 @@ from heritage_nerf.files import write_atomic
 from heritage_nerf.models.feature_mesh import FeatureMesh
 from heritage_nerf.training import checkpoint
 from heritage_nerf.training import events as ev
-from heritage_nerf.training.config import TrainConfig, preset as get_preset
+from heritage_nerf.training.config import TrainConfig
+from heritage_nerf.training.config import preset as get_preset
 from heritage_nerf.training.trainer import Trainer
 
 RUN_FORMAT = 1

@@ -27,7 +27,8 @@ from heritage_nerf.training import events as ev
 from heritage_nerf.training.config import TrainConfig
 from heritage_nerf.training.optim import RowSparseAdam
 
-STAGE_NAMES = {0: "coarse carving", 1: "continuous opacity", 2: "continuous + binary", 3: "binary, opacity frozen, supersampled"}
+STAGE_NAMES = {0: "coarse carving", 1: "continuous opacity", 2: "continuous + binary",
+               3: "binary, opacity frozen, supersampled"}
 
 
 def build_model(scene, cfg: TrainConfig, device) -> FeatureMesh:
