@@ -49,6 +49,10 @@ class TrainConfig:
     stage2_end: float = 0.75
     """End of the joint stage (binary loss weight rising 0 -> 1); after it, opacity is frozen
     and the binary model alone is fine-tuned with 2x2 supersampling."""
+    random_background_binary: bool = False
+    """Keep random backgrounds (scenes with masks) in the binary-only stage too. Off: with opacity
+    frozen, edge pixels' colours are fitted against the scene's own background, the one the baked
+    asset is rendered on."""
     quantize_final: bool = True
     """In the last stage, see what baking produces: nearest texel of the quad patch, 8-bit features."""
     supersample: int = 2

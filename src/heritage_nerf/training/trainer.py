@@ -133,9 +133,10 @@ class Trainer:
         self.n_rays = self.cfg.min_rays
 
     # ------------------------------------------------------------------ one step
-    def _sample(self, n_pix: int, s: int):
+    def _sample(self, n_pix: int, s: int, random_bg: bool = True):
         """Random pixels of random training images -> rays (``s*s`` sub-rays each), targets,
-        ray distances from depth maps (or None) and per-pixel backgrounds (or None)."""
+        ray distances from depth maps (or None) and per-pixel backgrounds (or None: the scene's
+        own, also when ``random_bg`` is off)."""
         dev = self.device
         n_img, h, w = self.images.shape[:3]
         img = torch.randint(0, n_img, (n_pix,), device=dev, generator=self.gen)
@@ -143,7 +144,7 @@ class Trainer:
         py = torch.randint(0, h, (n_pix,), device=dev, generator=self.gen)
         target = self.images[img, py, px]
         bg = None
-        if self.masks is not None:
+        if self.masks is not None and random_bg:
             bg = torch.rand(n_pix, 3, device=dev, generator=self.gen)
             target = target + (1 - self.masks[img, py, px])[:, None] * (bg - self.fixed_bg)
         base = torch.stack([px, py], -1).float()
@@ -174,7 +175,10 @@ class Trainer:
             sparse_opt, opt = self.sparse_opt, self.opt
         s = cfg.supersample if stage == 3 else 1
         n_pix = max(1, self.n_rays // (s * s))
-        o, d, target, depth, bg = self._sample(n_pix, s)
+        # Random backgrounds keep opacity honest (a white wall cannot pass for empty space); once
+        # opacity is frozen they only teach edge colours to blend with a mid-grey average, so the
+        # last stage fits the background the asset is shown on.
+        o, d, target, depth, bg = self._sample(n_pix, s, random_bg=stage < 3 or cfg.random_background_binary)
         if bg is None:
             bg = self.fixed_bg if self.fixed_bg is not None else torch.sigmoid(self.bg_logit)
         out = m.render(o, d, bg, continuous=stage < 3, binary=stage >= 2,
