@@ -104,7 +104,10 @@ def test_texel_points_are_the_models():
     want_cell, want_frac = m._texel_points(qt, b1, b2)
     s, t = snap(*quads.quad_st(qt % 2, b1, b2), m.cfg.patch)
     cell, frac = texel_points(m, qt // 2, s, t)
-    assert torch.equal(cell, want_cell) and torch.equal(frac, want_frac)
+    assert torch.equal(cell, want_cell)
+    # same maths, different op order: torch's vectorised and scalar loops (FMA or not, chosen by
+    # alignment) may differ in the last bit, so not bit-equal
+    torch.testing.assert_close(frac, want_frac, atol=1e-6, rtol=0)
 
 
 def test_texel_coords_are_row_major():
