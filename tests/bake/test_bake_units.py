@@ -104,10 +104,13 @@ def test_texel_points_are_the_models():
     want_cell, want_frac = m._texel_points(qt, b1, b2)
     s, t = snap(*quads.quad_st(qt % 2, b1, b2), m.cfg.patch)
     cell, frac = texel_points(m, qt // 2, s, t)
-    assert torch.equal(cell, want_cell)
-    # same maths, different op order: torch's vectorised and scalar loops (FMA or not, chosen by
-    # alignment) may differ in the last bit, so not bit-equal
-    torch.testing.assert_close(frac, want_frac, atol=1e-6, rtol=0)
+    # Same maths in another op order: torch's vectorised and scalar loops (FMA or not, chosen by
+    # memory alignment) may differ in the last bit, and a point on a cell face may then land in
+    # the neighbouring cell with frac 0 instead of 1. Compare the points, which the trilinear
+    # features are continuous in (neighbouring cells share the face's vertices).
+    torch.testing.assert_close(cell.double() + frac.double(), want_cell.double() + want_frac.double(),
+                               atol=1e-5, rtol=0)
+    assert (cell == want_cell).all(-1).float().mean() > 0.95  # almost always the very same cell
 
 
 def test_texel_coords_are_row_major():
