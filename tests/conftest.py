@@ -26,3 +26,22 @@ def shared_datasets() -> Path:
     if not d.is_dir():
         pytest.skip(f"shared datasets not found at {d} (set HNERF_SHARED to the folder holding datasets/)")
     return d
+
+
+#: Test folders of small tensors, where torch's intra-op threads only add contention on a busy
+#: machine (the end-to-end and capture tests keep every thread).
+ONE_THREAD_DIRS = {"bake", "functional", "models", "render", "training"}
+
+
+@pytest.fixture(autouse=True)
+def one_torch_thread(request):
+    """One torch thread for the tests in :data:`ONE_THREAD_DIRS`."""
+    if request.path.parent.name not in ONE_THREAD_DIRS:
+        yield
+        return
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)

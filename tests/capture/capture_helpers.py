@@ -8,6 +8,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
+from heritage_nerf.render import camera_path
+
 
 def need(path: Path) -> Path:
     """``path``, or skip the test when that dataset file is missing."""
@@ -24,12 +26,4 @@ def texture(w: int = 64, h: int = 48, seed: int = 0) -> Image.Image:
 
 def look_at(eye, target, up=(0.0, 1.0, 0.0)) -> np.ndarray:
     """4x4 camera-to-world, OpenGL axes (camera looks along -z), at ``eye`` looking at ``target``."""
-    eye, target, up = (np.asarray(v, np.float64) for v in (eye, target, up))
-    z = eye - target
-    z /= np.linalg.norm(z)
-    x = np.cross(up, z)
-    x /= np.linalg.norm(x)
-    y = np.cross(z, x)
-    m = np.eye(4)
-    m[:3, 0], m[:3, 1], m[:3, 2], m[:3, 3] = x, y, z, eye
-    return m
+    return camera_path.look_at(eye, target, up)

@@ -7,6 +7,9 @@ reader of the previous version would misread.
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 FORMAT = "heritage-nerf-asset"
 VERSION = 1
 MANIFEST = "manifest.json"
@@ -59,6 +62,18 @@ def build_manifest(*, pages: list[dict], grid: int, scene_box, centre, half: flo
         "bytes": dict(sizes),
         "total_mb": round(sum(sizes.values()) / 1e6, 3),
     }
+
+
+def read_manifest(root) -> dict:
+    """The checked manifest of the asset directory ``root``; :class:`AssetError` says what is
+    wrong (no manifest, not JSON, another format or version)."""
+    mpath = Path(root) / MANIFEST
+    if not mpath.is_file():
+        raise AssetError(f"{root} is not a baked asset (no {MANIFEST}); make one with hnerf bake")
+    try:
+        return check_manifest(json.loads(mpath.read_text()), str(mpath))
+    except json.JSONDecodeError as e:
+        raise AssetError(f"{mpath} is not valid JSON ({e})") from None
 
 
 def check_manifest(d: dict, where: str = "manifest.json") -> dict:

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from heritage_nerf.bake.manifest import MANIFEST, AssetError, check_manifest
+from heritage_nerf.bake.manifest import AssetError, read_manifest
 
 _V = re.compile(rb"^v[ \t]+(\S+)[ \t]+(\S+)[ \t]+(\S+)", re.M)
 _VT = re.compile(rb"^vt[ \t]+(\S+)[ \t]+(\S+)", re.M)
@@ -125,13 +125,7 @@ def _read_png(path: Path, width: int, height: int) -> np.ndarray:
 def load_asset(root, device="cpu") -> Asset:
     """Read the asset directory ``root`` (raises :class:`AssetError` with the reason)."""
     root = Path(root)
-    mpath = root / MANIFEST
-    if not mpath.is_file():
-        raise AssetError(f"{root} is not a baked asset (no {MANIFEST}); make one with hnerf bake")
-    try:
-        man = check_manifest(json.loads(mpath.read_text()), str(mpath))
-    except json.JSONDecodeError as e:
-        raise AssetError(f"{mpath} is not valid JSON ({e})") from None
+    man = read_manifest(root)
     tris, uvs, pages, tex, starts, sizes, start = [], [], [], [], [], [], 0
     for i, pg in enumerate(man["pages"]):
         for k in ("obj", "feat0", "feat1"):

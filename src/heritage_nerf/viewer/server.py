@@ -9,7 +9,6 @@ symbolic links that leave the directory are not followed. Standard library only.
 from __future__ import annotations
 
 import errno
-import json
 import os
 import sys
 import threading
@@ -42,18 +41,13 @@ class ViewerError(Exception):
 def check_asset_dir(asset_dir) -> dict:
     """The parsed manifest of ``asset_dir`` after the cheap checks the viewer relies on
     (manifest format and version, every page file present); :class:`ViewerError` otherwise."""
-    from heritage_nerf.bake.manifest import MANIFEST, AssetError, check_manifest
+    from heritage_nerf.bake.manifest import AssetError, read_manifest
 
     root = Path(asset_dir)
     if not root.is_dir():
         raise ViewerError(f"{root} is not a directory (give the directory written by hnerf bake)")
-    mpath = root / MANIFEST
-    if not mpath.is_file():
-        raise ViewerError(f"{root} is not a baked asset (no {MANIFEST}); make one with hnerf bake")
     try:
-        man = check_manifest(json.loads(mpath.read_text()), str(mpath))
-    except json.JSONDecodeError as e:
-        raise ViewerError(f"{mpath} is not valid JSON ({e})") from None
+        man = read_manifest(root)
     except AssetError as e:
         raise ViewerError(str(e)) from None
     names = [man["mlp"].get("file", "mlp.json") if isinstance(man["mlp"], dict) else "mlp.json"]
