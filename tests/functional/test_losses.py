@@ -98,3 +98,23 @@ def test_offset_penalty_is_a_mean_over_all_components():
     many = one.repeat(50, 1)
     assert torch.allclose(losses.offset_penalty(many), losses.offset_penalty(one))
     assert torch.allclose(losses.offset_penalty(one), torch.tensor(0.01 * 0.6 / 3))
+
+
+def test_binarization_loss_hand_values():
+    # ray 0: hits 0.5 (T 1) then 0.9 (T 0.5); ray 1: 0.0 (T 1) and a hidden 0.5 (T 0)
+    alpha = torch.tensor([0.5, 0.9, 0.0, 0.5], requires_grad=True)
+    T = torch.tensor([1.0, 0.5, 1.0, 0.0])
+    b = losses.binarization_loss(alpha, T, 2)
+    want = (1.0 * 0.25 + 0.5 * 0.09 + 0.0 + 0.0) / 2
+    assert abs(float(b.detach()) - want) < 1e-7
+    (g,) = torch.autograd.grad(b, alpha)
+    # d/dα T α(1-α) = T (1 - 2α), over 2 rays; the hidden hit gets nothing, 0.5 is a stationary point
+    assert torch.allclose(g, torch.tensor([0.0, 0.5 * (1 - 1.8), 1.0, 0.0]) / 2)
+
+
+def test_binarization_loss_zero_for_binary_opacities_and_empty():
+    alpha = torch.tensor([0.0, 1.0, 1.0])
+    assert float(losses.binarization_loss(alpha, torch.ones(3), 3)) == 0.0
+    e = torch.zeros(0, requires_grad=True)
+    out = losses.binarization_loss(e, torch.zeros(0), 4)
+    assert float(out.detach()) == 0.0 and out.requires_grad

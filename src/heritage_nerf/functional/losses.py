@@ -30,3 +30,15 @@ def depth_loss(pred: torch.Tensor, target: torch.Tensor, valid: torch.Tensor) ->
     if not bool(valid.any()):
         return pred.sum() * 0
     return ((pred - target)[valid] ** 2).mean()
+
+
+def binarization_loss(alpha: torch.Tensor, transmittance: torch.Tensor, n_rays: int) -> torch.Tensor:
+    """``Σ_i T_i α_i (1 - α_i)`` over the hits ``alpha [M]`` (with their transmittance
+    ``transmittance [M]``, treated as a constant), averaged over ``n_rays`` rays.
+
+    Zero when every opacity a ray can still see is 0 or 1, largest at 0.5: it pulls the
+    continuous model towards the binary one, so that their two losses stop pulling apart.
+    Hits hidden behind an opaque surface (``T ≈ 0``) are left alone."""
+    if not alpha.numel():
+        return alpha.sum() * 0
+    return (transmittance.detach() * alpha * (1 - alpha)).sum() / max(1, n_rays)

@@ -316,6 +316,7 @@ class FeatureMesh(nn.Module):
             need |= valid & (T > colour_eps)
             out["hit_cell"] = cell_h
             out["hit_weight"] = w.detach().reshape(-1).index_select(0, lin)
+            out["hit_T"] = T.detach().reshape(-1).index_select(0, lin)
         if binary:
             ab = comp.binarize(alpha)
             Tb, Tb_final = comp.transmittance(ab)
@@ -336,7 +337,10 @@ class FeatureMesh(nn.Module):
         if continuous:
             rgb_h = colour_mlp.rgb(f, dirs_s)
             colours = _scatter(rgb_h, lin_s, R, K, 3)
-            out["rgb"] = comp.composite(w, colours, T_final, background)
+            bg_c = background
+            if background is not None and background.dim() == 2 and background.shape[0] != R:
+                bg_c = background.repeat_interleave(R // background.shape[0], 0)  # per pixel -> per sub-ray
+            out["rgb"] = comp.composite(w, colours, T_final, bg_c)
             out["depth"] = (w * tgrid).sum(1)
             out["acc"] = 1 - T_final
         if binary:

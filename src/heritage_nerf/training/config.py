@@ -49,6 +49,14 @@ class TrainConfig:
     stage2_end: float = 0.75
     """End of the joint stage (binary loss weight rising 0 -> 1); after it, opacity is frozen
     and the binary model alone is fine-tuned with 2x2 supersampling."""
+    binarize_weight: float = 0.0
+    """Weight of ``Σ_i T_i α_i (1 - α_i)`` in the joint stage (ramped like the binary loss): pushes
+    the opacities that rays see towards 0 or 1, so the continuous and binary models agree."""
+    supersample_joint: bool = True
+    """Train the joint stage on supersampled pixels too: the binary loss sees the viewer's
+    per-pixel coverage (``supersample``² sub-rays), the continuous loss each sub-ray. Off, each
+    jittered single ray is asked for its pixel's average colour, which a binary model can only
+    give by growing opaque blends past silhouettes (lego 100×100, 3000 steps: 26.5 dB -> 28.8)."""
     random_background_binary: bool = False
     """Keep random backgrounds (scenes with masks) in the binary-only stage too. Off: with opacity
     frozen, edge pixels' colours are fitted against the scene's own background, the one the baked

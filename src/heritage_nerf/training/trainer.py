@@ -6,7 +6,9 @@ Stages (by fraction ``p`` of the schedule, steps or wall-clock, whichever is fur
    (training/carve.py); the fine model then searches only there;
 1. ``p < stage1_end``: continuous opacity, RGB loss (+ depth, offsets, sparsity);
 2. ``p < stage2_end``: continuous and binary (straight-through) losses summed,
-   ``L_c + w L_b`` with ``w`` rising linearly 0 -> 1;
+   ``L_c + w L_b`` with ``w`` rising linearly 0 -> 1, on 2x2-supersampled pixels: the binary
+   image is shaded per pixel as the viewer does, so partial coverage at silhouettes is learnt
+   as coverage, not as opaque blended colour;
 3. the rest: opacity frozen (geometry fixed), the binary model alone fine-tuned with 2x2
    supersampling and, if enabled, at the baked texel resolution with 8-bit features.
 """
@@ -173,7 +175,7 @@ class Trainer:
             sparse_opt, opt = self.coarse_opts
         else:
             sparse_opt, opt = self.sparse_opt, self.opt
-        s = cfg.supersample if stage == 3 else 1
+        s = cfg.supersample if stage == 3 or (stage == 2 and cfg.supersample_joint) else 1
         n_pix = max(1, self.n_rays // (s * s))
         # Random backgrounds keep opacity honest (a white wall cannot pass for empty space); once
         # opacity is frozen they only teach edge colours to blend with a mid-grey average, so the
@@ -196,7 +198,11 @@ class Trainer:
             w = (f - cfg.stage1_end) / max(1e-9, cfg.stage2_end - cfg.stage1_end)
             loss_b = losses.rgb_loss(out["rgb_binary"], target)
             loss_main = loss_b
-            loss = losses.rgb_loss(out["rgb"], target) + w * loss_b
+            target_c = target if s == 1 else target.repeat_interleave(s * s, 0)
+            loss = losses.rgb_loss(out["rgb"], target_c) + w * loss_b
+            if cfg.binarize_weight > 0 and out["hits"]:
+                ent = losses.binarization_loss(out["alpha"], out["hit_T"], out["rgb"].shape[0])
+                loss = loss + w * cfg.binarize_weight * ent
         else:
             loss_main = losses.rgb_loss(out["rgb_binary"], target)
             loss = loss_main
