@@ -4,7 +4,6 @@ continuous image, the binary image is per pixel, and one training step moves the
 from __future__ import annotations
 
 import torch
-
 from test_backgrounds import _scene
 
 from heritage_nerf.models.feature_mesh import FeatureMesh, ModelConfig
