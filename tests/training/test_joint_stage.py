@@ -63,4 +63,4 @@ def test_joint_step_samples_pixels_and_trains_opacity(monkeypatch):
 
 
 def test_supersampled_joint_stage_is_the_default():
-    assert TrainConfig().supersample_joint is True
+    assert TrainConfig().supersample_joint is True and TrainConfig().binarize_weight > 0

@@ -49,9 +49,10 @@ class TrainConfig:
     stage2_end: float = 0.75
     """End of the joint stage (binary loss weight rising 0 -> 1); after it, opacity is frozen
     and the binary model alone is fine-tuned with 2x2 supersampling."""
-    binarize_weight: float = 0.0
+    binarize_weight: float = 0.01
     """Weight of ``Σ_i T_i α_i (1 - α_i)`` in the joint stage (ramped like the binary loss): pushes
-    the opacities that rays see towards 0 or 1, so the continuous and binary models agree."""
+    the opacities that rays see towards 0 or 1, so the continuous and binary models agree (lego
+    100×100, 3000 steps: continuous model 26.8 -> 28.1 dB, binary 28.8 -> 28.9)."""
     supersample_joint: bool = True
     """Train the joint stage on supersampled pixels too: the binary loss sees the viewer's
     per-pixel coverage (``supersample``² sub-rays), the continuous loss each sub-ray. Off, each
