@@ -64,3 +64,18 @@ def test_joint_step_samples_pixels_and_trains_opacity(monkeypatch):
 
 def test_supersampled_joint_stage_is_the_default():
     assert TrainConfig().supersample_joint is True and TrainConfig().binarize_weight > 0
+
+
+def test_sub_rays_carry_their_pixels_depth():
+    scene = _scene()
+    scene.depths = torch.full((2, 4, 4), 2.5)
+    scene.depths[:, :, 2:] = 4.0
+    cfg = TrainConfig(model=ModelConfig(resolution=4, feature_dim=4, hidden=8), steps=10, carve_resolution=0)
+    tr = Trainer(scene, cfg, "cpu")
+    o, d, target, depth, bg = tr._sample(32, 2)
+    assert depth is not None and depth.shape == (128,) and o.shape == (128, 3)
+    z = depth * (d * torch.tensor([0.0, 0.0, -1.0])).sum(-1)  # distance along the ray -> z-depth
+    # each pixel's four sub-rays share one z-depth, one of the two in the map
+    zp = z.reshape(32, 4)
+    assert torch.allclose(zp, zp[:, :1].expand(32, 4), atol=1e-5)
+    assert bool(((zp[:, 0] - 2.5).abs() < 1e-5).logical_or((zp[:, 0] - 4.0).abs() < 1e-5).all())

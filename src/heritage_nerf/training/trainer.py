@@ -137,8 +137,8 @@ class Trainer:
     # ------------------------------------------------------------------ one step
     def _sample(self, n_pix: int, s: int, random_bg: bool = True):
         """Random pixels of random training images -> rays (``s*s`` sub-rays each), targets,
-        ray distances from depth maps (or None) and per-pixel backgrounds (or None: the scene's
-        own, also when ``random_bg`` is off)."""
+        per-ray distances from depth maps (or None; sub-rays share their pixel's z-depth) and
+        per-pixel backgrounds (or None: the scene's own, also when ``random_bg`` is off)."""
         dev = self.device
         n_img, h, w = self.images.shape[:3]
         img = torch.randint(0, n_img, (n_pix,), device=dev, generator=self.gen)
@@ -150,16 +150,17 @@ class Trainer:
             bg = torch.rand(n_pix, 3, device=dev, generator=self.gen)
             target = target + (1 - self.masks[img, py, px])[:, None] * (bg - self.fixed_bg)
         base = torch.stack([px, py], -1).float()
+        z = None if self.depths is None else self.depths[img, py, px]
         if s == 1:  # jitter inside the pixel: the target is the pixel's area average
             uv = base + torch.rand(n_pix, 2, device=dev, generator=self.gen)
         else:
             uv = (base[:, None, :] + subpixel_offsets(s, dev)[None]).reshape(-1, 2)
             img = img.repeat_interleave(s * s)
+            z = None if z is None else z.repeat_interleave(s * s)  # each sub-ray: its pixel's depth
         dist = None if self.dist is None else self.dist[img]
         o, d = camera_rays(self.c2w[img], self.intr[img], uv, dist)
         depth = None
-        if self.depths is not None and s == 1:
-            z = self.depths[img, py, px]
+        if z is not None:
             forward = -self.c2w[img, :3, 2]
             depth = z / (d * forward).sum(-1).clamp(min=1e-6)  # z-depth -> distance along the ray
         return o, d, target, depth, bg
