@@ -338,8 +338,8 @@ class FeatureMesh(nn.Module):
             rgb_h = colour_mlp.rgb(f, dirs_s)
             colours = _scatter(rgb_h, lin_s, R, K, 3)
             bg_c = background
-            if background is not None and background.dim() == 2 and background.shape[0] != R:
-                bg_c = background.repeat_interleave(R // background.shape[0], 0)  # per pixel -> per sub-ray
+            if background is not None and background.dim() == 2 and supersample > 1:
+                bg_c = background.repeat_interleave(supersample ** 2, 0)  # per pixel -> per sub-ray
             out["rgb"] = comp.composite(w, colours, T_final, bg_c)
             out["depth"] = (w * tgrid).sum(1)
             out["acc"] = 1 - T_final
