@@ -71,7 +71,7 @@ def read_run(run_dir: str | Path) -> RunInfo:
 
 def train(data: str | Path, out: str | Path, *, preset: str = "fast", minutes: float | None = None,
           steps: int | None = None, downscale: int = 1, device: str = "auto", resume: bool = False,
-          sink=None, overrides: dict | None = None) -> dict:
+          sink=None, overrides: dict | None = None, on_trainer=None) -> dict:
     """Train a feature mesh on the scene at ``data``, writing the run to ``out``.
 
     Args:
@@ -84,6 +84,9 @@ def train(data: str | Path, out: str | Path, *, preset: str = "fast", minutes: f
         resume: continue the run in ``out`` from its checkpoint.
         sink: receives training events (progress, stages, checkpoints); None = quiet.
         overrides: extra :class:`TrainConfig` fields (``{"model": {...}}`` for model ones).
+        on_trainer: called once with the :class:`Trainer` (built, and resumed if asked) before the
+            loop starts, so that a caller's sink can render previews of the live model between
+            steps (the platform server does); None = nothing.
 
     Returns: the trainer's summary (step, elapsed seconds, interrupted, last stats).
     """
@@ -136,6 +139,8 @@ def train(data: str | Path, out: str | Path, *, preset: str = "fast", minutes: f
     if resume:
         state, _ = checkpoint.load(out / "checkpoint", map_location=dev)
         trainer.load_state_dict(state)
+    if on_trainer is not None:
+        on_trainer(trainer)
     return trainer.run()
 
 
