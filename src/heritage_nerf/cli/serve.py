@@ -1,0 +1,99 @@
+"""``hnerf serve``: the platform's HTTP app and N worker processes; prints the URL; Ctrl-C stops all."""
+
+from __future__ import annotations
+
+import socket
+import sys
+
+from heritage_nerf.cli.errors import UsageError
+
+
+def add_common(p) -> None:
+    """Options ``serve`` and ``worker`` share."""
+    p.add_argument("--data-dir", default="./heritage-data",
+                   help="database, queue and project files (default ./heritage-data; a shared "
+                        "filesystem when workers run on other machines)")
+    p.add_argument("--queue", default="", metavar="URL",
+                   help="redis://HOST:PORT/DB for workers on several machines (default: SQLite in the data dir)")
+    p.add_argument("--heartbeat", type=float, default=5.0, help="seconds between lease renewals (default 5)")
+    p.add_argument("--lease", type=float, default=30.0,
+                   help="seconds without a heartbeat before a job is re-queued (default 30)")
+    p.add_argument("--checkpoint-minutes", type=float, default=1.0,
+                   help="training checkpoint interval of platform jobs (default 1, at most 1)")
+
+
+def register(sub) -> None:
+    p = sub.add_parser("serve", help="start the platform: web API and job workers",
+                       description="Start the platform's HTTP API (FastAPI on uvicorn) and N worker "
+                                   "processes, print the URL and serve until Ctrl-C.")
+    add_common(p)
+    p.add_argument("--host", default="127.0.0.1",
+                   help="address to listen on (default 127.0.0.1; any other needs a token)")
+    p.add_argument("--port", type=int, default=8000, help="port (default 8000; 0: any free port)")
+    p.add_argument("--workers", type=int, default=1, help="worker processes to start here (default 1; 0: none)")
+    p.add_argument("--device", default="auto", help="device of those workers: auto, cpu or cuda")
+    p.add_argument("--threads", type=int, default=0, help="torch threads per worker (default: torch's)")
+    p.add_argument("--token", default=None, help="access token required on every request")
+    p.add_argument("--max-file-mb", type=float, default=2048, help="largest uploaded file (default 2048 MB)")
+    p.add_argument("--max-files", type=int, default=1000, help="most files per upload (default 1000)")
+    p.add_argument("--max-pixels", type=float, default=64, help="most megapixels per image (default 64)")
+    p.add_argument("--verbose", action="store_true", help="log every request")
+    p.set_defaults(func=run)
+
+
+def config_from(args, **extra):
+    from heritage_nerf.server.config import ConfigError, Limits, ServerConfig
+
+    limits = Limits()
+    if getattr(args, "max_file_mb", None):
+        limits.max_file_bytes = int(args.max_file_mb * (1 << 20))
+        limits.max_files = args.max_files
+        limits.max_pixels = int(args.max_pixels * 1e6)
+    cfg = ServerConfig(data_dir=args.data_dir, queue=args.queue, heartbeat_seconds=args.heartbeat,
+                       lease_seconds=args.lease, reap_seconds=min(5.0, args.lease / 2),
+                       checkpoint_minutes=args.checkpoint_minutes, limits=limits, **extra)
+    if not 0 < cfg.checkpoint_minutes <= 1.0:
+        raise UsageError("--checkpoint-minutes: give a value in (0, 1]: platform jobs checkpoint at least every minute")
+    try:
+        cfg.check()
+    except ConfigError as e:
+        raise UsageError(str(e)) from None
+    return cfg
+
+
+def _free_port(host: str) -> int:
+    with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET) as s:
+        s.bind((host, 0))
+        return s.getsockname()[1]
+
+
+def run(args) -> int:
+    import uvicorn
+
+    from heritage_nerf.server.app import create_app
+    from heritage_nerf.server.storage import StoreError
+    from heritage_nerf.server.worker import start_workers, stop_workers
+
+    cfg = config_from(args, host=args.host, port=args.port, workers=args.workers, token=args.token)
+    generated = cfg.ensure_token()
+    port = cfg.port or _free_port(cfg.host)
+    try:
+        app = create_app(cfg)
+    except StoreError as e:
+        raise UsageError(str(e)) from None
+    procs = start_workers(cfg, cfg.workers, args.device, args.threads)
+    shown = f"[{cfg.host}]" if ":" in cfg.host else cfg.host
+    print(f"heritage-nerf platform at http://{shown}:{port}/  (API docs: /docs; data: {cfg.data_dir}; "
+          f"queue: {cfg.queue_kind}; workers: {cfg.workers})  Ctrl-C to stop", flush=True)
+    if generated:
+        print(f"access token: {generated}  (send 'Authorization: Bearer TOKEN', or log in at /login)", flush=True)
+    server = uvicorn.Server(uvicorn.Config(app, host=cfg.host, port=port, log_level="info" if args.verbose
+                                           else "warning", access_log=args.verbose))
+    try:
+        server.run()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        stop_workers(procs)
+        print("stopped", file=sys.stderr)
+    return 0

@@ -1,0 +1,116 @@
+"""The FastAPI app: settings, shared objects, the lease reaper, health and login. Routes live in
+server/routes_projects.py and server/routes_jobs.py; all storage work is in server/storage.py.
+
+The web process never runs a job: it records jobs, enqueues their ids, and re-enqueues jobs whose
+worker stopped renewing its lease (at start and every ``cfg.reap_seconds``).
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from contextlib import asynccontextmanager
+from dataclasses import dataclass
+
+from fastapi import FastAPI, Form, HTTPException, Request
+from fastapi.responses import HTMLResponse, RedirectResponse
+
+from heritage_nerf import __version__
+from heritage_nerf.server.auth import COOKIE, LOGIN_PAGE, Guard
+from heritage_nerf.server.channel import make_channel
+from heritage_nerf.server.config import ServerConfig
+from heritage_nerf.server.queue import JobQueue
+from heritage_nerf.server.storage import Store
+
+log = logging.getLogger("heritage_nerf.server")
+
+
+@dataclass
+class Platform:
+    """What every route needs (``request.app.state.platform``)."""
+
+    cfg: ServerConfig
+    store: Store
+    queue: JobQueue
+    channel: object
+
+
+def reap(p: Platform, startup: bool = False) -> list[str]:
+    """Re-queue jobs whose lease went stale; at startup also re-send every queued job's message
+    (one may have been lost with a killed process; duplicates are skipped by the claim)."""
+    ids = []
+    for job in p.store.requeue_stale(p.cfg.lease_seconds):
+        log.warning("job %s: its worker stopped renewing the lease; re-queued", job["id"])
+        p.queue.enqueue(job)
+        ids.append(job["id"])
+    if startup:
+        for job in p.store.jobs(states=("queued",)):
+            if job["id"] not in ids:
+                p.queue.enqueue(job)
+                ids.append(job["id"])
+    return ids
+
+
+def _reaper(p: Platform, stop: threading.Event) -> None:
+    while not stop.wait(p.cfg.reap_seconds):
+        try:
+            reap(p)
+        except Exception:  # noqa: BLE001  (a busy database: the next round retries)
+            log.exception("reaper round failed")
+
+
+def create_app(cfg: ServerConfig) -> FastAPI:
+    """The platform's HTTP app for ``cfg`` (creates the data dir and database if needed)."""
+    from heritage_nerf.server import routes_jobs, routes_projects
+
+    cfg.check()
+    store = Store(cfg.data_dir, wal=cfg.queue_kind != "redis")
+    platform = Platform(cfg, store, JobQueue(cfg), make_channel(cfg))
+
+    @asynccontextmanager
+    async def lifespan(app):
+        stop = threading.Event()
+        reap(platform, startup=True)
+        t = threading.Thread(target=_reaper, args=(platform, stop), daemon=True, name="hnerf-reaper")
+        t.start()
+        yield
+        stop.set()
+        t.join(timeout=5)
+
+    app = FastAPI(title="heritage-nerf platform", version=__version__, lifespan=lifespan,
+                  description="Projects, uploads and jobs (capture -> training -> bake -> video) of heritage-nerf.")
+    app.state.platform = platform
+    app.include_router(routes_projects.router)
+    app.include_router(routes_jobs.router)
+
+    @app.get("/api/health", tags=["platform"])
+    def health():
+        """Liveness, version, queue kind and the number of live workers."""
+        return {"ok": True, "version": __version__, "queue": cfg.queue_kind,
+                "workers": len(store.live_workers(cfg.lease_seconds))}
+
+    @app.get("/login", response_class=HTMLResponse, include_in_schema=False)
+    def login_page():
+        return LOGIN_PAGE
+
+    @app.post("/api/login", tags=["platform"])
+    def login(token: str = Form(...)):
+        """Check the token and set the ``hnerf_token`` cookie (then every request carries it)."""
+        import hmac
+
+        if not cfg.token or not hmac.compare_digest(token.encode(), cfg.token.encode()):
+            raise HTTPException(401, "wrong token: use the one hnerf serve printed (or --token)")
+        resp = RedirectResponse("/", status_code=303)
+        resp.set_cookie(COOKIE, token, httponly=True, samesite="strict")
+        return resp
+
+    @app.get("/", include_in_schema=False)
+    def root(request: Request):
+        return {"heritage-nerf": __version__, "api": "/docs"}
+
+    app.add_middleware(Guard, token=cfg.token, max_request_bytes=cfg.limits.max_request_bytes)
+    return app
+
+
+def platform_of(request) -> Platform:
+    return request.app.state.platform

@@ -1,0 +1,95 @@
+"""Settings of the platform server and its workers (one typed dataclass, filled by ``hnerf serve``)."""
+
+from __future__ import annotations
+
+import ipaddress
+import secrets
+from dataclasses import dataclass, field
+from pathlib import Path
+
+DEFAULT_DATA_DIR = "./heritage-data"
+LOOPBACK_NAMES = {"localhost", "127.0.0.1", "::1"}
+
+
+class ConfigError(ValueError):
+    """Settings the server cannot start with; the message says what to change."""
+
+
+@dataclass
+class Limits:
+    """What one upload request may hold (exceeding any is refused with 413, nothing stored)."""
+
+    max_file_bytes: int = 2 << 30
+    """Largest single file (a video or a zip included)."""
+    max_request_bytes: int = 8 << 30
+    """Largest whole request (checked from ``Content-Length`` before anything is read)."""
+    max_files: int = 1000
+    """Most files per request (the entries of a zip count)."""
+    max_pixels: int = 64_000_000
+    """Most pixels per image (a decompression-bomb guard as well)."""
+    max_zip_ratio: float = 100.0
+    """Largest uncompressed / compressed size ratio of a zip entry (zip-bomb guard)."""
+    max_zip_bytes: int = 8 << 30
+    """Largest total uncompressed size of a zip."""
+
+
+@dataclass
+class ServerConfig:
+    """Everything the HTTP app and the workers need; every field has a working default."""
+
+    data_dir: Path = Path(DEFAULT_DATA_DIR)
+    """Database, queue and per-project folders (shared by every worker machine)."""
+    host: str = "127.0.0.1"
+    port: int = 8000
+    workers: int = 1
+    """Worker processes ``hnerf serve`` starts beside the web process."""
+    queue: str = ""
+    """``""`` = SQLite queue in the data dir; ``redis://host:port/db`` = Redis."""
+    token: str | None = None
+    """Required on every request when set (always set when bound beyond loopback)."""
+    limits: Limits = field(default_factory=Limits)
+    heartbeat_seconds: float = 5.0
+    """How often a worker renews the lease of its running job."""
+    lease_seconds: float = 30.0
+    """A running job whose heartbeat is older than this is re-queued (its worker is gone)."""
+    reap_seconds: float = 5.0
+    """How often the server looks for stale leases."""
+    checkpoint_minutes: float = 1.0
+    """Training checkpoint interval of platform jobs (at most the interval lost on a crash)."""
+
+    def __post_init__(self):
+        self.data_dir = Path(self.data_dir)
+
+    @property
+    def queue_kind(self) -> str:
+        return "redis" if self.queue.startswith(("redis://", "rediss://", "unix://")) else "sqlite"
+
+    def check(self) -> None:
+        """Raise :class:`ConfigError` for settings that cannot work."""
+        if self.queue and self.queue_kind != "redis":
+            raise ConfigError(f"--queue {self.queue!r}: give redis://HOST:PORT/DB, or leave it out for "
+                              "the SQLite queue in the data dir")
+        if self.workers < 0:
+            raise ConfigError("--workers must be 0 or more")
+        if not 0 <= self.port <= 65535:
+            raise ConfigError(f"--port {self.port}: give a port in 0..65535")
+        if self.heartbeat_seconds * 2 > self.lease_seconds:
+            raise ConfigError("the lease must be at least twice the heartbeat interval")
+
+    def ensure_token(self) -> str | None:
+        """Bound beyond loopback without a token: generate one (the caller prints it). Returns the
+        token when one was generated, else None."""
+        if self.token or is_loopback(self.host):
+            return None
+        self.token = secrets.token_urlsafe(24)
+        return self.token
+
+
+def is_loopback(host: str) -> bool:
+    """Whether ``host`` only accepts connections from this machine."""
+    if host in LOOPBACK_NAMES:
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False

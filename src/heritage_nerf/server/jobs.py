@@ -1,0 +1,217 @@
+"""Running one job in a worker: claim, lease heartbeat, the stages, cancel, hand-back.
+
+A job is idempotent per id. :meth:`JobRunner.run` claims it (skipped when it is not queued: done,
+cancelled, or running under someone's live lease), renews the lease from a thread, and runs its
+stages in order -- ``process`` -> ``train`` -> ``bake`` -> ``render`` for a pipeline, one of them
+otherwise. A finished stage is recorded in the job's ``result``; a re-run after a crash skips it,
+and training continues from its checkpoint (``train(resume=True)``). Outputs go to
+``DATA/jobs/<job id>/``.
+
+Stopping: the heartbeat thread sees a cancel request (or a lost lease); the worker's signal
+handler sets ``shutdown``. Training stops through its sink (a ``KeyboardInterrupt`` the trainer
+catches: it saves a checkpoint and returns); the other stages stop at their next progress call.
+A cancelled job ends ``cancelled``; one stopped by a worker shutting down goes back to ``queued``.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import shutil
+import socket
+import threading
+import time
+import traceback
+from pathlib import Path
+
+from heritage_nerf.server import stages
+from heritage_nerf.server.channel import job_dir
+from heritage_nerf.server.storage import Store, new_id
+
+log = logging.getLogger("heritage_nerf.server")
+
+PIPELINE = ("process", "train", "bake", "render")
+KINDS = ("pipeline", *PIPELINE)
+# Share of a pipeline's progress bar per stage (training dominates the wall time).
+WEIGHTS = {"process": 0.15, "train": 0.65, "bake": 0.1, "render": 0.1}
+
+
+class JobStopped(Exception):
+    """Raised inside a job to stop it (``reason``: cancel, lost, shutdown)."""
+
+    def __init__(self, reason: str):
+        super().__init__(reason)
+        self.reason = reason
+
+
+class JobFailed(Exception):
+    """A job that cannot run as asked; the message is shown to the user as the job's error."""
+
+
+class JobContext:
+    """What a stage sees of its job: paths, parameters, progress, artifacts, the stop flags."""
+
+    def __init__(self, runner: "JobRunner", job: dict, lease: str):
+        self.runner, self.job, self.lease = runner, job, lease
+        self.store, self.channel = runner.store, runner.channel
+        self.data_dir = runner.cfg.data_dir
+        self.dir = job_dir(self.data_dir, job["id"])
+        self.params = job["params"]
+        self.result = dict(job["result"] or {})
+        self.result.setdefault("stages", {})
+        self.device = runner.device if self.params.get("device", "auto") == "auto" else self.params["device"]
+        self.cancel = threading.Event()
+        self.lost = threading.Event()
+        self._base, self._weight, self._stage = 0.0, 1.0, ""
+        self._last_db = 0.0
+
+    # -------------------------------------------------- stopping
+    def stop_reason(self) -> str | None:
+        if self.lost.is_set():
+            return "lost"
+        if self.cancel.is_set():
+            return "cancel"
+        if self.runner.shutdown.is_set():
+            return "shutdown"
+        return None
+
+    def check(self) -> None:
+        """Raise :class:`JobStopped` when the job must stop."""
+        reason = self.stop_reason()
+        if reason:
+            raise JobStopped(reason)
+
+    # -------------------------------------------------- reporting
+    def publish(self, event: dict, frame: bytes | None = None) -> None:
+        if not self.lost.is_set():
+            self.channel.publish(self.job["id"], event, frame)
+
+    def begin_stage(self, name: str, base: float, weight: float) -> None:
+        self._stage, self._base, self._weight = name, base, weight
+        self.publish({"type": "stage", "stage": name})
+        self.progress(0.0, force=True)
+
+    def progress(self, fraction: float, step: int = 0, eta: float | None = None, force: bool = False,
+                 detail: str | None = None) -> None:
+        """Progress within the current stage (``fraction`` 0..1); written to the database at most
+        twice a second (the WebSocket carries every event)."""
+        now = time.monotonic()
+        if force or now - self._last_db > 0.5:
+            self._last_db = now
+            overall = self._base + self._weight * max(0.0, min(1.0, fraction))
+            stage = self._stage if detail is None else f"{self._stage}: {detail}"
+            self.store.update_job(self.job["id"], self.lease, progress={
+                "fraction": round(overall, 4), "stage": stage, "step": int(step),
+                "eta": None if eta is None or eta != eta else round(float(eta), 1)})
+
+    def artifact(self, name: str, path: Path) -> None:
+        rel = os.path.relpath(path, self.data_dir)
+        self.store.add_artifact(self.job["project_id"], self.job["id"], name, rel)
+
+    def stage_done(self, name: str, info: dict) -> None:
+        self.result["stages"][name] = info
+        self.store.update_job(self.job["id"], self.lease, result=self.result)
+
+    def torch_device(self) -> str:
+        """``cpu`` or ``cuda`` (for the library calls that take no ``auto``)."""
+        if self.device == "auto":
+            import torch
+
+            return "cuda" if torch.cuda.is_available() else "cpu"
+        return self.device
+
+    def path(self, rel: str) -> Path:
+        """A path stored relative to the data dir (never one a client named)."""
+        return self.data_dir / rel
+
+
+class JobRunner:
+    """Runs jobs by id in this worker process.
+
+    Args:
+        cfg: server settings (data dir, heartbeat and lease, checkpoint interval).
+        store, channel, queue: the database, live channel and queue (to hand a job back).
+        device: this worker's device (``auto`` / ``cpu`` / ``cuda``) for jobs that say ``auto``.
+    """
+
+    def __init__(self, cfg, store: Store, channel, queue=None, device: str = "auto"):
+        self.cfg, self.store, self.channel, self.queue = cfg, store, channel, queue
+        self.device = device
+        self.shutdown = threading.Event()
+        self.worker_id = f"{socket.gethostname()}:{os.getpid()}:{new_id()[:6]}"
+
+    def run(self, job_id: str) -> str | None:
+        """Run the job if it can be claimed; returns its final state (None: skipped)."""
+        lease = f"{self.worker_id}:{new_id()[:6]}"
+        job = self.store.claim_job(job_id, lease)
+        if job is None:
+            log.info("job %s skipped: not queued (done, cancelled or running elsewhere)", job_id)
+            return None
+        ctx = JobContext(self, job, lease)
+        beat = threading.Thread(target=self._heartbeat, args=(ctx,), daemon=True)
+        done = threading.Event()
+        ctx._done = done
+        beat.start()
+        state, error = "failed", None
+        ctx.publish({"type": "state", "state": "running", "attempt": job["attempts"], "worker": self.worker_id})
+        try:
+            self._stages(ctx)
+            state = "done"
+        except JobStopped as e:
+            state = {"cancel": "cancelled", "shutdown": "queued", "lost": None}[e.reason]
+        except KeyboardInterrupt:
+            state = "queued"
+            self.shutdown.set()
+        except JobFailed as e:
+            error = str(e)
+        except Exception as e:  # noqa: BLE001  (a library error: its message is the job's error)
+            error = stages.user_message(e)
+            log.error("job %s failed:\n%s", job_id, traceback.format_exc())
+        finally:
+            done.set()
+            beat.join()
+        if state is None:
+            log.warning("job %s: lease lost (re-queued by the server); stopped without writing", job_id)
+            return None
+        if ctx.lost.is_set():
+            return None
+        ctx.publish({"type": "state", "state": state, "error": error})
+        if self.store.finish_job(job_id, lease, state, error) and state == "queued" and self.queue is not None:
+            self.queue.enqueue(self.store.job(job_id))  # hand it back for the next worker
+        return state
+
+    def _heartbeat(self, ctx: JobContext) -> None:
+        while not ctx._done.wait(self.cfg.heartbeat_seconds):
+            try:
+                beat = self.store.heartbeat(ctx.job["id"], ctx.lease)
+            except Exception:  # noqa: BLE001  (a busy database: try again next beat)
+                log.exception("heartbeat failed")
+                continue
+            if beat is None:
+                ctx.lost.set()
+                return
+            if beat["cancel"]:
+                ctx.cancel.set()
+
+    def _stages(self, ctx: JobContext) -> None:
+        kind = ctx.job["kind"]
+        names = PIPELINE if kind == "pipeline" else (kind,)
+        total = sum(WEIGHTS[n] for n in names)
+        base = 0.0
+        ctx.dir.mkdir(parents=True, exist_ok=True)
+        for name in names:
+            weight = WEIGHTS[name] / total
+            if name in ctx.result["stages"]:
+                base += weight
+                continue  # done before a restart
+            ctx.check()
+            ctx.begin_stage(name, base, weight)
+            info = getattr(stages, f"run_{name}")(ctx)
+            ctx.stage_done(name, info)
+            base += weight
+        ctx._stage = "done"
+        ctx.progress(1.0, force=True, step=ctx.result["stages"].get("train", {}).get("step", 0))
+
+
+def remove_job_dir(data_dir: Path, job_id: str) -> None:
+    shutil.rmtree(job_dir(data_dir, job_id), ignore_errors=True)

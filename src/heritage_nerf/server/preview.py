@@ -1,0 +1,154 @@
+"""Preview frames of the live model, rendered by the worker between training steps.
+
+The trainer calls its sink synchronously inside the loop, so a sink that holds the trainer
+(handed over by ``train(on_trainer=...)``) can render from the model being trained, between two
+steps, with no locking. :class:`LivePreview` does that for the latest request a client sent and
+keeps the **train : render ratio** ``r``: the share of the worker's wall time spent rendering,
+measured over a sliding window of recent time, stays at most ``1 - r``: a request waits while the
+share is above it (``r = 1``: no previews until the client lowers it).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from heritage_nerf.files import png_bytes, to_uint8
+
+DEFAULT_RATIO = 0.8
+MAX_SIDE = 1024
+WINDOW_SECONDS = 20.0
+"""Time constant of the exponentially decaying window the shares are measured over."""
+OUTPUTS = ("rgb", "depth", "opacity")
+MODELS = ("continuous", "binary")
+
+
+class PreviewError(ValueError):
+    """A preview request that cannot be rendered; the message says what to send instead."""
+
+
+def parse_request(msg: dict) -> dict:
+    """Check a client's ``{"preview": {...}, "ratio": r}`` message; returns the normalised request
+    ``{"c2w": [4][4] row-major, "fov_y", "width", "height", "output", "model", "ratio", "id"}``."""
+    p = msg.get("preview")
+    if not isinstance(p, dict):
+        raise PreviewError('send {"preview": {"c2w": [16 numbers], "fovY": deg, "width": px, '
+                           '"output": "rgb"|"depth"|"opacity", "model": "continuous"|"binary"}, "ratio": r}')
+    c2w = p.get("c2w")
+    if not (isinstance(c2w, list) and len(c2w) == 16 and all(isinstance(x, (int, float)) and math.isfinite(x)
+                                                             for x in c2w)):
+        raise PreviewError("preview.c2w: give 16 finite numbers (a 4x4 camera-to-world, column-major, OpenGL axes)")
+    fov = p.get("fovY", 50.0)
+    if not isinstance(fov, (int, float)) or not 1.0 <= fov <= 170.0:
+        raise PreviewError("preview.fovY: give the vertical field of view in degrees, 1..170")
+    width = p.get("width", 256)
+    height = p.get("height", width)
+    for name, v in (("width", width), ("height", height)):
+        if not isinstance(v, int) or not 8 <= v <= MAX_SIDE:
+            raise PreviewError(f"preview.{name}: give a whole number of pixels in 8..{MAX_SIDE}")
+    output, model = p.get("output", "rgb"), p.get("model", "continuous")
+    if output not in OUTPUTS:
+        raise PreviewError(f"preview.output: one of {', '.join(OUTPUTS)}")
+    if model not in MODELS:
+        raise PreviewError(f"preview.model: one of {', '.join(MODELS)}")
+    ratio = msg.get("ratio", DEFAULT_RATIO)
+    if not isinstance(ratio, (int, float)) or not 0.0 < ratio <= 1.0:
+        raise PreviewError("ratio: the share of time kept for training, a number in (0, 1] (default 0.8)")
+    m = np.asarray(c2w, np.float64).reshape(4, 4).T  # column-major -> row-major
+    return {"c2w": m.tolist(), "fov_y": float(fov), "width": width, "height": height, "output": output,
+            "model": model, "ratio": float(ratio), "id": msg.get("id")}
+
+
+def render_preview(trainer, req: dict) -> np.ndarray:
+    """``[H, W, 3]`` uint8 image of the trainer's live model for a parsed request."""
+    import torch
+
+    from heritage_nerf.models.views import Camera, render_view
+
+    w, h = req["width"], req["height"]
+    fy = 0.5 * h / math.tan(math.radians(req["fov_y"]) / 2)
+    cam = Camera(torch.tensor(req["c2w"], dtype=torch.float32), torch.tensor([fy, fy, w / 2, h / 2]), w, h)
+    model = trainer.coarse if getattr(trainer, "coarse", None) is not None else trainer.model
+    binary = req["model"] == "binary"
+    out = render_view(model, cam, trainer.background, binary=binary, continuous=not binary)
+    suffix = "_binary" if binary else ""
+    if req["output"] == "rgb":
+        return to_uint8(out["rgb" + suffix].clamp(0, 1))
+    if req["output"] == "opacity":
+        img = out["acc" + suffix].clamp(0, 1)
+    else:  # depth: near = bright, normalised over the covered pixels
+        d, acc = out["depth" + suffix], out["acc" + suffix]
+        sel = d[acc > 0.5]
+        lo, hi = (float(sel.min()), float(sel.max())) if sel.numel() else (0.0, 1.0)
+        img = torch.where(acc > 0.5, 1 - (d - lo) / max(hi - lo, 1e-6), torch.zeros_like(d)).clamp(0, 1)
+    return np.repeat(to_uint8(img)[..., None], 3, axis=2)
+
+
+class LivePreview:
+    """Called from the training sink: takes preview requests, renders them within the ratio.
+
+    Args:
+        take_request: ``() -> dict | None``, the latest raw client message (from the channel).
+        publish: ``publish(event, frame_bytes)``.
+    """
+
+    def __init__(self, take_request, publish):
+        self.take_request = take_request
+        self.publish = publish
+        self.trainer = None
+        self.pending: dict | None = None
+        self.ratio = DEFAULT_RATIO
+        self.train_w = self.render_w = 0.0  # decayed seconds in the window
+        self.train_total = self.render_total = 0.0
+        self.frames = 0
+        self._last = None
+
+    def attach(self, trainer) -> None:
+        self.trainer = trainer
+        self._last = time.monotonic()
+
+    def _add(self, train: float, render: float) -> None:
+        decay = math.exp(-(train + render) / WINDOW_SECONDS)
+        self.train_w = self.train_w * decay + train
+        self.render_w = self.render_w * decay + render
+        self.train_total += train
+        self.render_total += render
+
+    def share(self) -> float:
+        """Share of recent wall time spent rendering previews."""
+        tot = self.train_w + self.render_w
+        return self.render_w / tot if tot > 0 else 0.0
+
+    def stats(self) -> dict:
+        tot = self.train_total + self.render_total
+        return {"render_share": round(self.share(), 4), "render_share_total": round(self.render_total / tot, 4)
+                if tot else 0.0, "ratio": self.ratio, "preview_frames": self.frames}
+
+    def tick(self, step: int) -> None:
+        """Between two steps: account the training time since the last call, take a new request,
+        render the pending one if the ratio allows."""
+        if self.trainer is None:
+            return
+        now = time.monotonic()
+        self._add(now - self._last, 0.0)
+        raw = self.take_request()
+        if raw is not None:
+            try:
+                self.pending = parse_request(raw)
+                self.ratio = self.pending["ratio"]
+            except PreviewError as e:
+                self.publish({"type": "error", "message": str(e)}, None)
+        if self.pending is not None and self.ratio < 1.0 and self.share() <= 1.0 - self.ratio:
+            req, self.pending = self.pending, None
+            t0 = time.monotonic()
+            image = render_preview(self.trainer, req)
+            frame = png_bytes(image)
+            dt = time.monotonic() - t0
+            self._add(0.0, dt)
+            self.frames += 1
+            self.publish({"type": "preview", "step": step, "width": req["width"], "height": req["height"],
+                          "output": req["output"], "model": req["model"], "id": req["id"],
+                          "render_seconds": round(dt, 4), **self.stats()}, frame)
+        self._last = time.monotonic()

@@ -1,0 +1,197 @@
+"""Routes: start / list / cancel jobs, download artifacts, and the job's live WebSocket."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+from typing import Literal
+
+from fastapi import APIRouter, HTTPException, Request, WebSocket, WebSocketDisconnect
+from fastapi.responses import FileResponse
+from pydantic import BaseModel, Field
+
+from heritage_nerf.server.app import platform_of
+from heritage_nerf.server.preview import PreviewError, parse_request
+from heritage_nerf.server.queue import queue_for
+from heritage_nerf.server.routes_projects import project_or_404
+
+router = APIRouter(prefix="/api")
+
+# artifacts a client can download, and how (directories such as the scene or the run are internal)
+DOWNLOADS = ("capture_report", "metrics", "video")
+
+
+class JobCreate(BaseModel):
+    """A job on a project. ``pipeline`` = process -> train -> bake -> render."""
+
+    kind: Literal["pipeline", "process", "train", "bake", "render"]
+    preset: str = Field("fast", description="training preset: tiny / fast / quality")
+    minutes: float | None = Field(None, gt=0, le=24 * 60, description="training wall-clock budget")
+    steps: int | None = Field(None, gt=0, le=10_000_000)
+    downscale: int = Field(1, ge=1, le=64)
+    device: Literal["auto", "cpu", "cuda"] = "auto"
+    max_size: int = Field(1600, ge=32, le=8192, description="capture: longest image side")
+    max_features: int = Field(8192, ge=256, le=65536)
+    camera_path: dict | None = Field(None, description="render: a camera path saved by the viewer")
+    video_seconds: float = Field(2.0, gt=0, le=600)
+    video_fps: float = Field(12.0, gt=0, le=120)
+    video_size: int = Field(256, ge=16, le=4096)
+    checkpoint_minutes: float | None = Field(None, gt=0, le=1.0, description="at most 1 (the platform's promise)")
+
+
+def public_job(pf, job: dict) -> dict:
+    arts = {}
+    for a in pf.store.artifacts(job=job["id"]):
+        if a["name"] in DOWNLOADS:
+            arts[a["name"]] = f"/api/artifacts/{a['id']}"
+        elif a["name"] == "asset":
+            arts["asset"] = f"/api/projects/{job['project_id']}/asset/manifest.json"
+    frames = pf.channel.history(job["id"], 50)
+    last = next((e for e in reversed(frames) if e.get("type") == "preview"), None)
+    return {"id": job["id"], "project_id": job["project_id"], "kind": job["kind"], "state": job["state"],
+            "progress": job["progress"], "error": job["error"], "artifacts": arts,
+            "params": {k: v for k, v in job["params"].items() if k != "inputs"},
+            "result": job["result"], "attempts": job["attempts"], "created": job["created"],
+            "started": job["started"], "finished": job["finished"],
+            "last_preview": None if last is None else {k: last.get(k) for k in ("step", "width", "height")}}
+
+
+def job_or_404(request: Request, jid: str) -> dict:
+    job = platform_of(request).store.job(jid)
+    if job is None:
+        raise HTTPException(404, f"no job {jid!r}: list a project's jobs with GET /api/projects/{{id}}/jobs")
+    return job
+
+
+def _inputs(pf, pid: str, kind: str, body: JobCreate) -> dict:
+    """What the job works on, resolved now (ids and data-dir paths, never client paths)."""
+    store = pf.store
+
+    def latest(name: str, what: str) -> str:
+        a = store.latest_artifact(pid, name)
+        if a is None:
+            raise HTTPException(422, f"this project has no {what} yet: run a {what_job[name]} job first "
+                                     "(or one pipeline job)")
+        return a["path"]
+
+    what_job = {"scene": "process", "run": "train", "asset": "bake"}
+    if kind in ("pipeline", "process"):
+        ups = store.uploads(pid)
+        if not ups:
+            raise HTTPException(422, f"project {pid} has nothing uploaded: POST photos, a video or a zip to "
+                                     f"/api/projects/{pid}/uploads first")
+        return {"uploads": [u["id"] for u in ups]}
+    if kind == "train":
+        return {"scene": latest("scene", "scene")}
+    if kind == "bake":
+        return {"run": latest("run", "run")}
+    inputs = {"asset": latest("asset", "asset")}
+    if body.camera_path is None:
+        inputs["scene"] = latest("scene", "scene")
+    return inputs
+
+
+@router.post("/projects/{pid}/jobs", tags=["jobs"])
+def create_job(pid: str, body: JobCreate, request: Request):
+    """Start a job; returns it (``id``, ``state`` queued). Follow it with GET /api/jobs/{id} or the
+    WebSocket /api/jobs/{id}/events."""
+    from heritage_nerf.training import PRESETS
+
+    project_or_404(request, pid)
+    pf = platform_of(request)
+    if body.preset not in PRESETS:
+        raise HTTPException(422, f"unknown preset {body.preset!r}: use one of {', '.join(PRESETS)}")
+    if body.camera_path is not None:
+        from heritage_nerf.render.camera_path import CameraPathError, parse_camera_path
+
+        try:
+            parse_camera_path(body.camera_path)
+        except (CameraPathError, ValueError, TypeError, KeyError) as e:
+            raise HTTPException(422, f"camera_path: {e} (save one from the viewer)") from None
+    params = body.model_dump(exclude_none=True)
+    params["inputs"] = _inputs(pf, pid, body.kind, body)
+    job = pf.store.create_job(pid, body.kind, params, queue_for(params))
+    pf.queue.enqueue(job)
+    return public_job(pf, job)
+
+
+@router.get("/projects/{pid}/jobs", tags=["jobs"])
+def list_jobs(pid: str, request: Request):
+    project_or_404(request, pid)
+    pf = platform_of(request)
+    return [public_job(pf, j) for j in pf.store.jobs(pid)]
+
+
+@router.get("/jobs/{jid}", tags=["jobs"])
+def get_job(jid: str, request: Request):
+    return public_job(platform_of(request), job_or_404(request, jid))
+
+
+@router.post("/jobs/{jid}/cancel", tags=["jobs"])
+def cancel_job(jid: str, request: Request):
+    """Cancel: a queued job at once, a running one within a heartbeat (training saves a checkpoint)."""
+    job = job_or_404(request, jid)
+    if job["state"] in ("done", "failed", "cancelled"):
+        raise HTTPException(409, f"job {jid} is already {job['state']}: nothing to cancel")
+    pf = platform_of(request)
+    return public_job(pf, pf.store.request_cancel(jid))
+
+
+@router.get("/artifacts/{aid}", tags=["jobs"])
+def artifact(aid: str, request: Request):
+    pf = platform_of(request)
+    a = pf.store.artifact(aid)
+    path = None if a is None else pf.cfg.data_dir / a["path"]
+    if a is None or a["name"] not in DOWNLOADS or not path.is_file():
+        raise HTTPException(404, f"no downloadable artifact {aid!r}: GET /api/jobs/{{id}} lists a job's artifacts")
+    return FileResponse(path, filename=f"{a['name']}{path.suffix}")
+
+
+@router.websocket("/jobs/{jid}/events")
+async def events(ws: WebSocket, jid: str):
+    """JSON events of the job (history first), binary PNG frames after each ``preview`` event.
+    Send ``{"preview": {...}, "ratio": r}`` to ask the worker for a view (see docs/server.md)."""
+    pf = ws.app.state.platform
+    job = pf.store.job(jid)
+    await ws.accept()
+    if job is None:
+        await ws.send_json({"type": "error", "message": f"no job {jid!r}"})
+        await ws.close(code=4404)
+        return
+    await ws.send_json({"type": "job", **public_job(pf, job)})
+    history = pf.channel.history(jid)
+    last = 0
+    for ev in history:
+        await ws.send_json({k: v for k, v in ev.items() if k != "frame"})
+        last = ev["seq"]
+
+    async def reader():
+        while True:
+            text = await ws.receive_text()
+            try:
+                msg = json.loads(text)
+                parse_request(msg)  # refuse bad requests here, with the reason
+            except (ValueError, PreviewError) as e:
+                await ws.send_json({"type": "error", "message": str(e)})
+                continue
+            pf.channel.request_preview(jid, msg)
+
+    async def writer():
+        async for ev, frame in pf.channel.tail(jid, last):
+            await ws.send_json({k: v for k, v in ev.items() if k != "frame"})
+            if frame is not None:
+                await ws.send_bytes(frame)
+
+    tasks = [asyncio.create_task(reader()), asyncio.create_task(writer())]
+    try:
+        await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
+    except WebSocketDisconnect:
+        pass
+    finally:
+        for t in tasks:
+            t.cancel()
+        for t in tasks:
+            try:
+                await t
+            except (asyncio.CancelledError, WebSocketDisconnect, RuntimeError):
+                pass

@@ -1,0 +1,212 @@
+"""Routes: projects (heritage metadata), uploads, annotations, the baked asset and the export zip.
+
+Thin: check the input, call the store / uploads module, shape the answer. A project id in a URL
+is checked against the database before any path is built from it, and file routes only serve
+names the server itself listed.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import shutil
+
+from fastapi import APIRouter, File, HTTPException, Request, UploadFile
+from fastapi.responses import FileResponse, Response
+from pydantic import BaseModel, Field
+
+from heritage_nerf.server.app import platform_of
+from heritage_nerf.server.channel import job_dir
+from heritage_nerf.server.uploads import Staging, UploadError
+
+router = APIRouter(prefix="/api")
+
+
+class ProjectMeta(BaseModel):
+    """Heritage metadata of a project (all free text; ``title`` is what lists show)."""
+
+    title: str = Field("", max_length=500)
+    object: str = Field("", max_length=2000, description="the object or practice documented")
+    place: str = Field("", max_length=2000)
+    community: str = Field("", max_length=2000, description="community / bearers of the heritage")
+    date: str = Field("", max_length=200)
+    creator: str = Field("", max_length=2000)
+    licence: str = Field("", max_length=2000, description="licence / rights")
+    description: str = Field("", max_length=20000)
+
+
+class Annotation(BaseModel):
+    """A note pinned to the model: ``anchor`` is a 3D point in the asset's world space."""
+
+    title: str = Field(..., max_length=500)
+    text: str = Field("", max_length=20000)
+    anchor: list[float] = Field(..., min_length=3, max_length=3)
+    camera: dict | None = Field(None, description="optional viewpoint: {c2w: [16], fovY: deg}")
+
+
+def project_or_404(request: Request, pid: str) -> dict:
+    p = platform_of(request).store.project(pid)
+    if p is None:
+        raise HTTPException(404, f"no project {pid!r}: create one with POST /api/projects (list them with "
+                                 "GET /api/projects)")
+    return p
+
+
+def public_project(p: dict) -> dict:
+    return {"id": p["id"], **p["meta"], "created": p["created"], "updated": p["updated"]}
+
+
+@router.post("/projects", tags=["projects"])
+def create_project(meta: ProjectMeta, request: Request):
+    """Create a project; returns ``{"id": ...}`` and its metadata."""
+    return public_project(platform_of(request).store.create_project(meta.model_dump()))
+
+
+@router.get("/projects", tags=["projects"])
+def list_projects(request: Request):
+    return [public_project(p) for p in platform_of(request).store.projects()]
+
+
+@router.get("/projects/{pid}", tags=["projects"])
+def get_project(pid: str, request: Request):
+    p = project_or_404(request, pid)
+    store = platform_of(request).store
+    return {**public_project(p), "uploads": len(store.uploads(pid)),
+            "jobs": [j["id"] for j in store.jobs(pid)],
+            "asset": store.latest_artifact(pid, "asset") is not None}
+
+
+@router.put("/projects/{pid}", tags=["projects"])
+def update_project(pid: str, meta: ProjectMeta, request: Request):
+    project_or_404(request, pid)
+    return public_project(platform_of(request).store.update_project(pid, meta.model_dump()))
+
+
+@router.delete("/projects/{pid}", tags=["projects"])
+def delete_project(pid: str, request: Request):
+    """Delete a project with its uploads, jobs and files (refused while one of its jobs runs)."""
+    project_or_404(request, pid)
+    pf = platform_of(request)
+    if pf.store.jobs(pid, states=("running",)):
+        raise HTTPException(409, "a job of this project is running: cancel it first (POST /api/jobs/{id}/cancel)")
+    jobs = pf.store.jobs(pid)
+    pf.store.delete_project(pid)
+    shutil.rmtree(pf.cfg.data_dir / "projects" / pid, ignore_errors=True)
+    for j in jobs:
+        shutil.rmtree(job_dir(pf.cfg.data_dir, j["id"]), ignore_errors=True)
+    return {"deleted": pid}
+
+
+# ------------------------------------------------------------------------------ uploads
+def public_upload(u: dict) -> dict:
+    return {"id": u["id"], "kind": u["kind"], "name": u["name"], "bytes": u["bytes"], **u["info"]}
+
+
+@router.post("/projects/{pid}/uploads", tags=["uploads"])
+async def upload(pid: str, request: Request, files: list[UploadFile] | None = File(None)):
+    """Photos (many), one video, or a zip (of photos or of a posed scene with transforms.json), in
+    the multipart field ``files``. All are checked first; on any refusal nothing is stored."""
+    project_or_404(request, pid)
+    pf = platform_of(request)
+    if not files:
+        raise HTTPException(422, "no files in the upload: send them in the multipart field 'files'")
+
+    def work():
+        staging = Staging(pf.cfg.data_dir / "projects" / pid / "uploads", pf.cfg.limits)
+        try:
+            for f in files:
+                f.file.seek(0)
+                staging.add(f.file, f.filename)
+            return staging.commit(pf.store, pid, pf.cfg.data_dir)
+        finally:
+            staging.cleanup()
+
+    try:
+        rows = await asyncio.to_thread(work)  # decoding photos and videos blocks: off the event loop
+    except UploadError as e:
+        raise HTTPException(e.status, e.message) from None
+    finally:
+        for f in files:
+            await f.close()
+    return {"files": [public_upload(u) for u in rows]}
+
+
+@router.get("/projects/{pid}/uploads", tags=["uploads"])
+def list_uploads(pid: str, request: Request):
+    project_or_404(request, pid)
+    return {"files": [public_upload(u) for u in platform_of(request).store.uploads(pid)]}
+
+
+# ------------------------------------------------------------------------------ annotations
+def public_annotation(a: dict) -> dict:
+    return {"id": a["id"], **a["body"], "created": a["created"], "updated": a["updated"]}
+
+
+def annotation_or_404(request: Request, pid: str, aid: str) -> dict:
+    a = platform_of(request).store.annotation(aid)
+    if a is None or a["project_id"] != pid:
+        raise HTTPException(404, f"no annotation {aid!r} in project {pid!r}: list them with "
+                                 f"GET /api/projects/{pid}/annotations")
+    return a
+
+
+@router.post("/projects/{pid}/annotations", tags=["annotations"])
+def add_annotation(pid: str, body: Annotation, request: Request):
+    project_or_404(request, pid)
+    return public_annotation(platform_of(request).store.add_annotation(pid, body.model_dump()))
+
+
+@router.get("/projects/{pid}/annotations", tags=["annotations"])
+def list_annotations(pid: str, request: Request):
+    project_or_404(request, pid)
+    return [public_annotation(a) for a in platform_of(request).store.annotations(pid)]
+
+
+@router.put("/projects/{pid}/annotations/{aid}", tags=["annotations"])
+def update_annotation(pid: str, aid: str, body: Annotation, request: Request):
+    annotation_or_404(request, pid, aid)
+    return public_annotation(platform_of(request).store.update_annotation(aid, body.model_dump()))
+
+
+@router.delete("/projects/{pid}/annotations/{aid}", tags=["annotations"])
+def delete_annotation(pid: str, aid: str, request: Request):
+    annotation_or_404(request, pid, aid)
+    platform_of(request).store.delete_annotation(aid)
+    return {"deleted": aid}
+
+
+# ------------------------------------------------------------------------------ asset, export
+def asset_dir(request: Request, pid: str):
+    project_or_404(request, pid)
+    pf = platform_of(request)
+    art = pf.store.latest_artifact(pid, "asset")
+    if art is None:
+        raise HTTPException(404, "this project has no baked asset yet: run a pipeline (or bake) job and wait "
+                                 "for it to finish")
+    return pf.cfg.data_dir / art["path"]
+
+
+@router.get("/projects/{pid}/asset/{name}", tags=["asset"])
+def asset_file(pid: str, name: str, request: Request):
+    """A file of the project's latest baked asset (``manifest.json``, ``shape0.obj``, ...)."""
+    d = asset_dir(request, pid)
+    files = {p.name: p for p in d.iterdir() if p.is_file() and not p.name.startswith(".")}
+    if name not in files:  # only names the server listed: never a path the client builds
+        raise HTTPException(404, f"the asset has no file {name!r}; it has: {', '.join(sorted(files))}")
+    return FileResponse(files[name])
+
+
+@router.get("/projects/{pid}/export", tags=["asset"])
+def export(pid: str, request: Request):
+    """A zip with the asset, the built viewer, the metadata and the annotations: a static site."""
+    p = project_or_404(request, pid)
+    d = asset_dir(request, pid)
+    try:
+        from heritage_nerf.export.web import web_bundle_zip
+    except ImportError:
+        raise HTTPException(501, "this hnerf has no web export (heritage_nerf.export.web): update hnerf") from None
+    meta = {"id": pid, **p["meta"]}
+    notes = [{k: v for k, v in public_annotation(a).items() if k not in ("created", "updated")}
+             for a in platform_of(request).store.annotations(pid)]
+    data = web_bundle_zip(d, meta, notes)
+    return Response(data, media_type="application/zip",
+                    headers={"Content-Disposition": f'attachment; filename="heritage-{pid}.zip"'})
