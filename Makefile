@@ -7,7 +7,7 @@ export PIP_DISABLE_PIP_VERSION_CHECK := 1
 # OpenMP threads must sleep, not spin, while waiting (see src/heritage_nerf/__init__.py)
 export OMP_WAIT_POLICY ?= PASSIVE
 
-.PHONY: install browser-deps demo demo-train test test-all bench lint clean
+.PHONY: install browser-deps gltf-validator demo demo-train test test-all bench lint clean
 
 install: $(STAMP)
 
@@ -24,6 +24,11 @@ $(STAMP): pyproject.toml
 browser-deps: install
 	@bash scripts/ci_browser_deps.sh || { if [ "$${CI:-}" = "true" ]; then exit 1; fi; \
 	  echo "warning: Chromium not installed: the browser tests will skip (see scripts/ci_browser_deps.sh)" >&2; }
+
+# The Khronos glTF validator (npm, pinned in tools/gltf-validator) for the glb export test;
+# without Node it warns and the test skips.
+gltf-validator:
+	@bash scripts/gltf_validator_deps.sh
 
 DEMO_MINUTES ?= 3
 DEMO_PORT ?= 8000
@@ -42,10 +47,10 @@ demo-train: install
 	@echo "baked asset: runs/demo-asset"
 
 # Every test except those marked slow (the default for CI).
-test: install browser-deps
+test: install browser-deps gltf-validator
 	$(BIN)/python -m pytest -q -m "not slow" tests
 
-test-all: install browser-deps
+test-all: install browser-deps gltf-validator
 	$(BIN)/python -m pytest -q tests
 
 bench: install

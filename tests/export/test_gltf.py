@@ -1,0 +1,135 @@
+"""The glTF export: the Khronos validator (npm gltf-validator, tools/gltf-validator) reports no
+errors and no warnings; trimesh loads it with the asset's quad counts; the metadata is in
+``asset.extras``; the baked colour texture, drawn with the asset's geometry, stays close to the
+reference renderer (the view-dependent part is all it loses).
+
+The validator test skips only when Node is absent; it installs the pinned validator
+(scripts/gltf_validator_deps.sh, also run by ``make test``) when it is missing.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+import shutil
+import struct
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from heritage_nerf.export import ExportError
+from heritage_nerf.export.gltf import glb_bytes, sphere_directions
+
+REPO = Path(__file__).resolve().parents[2]
+VALIDATOR = REPO / "tools" / "gltf-validator"
+SAMPLE = REPO / "samples" / "lego_100"
+
+
+@pytest.fixture(scope="module")
+def glb(export_asset, metadata, tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("glb") / "model.glb"
+    path.write_bytes(glb_bytes(export_asset, metadata))
+    return path
+
+
+def _json_chunk(blob: bytes) -> dict:
+    magic, version, total = struct.unpack_from("<4sII", blob)
+    assert (magic, version, total) == (b"glTF", 2, len(blob))
+    n, kind = struct.unpack_from("<I4s", blob, 12)
+    assert kind == b"JSON"
+    return json.loads(blob[20:20 + n])
+
+
+@pytest.mark.skipif(shutil.which("node") is None, reason="the glTF validator needs Node (node not on PATH)")
+def test_khronos_validator_reports_no_errors(glb, record_property):
+    if not (VALIDATOR / "node_modules" / "gltf-validator" / "package.json").is_file():
+        r = subprocess.run(["bash", str(REPO / "scripts" / "gltf_validator_deps.sh")],
+                           capture_output=True, text=True)
+        assert r.returncode == 0, f"installing the glTF validator failed: {r.stderr}"
+    r = subprocess.run(["node", str(VALIDATOR / "validate.mjs"), str(glb)], capture_output=True, text=True,
+                       timeout=120)
+    assert r.stdout, r.stderr
+    report = json.loads(r.stdout)
+    issues = report["issues"]
+    record_property("validator", {k: issues[k] for k in ("numErrors", "numWarnings", "numInfos", "numHints")})
+    assert issues["numErrors"] == 0 and issues["numWarnings"] == 0, issues["messages"]
+    assert r.returncode == 0
+
+
+def test_trimesh_loads_it_with_the_asset_counts(glb, export_asset, metadata):
+    import trimesh
+
+    man = json.loads((export_asset / "manifest.json").read_text())
+    scene = trimesh.load(io.BytesIO(glb.read_bytes()), file_type="glb")
+    meshes = list(scene.geometry.values())
+    kept = sum(p["quads"] for p in man["pages"])
+    assert len(meshes) == len(man["pages"])
+    assert sum(len(m.faces) for m in meshes) == 2 * kept
+    assert sum(len(m.vertices) for m in meshes) == 4 * kept
+    for m, p in zip(meshes, man["pages"]):
+        image = m.visual.material.baseColorTexture
+        assert image.size == (p["width"], p["height"])
+
+    doc = _json_chunk(glb.read_bytes())
+    assert doc["asset"]["version"] == "2.0"
+    assert doc["asset"]["extras"]["heritage"] == metadata
+    rot = np.array(doc["asset"]["extras"]["export"]["world_to_gltf"])[:3, :3]
+    assert np.allclose(rot @ [0, 0, 1], [0, 1, 0])  # z-up world -> glTF's y up
+    mat = doc["materials"][0]
+    assert mat["doubleSided"] and mat["alphaMode"] == "MASK" and "KHR_materials_unlit" in mat["extensions"]
+
+
+def test_bad_metadata_is_refused(export_asset):
+    with pytest.raises(ExportError, match="metadata"):
+        glb_bytes(export_asset, ["not", "a", "dict"])
+
+
+def test_sphere_directions_are_unit_and_balanced():
+    d = sphere_directions(32)
+    assert torch.allclose(d.norm(dim=-1), torch.ones(32), atol=1e-6)
+    assert d.mean(0).abs().max() < 0.05
+
+
+def test_baked_colours_stay_close_to_the_reference(glb, export_asset, record_property):
+    """The glb's texture on the asset's own triangles (same hits, same texels), resolved like the
+    viewer, against the reference renderer: only the view dependence is lost."""
+    from PIL import Image
+
+    from heritage_nerf.data import load_scene
+    from heritage_nerf.models.views import camera_ray_batch, scene_camera
+    from heritage_nerf.render import load_asset, render_asset
+    from heritage_nerf.render.raster import cast
+    from heritage_nerf.render.reference import texel_index
+
+    torch.set_num_threads(1)
+    asset = load_asset(export_asset)
+    doc, blob = _json_chunk(glb.read_bytes()), glb.read_bytes()
+    bin_at = 20 + struct.unpack_from("<I", blob, 12)[0] + 8
+    colours = []
+    for img in doc["images"]:
+        view = doc["bufferViews"][img["bufferView"]]
+        png = blob[bin_at + view["byteOffset"]: bin_at + view["byteOffset"] + view["byteLength"]]
+        colours.append(torch.from_numpy(np.asarray(Image.open(io.BytesIO(png))).reshape(-1, 4).copy()))
+    colour = torch.cat(colours).float() / 255.0  # rows as asset.texels
+    scene = load_scene(SAMPLE, "test", 2)
+    scores = []
+    for i in (0, 5):
+        cam = scene_camera(scene, i)
+        ref = render_asset(asset, cam)["rgb"]
+        o, d = camera_ray_batch(cam, "cpu", 2)
+
+        def accept(t, b1, b2):
+            return asset.texels[texel_index(asset, t, b1, b2), 0] > 0
+
+        tri, _, b1, b2 = cast(asset.triangles, cam.c2w, o, d, (cam.width, cam.height), accept)
+        hit = (tri >= 0).nonzero()[:, 0]
+        c = asset.background.repeat(o.shape[0], 1)
+        c[hit] = colour[texel_index(asset, tri[hit], b1[hit], b2[hit]), :3]
+        rgb = c.reshape(-1, 4, 3).mean(1).reshape(ref.shape)
+        scores.append(10 * math.log10(1 / float(((rgb - ref) ** 2).mean())))
+    record_property("psnr_diffuse_vs_reference", scores)
+    assert min(scores) > 25.0, scores
