@@ -22,6 +22,7 @@ import html
 import io
 import json
 import math
+import re
 import zipfile
 from pathlib import Path
 
@@ -144,6 +145,8 @@ def index_html(metadata: dict, annotations: list[dict], *, up: str = "z") -> str
         for i, a in enumerate(annotations))
     markers = "".join(f'<div class="hn-marker" data-index="{i}" hidden>{i + 1}</div>'
                       for i in range(len(annotations)))
+    if not re.fullmatch(r"[xyz]|-?[0-9.]+,-?[0-9.]+,-?[0-9.]+", up):
+        raise ExportError(f"up {up!r}: give x, y, z or three numbers 'X,Y,Z'")
     viewer = VIEWER_URL + ("" if up == "z" else f"&up={up}")
     return _PAGE.format(
         title=e(title), desc=f"<p class=\"hn-desc\">{e(str(desc))}</p>" if desc else "", rows=rows,
@@ -151,7 +154,7 @@ def index_html(metadata: dict, annotations: list[dict], *, up: str = "z") -> str
         viewer=e(viewer), data=_script_json(annotations), count=len(annotations))
 
 
-def web_bundle_files(asset_dir, metadata: dict, annotations: list[dict]) -> dict[str, bytes]:
+def web_bundle_files(asset_dir, metadata: dict, annotations: list[dict], *, up: str = "z") -> dict[str, bytes]:
     """The static site of the asset in ``asset_dir`` as ``{relative POSIX path: bytes}``.
 
     Args:
@@ -160,6 +163,7 @@ def web_bundle_files(asset_dir, metadata: dict, annotations: list[dict]) -> dict
             listed (strings as they are, other values as JSON).
         annotations: ``[{"title": str, "text": str, "anchor": [x, y, z] world point,
             "camera": optional viewer camera}]`` (see :func:`check_annotations`).
+        up: the viewer's orbit up axis (its ``up`` URL option: ``z``, ``y`` or ``X,Y,Z``).
     Raises: :class:`ExportError` for an unreadable asset, an unbuilt viewer or bad input.
     """
     if not isinstance(metadata, dict):
@@ -172,16 +176,16 @@ def web_bundle_files(asset_dir, metadata: dict, annotations: list[dict]) -> dict
     files.update({f"{ASSET_DIR}/{name}": blob for name, blob in asset.files.items()})
     files["metadata.json"] = _json_bytes(metadata, "metadata")
     files["annotations.json"] = _json_bytes(notes, "annotations")
-    files["index.html"] = index_html(metadata, notes).encode()
+    files["index.html"] = index_html(metadata, notes, up=up).encode()
     files["README.txt"] = _README.encode()
     return files
 
 
-def web_bundle_zip(asset_dir, metadata: dict, annotations: list[dict]) -> bytes:
+def web_bundle_zip(asset_dir, metadata: dict, annotations: list[dict], *, up: str = "z") -> bytes:
     """:func:`web_bundle_files` as zip bytes, entries at the top level of the archive (unzip into
     a folder of its own). Deterministic: sorted entries, fixed timestamps; PNGs stored, as they
     are compressed already."""
-    files = web_bundle_files(asset_dir, metadata, annotations)
+    files = web_bundle_files(asset_dir, metadata, annotations, up=up)
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w") as z:
         for name in sorted(files):

@@ -1,0 +1,95 @@
+"""``hnerf export``: a baked asset as a MobileNeRF-viewer folder, a glTF binary or a static web
+site (docs/export.md). Encodes everything in memory, then writes it atomically."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from heritage_nerf.cli.main import UsageError
+
+FORMATS = ("mobilenerf", "glb", "web")
+
+
+def register(sub) -> None:
+    p = sub.add_parser("export", help="export a baked asset (MobileNeRF viewers, glTF, web site)",
+                       description="Export a baked asset: 'mobilenerf' (a folder for the published "
+                                   "MobileNeRF web viewers), 'glb' (glTF 2.0 binary with a baked colour "
+                                   "texture) or 'web' (a self-contained static site: viewer, asset, "
+                                   "metadata, annotations; --out ending in .zip writes a zip).")
+    p.add_argument("asset", metavar="ASSET_DIR", help="directory written by hnerf bake")
+    p.add_argument("--format", required=True, choices=FORMATS)
+    p.add_argument("--out", required=True, metavar="PATH",
+                   help="output folder (mobilenerf, web), .glb file (glb) or .zip (web)")
+    p.add_argument("--viewer", default="synthetic", choices=("synthetic", "forwardfacing", "unbounded"),
+                   help="mobilenerf: which published viewer to fit (default synthetic)")
+    p.add_argument("--up", default="z", help="the world's up axis: z (default), y, x or 'X,Y,Z'")
+    p.add_argument("--metadata", metavar="FILE.json", help="glb, web: a JSON object (title, creator, ...)")
+    p.add_argument("--annotations", metavar="FILE.json",
+                   help="web: a JSON list of {title, text, anchor: [x, y, z], camera?}")
+    p.add_argument("--force", action="store_true", help="replace an existing output")
+    p.set_defaults(func=run)
+
+
+def _up(s: str) -> list[float]:
+    axes = {"x": [1.0, 0, 0], "y": [0, 1.0, 0], "z": [0, 0, 1.0]}
+    if s in axes:
+        return axes[s]
+    try:
+        v = [float(x) for x in s.split(",")]
+    except ValueError:
+        v = []
+    if len(v) != 3:
+        raise UsageError(f"--up {s!r}: give x, y, z or three numbers 'X,Y,Z'")
+    return v
+
+
+def _json_file(path: str | None, what: str, kind: type):
+    if path is None:
+        return None
+    try:
+        data = json.loads(Path(path).read_text())
+    except OSError as e:
+        raise UsageError(f"--{what} {path}: cannot read it ({e.strerror})") from None
+    except json.JSONDecodeError as e:
+        raise UsageError(f"--{what} {path}: not valid JSON ({e})") from None
+    if not isinstance(data, kind):
+        raise UsageError(f"--{what} {path}: expected a JSON {'object' if kind is dict else 'list'}")
+    return data
+
+
+def run(args) -> int:
+    from heritage_nerf.export import ExportError
+    from heritage_nerf.export.output import write_file, write_tree
+
+    up = _up(args.up)
+    metadata = _json_file(args.metadata, "metadata", dict)
+    annotations = _json_file(args.annotations, "annotations", list)
+    out = Path(args.out)
+    try:
+        if args.format == "mobilenerf":
+            from heritage_nerf.export.mobilenerf import mobilenerf_files
+
+            written = write_tree(out, mobilenerf_files(args.asset, args.viewer, up), args.force)
+        elif args.format == "glb":
+            from heritage_nerf.export.gltf import glb_bytes
+
+            if out.suffix.lower() != ".glb":
+                raise UsageError(f"--out {out}: a glb export is one file; name it *.glb")
+            written = write_file(out, glb_bytes(args.asset, metadata, up), args.force)
+        else:
+            from heritage_nerf.export.web import web_bundle_files, web_bundle_zip
+
+            meta = metadata if metadata is not None else {"title": Path(args.asset).resolve().name}
+            if out.suffix.lower() == ".zip":
+                written = write_file(out, web_bundle_zip(args.asset, meta, annotations or [], up=args.up), args.force)
+            else:
+                written = write_tree(out, web_bundle_files(args.asset, meta, annotations or [], up=args.up), args.force)
+    except ExportError as e:
+        raise UsageError(str(e)) from None
+    size = sum(p.stat().st_size for p in written.rglob("*") if p.is_file()) if written.is_dir() \
+        else written.stat().st_size
+    print(f"exported {args.format}: {written} ({size / 1e6:.2f} MB)")
+    if args.format == "web" and written.is_dir():
+        print(f"view it: cd {written} && python3 -m http.server 8000  # then open http://127.0.0.1:8000/")
+    return 0
