@@ -24,7 +24,6 @@ import torch
 
 from heritage_nerf.bake.textures import quad_corners, snap, texel_points
 from heritage_nerf.functional import quads
-from heritage_nerf.functional.rays import ray_box
 from heritage_nerf.models.views import Camera, camera_ray_batch
 
 
@@ -110,20 +109,21 @@ def first_opaque(model, origins: torch.Tensor, dirs: torch.Tensor, window: int =
 
     Hits are examined in depth order in growing windows (``window``, then twice as many, ...),
     and only for rays still without an opaque hit: most rays stop at their first few hits.
-    ``macro``: the search grid's ``quads.macro_occupancy`` (a speed-up of the tracer), if known.
+    ``macro``: unused (the model caches its search grid's block occupancy itself).
 
     Returns: ``(first [R] int64 quad id or -1, hit [M] int64 quad ids of every hit (repeats),
     overflow)``.
     """
-    n, dev = model.res, origins.device
-    og, dg = model.to_grid(origins, dirs)
-    tn, tf = ray_box(og, dg, torch.zeros(3, device=dev), torch.full((3,), float(n), device=dev), 0.0)
-    cap = model.cfg.max_hits or 4 * n
-    qt, _, _, valid, over = quads.trace(og, dg, tn, tf, model.offsets, search_grid(model), n, cap,
-                                        macro=macro)
-    R, K = valid.shape
+    dev = origins.device
+    h = model.trace_rays(origins, dirs, search_grid(model))
+    R, K = origins.shape[0], h.K
+    # per-ray layout [R, K] of hit codes and of the segment each hit was found on
+    valid = torch.zeros(R * K, dtype=torch.bool, device=dev).index_fill_(0, h.lin, True).reshape(R, K)
+    qt = torch.zeros(R * K, dtype=torch.long, device=dev).index_copy_(0, h.lin, h.qt).reshape(R, K)
+    sg = torch.zeros(R * K, dtype=torch.long, device=dev).index_copy_(0, h.lin, h.seg).reshape(R, K)
+    og, dg = h.segments.og, h.segments.dg
     first = torch.full((R,), -1, dtype=torch.long, device=dev)
-    hit = qt[valid] // 2
+    hit = h.qt // 2
     open_ = torch.ones(R, dtype=torch.bool, device=dev)
     k0 = 0
     while k0 < K:
@@ -131,8 +131,8 @@ def first_opaque(model, origins: torch.Tensor, dirs: torch.Tensor, window: int =
         rk = (valid[:, k0:k1] & open_[:, None]).nonzero()
         if rk.numel():
             ri, pos = rk[:, 0], rk[:, 1] + k0
-            qt_h = qt[ri, pos]
-            opaque = _opaque(model, og.index_select(0, ri), dg.index_select(0, ri), qt_h)
+            qt_h, s_h = qt[ri, pos], sg[ri, pos]
+            opaque = _opaque(model, og.index_select(0, s_h), dg.index_select(0, s_h), qt_h)
             best = torch.full((R,), K, dtype=torch.long, device=dev)
             best = best.scatter_reduce(0, ri[opaque], pos[opaque], reduce="amin")
             win = (opaque & (pos == best[ri])).nonzero()[:, 0]
@@ -141,7 +141,7 @@ def first_opaque(model, origins: torch.Tensor, dirs: torch.Tensor, window: int =
         k0, window = k1, 2 * window
         if not bool((valid[:, k0:] & open_[:, None]).any()):
             break
-    return first, hit, over
+    return first, hit, h.overflow
 
 
 def _opaque(model, og: torch.Tensor, dg: torch.Tensor, qt_h: torch.Tensor) -> torch.Tensor:

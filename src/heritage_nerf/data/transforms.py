@@ -40,7 +40,7 @@ from heritage_nerf.data.images import (
 )
 from heritage_nerf.data.scene import Scene, SceneError
 
-KINDS = ("object", "forward", "room")
+KINDS = ("object", "unbounded", "forward", "room")
 SPLITS = ("train", "val", "test", "all")
 HOLDOUT = 8
 PINHOLE_MODELS = ("PINHOLE", "SIMPLE_PINHOLE", "OPENCV", "SIMPLE_RADIAL", "RADIAL")

@@ -20,9 +20,9 @@ from torch import nn
 
 from heritage_nerf.functional import composite as comp
 from heritage_nerf.functional import hashgrid, quads
-from heritage_nerf.functional.rays import ray_box
 from heritage_nerf.functional.rowgrad import RowGrad, gather_rows
 from heritage_nerf.models.mlps import MLP, ColourMLP
+from heritage_nerf.models.space import BoxSpace, SceneSpace
 
 TEXTURE_DIM = 8  # features baked into two RGBA textures
 
@@ -48,7 +48,13 @@ class ModelConfig:
     patch: int = 17
     """Texels per side of a quad's texture patch (quantisation-aware training and baking)."""
     max_hits: int = 0
-    """Hits kept per ray (nearest first); 0 = 4 N."""
+    """Hits kept per ray segment (nearest first); 0 = 4 N."""
+    shell: float = 0.25
+    """Unbounded and room scenes: cells per side of the contracted outer shell, as a fraction of
+    ``resolution`` (the object box keeps all ``resolution`` cells; the grid is N + 2 shell)."""
+    far: float = 16.0
+    """Unbounded scenes: the contracted shell reaches this many box radii from the centre
+    (rooms: 4); rays beyond it see the background."""
 
     @property
     def slots(self) -> int:
@@ -60,17 +66,23 @@ class FeatureMesh(nn.Module):
 
     Args:
         cfg: the model shape.
-        centre: ``[3]`` world centre of the training cube.
+        centre: ``[3]`` world centre of the training cube (when no ``space`` is given).
         half: half the cube's side (world units).
+        space: where the grid sits in the world (models/space); default: the affine cube
+            ``centre +- half`` at ``cfg.resolution``. The grid has ``space.res`` cells per axis.
     """
 
-    def __init__(self, cfg: ModelConfig, centre, half: float):
+    def __init__(self, cfg: ModelConfig, centre=None, half: float | None = None, *,
+                 space: SceneSpace | None = None):
         super().__init__()
         self.cfg = cfg
-        n = cfg.resolution
+        if space is None:
+            space = BoxSpace(centre, half, cfg.resolution)
+        self.space = space
+        n = space.res
         self.res = n
-        self.register_buffer("centre", torch.as_tensor(centre, dtype=torch.float32).reshape(3).clone())
-        self.register_buffer("half_size", torch.tensor(float(half)))
+        self.register_buffer("centre", space.centre.float().reshape(3).clone())
+        self.register_buffer("half_size", torch.tensor(float(space.half)))
         self.register_buffer("cell_centres", quads.cell_centres(n), persistent=False)
         self.offsets = nn.Parameter(torch.zeros(n ** 3, 3))
         self.table = nn.Parameter(torch.empty(cfg.slots, cfg.feature_dim).uniform_(-1e-4, 1e-4))
@@ -97,18 +109,50 @@ class FeatureMesh(nn.Module):
         return self.sinks
 
     # ---------------------------------------------------------------- coordinates and fields
-    @property
-    def scale(self) -> float:
-        """Grid units per world unit."""
-        return self.res / (2 * float(self.half_size))
+    def _apply(self, fn, recurse=True):
+        out = super()._apply(fn, recurse)
+        self.space.to(self.centre.device)  # the space's own tensors follow the model's device
+        return out
 
     def to_grid(self, origins: torch.Tensor, dirs: torch.Tensor):
-        """World rays ``[R, 3]`` -> grid-unit rays with the same ``t`` (world distance)."""
-        lo = self.centre - self.half_size
-        return (origins - lo) * self.scale, dirs * self.scale
+        """Box spaces only: world rays ``[R, 3]`` -> grid rays with the same ``t`` (world distance)."""
+        seg = self.space.segments(origins, dirs)
+        return seg.og, seg.dg
 
     def to_world(self, x_grid: torch.Tensor) -> torch.Tensor:
-        return x_grid / self.scale + (self.centre - self.half_size)
+        """Grid points ``[..., 3]`` -> world points (the scene space's inverse warp)."""
+        return self.space.to_world(x_grid)
+
+    def trace_rays(self, origins: torch.Tensor, dirs: torch.Tensor, occ: torch.Tensor, near: float = 0.0):
+        """Every hit of world rays ``[R, 3]`` with the quads of occupied cells ``occ [G^3]``.
+
+        The scene space turns each ray into grid segments (one, or chords in a contracted
+        shell); their hits are concatenated per ray, which keeps them in depth order.
+
+        Returns: ``Hits`` with, per hit ``[M]``: ``qt`` triangle code, ``cell`` flat cell, ``seg``
+        segment index, ``ray`` ray index, ``lin`` flat index into the ``[R, K]`` per-ray layout
+        (ray-major, depth order); plus ``K``, the ``segments`` and ``overflow``.
+        """
+        seg = self.space.segments(origins, dirs, near)
+        cap = self.cfg.max_hits or 4 * self.res
+        hint = self.__dict__.get("_cap_hint", 64)
+        qt, cell, _, valid, over = quads.trace(seg.og, seg.dg, seg.tn, seg.tf, self.offsets, occ, self.res,
+                                               cap, macro=self._macro(occ), cap_hint=hint)
+        # next time, rows a little wider than this batch's longest (rays are alike step to step)
+        self.__dict__["_cap_hint"] = max(16, 2 * valid.shape[1])
+        ks = valid.shape[1]
+        # Hits are addressed by flat indices: index_select / index_copy on one dimension are far
+        # cheaper on the CPU than 2-D advanced indexing.
+        lin_s = valid.reshape(-1).nonzero()[:, 0]
+        seg_h = lin_s // max(ks, 1)
+        R = origins.shape[0]
+        ray_h = seg.ray.index_select(0, seg_h)
+        counts = torch.bincount(ray_h, minlength=R)
+        K = int(counts.max()) if ray_h.numel() else 0
+        start = torch.cumsum(counts, 0) - counts
+        pos = torch.arange(ray_h.shape[0], device=ray_h.device) - start.index_select(0, ray_h)
+        return Hits(qt.reshape(-1).index_select(0, lin_s), cell.reshape(-1).index_select(0, lin_s), seg_h,
+                    ray_h, ray_h * K + pos, K, seg, over)
 
     def vertices(self) -> torch.Tensor:
         """``[N^3, 3]`` vertex positions in grid units (differentiable in the offsets)."""
@@ -277,27 +321,17 @@ class FeatureMesh(nn.Module):
         snap = self.opacity_frozen and continuous
         R = origins.shape[0]
         dev = origins.device
-        og, dg = self.to_grid(origins, dirs)
         n = self.res
-        tn, tf = ray_box(og, dg, torch.zeros(3, device=dev), torch.full((3,), float(n), device=dev), near)
-        cap = self.cfg.max_hits or 4 * n
         occ = self.occupancy
         if binary and not continuous and self.occupancy_binary.numel():
             occ = self.occupancy_binary
-        hint = self.__dict__.get("_cap_hint", 64)
-        qt, cell, _, valid, over = quads.trace(og, dg, tn, tf, self.offsets, occ, n, cap,
-                                               macro=self._macro(occ), cap_hint=hint)
-        # next time, rows a little wider than this batch's longest (rays are alike step to step)
-        self.__dict__["_cap_hint"] = max(16, 2 * valid.shape[1])
-        K = valid.shape[1]
-        # Hits are addressed by their flat index in the [R, K] layout: index_select / index_copy
-        # on one dimension are far cheaper on the CPU than 2-D advanced indexing.
-        lin = valid.reshape(-1).nonzero()[:, 0]
-        ri = lin // max(K, 1)
-        qt_h = qt.reshape(-1).index_select(0, lin)
-        cell_h = cell.reshape(-1).index_select(0, lin)
-        t_h, b1, b2, frac = quads.hit_geometry(qt_h, cell_h, ri, og, dg, self.offsets, n,
+        hits = self.trace_rays(origins, dirs, occ, near)
+        K, lin, qt_h, cell_h, over = hits.K, hits.lin, hits.qt, hits.cell, hits.overflow
+        seg = hits.segments
+        valid = torch.zeros(R * K, dtype=torch.bool, device=dev).index_fill_(0, lin, True).reshape(R, K)
+        t_s, b1, b2, frac = quads.hit_geometry(qt_h, cell_h, hits.seg, seg.og, seg.dg, self.offsets, n,
                                                self.sinks.get("offsets"))
+        t_h = self.space.hit_distance(seg, hits.seg, t_s, origins, dirs)
         if quantize:
             cijk, frac = self._texel_points(qt_h, b1, b2)
         else:
@@ -390,6 +424,20 @@ class FeatureMesh(nn.Module):
         x = quads.quad_point(corners, s, t)
         cijk = x.floor().long().clamp(0, n - 1)
         return cijk, (x - cijk).clamp(0, 1)
+
+
+@dataclass
+class Hits:
+    """Ray-quad hits of a batch of world rays (see :meth:`FeatureMesh.trace_rays`)."""
+
+    qt: torch.Tensor
+    cell: torch.Tensor
+    seg: torch.Tensor
+    ray: torch.Tensor
+    lin: torch.Tensor
+    K: int
+    segments: object
+    overflow: int
 
 
 def _scatter(values: torch.Tensor, lin: torch.Tensor, R: int, K: int, width: int | None = None):

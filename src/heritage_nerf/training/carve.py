@@ -54,8 +54,12 @@ def coarse_model_config(cfg, res: int):
 
 
 def make_coarse(fine: FeatureMesh, cfg, res: int) -> FeatureMesh:
-    """A coarse model over the same cube as ``fine``."""
-    m = FeatureMesh(coarse_model_config(cfg, res), fine.centre, float(fine.half_size))
+    """A coarse model in the same scene space as ``fine``, ``res`` cells across its object box.
+
+    Its whole grid is a uniform downscaling of the fine one (the shell keeps the same fraction),
+    which :func:`carve_mask` and :func:`warm_start` rely on."""
+    space = fine.space.with_resolution(res)
+    m = FeatureMesh(coarse_model_config(cfg, res), space=space)
     return m.to(fine.table.device)
 
 

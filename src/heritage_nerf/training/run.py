@@ -16,6 +16,7 @@ import torch
 from heritage_nerf.data import SceneError, load_scene
 from heritage_nerf.files import write_atomic
 from heritage_nerf.models.feature_mesh import FeatureMesh
+from heritage_nerf.models.space import BoxSpace, space_from_dict
 from heritage_nerf.training import checkpoint
 from heritage_nerf.training import events as ev
 from heritage_nerf.training.config import TrainConfig
@@ -132,7 +133,8 @@ def train(data: str | Path, out: str | Path, *, preset: str = "fast", minutes: f
         path = checkpoint.save(out / "checkpoint", tr.state_dict(),
                                {"step": tr.step, "elapsed": tr.elapsed, "stage": tr.stage,
                                 "finished": tr.done(), "device": str(tr.device),
-                                "scene_box": scene.scene_box.tolist(), "images": scene.num_images})
+                                "scene_box": scene.scene_box.tolist(), "images": scene.num_images,
+                                "space": tr.model.space.to_dict()})
         sinks(ev.CheckpointSaved(tr.step, str(path)))
 
     trainer = Trainer(scene, cfg, dev, sinks, save)
@@ -153,8 +155,11 @@ def load_model(run_dir: str | Path, device: str = "auto") -> tuple[FeatureMesh, 
         raise RunError(f"{run_dir} has no checkpoint yet (training never saved one)")
     state, meta = checkpoint.load(info.checkpoint_dir, map_location=dev)
     sd = state["model"]
-    centre, half = sd["centre"], float(sd["half_size"])
-    model = FeatureMesh(info.config.model, centre, half)
+    if "space" in state:
+        space = space_from_dict(state["space"])
+    else:  # runs saved before scene spaces: an affine cube
+        space = BoxSpace(sd["centre"].cpu(), float(sd["half_size"]), info.config.model.resolution)
+    model = FeatureMesh(info.config.model, space=space)
     if sd["frozen_table"].shape[0] > 0:
         model.frozen_table = torch.empty_like(sd["frozen_table"])
     model.carve = torch.empty_like(sd["carve"])

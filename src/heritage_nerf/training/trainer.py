@@ -24,6 +24,7 @@ from heritage_nerf.functional import losses, quads
 from heritage_nerf.functional.rays import camera_rays, subpixel_offsets
 from heritage_nerf.functional.rowgrad import gather_rows
 from heritage_nerf.models.feature_mesh import FeatureMesh
+from heritage_nerf.models.space import space_for_scene
 from heritage_nerf.training import carve
 from heritage_nerf.training import events as ev
 from heritage_nerf.training.config import TrainConfig
@@ -34,9 +35,8 @@ STAGE_NAMES = {0: "coarse carving", 1: "continuous opacity", 2: "continuous + bi
 
 
 def build_model(scene, cfg: TrainConfig, device) -> FeatureMesh:
-    """A fresh model whose cube encloses the scene box."""
-    centre, half = scene.cube()
-    return FeatureMesh(cfg.model, centre, half).to(device)
+    """A fresh model in the scene space that fits the scene's kind (models/space)."""
+    return FeatureMesh(cfg.model, space=space_for_scene(scene, cfg.model)).to(device)
 
 
 class Trainer:
@@ -76,7 +76,7 @@ class Trainer:
         if cfg.carve_resolution > 0 and cfg.carve_steps > 0:
             self.coarse = carve.make_coarse(self.model, cfg, cfg.carve_resolution)
             self.coarse_opts = self._optimizers(self.coarse)
-            self.weight_max = carve.WeightMax(cfg.carve_resolution, dev)
+            self.weight_max = carve.WeightMax(self.coarse.res, dev)
         self.step = 0
         self.elapsed = 0.0
         self.stage = -1
@@ -125,7 +125,7 @@ class Trainer:
 
     def _finish_carving(self) -> None:
         cfg = self.cfg
-        mask = carve.carve_mask(self.weight_max.value, cfg.carve_resolution, cfg.model.resolution,
+        mask = carve.carve_mask(self.weight_max.value, self.weight_max.res, self.model.res,
                                 cfg.carve_threshold)
         carve.warm_start(self.model, self.coarse)
         self.model.set_carve(mask)
@@ -290,7 +290,7 @@ class Trainer:
 
     # ------------------------------------------------------------------ state
     def state_dict(self) -> dict:
-        return {"model": self.model.state_dict(), "opt": self.opt.state_dict(),
+        return {"model": self.model.state_dict(), "space": self.model.space.to_dict(), "opt": self.opt.state_dict(),
                 "sparse_opt": self.sparse_opt.state_dict(), "bg_logit": self.bg_logit.detach(),
                 "step": self.step, "elapsed": self.elapsed, "stage": self.stage, "n_rays": self.n_rays,
                 "rng": self.gen.get_state(), "torch_rng": torch.get_rng_state(),

@@ -1,0 +1,399 @@
+"""Scene spaces: the one warp between world space and the quad grid, for every kind of scene.
+
+A feature mesh lives in *grid space*: cells ``[i, i+1] x [j, j+1] x [k, k+1]`` of a ``G^3`` grid,
+where quads are flat and rays are traced exactly (functional/quads). A scene space says where
+that grid sits in the world:
+
+- :class:`BoxSpace` (``"box"``): an affine cube around an object; rays that leave it see the
+  background. Synthetic objects, objects on a turntable with masks.
+- :class:`ContractedSpace` (``"contract"``): the object box keeps the full ``N^3`` resolution
+  and an outer shell of ``M`` cells per side holds everything else out to ``far`` box radii, in
+  the contracted coordinate ``z = y / r * (1 + (1 - 1/r) / (1 - 1/far))`` (``y`` the
+  box-normalised point, ``r = |y|_inf > 1``; mip-NeRF 360's contraction with the max-norm, so
+  cube shells stay cube shells, and equal steps in ``z`` are equal steps in disparity). Objects in
+  their surroundings (``"unbounded"``) and rooms (``"room"``: the box fitted to the room).
+- :class:`NDCSpace` (``"ndc"``): normalised device coordinates of a reference camera for
+  forward-facing captures (LLFF): depth out to far is covered, in equal steps of disparity.
+
+Straight world rays stay straight in box and NDC space (affine / projective maps), so one grid
+segment per ray is exact. In the contracted shell a ray is a curve: :meth:`segments` splits it
+into chords between contracted sample points, each traced as a straight grid segment (about one
+shell cell long, so the chord stays within a small fraction of a cell of the curve). Baked
+vertices are always mapped back to world space (:meth:`to_world`), so the viewer renders plain
+world-space triangles for every kind.
+
+Every space is saved as a JSON-able dict (:meth:`to_dict`, :func:`space_from_dict`) in the run
+config, the checkpoint and the asset manifest.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+
+from heritage_nerf.functional.rays import ray_box
+
+
+@dataclass
+class Segments:
+    """Grid-space segments of world rays (several per ray where the warp bends rays).
+
+    ``og, dg [S, 3]`` grid-unit origin and direction of each segment, searched for ``t`` in
+    ``[tn, tf]`` (``[S]``); ``ray [S]`` the world ray each belongs to. Segments of one ray are
+    consecutive and in depth order, so their hits concatenated are depth-sorted.
+    """
+
+    og: torch.Tensor
+    dg: torch.Tensor
+    tn: torch.Tensor
+    tf: torch.Tensor
+    ray: torch.Tensor
+
+
+class SceneSpace:
+    """Interface of a world <-> grid warp (see the module docstring)."""
+
+    kind = ""
+    res: int
+    """Cells per axis of the whole grid, ``G``."""
+    centre: torch.Tensor
+    half: float
+
+    def to_grid(self, x: torch.Tensor) -> torch.Tensor:
+        """World points ``[..., 3]`` -> grid points ``[..., 3]``."""
+        raise NotImplementedError
+
+    def to_world(self, u: torch.Tensor) -> torch.Tensor:
+        """Grid points ``[..., 3]`` -> world points ``[..., 3]`` (inverse of :meth:`to_grid`)."""
+        raise NotImplementedError
+
+    def segments(self, origins: torch.Tensor, dirs: torch.Tensor, near: float = 0.0) -> Segments:
+        """World rays ``[R, 3]`` (unit ``dirs``) -> grid segments covering the modelled part."""
+        raise NotImplementedError
+
+    def hit_distance(self, seg: Segments, idx: torch.Tensor, t: torch.Tensor, origins: torch.Tensor,
+                     dirs: torch.Tensor) -> torch.Tensor:
+        """World distance along its ray of the hit at segment parameter ``t [M]`` of segments
+        ``idx [M]`` (differentiable in ``t``)."""
+        x = self.to_world(seg.og.index_select(0, idx) + t[:, None] * seg.dg.index_select(0, idx))
+        r = seg.ray.index_select(0, idx)
+        return ((x - origins.index_select(0, r)) * dirs.index_select(0, r)).sum(-1)
+
+    def to_dict(self) -> dict:
+        raise NotImplementedError
+
+    def with_resolution(self, n: int) -> "SceneSpace":
+        """The same space with ``n`` cells across its object region (a uniformly coarser or
+        finer grid: grid coordinates scale by ``new.res / self.res``)."""
+        raise NotImplementedError
+
+    def to(self, device) -> "SceneSpace":
+        return self
+
+
+def _clip(og, dg, tn, tf, res: int):
+    """Restrict ``[tn, tf]`` to the part of each segment inside the grid ``[0, res]^3``."""
+    lo = torch.zeros(3, device=og.device, dtype=og.dtype)
+    a, b = ray_box(og, dg, lo, torch.full_like(lo, float(res)))
+    return torch.maximum(tn, a), torch.minimum(tf, b)
+
+
+class BoxSpace(SceneSpace):
+    """An affine cube ``centre +- half`` divided into ``res^3`` cells (``t`` = world distance)."""
+
+    kind = "box"
+
+    def __init__(self, centre, half: float, res: int):
+        self.centre = torch.as_tensor(centre, dtype=torch.float32).reshape(3).clone()
+        self.half = float(half)
+        self.res = int(res)
+        self.scale = self.res / (2 * self.half)  # grid units per world unit
+
+    def to(self, device):
+        self.centre = self.centre.to(device)
+        return self
+
+    def to_grid(self, x):
+        return (x - (self.centre - self.half).to(x)) * self.scale
+
+    def to_world(self, u):
+        return u / self.scale + (self.centre - self.half).to(u)
+
+    def segments(self, origins, dirs, near=0.0):
+        og, dg = self.to_grid(origins), dirs * self.scale
+        R = origins.shape[0]
+        tn = torch.full((R,), float(near), device=origins.device)
+        tn, tf = _clip(og, dg, tn, torch.full_like(tn, float("inf")), self.res)
+        return Segments(og, dg, tn, tf, torch.arange(R, device=origins.device))
+
+    def hit_distance(self, seg, idx, t, origins, dirs):
+        return t  # grid directions are world directions scaled: t is the world distance
+
+    def to_dict(self):
+        return {"kind": self.kind, "centre": self.centre.tolist(), "half": self.half, "res": self.res}
+
+    def with_resolution(self, n):
+        return BoxSpace(self.centre, self.half, n)
+
+
+class ContractedSpace(SceneSpace):
+    """Object box at full resolution plus a contracted shell out to ``far`` box radii.
+
+    Args:
+        centre, half: the inner box ``centre +- half`` (world).
+        inner: cells per axis of the inner box ``N``; shell: cells per side ``M``; ``res = N + 2M``.
+        far: the grid ends at ``|y|_inf = far`` (box radii); rays beyond see the background.
+        chords: chords per ray after the box (about one per shell cell); chords_before: chords
+            from the camera to the box, 0 = that stretch is not modelled (the photographer
+            stood there: with it, each view can explain itself with a few large cells in front
+            of its own camera -- fox, 2 min: streaks and a training PSNR of 17 dB). Rays that miss
+            the box start where they pass closest to its centre.
+    """
+
+    kind = "contract"
+
+    def __init__(self, centre, half: float, inner: int, shell: int, far: float = 16.0,
+                 chords: int | None = None, chords_before: int = 0):
+        if far <= 1.0:
+            raise ValueError("far must exceed 1 (the box radius)")
+        self.centre = torch.as_tensor(centre, dtype=torch.float32).reshape(3).clone()
+        self.half, self.inner, self.shell, self.far = float(half), int(inner), int(shell), float(far)
+        self.res = self.inner + 2 * self.shell
+        self.chords = int(chords if chords is not None else max(4, self.shell))
+        self.chords_before = int(chords_before)
+
+    def to(self, device):
+        self.centre = self.centre.to(device)
+        return self
+
+    # -- the contraction of box-normalised points y (|y|_inf <= 1 is the box) and its inverse
+    def contract(self, y: torch.Tensor) -> torch.Tensor:
+        r = y.abs().amax(-1, keepdim=True).clamp(min=1e-12)
+        rc = r.clamp(1.0, self.far)
+        z = y / r * (1 + (1 - 1 / rc) / (1 - 1 / self.far))
+        return torch.where(r <= 1, y, z)
+
+    def uncontract(self, z: torch.Tensor) -> torch.Tensor:
+        rho = z.abs().amax(-1, keepdim=True).clamp(min=1e-12)
+        w = (rho - 1).clamp(0.0, 1.0)
+        r = 1 / (1 - w * (1 - 1 / self.far))
+        return torch.where(rho <= 1, z, z / rho * r)
+
+    # -- contracted coordinates z in [-2, 2] <-> grid u in [0, res], piecewise linear per axis
+    def _z_to_u(self, z):
+        n, m = self.inner, self.shell
+        inner = m + (z + 1) * (n / 2)
+        return torch.where(z < -1, (z + 2) * m, torch.where(z > 1, m + n + (z - 1) * m, inner))
+
+    def _u_to_z(self, u):
+        n, m = self.inner, self.shell
+        inner = (u - m) * (2 / n) - 1
+        return torch.where(u < m, u / m - 2, torch.where(u > m + n, (u - m - n) / m + 1, inner))
+
+    def to_grid(self, x):
+        return self._z_to_u(self.contract((x - self.centre.to(x)) / self.half))
+
+    def to_world(self, u):
+        return self.uncontract(self._u_to_z(u)) * self.half + self.centre.to(u)
+
+    def segments(self, origins, dirs, near=0.0):
+        dev, R = origins.device, origins.shape[0]
+        y0 = (origins - self.centre.to(origins)) / self.half
+        dy = dirs / self.half  # t stays the world distance
+        one = torch.ones(3, device=dev)
+        t_in, t_out = ray_box(y0, dy, -one, one, near)
+        t_enter, t_far = ray_box(y0, dy, -self.far * one, self.far * one, near)
+        t_far = t_far.clamp(min=near)
+        hits_box = t_out > t_in
+        # a ray that misses the box: split where it comes closest to the centre
+        t_mid = (-(y0 * dy).sum(-1) / (dy * dy).sum(-1)).clamp(min=near)
+        t_mid = torch.minimum(t_mid, t_far)
+        t_in = torch.where(hits_box, t_in, t_mid)
+        t_out = torch.where(hits_box, t_out, t_mid)
+        t_near = torch.minimum(t_enter, t_in)  # a camera outside the grid: from where the ray enters
+        # the box part: one exact affine segment (inner grid u is affine in y)
+        n, m = self.inner, self.shell
+        og_box = m + (y0 + 1) * (n / 2)
+        dg_box = dy * (n / 2)
+        # shell parts: chords between samples, before the box uniform in t, after it uniform in
+        # 1/t (the contraction's steps are steps in disparity)
+        kb, ka = self.chords_before, self.chords
+        sb = torch.linspace(0, 1, kb + 1, device=dev)
+        tb = t_near[:, None] + (t_in - t_near)[:, None] * sb[None]
+        # after the box: equal steps of 1 / (s + b), s the distance past t_out and b that point's
+        # distance from the centre -- about equal steps of disparity seen from the centre
+        sa = torch.linspace(0, 1, ka + 1, device=dev)
+        b = (y0 + t_out[:, None] * dy).norm(dim=-1).clamp(min=1.0)[:, None] * self.half
+        span = (t_far - t_out).clamp(min=0)[:, None]
+        ta = t_out[:, None] + 1 / (1 / b + (1 / (span + b) - 1 / b) * sa[None]) - b
+        ta = torch.minimum(torch.maximum(ta, t_out[:, None]), t_far[:, None])
+        ts = torch.cat([tb, ta], 1)  # [R, kb + 1 + ka + 1]
+        ug = self.to_grid(origins[:, None] + ts[..., None] * dirs[:, None])
+        ub, ua = ug[:, :kb + 1], ug[:, kb + 1:]
+        og_c = torch.cat([ub[:, :-1], ua[:, :-1]], 1)
+        dg_c = torch.cat([ub[:, 1:] - ub[:, :-1], ua[:, 1:] - ua[:, :-1]], 1)
+        seg_len = torch.cat([tb[:, 1:] - tb[:, :-1], ta[:, 1:] - ta[:, :-1]], 1)
+        # per ray: kb chords, the box segment, ka chords (depth order)
+        og = torch.cat([og_c[:, :kb], og_box[:, None], og_c[:, kb:]], 1).reshape(-1, 3)
+        dg = torch.cat([dg_c[:, :kb], dg_box[:, None], dg_c[:, kb:]], 1).reshape(-1, 3)
+        P = kb + 1 + ka
+        tn = torch.zeros(R, P, device=dev)
+        tf = (seg_len > 0).float()
+        tf = torch.cat([tf[:, :kb], torch.zeros(R, 1, device=dev), tf[:, kb:]], 1)
+        tn[:, kb] = t_in
+        tf[:, kb] = torch.where(hits_box, t_out, t_in)
+        tn, tf = tn.reshape(-1), tf.reshape(-1)
+        # the chords' own parameter runs over [0, 1); the box segment's is world distance
+        tn, tf = _clip(og, dg, tn, tf, self.res)
+        ray = torch.arange(R, device=dev).repeat_interleave(P)
+        return Segments(og, dg, tn, tf, ray)
+
+    def with_resolution(self, n):
+        shell = max(1, round(n * self.shell / self.inner))
+        return ContractedSpace(self.centre, self.half, n, shell, self.far, max(4, shell), self.chords_before)
+
+    def to_dict(self):
+        return {"kind": self.kind, "centre": self.centre.tolist(), "half": self.half, "inner": self.inner,
+                "shell": self.shell, "far": self.far, "chords": self.chords, "chords_before": self.chords_before}
+
+
+class NDCSpace(SceneSpace):
+    """Normalised device coordinates of a reference camera (forward-facing scenes).
+
+    A world point ``p`` in the reference camera's frame (OpenGL axes, looking along ``-z``) has
+    ``ndc = (-fx/(W/2) p_x/p_z, -fy/(H/2) p_y/p_z, 1 + 2 near / p_z)``: ``near`` maps to
+    ``z = -1``, depth ``far`` to ``1 - 2 near / far``. The grid spans ``[-extent, extent]`` in
+    x and y (other views look a little past the reference frustum) and ``[-1, z(far)]`` in z.
+    Projective: lines and planes stay lines and planes, so one segment per ray is exact.
+
+    Args: ``c2w [4, 4]`` reference camera; ``focal (fx, fy)``, ``size (W, H)`` in pixels;
+        ``near``, ``far`` depths (world units); ``extent``; ``res`` cells per axis.
+    """
+
+    kind = "ndc"
+
+    def __init__(self, c2w, focal, size, near: float, far: float, res: int, extent: float = 1.25):
+        self.c2w = torch.as_tensor(c2w, dtype=torch.float32).reshape(4, 4).clone()
+        self.w2c = torch.linalg.inv(self.c2w.double()).float()
+        self.focal = [float(f) for f in focal]
+        self.size = [float(s) for s in size]
+        self.near, self.far, self.res, self.extent = float(near), float(far), int(res), float(extent)
+        self.ax = self.focal[0] / (self.size[0] / 2)
+        self.ay = self.focal[1] / (self.size[1] / 2)
+        self.z_hi = 1 - 2 * self.near / self.far
+        self.lo = torch.tensor([-self.extent, -self.extent, -1.0])
+        self.span = torch.tensor([2 * self.extent, 2 * self.extent, self.z_hi + 1.0])
+        self.centre = self.c2w[:3, 3] + self.c2w[:3, 2] * (-0.5 * (near + far))
+        self.half = 0.5 * (far - near)
+
+    def to(self, device):
+        for k in ("c2w", "w2c", "lo", "span", "centre"):
+            setattr(self, k, getattr(self, k).to(device))
+        return self
+
+    def _cam(self, x):
+        return x @ self.w2c[:3, :3].T.to(x) + self.w2c[:3, 3].to(x)
+
+    def to_grid(self, x):
+        p = self._cam(x)
+        pz = torch.minimum(p[..., 2], torch.full_like(p[..., 2], -1e-6))
+        ndc = torch.stack([-self.ax * p[..., 0] / pz, -self.ay * p[..., 1] / pz, 1 + 2 * self.near / pz], -1)
+        return (ndc - self.lo.to(x)) / self.span.to(x) * self.res
+
+    def to_world(self, u):
+        ndc = u / self.res * self.span.to(u) + self.lo.to(u)
+        pz = 2 * self.near / (ndc[..., 2] - 1).clamp(max=-1e-6)
+        p = torch.stack([-ndc[..., 0] * pz / self.ax, -ndc[..., 1] * pz / self.ay, pz], -1)
+        return p @ self.c2w[:3, :3].T.to(u) + self.c2w[:3, 3].to(u)
+
+    def segments(self, origins, dirs, near=0.0):
+        R = origins.shape[0]
+        po = self._cam(origins)
+        pd = dirs @ self.w2c[:3, :3].T.to(dirs)
+        toward = pd[:, 2] < -1e-6  # rays that go deeper into the scene
+        safe = torch.where(toward, pd[:, 2], torch.full_like(pd[:, 2], -1.0))
+        t_a = ((-self.near - po[:, 2]) / safe).clamp(min=near)
+        t_b = ((-self.far - po[:, 2]) / safe).clamp(min=near)
+        ok = toward & (t_b > t_a)
+        # the chord between the two depths is the exact image of the ray (projective map)
+        ua = self.to_grid(origins + t_a[:, None] * dirs)
+        ub = self.to_grid(origins + t_b[:, None] * dirs)
+        og, dg = ua, ub - ua
+        tn = torch.zeros(R, device=origins.device)
+        tf = ok.float()
+        tn, tf = _clip(og, dg, tn, tf, self.res)
+        return Segments(og, dg, tn, tf, torch.arange(R, device=origins.device))
+
+    def with_resolution(self, n):
+        return NDCSpace(self.c2w, self.focal, self.size, self.near, self.far, n, self.extent)
+
+    def to_dict(self):
+        return {"kind": self.kind, "c2w": self.c2w.tolist(), "focal": self.focal, "size": self.size,
+                "near": self.near, "far": self.far, "res": self.res, "extent": self.extent}
+
+
+def space_from_dict(d: dict) -> SceneSpace:
+    """Rebuild a space saved by :meth:`SceneSpace.to_dict`."""
+    d = dict(d)
+    kind = d.pop("kind")
+    classes = {"box": BoxSpace, "contract": ContractedSpace, "ndc": NDCSpace}
+    if kind not in classes:
+        raise ValueError(f"unknown scene space {kind!r} (known: {', '.join(classes)})")
+    return classes[kind](**d)
+
+
+def shell_cells(inner: int, fraction: float) -> int:
+    """Shell cells per side for an inner resolution (at least 2, so coarse grids keep a shell)."""
+    return max(2, int(math.ceil(inner * fraction)))
+
+
+def reference_pose(c2w: torch.Tensor) -> torch.Tensor:
+    """``[4, 4]`` mean camera of poses ``c2w [N, 4, 4]`` (OpenGL axes): mean centre, mean back
+    axis, the mean up axis made orthogonal to it (the LLFF "average pose")."""
+    c2w = c2w.double()
+    back = torch.nn.functional.normalize(c2w[:, :3, 2].mean(0), dim=0)
+    up = c2w[:, :3, 1].mean(0)
+    right = torch.nn.functional.normalize(torch.linalg.cross(up, back), dim=0)
+    up = torch.linalg.cross(back, right)
+    out = torch.eye(4, dtype=torch.float64)
+    out[:3, 0], out[:3, 1], out[:3, 2], out[:3, 3] = right, up, back, c2w[:, :3, 3].mean(0)
+    return out.float()
+
+
+def space_for_scene(scene, cfg) -> SceneSpace:
+    """The scene space for a scene's kind -- the one place where a kind becomes a warp.
+
+    - ``object`` with a known background (synthetic, masked): :class:`BoxSpace` over the cube
+      around ``scene_box``;
+    - ``object`` photographed in its surroundings (no background), ``unbounded``: the same
+      cube at full resolution plus a contracted shell to ``cfg.far`` cube radii;
+    - ``room``: the cube around the room's box plus a shell to 4 radii (what windows and doors
+      show);
+    - ``forward``: NDC of the mean camera, depths from the scene's bounds (LLFF ``bounds``) or
+      from its box, seen from that camera.
+
+    ``cfg``: the :class:`~heritage_nerf.models.feature_mesh.ModelConfig` (``resolution``,
+    ``shell``, ``far``).
+    """
+    centre, half = scene.cube()
+    n = cfg.resolution
+    if scene.kind == "forward":
+        ref = reference_pose(scene.c2w)
+        bounds = scene.meta.get("bounds")
+        if bounds:
+            near, far = 0.9 * float(bounds[0]), 1.2 * float(bounds[1])
+        else:
+            lo, hi = scene.scene_box[0].double(), scene.scene_box[1].double()
+            corners = torch.stack([torch.where(torch.tensor([(i >> k) & 1 for k in range(3)]).bool(), hi, lo)
+                                   for i in range(8)])
+            depth = -((corners - ref[:3, 3].double()) @ ref[:3, 2].double())
+            far = float(depth.max()) * 1.2
+            near = max(float(depth.min()) * 0.9, 1e-3 * far)
+        k = scene.intrinsics.double().mean(0)
+        return NDCSpace(ref, (float(k[0]), float(k[1])), (float(k[2] * 2), float(k[3] * 2)), near, far, n)
+    if scene.kind == "object" and scene.background is not None:
+        return BoxSpace(centre, half, n)
+    far = 4.0 if scene.kind == "room" else float(cfg.far)
+    return ContractedSpace(centre, half, n, shell_cells(n, cfg.shell), far)
