@@ -136,7 +136,7 @@ def test_static_bundle_shows_model_metadata_and_annotations(static_site):
             for s in ["Lego bulldozer <test>", "CC-BY-4.0", "heritage-nerf tests", "Bucket",
                       "The front bucket & its teeth.", "Cab", "Annotations (2)"]:
                 assert s in text, s
-            # the first anchor (on the model) is projected inside the viewer, on a drawn pixel
+            # the first anchor (on the model) is projected inside the viewer
             box = page.locator(".hn-marker").first.bounding_box()
             stage = page.locator("#hn-viewer").bounding_box()
             cx, cy = box["x"] + box["width"] / 2 - stage["x"], box["y"] + box["height"] / 2 - stage["y"]
