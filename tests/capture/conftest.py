@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
 import os
+import shutil
 import zlib  # noqa: F401  (before anything imports pycolmap; see heritage_nerf.capture.sfm)
 from pathlib import Path
 
@@ -33,3 +36,25 @@ def fox_video(datasets, tmp_path_factory) -> Path:
 
     images = sorted(need(datasets / "instant_ngp_fox" / "fox" / "images").glob("*.jpg"))[:16]
     return encode_video(images, tmp_path_factory.mktemp("fox") / "fox.mp4", fps=5, width=540)
+
+
+@pytest.fixture(scope="session")
+def statue_scene(datasets, tmp_path_factory) -> tuple[Path, str]:
+    """``(scene dir, printed report)``: the 9 statue photos plus a truncated JPEG and a text file
+    through ``hnerf process`` at 640 px (about 15 s, run once for the tests that read it)."""
+    from heritage_nerf.cli.main import main
+
+    from capture_helpers import need
+
+    src = tmp_path_factory.mktemp("statue_src") / "photos"
+    shutil.copytree(need(datasets / "vggsfm_examples" / "statue" / "images"), src)
+    first = sorted(src.glob("*.jpg"))[0].read_bytes()
+    (src / "zz_truncated.jpg").write_bytes(first[: len(first) // 3])
+    (src / "notes.txt").write_text("taken on a sunny day")
+    out = tmp_path_factory.mktemp("statue") / "statue"
+    printed = io.StringIO()
+    with contextlib.redirect_stdout(printed):
+        rc = main(["process", "--images", str(src), "--out", str(out), "--max-size", "640",
+                   "--max-features", "4096", "--quiet"])
+    assert rc == 0, printed.getvalue()
+    return out, printed.getvalue()

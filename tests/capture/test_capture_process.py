@@ -30,6 +30,8 @@ def _check_scene(out, n_frames):
         assert key in t
     for f in t["frames"]:
         assert (out / f["file_path"]).exists()
+        if t["capture_source"] != "rgbd":  # SfM: the track points as sparse depth, per image
+            assert (out / f["sparse_depth_path"]).exists()
         m = np.array(f["transform_matrix"])
         np.testing.assert_allclose(m[:3, :3] @ m[:3, :3].T, np.eye(3), atol=1e-6)
     aabb = np.array(t["aabb"])
@@ -40,14 +42,8 @@ def _check_scene(out, n_frames):
 
 
 @pytest.mark.shared_data
-def test_statue_photos_all_registered_with_a_skipped_truncated_file(datasets, tmp_path, capsys):
-    src = tmp_path / "photos"
-    shutil.copytree(need(datasets / "vggsfm_examples" / "statue" / "images"), src)
-    first = sorted(src.glob("*.jpg"))[0].read_bytes()
-    (src / "zz_truncated.jpg").write_bytes(first[: len(first) // 3])
-    (src / "notes.txt").write_text("taken on a sunny day")
-    out = tmp_path / "statue"
-    assert main(["process", "--images", str(src), "--out", str(out), *SMALL]) == 0
+def test_statue_photos_all_registered_with_a_skipped_truncated_file(statue_scene):
+    out, printed = statue_scene
     t = _check_scene(out, 9)
     report = json.loads((out / "capture_report.json").read_text())
     assert report["images_in"] == 9 and report["images_registered"] == 9
@@ -56,7 +52,7 @@ def test_statue_photos_all_registered_with_a_skipped_truncated_file(datasets, tm
     assert set(report["timings"]) >= {"images", "features", "matching", "mapping"}
     assert t["camera_model"] == "OPENCV" and t["per_frame_intrinsics"] is False
     assert max(t["w"], t["h"]) == 640
-    assert "registered       9" in capsys.readouterr().out
+    assert "registered       9" in printed
     # the trainer's reader accepts the scene
     from heritage_nerf.data.transforms import load_transforms
 

@@ -1,9 +1,10 @@
 """The three captures: photos, a video, RGB-D frames -> a scene directory that ``hnerf train`` reads.
 
 ``progress(step, done, total)`` is called as work advances; steps are ``images``, ``frames`` (video
-scan), ``extract`` (video frames kept), ``features``, ``matching``, ``mapping``, ``depth`` and
-``writing``. Each function returns the :class:`CaptureReport` of a written scene, or raises
-:class:`CaptureError` (with advice and the report so far) and leaves no directory behind.
+scan), ``extract`` (video frames kept), ``features``, ``matching``, ``mapping``, ``depth`` (RGB-D
+frames, or the sparse depth of SfM images) and ``writing``. Each function returns the
+:class:`CaptureReport` of a written scene, or raises :class:`CaptureError` (with advice and the
+report so far) and leaves no directory behind.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from typing import Callable
 import numpy as np
 
 from heritage_nerf.capture import frames as video_frames
-from heritage_nerf.capture import rgbd
+from heritage_nerf.capture import rgbd, sparse_depth
 from heritage_nerf.capture.geometry import c2w_opencv_to_opengl, w2c_opencv_to_c2w_opengl
 from heritage_nerf.capture.images import load_folder
 from heritage_nerf.capture.normalize import compute_normalization, guess_kind
@@ -128,9 +129,12 @@ def _sfm_scene(stage: SceneStaging, images: list[SfmImage], report: CaptureRepor
             stage.remove_image(name)
         frames = [{"file_path": f"images/{n}", "transform_matrix": _nested(m)} for n, m in zip(res.names, c2w_n)]
         cameras = [res.cameras[c] for c in res.camera_of]
-        transforms = make_transforms(frames, cameras, kind, aabb, norm.to_json("arbitrary (SfM, no metric scale)"),
-                                     report.source)
-    stage.commit(transforms, norm.apply_points(res.points), res.colors, report)
+        points_n = norm.apply_points(res.points)
+    with report.step("sparse_depth"):  # the depth supervision of a photo capture
+        _write_sparse_depth(stage, res, frames, cameras, c2w_n, points_n, report, progress)
+    transforms = make_transforms(frames, cameras, kind, aabb, norm.to_json("arbitrary (SfM, no metric scale)"),
+                                 report.source)
+    stage.commit(transforms, points_n, res.colors, report)
     return report
 
 
@@ -181,6 +185,19 @@ def process_rgbd(src_dir: str | Path, out_dir: str | Path, options: CaptureOptio
                                          depth_scale=norm.scale)
         stage.commit(transforms, norm.apply_points(points), colors, report)
     return report
+
+
+def _write_sparse_depth(stage: SceneStaging, res, frames: list[dict], cameras: list[dict], c2w_n: np.ndarray,
+                        points_n: np.ndarray, report: CaptureReport, progress: Progress | None) -> None:
+    """Per registered image, its track points as sparse depth (``frames[i]["sparse_depth_path"]``)."""
+    counts = []
+    for i, (name, frame, cam) in enumerate(zip(res.names, frames, cameras)):
+        xy, idx = res.observations.get(name, (np.zeros((0, 2)), np.zeros(0, np.int64)))
+        samples = sparse_depth.frame_sparse_depth(c2w_n[i], cam, xy, points_n, idx, res.track_lengths)
+        frame["sparse_depth_path"] = stage.write_sparse_depth(name, samples)
+        counts.append(len(samples["depth"]))
+        _tick(progress, "depth", i + 1, len(frames))
+    report.extra["sparse_depth"] = sparse_depth.summary(counts)
 
 
 def _nested(m: np.ndarray) -> list[list[float]]:

@@ -82,6 +82,10 @@ class CaptureReport:
         if self.mean_reprojection_error is not None:
             lines.append(f"  reprojection     {self.mean_reprojection_error:.3f} px (mean)")
         lines.append(f"  points           {self.points}")
+        sd = self.extra.get("sparse_depth")
+        if sd and sd.get("images"):
+            lines.append(f"  sparse depth     {sd['total']} samples, {sd['min']}-{sd['max']} per image "
+                         f"(median {sd['median']:.0f})")
         if self.models > 1:
             lines.append(f"  models           {self.models} (kept the largest)")
         if self.cameras:

@@ -56,6 +56,10 @@ class SfmResult:
         unregistered: input names not in the model, or left out as weak.
         model_dir: where the kept model is written (COLMAP binary; weak images are still in it).
         weak: registered by COLMAP but seen by too few points to trust (see :func:`weak_images`).
+        track_lengths: ``[P]`` int, how many images observe each point.
+        observations: name -> ``(xy [M, 2] float64, point_index [M] int64)`` for each registered
+            image: its keypoints that have a 3D point (COLMAP pixels: the top-left pixel's centre is
+            ``(0.5, 0.5)``) and the row of that point in ``points``.
     """
 
     names: list[str]
@@ -70,6 +74,8 @@ class SfmResult:
     unregistered: list[str]
     model_dir: Path
     weak: list[str] = field(default_factory=list)
+    track_lengths: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    observations: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
 
 
 def _pycolmap(options: CaptureOptions):
@@ -260,16 +266,27 @@ def _result(rec, names: list[str], n_models: int, model_dir: Path) -> SfmResult:
     for cid in sorted(set(camera_of)):
         cam = rec.cameras[cid]
         cameras[cid] = camera_intrinsics(cam.model.name, cam.params, cam.width, cam.height)
-    pts = list(rec.points3D.values())
+    items = list(rec.points3D.items())
+    pts = [p for _, p in items]
     points = np.array([p.xyz for p in pts], np.float64).reshape(-1, 3)
     colors = np.array([p.color for p in pts], np.uint8).reshape(-1, 3)
     errors = np.array([p.error for p in pts], np.float64)
+    tracks = np.array([p.track.length() for p in pts], np.int64)
+    row = {pid: i for i, (pid, _) in enumerate(items)}
+    observations = {n: _observations(by_name[n], row) for n in reg}
     return SfmResult(
         names=reg, w2c=w2c, camera_of=camera_of, cameras=cameras, points=points, colors=colors,
         errors=errors, mean_reprojection_error=float(rec.compute_mean_reprojection_error()),
         num_models=n_models, unregistered=[n for n in names if n not in reg], model_dir=model_dir,
-        weak=sorted(weak),
+        weak=sorted(weak), track_lengths=tracks, observations=observations,
     )
+
+
+def _observations(image, row: dict[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """``(xy [M, 2], point_index [M])`` of the keypoints of ``image`` that see a 3D point."""
+    obs = [(p.xy, row[p.point3D_id]) for p in image.get_observation_points2D() if p.point3D_id in row]
+    xy = np.array([o[0] for o in obs], np.float64).reshape(-1, 2)
+    return xy, np.array([o[1] for o in obs], np.int64)
 
 
 class _no_timer:

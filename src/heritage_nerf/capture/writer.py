@@ -10,6 +10,8 @@ Scene layout (the contract read by ``heritage_nerf.data.transforms``)::
       transforms.json        intrinsics, per-frame c2w (OpenGL axes, normalised world), aabb, ...
       images/*.png           the images, upright and downscaled
       depth/*.png            RGB-D only: uint16 millimetres, 0 = invalid
+      sparse_depth/*.npz     SfM only: per image, its track points as depth samples (see
+                             capture/sparse_depth.py): uv, depth, weight, error, track_length, point_index
       sparse_points.ply      binary PLY, x y z float32 (normalised world) + red green blue uchar
       sparse_points.npy      [P, 6] float32: x, y, z (normalised world), r, g, b in [0, 1]
       colmap/sparse/0/       SfM only: the kept COLMAP model (source world, not normalised)
@@ -27,6 +29,7 @@ import numpy as np
 from PIL import Image
 
 from heritage_nerf.capture.options import CaptureError
+from heritage_nerf.files import write_atomic
 
 INTRINSIC_KEYS = ("fl_x", "fl_y", "cx", "cy", "w", "h", "k1", "k2", "p1", "p2")
 
@@ -76,6 +79,13 @@ class SceneStaging:
         (self.tmp / "depth").mkdir(exist_ok=True)
         Image.fromarray(d).save(self.tmp / "depth" / name)
         return f"depth/{name}"
+
+    def write_sparse_depth(self, name: str, samples: dict[str, np.ndarray]) -> str:
+        """Save ``sparse_depth/<stem of name>.npz`` (compressed; the arrays of
+        :func:`sparse_depth.frame_sparse_depth`); returns the path relative to the scene directory."""
+        rel = f"sparse_depth/{Path(name).stem}.npz"
+        write_atomic(self.tmp / rel, write=lambda f: np.savez_compressed(f, **samples))
+        return rel
 
     def remove_image(self, name: str) -> None:
         (self.images_dir / name).unlink(missing_ok=True)
@@ -132,7 +142,8 @@ def make_transforms(frames: list[dict], cameras: list[dict], kind: str, aabb: np
                     source: str, depth_scale: float | None = None) -> dict:
     """The ``transforms.json`` dict.
 
-    ``frames``: ``[{"file_path", "transform_matrix" (4x4 nested list), optional "depth_file_path"}]``.
+    ``frames``: ``[{"file_path", "transform_matrix" (4x4 nested list), optional "depth_file_path",
+    optional "sparse_depth_path"}]``.
     ``cameras``: intrinsics dict of each frame (same order; see ``geometry.camera_intrinsics``). The
     first frame's camera is written at the top level; when frames differ, each frame also carries
     its own ``fl_x, fl_y, cx, cy, w, h, k1, k2, p1, p2`` (nerfstudio's per-frame intrinsics).

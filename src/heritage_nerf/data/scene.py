@@ -43,6 +43,11 @@ class Scene:
         source: path of the scene directory, for messages and provenance.
         split: which split these images are (``"train"``, ``"test"``, ...).
         meta: free-form provenance (format name, downscale factor, normalisation, ...), JSON-able.
+        depth_weights: ``[N, H, W]`` float32 confidence of each pixel of ``depths`` in [0, 1]: 1 where
+            a dense (sensor) depth map is valid, the sample's weight where the depth is a sparse SfM
+            track point (reprojection error and track length; see ``capture/sparse_depth.py``), 0
+            where ``depths`` is 0. ``None`` when ``depths`` is ``None``, or when a parser gives depth
+            without weights: then weigh every valid pixel 1.
     """
 
     images: torch.Tensor
@@ -58,6 +63,7 @@ class Scene:
     source: str = ""
     split: str = "train"
     meta: dict = field(default_factory=dict)
+    depth_weights: torch.Tensor | None = None
 
     def __post_init__(self) -> None:
         n = self.images.shape[0]
@@ -75,7 +81,9 @@ class Scene:
             v = getattr(self, name)
             if v is not None and v.shape != (n, 4):
                 raise SceneError(f"{name} must be [{n}, 4], got {tuple(v.shape)}")
-        for name in ("masks", "depths"):
+        if self.depth_weights is not None and self.depths is None:
+            raise SceneError("depth_weights given without depths")
+        for name in ("masks", "depths", "depth_weights"):
             v = getattr(self, name)
             if v is not None and v.shape != self.images.shape[:3]:
                 raise SceneError(f"{name} must be {tuple(self.images.shape[:3])}, got {tuple(v.shape)}")
@@ -107,5 +115,5 @@ class Scene:
             names=[self.names[i] for i in idx], scene_box=self.scene_box,
             background=self.background, distortion=pick(self.distortion), masks=pick(self.masks),
             depths=pick(self.depths), kind=self.kind, source=self.source, split=self.split,
-            meta=dict(self.meta),
+            meta=dict(self.meta), depth_weights=pick(self.depth_weights),
         )

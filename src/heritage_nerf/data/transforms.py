@@ -9,7 +9,10 @@ Accepted keys (top level, each of the camera keys may be overridden per frame as
   ``.jpg``, ...), ``frames[i].transform_matrix`` camera-to-world in OpenGL axes (used as is);
 - optional ``frames[i].depth_file_path`` (uint16 PNG, ``value * depth_unit_scale_factor`` metres,
   default 1e-3 = millimetres; or ``.npy`` float metres), multiplied by the top-level ``depth_scale``
-  (world units per metre) when present; ``frames[i].mask_path`` (1 = use, 0 = ignore);
+  (world units per metre) when present; ``frames[i].sparse_depth_path`` (``.npz`` of SfM points
+  ``uv, depth, weight``, depth already in world units; see :mod:`heritage_nerf.data.sparse_depth`),
+  which fills ``depths`` where a dense map has none and sets ``depth_weights``;
+  ``frames[i].mask_path`` (1 = use, 0 = ignore);
 - optional ``aabb`` ``[[minx, miny, minz], [maxx, maxy, maxz]]`` (the scene box), ``hnerf_kind``
   (``"object"`` default, ``"forward"``, ``"room"``), ``train_filenames`` / ``val_filenames`` /
   ``test_filenames`` (nerfstudio split lists).
@@ -39,6 +42,7 @@ from heritage_nerf.data.images import (
     read_mask,
 )
 from heritage_nerf.data.scene import Scene, SceneError
+from heritage_nerf.data.sparse_depth import sparse_depth_reader
 
 KINDS = ("object", "unbounded", "forward", "room")
 SPLITS = ("train", "val", "test", "all")
@@ -286,20 +290,8 @@ def load_transforms(path: Path, split: str = "train", downscale: int = 1) -> Sce
         labels = [str(root / fr.get("mask_path", "(alpha)")) for fr in frames]
         masks = load_map_batch([mask_reader(j) for j in range(n)], (h, w), labels)
 
-    depths = None
-    if any("depth_file_path" in fr for fr in frames):
-        png_scale = float(data.get("depth_unit_scale_factor", 1e-3))
-        world = float(data.get("depth_scale", 1.0))
-
-        def depth_reader(fr):
-            if "depth_file_path" not in fr:
-                return lambda: torch.zeros(h, w)
-            return lambda: read_depth(root / fr["depth_file_path"], downscale, png_scale, world)
-
-        labels = [str(root / fr.get("depth_file_path", "(none)")) for fr in frames]
-        depths = load_map_batch([depth_reader(fr) for fr in frames], (h, w), labels)
-        notes["depth_unit_scale_factor"] = png_scale
-        notes["depth_scale"] = world
+    scales = [cams[j][2].get("intrinsics_rescaled", (1.0, 1.0)) for j in pick]
+    depths, depth_weights = _depth_maps(data, root, frames, scales, downscale, (h, w), notes)
 
     return Scene(
         images=images,
@@ -311,6 +303,7 @@ def load_transforms(path: Path, split: str = "train", downscale: int = 1) -> Sce
         distortion=dist if bool((dist != 0).any()) else None,
         masks=masks,
         depths=depths,
+        depth_weights=depth_weights,
         kind=kind,
         source=str(root),
         split=split,
@@ -326,3 +319,47 @@ def load_transforms(path: Path, split: str = "train", downscale: int = 1) -> Sce
             **notes,
         },
     )
+
+
+def _depth_maps(data: dict, root: Path, frames: list[dict], uv_scales: list, downscale: int,
+                shape: tuple[int, int], notes: dict) -> tuple[torch.Tensor | None, torch.Tensor | None]:
+    """``(depths [N, h, w], depth_weights [N, h, w])`` of the chosen frames, or ``(None, None)``.
+
+    Dense maps (``depth_file_path``) are sensor depth: weight 1 where valid. Sparse samples
+    (``sparse_depth_path``, SfM track points) are rasterised at this downscale with their own
+    weights and fill only the pixels a dense map leaves invalid. 0 = no depth (weight 0 there).
+    """
+    h, w = shape
+    dense = any("depth_file_path" in fr for fr in frames)
+    sparse = any("sparse_depth_path" in fr for fr in frames)
+    if not (dense or sparse):
+        return None, None
+    depths = torch.zeros((len(frames), h, w))
+    if dense:
+        png_scale = float(data.get("depth_unit_scale_factor", 1e-3))
+        world = float(data.get("depth_scale", 1.0))
+
+        def depth_reader(fr):
+            if "depth_file_path" not in fr:
+                return lambda: torch.zeros(h, w)
+            return lambda: read_depth(root / fr["depth_file_path"], downscale, png_scale, world)
+
+        labels = [str(root / fr.get("depth_file_path", "(none)")) for fr in frames]
+        depths = load_map_batch([depth_reader(fr) for fr in frames], (h, w), labels)
+        notes["depth_unit_scale_factor"] = png_scale
+        notes["depth_scale"] = world
+    weights = (depths > 0).float()
+    if sparse:
+        def sparse_reader(j):
+            fr = frames[j]
+            if "sparse_depth_path" not in fr:
+                return lambda: torch.zeros(2, h, w)
+            return sparse_depth_reader(root / fr["sparse_depth_path"], downscale, (h, w), uv_scales[j])
+
+        labels = [str(root / fr.get("sparse_depth_path", "(none)")) for fr in frames]
+        maps = load_map_batch([sparse_reader(j) for j in range(len(frames))], (2, h, w), labels)
+        fill = (depths <= 0) & (maps[:, 0] > 0)  # sensor depth wins where it has a value
+        depths = torch.where(fill, maps[:, 0], depths)
+        weights = torch.where(fill, maps[:, 1], weights)
+        notes["sparse_depth_pixels"] = int(fill.sum())
+    return depths, weights
