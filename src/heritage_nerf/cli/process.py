@@ -17,7 +17,8 @@ def register(subparsers) -> None:
         "process",
         help="photos, a video or RGB-D frames -> a posed scene (COLMAP SfM)",
         description="Turn photos, a video or RGB-D frames into a scene that `hnerf train` accepts. "
-        "Writes SCENE_DIR/transforms.json, images/, sparse_points.ply and capture_report.json.",
+        "Writes SCENE_DIR/transforms.json, images/, sparse_points.ply, sparse_depth/ (photos, video) "
+        "and capture_report.json.",
     )
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--images", metavar="DIR", help="folder of photos (JPEG, PNG, ...)")
