@@ -142,3 +142,16 @@ def test_without_the_alpha_mapping_the_check_fails(export_asset, exports, tmp_pa
         if name.endswith(".png"):
             files[name] = (export_asset / name).read_bytes()  # the native alpha
     assert max(_scores(export_asset, files, tmp_path)) < 35.0
+
+
+def test_fit_ignores_geometry_outside_the_object_cube():
+    from heritage_nerf.export.mobilenerf import fit_similarity, object_points
+
+    man = {"cube": {"centre": [0.0, 0.0, 0.0], "half": 1.0}}
+    obj = np.array([[-1.0, -1, -1], [1, 1, 1]])
+    far = np.array([[40.0, 0, 0], [0, -60, 0]])  # a contracted scene's background shell
+    pts = object_points(np.concatenate([obj, far]), man)
+    assert np.array_equal(pts, obj)
+    m = fit_similarity(pts, VIEWERS["synthetic"], up_rotation())
+    assert np.isclose(np.linalg.norm(m[:3, :3] @ obj[1] + m[:3, 3]), VIEWERS["synthetic"].radius)
+    assert np.array_equal(object_points(far, man), far)  # nothing inside: all of them

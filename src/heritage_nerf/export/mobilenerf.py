@@ -118,6 +118,20 @@ def fit_similarity(points: np.ndarray, spec: ViewerSpec, rotation: np.ndarray) -
     return m
 
 
+def object_points(points: np.ndarray, manifest: dict) -> np.ndarray:
+    """The ``points [N, 3]`` inside the manifest's training cube (the object box of a contracted
+    scene space, whose shell quads reach far beyond it), or all of them when none is. The fit
+    uses these, so a scene's far background does not shrink the object in the viewer (the
+    viewer's far plane cuts that background instead)."""
+    cube = manifest.get("cube") or {}
+    try:
+        centre, half = np.asarray(cube["centre"], dtype=np.float64), float(cube["half"])
+    except (KeyError, TypeError, ValueError):
+        return points
+    inside = (np.abs(points - centre) <= half * (1 + 1e-6)).all(1)
+    return points[inside] if inside.any() else points
+
+
 def transform_obj(obj: bytes, world_to_export: np.ndarray) -> bytes:
     """The OBJ with every ``v`` line mapped by the 4 x 4 similarity (6 decimals, as MobileNeRF
     writes); ``vt`` and ``f`` lines unchanged, so the texel layout is the asset's."""
@@ -190,7 +204,7 @@ def mobilenerf_files(asset_dir, viewer: str = "synthetic", up=(0.0, 0.0, 1.0)) -
     points = np.concatenate([obj_vertices(asset.files[p["obj"]]) for p in man["pages"]])
     if points.size == 0:
         raise ExportError(f"{asset.root}: the asset has no vertices to export")
-    m = fit_similarity(points, spec, rot)
+    m = fit_similarity(object_points(points, man), spec, rot)
     files = {}
     for p in man["pages"]:
         files[p["obj"]] = transform_obj(asset.files[p["obj"]], m)
