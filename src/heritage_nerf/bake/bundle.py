@@ -102,7 +102,7 @@ def bake_run(run_dir, out_dir, patch: int | None = None, page: int = 4096, progr
         timings = {}
         t0 = time.monotonic()
         cams = [scene_camera(scene, i) for i in range(scene.num_images)]
-        n_extra = (DEFAULT_EXTRA_VIEWS if extra_views is None else extra_views) if scene.kind == "object" else 0
+        n_extra = (DEFAULT_EXTRA_VIEWS if extra_views is None else extra_views) if model.space.bounded else 0
         if n_extra:
             centre = model.centre.cpu()
             radius = statistics.median(float((c.c2w[:3, 3] - centre).norm()) for c in cams)
@@ -138,6 +138,7 @@ def bake_run(run_dir, out_dir, patch: int | None = None, page: int = 4096, progr
                                 centre=model.centre.tolist(), half=float(model.half_size), patch=patch,
                                 mlp=mlp_layout(model.colour_mlp), background=torch.as_tensor(bg).tolist(),
                                 supersample=cfg.supersample, counts=counts, source=source,
+                                space=model.space.to_dict(),
                                 sizes={k: len(v) for k, v in files.items()})
         files[mf.MANIFEST] = json.dumps(man, indent=2).encode()
         t0 = time.monotonic()

@@ -36,7 +36,7 @@ def page_files(i: int) -> dict:
 
 def build_manifest(*, pages: list[dict], grid: int, scene_box, centre, half: float, patch: int,
                    mlp: dict, background, supersample: int, counts: dict, source: dict,
-                   sizes: dict) -> dict:
+                   sizes: dict, space: dict | None = None) -> dict:
     """Assemble the manifest (see docs/asset-format.md for each key).
 
     ``pages``: ``[{"obj", "feat0", "feat1", "quads", "width", "height"}]``; ``sizes``:
@@ -59,6 +59,7 @@ def build_manifest(*, pages: list[dict], grid: int, scene_box, centre, half: flo
         "supersample": int(supersample),
         "counts": counts,
         "source": source,
+        **({"space": space} if space is not None else {}),
         "bytes": dict(sizes),
         "total_mb": round(sum(sizes.values()) / 1e6, 3),
     }

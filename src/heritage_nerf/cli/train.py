@@ -18,6 +18,10 @@ def register(sub) -> None:
     p.add_argument("--steps", type=int, help="optimiser steps of the whole schedule")
     p.add_argument("--device", default="auto", help="auto | cpu | cuda")
     p.add_argument("--resume", action="store_true", help="continue the run in --out")
+    p.add_argument("--kind", choices=("object", "unbounded", "forward", "room"),
+                   help="override the scene kind (default: the scene's own, written by hnerf process): "
+                        "object = bounded cube, unbounded = cube + contracted surroundings, "
+                        "forward = NDC grid, room = cameras inside")
     p.set_defaults(func=run)
 
 
@@ -34,13 +38,15 @@ def run(args) -> int:
     try:
         result = train(args.data, args.out, preset=args.preset, minutes=args.minutes, steps=args.steps,
                        downscale=args.downscale, device=args.device, resume=args.resume,
-                       sink=ProgressBar())
+                       sink=ProgressBar(), kind=args.kind)
     except RunError as e:
         raise UsageError(str(e))
     if result["interrupted"]:
         print(f"interrupted at step {result['step']}; checkpoint saved. Continue with:\n"
               f"  hnerf train --data {args.data} --out {args.out} --resume", file=sys.stderr)
         return 130
-    print(f"trained {result['step']} steps in {result['elapsed']:.0f} s -> {args.out}")
+    space = result.get("space", {})
+    print(f"trained {result['step']} steps in {result['elapsed']:.0f} s -> {args.out} "
+          f"(scene kind {result.get('kind', '?')}, grid space {space.get('kind', '?')}, {space.get('res', '?')}^3)")
     print(f"evaluate with: hnerf eval --run {args.out}")
     return 0

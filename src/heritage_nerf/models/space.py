@@ -56,6 +56,9 @@ class SceneSpace:
     """Interface of a world <-> grid warp (see the module docstring)."""
 
     kind = ""
+    bounded = False
+    """True when the grid is all there is (rays leaving it see the background): baking then
+    adds views from all around, since the back of an object must not be cut away."""
     res: int
     """Cells per axis of the whole grid, ``G``."""
     centre: torch.Tensor
@@ -104,6 +107,7 @@ class BoxSpace(SceneSpace):
     """An affine cube ``centre +- half`` divided into ``res^3`` cells (``t`` = world distance)."""
 
     kind = "box"
+    bounded = True
 
     def __init__(self, centre, half: float, res: int):
         self.centre = torch.as_tensor(centre, dtype=torch.float32).reshape(3).clone()

@@ -68,6 +68,14 @@ class TrainConfig:
     """Sub-samples per pixel side in the last stage (and in the shipped model)."""
     offset_weight: float = 1.0
     """Scale of the vertex-offset penalty (0.01 inside / 1000 outside the cell)."""
+    appearance: bool = True
+    """Per-image affine colour correction while training on photos of a real scene (scenes with
+    no fixed background); never shipped: the asset renders one consistent appearance
+    (models/appearance)."""
+    appearance_weight: float = 0.01
+    """Weight of the L2 penalty that keeps each image's correction near identity."""
+    lr_appearance: float = 1e-3
+    """Adam learning rate of the colour corrections."""
     sparsity_weight: float = 1e-4
     """L1 on hit opacities, against floaters."""
     depth_weight: float = 0.004

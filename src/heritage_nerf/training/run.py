@@ -14,6 +14,7 @@ from pathlib import Path
 import torch
 
 from heritage_nerf.data import SceneError, load_scene
+from heritage_nerf.data.transforms import KINDS as SCENE_KINDS
 from heritage_nerf.files import write_atomic
 from heritage_nerf.models.feature_mesh import FeatureMesh
 from heritage_nerf.models.space import BoxSpace, space_from_dict
@@ -50,6 +51,8 @@ class RunInfo:
     data: str
     downscale: int
     preset: str
+    kind: str | None = None
+    """The scene kind the run was trained as, when it was overridden (None: the scene's own)."""
 
     @property
     def checkpoint_dir(self) -> Path:
@@ -65,14 +68,14 @@ def read_run(run_dir: str | Path) -> RunInfo:
     try:
         d = json.loads(cfg_path.read_text())
         return RunInfo(run_dir, TrainConfig.from_dict(d["train"]), d["data"]["path"],
-                       int(d["data"].get("downscale", 1)), d.get("preset", ""))
+                       int(d["data"].get("downscale", 1)), d.get("preset", ""), d["data"].get("kind"))
     except (KeyError, ValueError, TypeError) as e:
         raise RunError(f"{cfg_path} is unreadable ({e}); it was not written by this version of hnerf")
 
 
 def train(data: str | Path, out: str | Path, *, preset: str = "fast", minutes: float | None = None,
           steps: int | None = None, downscale: int = 1, device: str = "auto", resume: bool = False,
-          sink=None, overrides: dict | None = None, on_trainer=None) -> dict:
+          sink=None, overrides: dict | None = None, on_trainer=None, kind: str | None = None) -> dict:
     """Train a feature mesh on the scene at ``data``, writing the run to ``out``.
 
     Args:
@@ -85,6 +88,8 @@ def train(data: str | Path, out: str | Path, *, preset: str = "fast", minutes: f
         resume: continue the run in ``out`` from its checkpoint.
         sink: receives training events (progress, stages, checkpoints); None = quiet.
         overrides: extra :class:`TrainConfig` fields (``{"model": {...}}`` for model ones).
+        kind: override the scene's kind (``object`` / ``unbounded`` / ``forward`` / ``room``),
+            which decides the scene space (models/space.space_for_scene); None = the scene's own.
         on_trainer: called once with the :class:`Trainer` (built, and resumed if asked) before the
             loop starts, so that a caller's sink can render previews of the live model between
             steps (the platform server does); None = nothing.
@@ -117,13 +122,19 @@ def train(data: str | Path, out: str | Path, *, preset: str = "fast", minutes: f
             model.update(overrides.pop("model", {}))
             d.update(overrides)
             cfg = TrainConfig.from_dict({**d, "model": model})
+    if resume:
+        kind = info.kind
+    elif kind is not None and kind not in SCENE_KINDS:
+        raise RunError(f"unknown scene kind {kind!r}: use one of {', '.join(SCENE_KINDS)}")
     scene = load_scene(data, "train", downscale)  # raises SceneError before anything is written
     if scene.num_images == 0:
         raise SceneError(f"{data}: no training images")
+    if kind:
+        scene.kind = kind
     out.mkdir(parents=True, exist_ok=True)
     if not resume:
         record = {"format": RUN_FORMAT, "preset": preset, "created": time.strftime("%Y-%m-%dT%H:%M:%S"),
-                  "data": {"path": str(Path(data).resolve()), "downscale": downscale},
+                  "data": {"path": str(Path(data).resolve()), "downscale": downscale, "kind": kind},
                   "train": json.loads(cfg.to_json())}
         write_atomic(out / "config.json", json.dumps(record, indent=2).encode())
     metrics = ev.MetricsFile(out / "metrics.jsonl")

@@ -23,6 +23,7 @@ import torch
 from heritage_nerf.functional import losses, quads
 from heritage_nerf.functional.rays import camera_rays, subpixel_offsets
 from heritage_nerf.functional.rowgrad import gather_rows
+from heritage_nerf.models.appearance import Appearance
 from heritage_nerf.models.feature_mesh import FeatureMesh
 from heritage_nerf.models.space import space_for_scene
 from heritage_nerf.training import carve
@@ -58,6 +59,7 @@ class Trainer:
         torch.manual_seed(cfg.seed)
         self.gen = torch.Generator(self.device).manual_seed(cfg.seed)
         self.model = build_model(scene, cfg, self.device)
+        self.kind = scene.kind
         dev = self.device
         self.images = scene.images.to(dev)
         self.c2w = scene.c2w.to(dev).float()
@@ -70,6 +72,10 @@ class Trainer:
         self.fixed_bg = None if scene.background is None else scene.background.to(dev).float()
         # Real scenes: a learned constant background behind the cube (shipped with the asset).
         self.bg_logit = torch.nn.Parameter(torch.zeros(3, device=dev))
+        # Photos of a real scene: a per-image colour correction absorbs exposure differences.
+        self.appearance = None
+        if cfg.appearance and scene.background is None:
+            self.appearance = Appearance(scene.num_images).to(dev)
         self.sparse_opt, self.opt = self._optimizers(self.model)
         self.coarse = None  # the carving stage's model, while it lasts
         self.weight_max = None
@@ -90,7 +96,11 @@ class Trainer:
                                 (model.offsets, sinks["offsets"], cfg.lr_offsets)])
         mlp = [*model.opacity_mlp.parameters(), *model.texture_mlp.parameters(),
                *model.colour_mlp.parameters(), self.bg_logit]
-        return sparse, torch.optim.Adam(mlp, lr=cfg.lr_mlp, betas=(0.9, 0.99), eps=1e-15)
+        groups = [{"params": mlp, "lr": cfg.lr_mlp, "base_lr": cfg.lr_mlp}]
+        if self.appearance is not None:
+            groups.append({"params": list(self.appearance.parameters()), "lr": cfg.lr_appearance,
+                           "base_lr": cfg.lr_appearance})
+        return sparse, torch.optim.Adam(groups, betas=(0.9, 0.99), eps=1e-15)
 
     # ------------------------------------------------------------------ schedule
     @property
@@ -137,11 +147,13 @@ class Trainer:
     # ------------------------------------------------------------------ one step
     def _sample(self, n_pix: int, s: int, random_bg: bool = True):
         """Random pixels of random training images -> rays (``s*s`` sub-rays each), targets,
-        per-ray distances from depth maps (or None; sub-rays share their pixel's z-depth) and
-        per-pixel backgrounds (or None: the scene's own, also when ``random_bg`` is off)."""
+        per-ray distances from depth maps (or None; sub-rays share their pixel's z-depth),
+        per-pixel backgrounds (or None: the scene's own, also when ``random_bg`` is off) and the
+        image index of each pixel ``[n_pix]``."""
         dev = self.device
         n_img, h, w = self.images.shape[:3]
         img = torch.randint(0, n_img, (n_pix,), device=dev, generator=self.gen)
+        img_pix = img
         px = torch.randint(0, w, (n_pix,), device=dev, generator=self.gen)
         py = torch.randint(0, h, (n_pix,), device=dev, generator=self.gen)
         target = self.images[img, py, px]
@@ -163,7 +175,7 @@ class Trainer:
         if z is not None:
             forward = -self.c2w[img, :3, 2]
             depth = z / (d * forward).sum(-1).clamp(min=1e-6)  # z-depth -> distance along the ray
-        return o, d, target, depth, bg
+        return o, d, target, depth, bg, img_pix
 
     def train_step(self) -> dict:
         cfg, m = self.cfg, self.model
@@ -181,11 +193,17 @@ class Trainer:
         # Random backgrounds keep opacity honest (a white wall cannot pass for empty space); once
         # opacity is frozen they only teach edge colours to blend with a mid-grey average, so the
         # last stage fits the background the asset is shown on.
-        o, d, target, depth, bg = self._sample(n_pix, s, random_bg=stage < 3 or cfg.random_background_binary)
+        o, d, target, depth, bg, img = self._sample(n_pix, s, random_bg=stage < 3 or cfg.random_background_binary)
         if bg is None:
             bg = self.fixed_bg if self.fixed_bg is not None else torch.sigmoid(self.bg_logit)
         out = m.render(o, d, bg, continuous=stage < 3, binary=stage >= 2,
                        supersample=s, quantize=stage == 3 and cfg.quantize_final)
+        if self.appearance is not None:  # training only: each photo's own exposure
+            if "rgb" in out:
+                per_ray = img if out["rgb"].shape[0] == img.shape[0] else img.repeat_interleave(s * s)
+                out["rgb"] = self.appearance(out["rgb"], per_ray)
+            if "rgb_binary" in out:
+                out["rgb_binary"] = self.appearance(out["rgb_binary"], img)
         loss = torch.zeros((), device=self.device)
         if stage == 0 and (self.step >= cfg.carve_steps // 2 or f > 0.5 * cfg.carve_max_fraction):
             # the second half of carving records where the compositing weight goes
@@ -208,6 +226,8 @@ class Trainer:
             loss_main = losses.rgb_loss(out["rgb_binary"], target)
             loss = loss_main
         extra = {}
+        if self.appearance is not None and cfg.appearance_weight > 0:
+            loss = loss + cfg.appearance_weight * self.appearance.penalty()
         if stage < 3:
             if depth is not None and cfg.depth_weight > 0:
                 valid = depth > 0
@@ -223,7 +243,7 @@ class Trainer:
                 loss = loss + cfg.offset_weight * losses.offset_penalty(used)
         lr_scale = cfg.lr_final ** f
         for g in opt.param_groups:
-            g["lr"] = cfg.lr_mlp * lr_scale
+            g["lr"] = g.get("base_lr", cfg.lr_mlp) * lr_scale
         sparse_opt.set_lr_scale(lr_scale)
         opt.zero_grad(set_to_none=True)
         if loss.requires_grad:
@@ -277,7 +297,8 @@ class Trainer:
         if self.save:
             self.save(self)
         self.sink(ev.Finished(self.step, self.elapsed, interrupted))
-        return {"step": self.step, "elapsed": self.elapsed, "interrupted": interrupted, **stats}
+        return {"step": self.step, "elapsed": self.elapsed, "interrupted": interrupted, "kind": self.kind,
+                "space": {**self.model.space.to_dict(), "res": self.model.res}, **stats}
 
     def _progress(self, stats: dict) -> None:
         f = self.fraction()
@@ -290,7 +311,9 @@ class Trainer:
 
     # ------------------------------------------------------------------ state
     def state_dict(self) -> dict:
-        return {"model": self.model.state_dict(), "space": self.model.space.to_dict(), "opt": self.opt.state_dict(),
+        return {"model": self.model.state_dict(), "space": self.model.space.to_dict(),
+                "appearance": None if self.appearance is None else self.appearance.state_dict(),
+                "opt": self.opt.state_dict(),
                 "sparse_opt": self.sparse_opt.state_dict(), "bg_logit": self.bg_logit.detach(),
                 "step": self.step, "elapsed": self.elapsed, "stage": self.stage, "n_rays": self.n_rays,
                 "rng": self.gen.get_state(), "torch_rng": torch.get_rng_state(),
@@ -317,6 +340,8 @@ class Trainer:
         self.sparse_opt.load_state_dict(sd["sparse_opt"])
         with torch.no_grad():
             self.bg_logit.copy_(sd["bg_logit"])
+        if self.appearance is not None and sd.get("appearance") is not None:
+            self.appearance.load_state_dict(sd["appearance"])
         self.step, self.elapsed, self.stage = int(sd["step"]), float(sd["elapsed"]), int(sd["stage"])
         self.n_rays = int(sd["n_rays"])
         self.gen.set_state(sd["rng"])
