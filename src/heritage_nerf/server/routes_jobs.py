@@ -32,6 +32,8 @@ class JobCreate(BaseModel):
     device: Literal["auto", "cpu", "cuda"] = "auto"
     max_size: int = Field(1600, ge=32, le=8192, description="capture: longest image side")
     max_features: int = Field(8192, ge=256, le=65536)
+    bake_views: int | None = Field(None, ge=0, le=1024, description="bake: extra views around an object "
+                                   "(default: the baker's; fewer bake faster)")
     camera_path: dict | None = Field(None, description="render: a camera path saved by the viewer")
     video_seconds: float = Field(2.0, gt=0, le=600)
     video_fps: float = Field(12.0, gt=0, le=120)

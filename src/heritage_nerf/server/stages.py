@@ -163,7 +163,9 @@ def run_bake(ctx) -> dict:
         ctx.check()
         ctx.progress(done / max(1, total), detail=phase)
 
-    report = bake_run(run, out, progress=progress, device=ctx.device, force=True)
+    views = ctx.params.get("bake_views")
+    report = bake_run(run, out, progress=progress, device=ctx.device, force=True,
+                      **({} if views is None else {"extra_views": int(views)}))
     ctx.artifact("asset", out)
     return {"asset": _rel(ctx, out), "bytes": int(sum(report.bytes.values())), "pages": report.pages}
 

@@ -40,6 +40,9 @@ def run_worker(cfg: ServerConfig, device: str = "auto", parent_pid: int | None =
     queues = ["cuda", "main"] if device.startswith("cuda") else ["main"]
     info = {"pid": os.getpid(), "device": device, "queues": queues, "host": runner.worker_id.split(":")[0]}
     signals = {"n": 0}
+    # pycolmap's glog installs its own fatal-signal handlers when it loads (SIGTERM included):
+    # load it first, so that ours are the ones in place
+    import heritage_nerf.capture  # noqa: F401
 
     def on_signal(signum, frame):
         signals["n"] += 1
