@@ -7,7 +7,7 @@ export PIP_DISABLE_PIP_VERSION_CHECK := 1
 # OpenMP threads must sleep, not spin, while waiting (see src/heritage_nerf/__init__.py)
 export OMP_WAIT_POLICY ?= PASSIVE
 
-.PHONY: install browser-deps gltf-validator demo demo-train test test-all bench lint clean
+.PHONY: install browser-deps gltf-validator server-deps demo demo-train test test-all bench lint clean
 
 install: $(STAMP)
 
@@ -30,6 +30,12 @@ browser-deps: install
 gltf-validator:
 	@bash scripts/gltf_validator_deps.sh
 
+# The server tests start Debian's redis-server (apt); without root or sudo the install is skipped with
+# a warning (the Redis tests then skip, saying why); in CI (CI=true) a failed install is an error.
+server-deps:
+	@bash scripts/ci_server_deps.sh || { if [ "$${CI:-}" = "true" ]; then exit 1; fi; \
+	  echo "warning: redis-server not installed: the Redis tests will skip (see scripts/ci_server_deps.sh)" >&2; }
+
 DEMO_MINUTES ?= 3
 DEMO_PORT ?= 8000
 # Train on the bundled lego sample for a few minutes on CPU, evaluate it, bake the asset and
@@ -47,10 +53,10 @@ demo-train: install
 	@echo "baked asset: runs/demo-asset"
 
 # Every test except those marked slow (the default for CI).
-test: install browser-deps gltf-validator
+test: install browser-deps gltf-validator server-deps
 	$(BIN)/python -m pytest -q -m "not slow" tests
 
-test-all: install browser-deps gltf-validator
+test-all: install browser-deps gltf-validator server-deps
 	$(BIN)/python -m pytest -q tests
 
 bench: install
