@@ -1,0 +1,135 @@
+"""Platform server: training speed with live previews at train : render ratios 0.9 and 0.5.
+
+Starts ``hnerf serve`` (one worker, SQLite queue) on a fresh data dir, makes the lego sample's
+project, and for each condition runs a training job for ``--seconds`` of measurement while a
+WebSocket client asks for previews back to back (a new request as soon as a frame arrives):
+none, ratio 0.9, ratio 0.5. Reports training steps/s (from the job's progress events), frames,
+and the achieved render share of the worker's wall time (what the worker reports in its events).
+Writes the ``server`` section of ``benchmarks/results.md``.
+
+    .venv/bin/python benchmarks/server_bench.py [--seconds 40] [--preset fast] [--size 256]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent / "tests" / "server"))
+sys.path.insert(0, str(HERE))
+
+from results import update_section  # noqa: E402
+from server_helpers import LEGO, Server, make_project, wait_job  # noqa: E402
+
+
+def _c2w(eye) -> list[float]:
+    import numpy as np
+
+    eye = np.asarray(eye, float)
+    z = eye / np.linalg.norm(eye)
+    x = np.cross([0, 0, 1.0], z)
+    x /= np.linalg.norm(x)
+    m = np.eye(4)
+    m[:3, 0], m[:3, 1], m[:3, 2], m[:3, 3] = x, np.cross(z, x), z, eye
+    return m.T.reshape(-1).tolist()
+
+
+def measure(srv: Server, pid: str, ratio: float | None, seconds: float, preset: str, size: int) -> dict:
+    """One training job; the steps/s and share over ``seconds`` after a warm-up."""
+    from websockets.sync.client import connect
+
+    with srv.client() as c:
+        job = c.post(f"/api/projects/{pid}/jobs", json={"kind": "train", "preset": preset, "steps": 10_000_000,
+                                                        "minutes": 600, "downscale": 1}).json()
+    url = srv.url.replace("http", "ws") + f"/api/jobs/{job['id']}/events"
+    progress, frames, shares = [], 0, []
+    request = {"preview": {"c2w": _c2w([2.2, -2.2, 1.8]), "fovY": 40, "width": size, "output": "rgb",
+                           "model": "continuous"}, "ratio": ratio}
+    with connect(url, open_timeout=60, max_size=None) as ws:
+        t_start = None
+        while True:
+            msg = ws.recv(timeout=120)
+            if isinstance(msg, bytes):
+                frames += t_start is not None
+                ws.send(json.dumps(request))
+                continue
+            ev = json.loads(msg)
+            if ev["type"] != "progress":
+                continue
+            now = time.monotonic()
+            if t_start is None and ev["step"] > 0:  # warm-up done: the trainer is running
+                t_start = now
+                if ratio is not None:
+                    ws.send(json.dumps(request))
+            if t_start is not None:
+                progress.append((now, ev["step"]))
+                shares.append(ev.get("render_share", 0.0))
+                if now - t_start > seconds:
+                    break
+    with srv.client() as c:
+        c.post(f"/api/jobs/{job['id']}/cancel")
+        wait_job(c, job["id"], timeout=120)
+    (t0, s0), (t1, s1) = progress[0], progress[-1]
+    return {"ratio": ratio, "steps_per_s": (s1 - s0) / (t1 - t0), "frames": frames, "fps": frames / (t1 - t0),
+            "share": shares[-1] if shares else 0.0}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=40.0, help="measurement per condition")
+    ap.add_argument("--preset", default="fast")
+    ap.add_argument("--size", type=int, default=256, help="preview width (square)")
+    ap.add_argument("--no-write", action="store_true", help="print only")
+    args = ap.parse_args()
+
+    import shutil
+    import zipfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        zpath = tmp / "lego.zip"
+        with zipfile.ZipFile(zpath, "w") as z:
+            for f in sorted(LEGO.rglob("*")):
+                if f.is_file():
+                    z.write(f, f"lego/{f.relative_to(LEGO)}")
+        srv = Server(tmp / "data").start()  # one worker, one torch thread (as the tests run it)
+        try:
+            with srv.client() as c:
+                pid = make_project(c, "bench")
+                with open(zpath, "rb") as f:
+                    c.post(f"/api/projects/{pid}/uploads", files=[("files", ("lego.zip", f, "application/zip"))])
+                jid = c.post(f"/api/projects/{pid}/jobs", json={"kind": "process"}).json()["id"]
+                wait_job(c, jid, timeout=120)
+            rows = [measure(srv, pid, r, args.seconds, args.preset, args.size) for r in (None, 0.9, 0.5)]
+        finally:
+            srv.stop()
+            shutil.rmtree(tmp / "data", ignore_errors=True)
+    base = rows[0]["steps_per_s"]
+    lines = ["| client | steps/s | vs. no client | preview frames/s | render share (worker) | bound 1 − r |",
+             "|---|---|---|---|---|---|"]
+    for r in rows:
+        who = "no preview client" if r["ratio"] is None else f"previews back to back, ratio {r['ratio']}"
+        bound = "–" if r["ratio"] is None else f"{1 - r['ratio']:.2f}"
+        lines.append(f"| {who} | {r['steps_per_s']:.1f} | {r['steps_per_s'] / base:.2f} | {r['fps']:.2f} | "
+                     f"{r['share']:.2f} | {bound} |")
+    md = (f"Training job on the lego sample (preset `{args.preset}`, 100×100), one worker (1 torch thread), "
+          f"{args.size}×{args.size} RGB previews of the continuous model requested back to back "
+          f"over the job's WebSocket; {args.seconds:.0f} s measured per condition after the first progress event. "
+          f"2 shared CPU cores (load from other work: {os.getloadavg()[0]:.1f}). "
+          "Command: `.venv/bin/python benchmarks/server_bench.py`.\n\n" + "\n".join(lines))
+    print(md)
+    if not args.no_write:
+        update_section("server", md, "Platform server: training with live previews")
+    ok = all(math.isfinite(r["steps_per_s"]) for r in rows)
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
