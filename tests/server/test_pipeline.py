@@ -64,3 +64,27 @@ def test_photos_to_asset_video_and_export(platform, shared_datasets):
             assert json.loads(z.read("metadata.json"))["title"] == "Statue"
             assert json.loads(z.read("annotations.json"))[0]["title"] == "Face"
         assert c.get("/api/health").json()["workers"] == 1
+
+
+@pytest.mark.shared_data
+def test_rgbd_zip_is_kept_as_one_capture_and_processed(platform, shared_datasets, tmp_path):
+    src = shared_datasets / "7scenes_redkitchen_tsdf_fusion" / "data"
+    if not src.is_dir():
+        pytest.skip(f"{src} missing")
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w") as z:
+        z.write(src / "camera-intrinsics.txt", "kitchen/camera-intrinsics.txt")
+        for i in range(0, 40, 10):
+            for ext in ("color.jpg", "depth.png", "pose.txt"):
+                z.write(src / f"frame-{i:06d}.{ext}", f"kitchen/frame-{i:06d}.{ext}")
+    with platform.client() as c:
+        pid = make_project(c, "Kitchen")
+        files = [("files", ("kitchen.zip", buf.getvalue(), "application/zip"))]
+        r = c.post(f"/api/projects/{pid}/uploads", files=files)
+        assert r.status_code == 200, r.text
+        assert [f["kind"] for f in r.json()["files"]] == ["rgbd"]
+        job = c.post(f"/api/projects/{pid}/jobs", json={"kind": "process", "max_size": 160}).json()
+        job = wait_job(c, job["id"], timeout=300)
+        assert job["state"] == "done", job["error"]
+        report = c.get(job["artifacts"]["capture_report"]).json()
+        assert report["source"] == "rgbd" and report["images_registered"] == 4

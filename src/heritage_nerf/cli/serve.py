@@ -88,7 +88,8 @@ def run(args) -> int:
     if generated:
         print(f"access token: {generated}  (send 'Authorization: Bearer TOKEN', or log in at /login)", flush=True)
     server = uvicorn.Server(uvicorn.Config(app, host=cfg.host, port=port, log_level="info" if args.verbose
-                                           else "warning", access_log=args.verbose))
+                                           else "warning", access_log=args.verbose,
+                                           timeout_graceful_shutdown=5))  # open WebSockets: close them
     try:
         server.run()
     except KeyboardInterrupt:

@@ -32,6 +32,7 @@ class JobCreate(BaseModel):
     device: Literal["auto", "cpu", "cuda"] = "auto"
     max_size: int = Field(1600, ge=32, le=8192, description="capture: longest image side")
     max_features: int = Field(8192, ge=256, le=65536)
+    frames: int | None = Field(None, ge=3, le=10000, description="capture: video / RGB-D frames to keep")
     bake_views: int | None = Field(None, ge=0, le=1024, description="bake: extra views around an object "
                                    "(default: the baker's; fewer bake faster)")
     camera_path: dict | None = Field(None, description="render: a camera path saved by the viewer")

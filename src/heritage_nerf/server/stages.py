@@ -41,9 +41,9 @@ def _rel(ctx, p: Path) -> str:
 
 # ---------------------------------------------------------------------------------- process
 def run_process(ctx) -> dict:
-    """Uploads -> posed scene (``scene/``): a posed scene zip is taken as it is, one video goes to
-    :func:`process_video`, photos to :func:`process_images`."""
-    from heritage_nerf.capture import CaptureOptions, process_images, process_video
+    """Uploads -> posed scene (``scene/``): a posed scene zip is taken as it is, an RGB-D zip goes
+    to :func:`process_rgbd`, one video to :func:`process_video`, photos to :func:`process_images`."""
+    from heritage_nerf.capture import CaptureOptions, process_images, process_rgbd, process_video
     from heritage_nerf.server.jobs import JobFailed
 
     uploads = [ctx.store.upload(u) for u in ctx.params.get("inputs", {}).get("uploads", [])]
@@ -55,6 +55,7 @@ def run_process(ctx) -> dict:
     work = ctx.dir / "work"
     shutil.rmtree(work, ignore_errors=True)
     scenes = [u for u in uploads if u["kind"] == "scene"]
+    rgbd = [u for u in uploads if u["kind"] == "rgbd"]
     videos = [u for u in uploads if u["kind"] == "video"]
 
     def progress(step: str, done: int, total: int) -> None:
@@ -62,7 +63,7 @@ def run_process(ctx) -> dict:
         ctx.progress(done / max(1, total), detail=step)
 
     opts = CaptureOptions(max_size=int(ctx.params.get("max_size", 1600)),
-                          max_features=int(ctx.params.get("max_features", 8192)),
+                          max_features=int(ctx.params.get("max_features", 8192)), frames=ctx.params.get("frames"),
                           device="cuda" if ctx.device.startswith("cuda") else "auto")
     if scenes:  # already posed: copy it (a copy, so the upload stays as it was)
         tmp = ctx.dir / ".scene.tmp"
@@ -72,6 +73,8 @@ def run_process(ctx) -> dict:
                   "ok": True, "advice": []}
         (tmp / SCENE_REPORT).write_text(json.dumps(report, indent=2))
         tmp.rename(out)
+    elif rgbd:
+        process_rgbd(ctx.path(rgbd[-1]["path"]), out, opts, progress)
     elif videos:
         if len(videos) > 1:
             raise JobFailed(f"the project has {len(videos)} videos: a capture is one video (or photos)")

@@ -1,8 +1,9 @@
 """Uploads: stream to a staging folder, check everything, then keep all of it or nothing.
 
 What is kept: images Pillow decodes completely (a truncated JPEG is refused), videos PyAV decodes
-a frame of, and zips -- of photos (each entry becomes an image upload) or of a posed scene (a
-``transforms*.json`` at its top: kept as one ``scene`` upload once :func:`load_scene` reads it).
+a frame of, and zips -- of photos (each entry becomes an image upload), of a posed scene (a
+``transforms*.json`` at its top: kept as one ``scene`` upload once :func:`load_scene` reads it) or
+of an RGB-D capture (7-Scenes or ScanNet layout: one ``rgbd`` upload).
 A zip entry with ``..``, an absolute path or a link, or a compression ratio above the limit, is
 refused. Files are stored as ``projects/<project id>/uploads/<upload id>.<ext>``: the client's file
 name is kept only as a label.
@@ -196,8 +197,10 @@ class Staging:
             depth = len(root[:1])
             scene = any(len(p) == depth + 1 and p[-1].startswith("transforms") and p[-1].endswith(".json")
                         or p[-1] == "poses_bounds.npy" for p in names)
-            if scene:
-                self._add_scene(zf, members, label, depth)
+            rgbd = any(p[-1].endswith(".depth.png") for p in names) or {"color", "depth", "pose"} <= {
+                p[depth] for p in names if len(p) > depth + 1}
+            if scene or rgbd:
+                self._add_folder(zf, members, label, depth, "scene" if scene else "rgbd")
                 return
             for m in members:
                 dst = self.dir / f"z-{new_id()}"
@@ -210,10 +213,12 @@ class Staging:
                 self._keep(dst, "image", _label(m.filename), m.file_size, info, IMAGE_EXT[info["format"]])
         tmp.unlink()
 
-    def _add_scene(self, zf: zipfile.ZipFile, members: list, label: str, depth: int) -> None:
+    def _add_folder(self, zf: zipfile.ZipFile, members: list, label: str, depth: int, kind: str) -> None:
+        """A posed scene or an RGB-D capture, kept as one folder: images and the small text / JSON
+        / NumPy files that pose them; anything else (a readme) is dropped."""
         from heritage_nerf.data import SceneError, load_scene
 
-        out = self.dir / f"scene-{new_id()}"
+        out = self.dir / f"{kind}-{new_id()}"
         total = 0
         skipped = []
         for m in members:
@@ -224,6 +229,12 @@ class Staging:
             if rel.suffix.lower() not in SCENE_SUFFIXES and check_image(dst, self.limits, f"{label}/{rel}") is None:
                 dst.unlink()  # a readme or the like: not part of the scene, not kept
                 skipped.append(str(rel))
+        if kind == "rgbd":
+            n = sum(1 for p in out.rglob("*.png") if "depth" in p.name or p.parent.name == "depth")
+            if n == 0:
+                raise UploadError(422, f"{label} has no depth images: zip a 7-Scenes or ScanNet RGB-D capture")
+            self._keep(out, "rgbd", label, total, {"depth_frames": n, "skipped": skipped}, ".rgbd")
+            return
         try:
             scene = load_scene(out, "train", 1)
         except (SceneError, OSError, ValueError, KeyError) as e:
@@ -240,7 +251,7 @@ class Staging:
         moved, rows = [], []
         try:
             for r in self.rows:
-                final = self.final / (r["id"] + (r["ext"] if r["kind"] != "scene" else ""))
+                final = self.final / (r["id"] + (r["ext"] if r["kind"] not in ("scene", "rgbd") else ""))
                 os.replace(r["staged"], final)
                 moved.append(final)
                 rows.append({**r, "path": str(final.relative_to(data_dir))})
