@@ -49,25 +49,35 @@ def measure(srv: Server, pid: str, ratio: float | None, seconds: float, preset: 
         job = c.post(f"/api/projects/{pid}/jobs", json={"kind": "train", "preset": preset, "steps": 10_000_000,
                                                         "minutes": 600, "downscale": 1}).json()
     url = srv.url.replace("http", "ws") + f"/api/jobs/{job['id']}/events"
-    progress, frames, shares = [], 0, []
+    progress, frames, shares, render_s = [], 0, [], 0.0
     request = {"preview": {"c2w": _c2w([2.2, -2.2, 1.8]), "fovY": 40, "width": size, "output": "rgb",
                            "model": "continuous"}, "ratio": ratio}
     with connect(url, open_timeout=60, max_size=None) as ws:
-        t_start = None
+        t_start, warm, warmed = None, False, False
         while True:
             msg = ws.recv(timeout=120)
             if isinstance(msg, bytes):
-                frames += t_start is not None
+                if t_start is None:
+                    warmed = True  # the warm-up frame: measuring starts at the next progress event
+                    continue
+                frames += 1
                 ws.send(json.dumps(request))
                 continue
             ev = json.loads(msg)
+            if ev["type"] == "preview" and t_start is not None:
+                render_s += ev["render_seconds"]
             if ev["type"] != "progress":
                 continue
             now = time.monotonic()
-            if t_start is None and ev["step"] > 0:  # warm-up done: the trainer is running
+            if not warm and ev["step"] > 0:  # the trainer runs: one preview to warm the renderer up
+                warm = True
+                if ratio is None:
+                    t_start = now
+                else:
+                    ws.send(json.dumps({**request, "ratio": 0.5}))
+            if ev["type"] == "progress" and t_start is None and warm and warmed:
                 t_start = now
-                if ratio is not None:
-                    ws.send(json.dumps(request))
+                ws.send(json.dumps(request))
             if t_start is not None:
                 progress.append((now, ev["step"]))
                 shares.append(ev.get("render_share", 0.0))
@@ -78,12 +88,12 @@ def measure(srv: Server, pid: str, ratio: float | None, seconds: float, preset: 
         wait_job(c, job["id"], timeout=120)
     (t0, s0), (t1, s1) = progress[0], progress[-1]
     return {"ratio": ratio, "steps_per_s": (s1 - s0) / (t1 - t0), "frames": frames, "fps": frames / (t1 - t0),
-            "share": shares[-1] if shares else 0.0}
+            "share": render_s / (t1 - t0), "reported": shares[-1] if shares else 0.0}
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seconds", type=float, default=40.0, help="measurement per condition")
+    ap.add_argument("--seconds", type=float, default=60.0, help="measurement per condition")
     ap.add_argument("--preset", default="fast")
     ap.add_argument("--size", type=int, default=256, help="preview width (square)")
     ap.add_argument("--no-write", action="store_true", help="print only")
@@ -112,16 +122,17 @@ def main() -> int:
             srv.stop()
             shutil.rmtree(tmp / "data", ignore_errors=True)
     base = rows[0]["steps_per_s"]
-    lines = ["| client | steps/s | vs. no client | preview frames/s | render share (worker) | bound 1 − r |",
-             "|---|---|---|---|---|---|"]
+    lines = ["| client | steps/s | vs. no client | preview frames/s | render share | share in the last event | "
+             "bound 1 − r |", "|---|---|---|---|---|---|---|"]
     for r in rows:
         who = "no preview client" if r["ratio"] is None else f"previews back to back, ratio {r['ratio']}"
         bound = "–" if r["ratio"] is None else f"{1 - r['ratio']:.2f}"
         lines.append(f"| {who} | {r['steps_per_s']:.1f} | {r['steps_per_s'] / base:.2f} | {r['fps']:.2f} | "
-                     f"{r['share']:.2f} | {bound} |")
+                     f"{r['share']:.2f} | {r['reported']:.2f} | {bound} |")
     md = (f"Training job on the lego sample (preset `{args.preset}`, 100×100), one worker (1 torch thread), "
           f"{args.size}×{args.size} RGB previews of the continuous model requested back to back "
-          f"over the job's WebSocket; {args.seconds:.0f} s measured per condition after the first progress event. "
+          f"over the job's WebSocket; {args.seconds:.0f} s measured per condition after one warm-up preview; "
+          "render share = seconds the worker spent rendering (its `render_seconds`) / wall seconds. "
           f"2 shared CPU cores (load from other work: {os.getloadavg()[0]:.1f}). "
           "Command: `.venv/bin/python benchmarks/server_bench.py`.\n\n" + "\n".join(lines))
     print(md)

@@ -72,7 +72,7 @@ def run(args) -> int:
 
     from heritage_nerf.server.app import create_app
     from heritage_nerf.server.storage import StoreError
-    from heritage_nerf.server.worker import start_workers, stop_workers
+    from heritage_nerf.server.worker import Supervisor
 
     cfg = config_from(args, host=args.host, port=args.port, workers=args.workers, token=args.token)
     generated = cfg.ensure_token()
@@ -81,7 +81,7 @@ def run(args) -> int:
         app = create_app(cfg)
     except StoreError as e:
         raise UsageError(str(e)) from None
-    procs = start_workers(cfg, cfg.workers, args.device, args.threads)
+    workers = Supervisor(cfg, cfg.workers, args.device, args.threads)
     shown = f"[{cfg.host}]" if ":" in cfg.host else cfg.host
     print(f"heritage-nerf platform at http://{shown}:{port}/  (API docs: /docs; data: {cfg.data_dir}; "
           f"queue: {cfg.queue_kind}; workers: {cfg.workers})  Ctrl-C to stop", flush=True)
@@ -95,6 +95,6 @@ def run(args) -> int:
     except KeyboardInterrupt:
         pass
     finally:
-        stop_workers(procs)
+        workers.stop()
         print("stopped", file=sys.stderr)
     return 0

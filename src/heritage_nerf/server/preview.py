@@ -4,8 +4,10 @@ The trainer calls its sink synchronously inside the loop, so a sink that holds t
 (handed over by ``train(on_trainer=...)``) can render from the model being trained, between two
 steps, with no locking. :class:`LivePreview` does that for the latest request a client sent and
 keeps the **train : render ratio** ``r``: the share of the worker's wall time spent rendering,
-measured over a sliding window of recent time, stays at most ``1 - r``: a request waits while the
-share is above it (``r = 1``: no previews until the client lowers it).
+measured over a sliding window of recent time, stays at most ``1 - r``: a request waits until
+rendering it (at the cost of the last one) keeps the share within that (``r = 1``: no previews
+until the client lowers it). The trainer calls the sink every ``log_every`` steps, so platform
+jobs log every few steps (``LOG_EVERY``) to give previews a fine enough grain.
 """
 
 from __future__ import annotations
@@ -18,6 +20,8 @@ import numpy as np
 from heritage_nerf.files import png_bytes, to_uint8
 
 DEFAULT_RATIO = 0.8
+LOG_EVERY = 5
+"""Training steps between sink calls in platform jobs (the preview grain)."""
 MAX_SIDE = 1024
 WINDOW_SECONDS = 20.0
 """Time constant of the exponentially decaying window the shares are measured over."""
@@ -103,6 +107,7 @@ class LivePreview:
         self.train_w = self.render_w = 0.0  # decayed seconds in the window
         self.train_total = self.render_total = 0.0
         self.frames = 0
+        self.last_render = 0.0  # seconds the last preview took: the estimate of the next one
         self._last = None
 
     def attach(self, trainer) -> None:
@@ -120,6 +125,12 @@ class LivePreview:
         """Share of recent wall time spent rendering previews."""
         tot = self.train_w + self.render_w
         return self.render_w / tot if tot > 0 else 0.0
+
+    def _share_after(self, render: float) -> float:
+        """The share once one more render of ``render`` seconds is done: rendering only while
+        this stays within ``1 - r`` keeps the bound after the render too, not just before it."""
+        tot = self.train_w + self.render_w + render
+        return (self.render_w + render) / tot if tot > 0 else 0.0
 
     def stats(self) -> dict:
         tot = self.train_total + self.render_total
@@ -140,13 +151,14 @@ class LivePreview:
                 self.ratio = self.pending["ratio"]
             except PreviewError as e:
                 self.publish({"type": "error", "message": str(e)}, None)
-        if self.pending is not None and self.ratio < 1.0 and self.share() <= 1.0 - self.ratio:
+        if self.pending is not None and self.ratio < 1.0 and self._share_after(self.last_render) <= 1.0 - self.ratio:
             req, self.pending = self.pending, None
             t0 = time.monotonic()
             image = render_preview(self.trainer, req)
             frame = png_bytes(image)
             dt = time.monotonic() - t0
             self._add(0.0, dt)
+            self.last_render = dt
             self.frames += 1
             self.publish({"type": "preview", "step": step, "width": req["width"], "height": req["height"],
                           "output": req["output"], "model": req["model"], "id": req["id"],

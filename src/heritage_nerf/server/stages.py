@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import math
 import shutil
+import time
 from pathlib import Path
 
 import numpy as np
@@ -101,7 +102,7 @@ def run_process(ctx) -> dict:
 def run_train(ctx) -> dict:
     """Scene -> training run (``run/``), checkpointing every ``cfg.checkpoint_minutes``; resumes
     from the checkpoint a crashed or stopped attempt left."""
-    from heritage_nerf.server.preview import LivePreview
+    from heritage_nerf.server.preview import LOG_EVERY, LivePreview
     from heritage_nerf.training import RunError, train
     from heritage_nerf.training import events as ev
 
@@ -109,15 +110,19 @@ def run_train(ctx) -> dict:
     run = ctx.dir / "run"
     p = ctx.params
     live = LivePreview(lambda: ctx.channel.take_preview_request(ctx.job["id"]), ctx.publish)
-    state = {"stop_sent": False}
+    state = {"stop_sent": False, "published": 0.0}
 
     def sink(e) -> None:
         if isinstance(e, ev.Progress):
             live.tick(e.step)
             ctx.progress(e.fraction, e.step, e.eta)
-            ctx.publish({"type": "progress", "step": e.step, "total_steps": e.total_steps, "stage": e.stage,
-                         "fraction": e.fraction, "elapsed": e.elapsed, "eta": None if math.isnan(e.eta) else e.eta,
-                         "loss": e.loss, "psnr": e.psnr, **live.stats()})
+            now = time.monotonic()
+            if now - state["published"] >= 0.2 or e.fraction >= 1.0:
+                state["published"] = now
+                ctx.publish({"type": "progress", "step": e.step, "total_steps": e.total_steps, "stage": e.stage,
+                             "fraction": e.fraction, "elapsed": e.elapsed,
+                             "eta": None if math.isnan(e.eta) else e.eta, "loss": e.loss, "psnr": e.psnr,
+                             **live.stats()})
             if ctx.stop_reason() and not state["stop_sent"]:
                 state["stop_sent"] = True
                 raise KeyboardInterrupt  # the trainer saves a checkpoint and returns
@@ -131,7 +136,8 @@ def run_train(ctx) -> dict:
         elif isinstance(e, ev.Finished):
             ctx.publish({"type": "finished", "step": e.step, "elapsed": e.elapsed, "interrupted": e.interrupted})
 
-    overrides = {"checkpoint_minutes": float(p.get("checkpoint_minutes", ctx.runner.cfg.checkpoint_minutes))}
+    overrides = {"checkpoint_minutes": float(p.get("checkpoint_minutes", ctx.runner.cfg.checkpoint_minutes)),
+                 "log_every": LOG_EVERY}
     kw = dict(sink=sink, device=ctx.device, on_trainer=live.attach)
     summary = None
     if (run / "config.json").exists():

@@ -3,7 +3,7 @@
 :func:`run_worker` is ``hnerf worker``: its own loop over huey's ``dequeue`` / ``execute`` (rather
 than huey's consumer) so that it owns the signals: SIGINT / SIGTERM ask the running job to stop
 cleanly (training saves a checkpoint; the job goes back to the queue), a second one exits at
-once. :func:`start_workers` is how ``hnerf serve`` starts N of them beside the web process.
+once. :class:`Supervisor` is how ``hnerf serve`` runs N of them beside the web process.
 """
 
 from __future__ import annotations
@@ -94,11 +94,36 @@ def worker_command(cfg: ServerConfig, device: str = "auto", threads: int = 0) ->
     return cmd
 
 
-def start_workers(cfg: ServerConfig, n: int, device: str = "auto", threads: int = 0) -> list[subprocess.Popen]:
-    """Start ``n`` worker processes of this data dir and queue."""
-    # their own session: a Ctrl-C in the terminal reaches only hnerf serve, which then stops each
-    # worker with exactly one signal (a second one would mean "exit now")
-    return [subprocess.Popen(worker_command(cfg, device, threads), start_new_session=True) for _ in range(n)]
+class Supervisor:
+    """Keeps ``hnerf serve``'s workers running: one that dies (killed, out of memory) is started
+    again; its job is re-queued by the lease reaper and resumed by a worker."""
+
+    def __init__(self, cfg: ServerConfig, n: int, device: str = "auto", threads: int = 0):
+        self.cmd = worker_command(cfg, device, threads)
+        self.procs = [self._start() for _ in range(n)]
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._watch, daemon=True, name="hnerf-supervisor")
+        self._thread.start()
+
+    def _start(self) -> subprocess.Popen:
+        # their own session: a Ctrl-C in the terminal reaches only hnerf serve, which then stops each
+        # worker with exactly one signal (a second one would mean "exit now")
+        return subprocess.Popen(self.cmd, start_new_session=True)
+
+    def _watch(self) -> None:
+        started = [time.monotonic()] * len(self.procs)
+        while not self._stop.wait(1.0):
+            for i, p in enumerate(self.procs):
+                # at most one restart per slot every 10 s: a worker that cannot start is not spun
+                if p.poll() is not None and not self._stop.is_set() and time.monotonic() - started[i] > 10:
+                    log.warning("worker %d exited with %s: starting another", p.pid, p.returncode)
+                    self.procs[i] = self._start()
+                    started[i] = time.monotonic()
+
+    def stop(self, grace: float = 20.0) -> None:
+        self._stop.set()
+        self._thread.join()
+        stop_workers(self.procs, grace)
 
 
 def stop_workers(procs: list[subprocess.Popen], grace: float = 20.0) -> None:
