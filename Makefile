@@ -7,7 +7,7 @@ export PIP_DISABLE_PIP_VERSION_CHECK := 1
 # OpenMP threads must sleep, not spin, while waiting (see src/heritage_nerf/__init__.py)
 export OMP_WAIT_POLICY ?= PASSIVE
 
-.PHONY: install browser-deps gltf-validator server-deps demo demo-train test test-all bench lint clean
+.PHONY: install browser-deps gltf-validator server-deps serve demo demo-train test test-all bench lint clean
 
 install: $(STAMP)
 
@@ -43,6 +43,10 @@ DEMO_PORT ?= 8000
 # own scratch directories: a new demo replaces them.
 demo: demo-train
 	$(BIN)/hnerf view runs/demo-asset --port $(DEMO_PORT)
+
+# The platform (web API + a job worker) on ./heritage-data; Ctrl-C stops it (docs/server.md).
+serve: install
+	$(BIN)/hnerf serve --port $(DEMO_PORT)
 
 # Everything of the demo but the server.
 demo-train: install

@@ -8,6 +8,7 @@ worker stopped renewing its lease (at start and every ``cfg.reap_seconds``).
 from __future__ import annotations
 
 import logging
+import shutil
 import threading
 from contextlib import asynccontextmanager
 from dataclasses import dataclass
@@ -69,6 +70,8 @@ def create_app(cfg: ServerConfig) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(app):
+        for d in (cfg.data_dir / "projects").glob("*/uploads/.staging-*"):  # uploads cut off by a crash
+            shutil.rmtree(d, ignore_errors=True)
         stop = threading.Event()
         reap(platform, startup=True)
         t = threading.Thread(target=_reaper, args=(platform, stop), daemon=True, name="hnerf-reaper")

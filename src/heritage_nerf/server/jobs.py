@@ -62,6 +62,7 @@ class JobContext:
         self.device = runner.device if self.params.get("device", "auto") == "auto" else self.params["device"]
         self.cancel = threading.Event()
         self.lost = threading.Event()
+        self.ended = threading.Event()  # the job's run is over: the heartbeat thread ends
         self._base, self._weight, self._stage = 0.0, 1.0, ""
         self._last_db = 0.0
 
@@ -149,8 +150,6 @@ class JobRunner:
             return None
         ctx = JobContext(self, job, lease)
         beat = threading.Thread(target=self._heartbeat, args=(ctx,), daemon=True)
-        done = threading.Event()
-        ctx._done = done
         beat.start()
         state, error = "failed", None
         ctx.publish({"type": "state", "state": "running", "attempt": job["attempts"], "worker": self.worker_id})
@@ -168,7 +167,7 @@ class JobRunner:
             error = stages.user_message(e)
             log.error("job %s failed:\n%s", job_id, traceback.format_exc())
         finally:
-            done.set()
+            ctx.ended.set()
             beat.join()
         if state is None:
             log.warning("job %s: lease lost (re-queued by the server); stopped without writing", job_id)
@@ -181,7 +180,7 @@ class JobRunner:
         return state
 
     def _heartbeat(self, ctx: JobContext) -> None:
-        while not ctx._done.wait(self.cfg.heartbeat_seconds):
+        while not ctx.ended.wait(self.cfg.heartbeat_seconds):
             try:
                 beat = self.store.heartbeat(ctx.job["id"], ctx.lease)
             except Exception:  # noqa: BLE001  (a busy database: try again next beat)
