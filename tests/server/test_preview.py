@@ -23,11 +23,28 @@ def test_request_is_checked_and_c2w_read_column_major():
             parse_request(msg)
 
 
-def test_ratio_rule_waits_until_the_next_render_fits():
+def test_ratio_rule_is_a_token_bucket():
     lp = LivePreview(lambda: None, lambda ev, frame: None)
-    lp._add(9.0, 1.0)  # 10 % of recent time rendering
-    assert lp.share() == pytest.approx(0.1, abs=1e-3)
-    assert lp._share_after(1.0) > 0.1  # at r = 0.9 one more 1-s render would exceed the bound: wait
-    assert lp._share_after(1.0) <= 0.5  # at r = 0.5 it fits
-    lp._add(30.0, 0.0)  # training alone for a while: old rendering decays out of the window
-    assert lp._share_after(1.0) < 0.1
+    lp.pending, lp.ratio = {"any": 1}, 0.9
+    assert lp.may_render()  # the first request runs at once
+    lp.spend(1.0)  # a 1-s render: a debt of 1 s of rendering = 9 s of training at r = 0.9
+    lp.earn(8.0)
+    assert not lp.may_render()
+    lp.earn(2.0)
+    assert lp.may_render()
+    lp.spend(1.0)
+    lp.earn(1000.0)  # a long quiet spell buys at most one render in advance
+    assert lp.credit == 1.0
+    # over many back-to-back requests the share follows 1 - r
+    for r in (0.5, 0.9):
+        lp = LivePreview(lambda: None, lambda ev, frame: None)
+        lp.pending, lp.ratio = {"any": 1}, r
+        train = render = 0.0
+        for _ in range(2000):
+            dt = 0.05  # one sink call every 50 ms of training
+            train += dt
+            lp.earn(dt)
+            if lp.may_render():
+                lp.spend(0.3)
+                render += 0.3
+        assert abs(render / (train + render) - (1 - r)) < 0.02

@@ -3,11 +3,15 @@
 The trainer calls its sink synchronously inside the loop, so a sink that holds the trainer
 (handed over by ``train(on_trainer=...)``) can render from the model being trained, between two
 steps, with no locking. :class:`LivePreview` does that for the latest request a client sent and
-keeps the **train : render ratio** ``r``: the share of the worker's wall time spent rendering,
-measured over a sliding window of recent time, stays at most ``1 - r``: a request waits until
-rendering it (at the cost of the last one) keeps the share within that (``r = 1``: no previews
-until the client lowers it). The trainer calls the sink every ``log_every`` steps, so platform
-jobs log every few steps (``LOG_EVERY``) to give previews a fine enough grain.
+keeps the **train : render ratio** ``r``: at most a share ``1 - r`` of the worker's wall time goes
+to rendering. It is a token bucket: every second of training earns ``(1 - r) / r`` seconds of
+rendering credit, a render spends its duration, and a request waits while the credit is negative,
+i.e. until training has paid for the last render (the first one runs at once). The credit is
+capped at one render, so a long quiet spell cannot buy a burst; over time the share of rendering
+is at most ``1 - r`` and, with requests back to back, close to it. ``r = 1``: no previews until the
+client lowers it. The trainer calls the sink every ``log_every`` steps, so platform jobs log every
+few steps (``LOG_EVERY``) to give previews a fine enough grain. The achieved share, over a
+decaying 20-second window and over the whole run, is in every event.
 """
 
 from __future__ import annotations
@@ -24,7 +28,7 @@ LOG_EVERY = 5
 """Training steps between sink calls in platform jobs (the preview grain)."""
 MAX_SIDE = 1024
 WINDOW_SECONDS = 20.0
-"""Time constant of the exponentially decaying window the shares are measured over."""
+"""Time constant of the exponentially decaying window the reported share is measured over."""
 OUTPUTS = ("rgb", "depth", "opacity")
 MODELS = ("continuous", "binary")
 
@@ -108,6 +112,7 @@ class LivePreview:
         self.train_total = self.render_total = 0.0
         self.frames = 0
         self.last_render = 0.0  # seconds the last preview took: the estimate of the next one
+        self.credit = 0.0  # rendering seconds earned by training (negative: a debt to train off)
         self._last = None
 
     def attach(self, trainer) -> None:
@@ -126,11 +131,18 @@ class LivePreview:
         tot = self.train_w + self.render_w
         return self.render_w / tot if tot > 0 else 0.0
 
-    def _share_after(self, render: float) -> float:
-        """The share once one more render of ``render`` seconds is done: rendering only while
-        this stays within ``1 - r`` keeps the bound after the render too, not just before it."""
-        tot = self.train_w + self.render_w + render
-        return (self.render_w + render) / tot if tot > 0 else 0.0
+    def earn(self, train_seconds: float) -> None:
+        """Training time since the last call: rendering credit at the current ratio (capped)."""
+        if self.ratio < 1.0:
+            cap = max(self.last_render, 0.1)
+            self.credit = min(cap, self.credit + train_seconds * (1 - self.ratio) / self.ratio)
+
+    def may_render(self) -> bool:
+        return self.pending is not None and self.ratio < 1.0 and self.credit >= 0.0
+
+    def spend(self, render_seconds: float) -> None:
+        self.credit -= render_seconds
+        self.last_render = render_seconds
 
     def stats(self) -> dict:
         tot = self.train_total + self.render_total
@@ -144,6 +156,7 @@ class LivePreview:
             return
         now = time.monotonic()
         self._add(now - self._last, 0.0)
+        self.earn(now - self._last)
         raw = self.take_request()
         if raw is not None:
             try:
@@ -151,14 +164,14 @@ class LivePreview:
                 self.ratio = self.pending["ratio"]
             except PreviewError as e:
                 self.publish({"type": "error", "message": str(e)}, None)
-        if self.pending is not None and self.ratio < 1.0 and self._share_after(self.last_render) <= 1.0 - self.ratio:
+        if self.may_render():
             req, self.pending = self.pending, None
             t0 = time.monotonic()
             image = render_preview(self.trainer, req)
             frame = png_bytes(image)
             dt = time.monotonic() - t0
             self._add(0.0, dt)
-            self.last_render = dt
+            self.spend(dt)
             self.frames += 1
             self.publish({"type": "preview", "step": step, "width": req["width"], "height": req["height"],
                           "output": req["output"], "model": req["model"], "id": req["id"],
