@@ -13,6 +13,7 @@ STEPS = [
     [sys.executable, str(HERE / "bake_bench.py"), "--minutes", "5"],  # keeps runs/bench-asset
     [sys.executable, str(HERE / "viewer_bench.py"), "--asset", str(HERE.parent / "runs" / "bench-asset")],
     [sys.executable, str(HERE / "capture_bench.py")],
+    [sys.executable, str(HERE / "server_bench.py")],
 ]
 
 if __name__ == "__main__":

@@ -30,6 +30,8 @@ HISTORY = 200
 KEEP_FRAMES = 8
 """Preview frames kept per job on disk (older ones are deleted)."""
 STREAM_MAXLEN = 5000
+TAIL_BYTES = 1 << 20
+"""How much of the end of an events file history and tail read at first."""
 STREAM_TTL = 7 * 24 * 3600
 
 
@@ -92,17 +94,37 @@ class FileChannel:
         except (KeyError, OSError):
             return None  # an old frame already replaced by newer ones
 
-    def history(self, job_id: str, n: int = HISTORY) -> list[dict]:
+    def _tail_bytes(self, job_id: str, n: int) -> tuple[bytes, int]:
+        """The last ``n`` bytes of the events file, from a line start, and the file size."""
         try:
-            lines = self._events(job_id).read_bytes().splitlines()
+            with open(self._events(job_id), "rb") as f:
+                size = f.seek(0, os.SEEK_END)
+                f.seek(max(0, size - n))
+                data = f.read(size - max(0, size - n))
         except FileNotFoundError:
-            return []
-        return [json.loads(x) for x in lines[-n:] if x.strip()]
+            return b"", 0
+        if size > n:  # drop the partial first line
+            data = data.split(b"\n", 1)[1] if b"\n" in data else b""
+        return data, size
+
+    def history(self, job_id: str, n: int = HISTORY) -> list[dict]:
+        # a long training run writes megabytes of events: read only the end of the file
+        data, _ = self._tail_bytes(job_id, TAIL_BYTES)
+        lines = [x for x in data.splitlines() if x.strip()]
+        return [json.loads(x) for x in lines[-n:]]
 
     async def tail(self, job_id: str, after: int):
         """Yield ``(event, frame or None)`` for events with ``seq > after``, forever (poll 0.1 s)."""
         path = self._events(job_id)
-        offset, buf = 0, b""
+        # start near the end: the events after ``after`` were written moments ago
+        data, offset = self._tail_bytes(job_id, TAIL_BYTES)
+        buf = data + b"\n" if data else b""
+        for line in buf.split(b"\n"):
+            if line.strip():
+                ev = json.loads(line)
+                if ev["seq"] > after:
+                    yield ev, (self.frame(job_id, ev) if "frame" in ev else None)
+        buf = b""
         while True:
             try:
                 with open(path, "rb") as f:
