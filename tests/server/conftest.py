@@ -26,7 +26,8 @@ def lego_zip(tmp_path_factory) -> Path:
 @pytest.fixture(scope="session")
 def platform(tmp_path_factory):
     """One server with one worker (SQLite queue) shared by the tests that do not restart it."""
-    srv = Server(tmp_path_factory.mktemp("platform") / "data", extra=["--max-file-mb", "4"]).start()
+    limits = ["--max-file-mb", "4", "--max-pixels", "3"]  # small, for the bad-input tests
+    srv = Server(tmp_path_factory.mktemp("platform") / "data", extra=limits).start()
     yield srv
     srv.stop()
 

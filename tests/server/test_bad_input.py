@@ -19,6 +19,12 @@ def _jpeg(seed: int = 0, size: int = 64) -> bytes:
     return buf.getvalue()
 
 
+def _png_zeros(w: int, h: int) -> bytes:
+    buf = io.BytesIO()
+    Image.new("L", (w, h)).save(buf, "PNG")
+    return buf.getvalue()
+
+
 def _video(frames: int = 4) -> bytes:
     import av
 
@@ -68,6 +74,7 @@ CASES = {
     "zip with a link": ([("files", ("link.zip", _zip({"a.jpg": _jpeg()}, link="b.jpg"), "application/zip"))], 422,
                         "link"),
     "zip bomb": ([("files", ("bomb.zip", _zip({"a.jpg": bytes(3 << 20)}), "application/zip"))], 413, "expands"),
+    "too many pixels": ([("files", ("huge.png", _png_zeros(2000, 2000), "image/png"))], 413, "pixels"),
     "oversize file": ([("files", ("big.jpg", _jpeg() + bytes(5 << 20), "image/jpeg"))], 413, "limit"),
     "one bad among good": ([("files", ("a.jpg", _jpeg(1), "image/jpeg")), ("files", ("b.jpg", _jpeg(2), "image/jpeg")),
                             ("files", ("c.jpg", _jpeg(3)[:500], "image/jpeg"))], 422, "c.jpg"),
