@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+import json
 import sqlite3
 import zipfile
 
@@ -143,6 +144,15 @@ def test_token_required_when_bound_beyond_loopback(tmp_path):
         assert r.status_code == 401
         with srv.client() as c:
             assert c.get("/api/health").json()["ok"] is True
+        from websockets.exceptions import InvalidStatus
+        from websockets.sync.client import connect
+
+        ws_url = srv.url.replace("http", "ws") + "/api/jobs/0123456789abcdef/events"
+        with pytest.raises(InvalidStatus) as e:  # no token: the handshake is refused
+            connect(ws_url, open_timeout=30)
+        assert e.value.response.status_code == 403
+        with connect(ws_url + f"?token={srv.token}", open_timeout=30) as ws:  # the WebSocket's ?token=
+            assert "no job" in json.loads(ws.recv(timeout=10))["message"]
         # the login page sets a cookie that then carries the token
         with httpx.Client(base_url=srv.url) as c:
             assert c.post("/api/login", data={"token": srv.token}).status_code == 303
@@ -150,3 +160,13 @@ def test_token_required_when_bound_beyond_loopback(tmp_path):
         assert not (srv.data_dir / "projects").exists()
     finally:
         srv.stop()
+
+
+def test_openapi_documents_the_contract(platform):
+    with platform.client() as c:
+        paths = c.get("/openapi.json").json()["paths"]
+        assert c.get("/docs").status_code == 200
+    for p in ("/api/health", "/api/projects", "/api/projects/{pid}", "/api/projects/{pid}/uploads",
+              "/api/projects/{pid}/jobs", "/api/jobs/{jid}", "/api/jobs/{jid}/cancel",
+              "/api/projects/{pid}/asset/{name}", "/api/projects/{pid}/export", "/api/projects/{pid}/annotations"):
+        assert p in paths, p

@@ -56,7 +56,7 @@ class Guard:
         if self.token and scope["path"] not in OPEN_PATHS:
             given = _token_of(scope)
             if not given or not hmac.compare_digest(given.encode(), self.token.encode()):
-                if scope["type"] == "websocket":
+                if scope["type"] == "websocket":  # closing before accepting: the handshake gets 403
                     await receive()  # the connect message
                     await send({"type": "websocket.close", "code": 4401, "reason": "access token needed"})
                     return
