@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pytest
 import torch
 
 from heritage_nerf.functional import losses
@@ -118,3 +119,14 @@ def test_binarization_loss_zero_for_binary_opacities_and_empty():
     e = torch.zeros(0, requires_grad=True)
     out = losses.binarization_loss(e, torch.zeros(0), 4)
     assert float(out.detach()) == 0.0 and out.requires_grad
+
+
+def test_depth_loss_weighted_by_confidence():
+    pred = torch.tensor([1.0, 2.0, 3.0, 4.0])
+    target = torch.tensor([2.0, 2.0, 1.0, 0.0])  # errors 1, 0, 2, (invalid)
+    valid = target > 0
+    w = torch.tensor([1.0, 0.5, 0.25, 1.0])
+    # (1*1 + 0.5*0 + 0.25*4) / (1 + 0.5 + 0.25)
+    assert losses.depth_loss(pred, target, valid, w).item() == pytest.approx(2.0 / 1.75)
+    assert losses.depth_loss(pred, target, valid).item() == pytest.approx(5.0 / 3)
+    assert losses.depth_loss(pred, target, valid, torch.zeros(4)).item() == 0.0

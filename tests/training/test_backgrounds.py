@@ -31,7 +31,7 @@ def _trainer() -> Trainer:
 
 def test_random_backgrounds_replace_only_the_empty_part():
     tr = _trainer()
-    o, d, target, depth, bg, _ = tr._sample(256, 1, random_bg=True)
+    o, d, target, depth, bg, _, _ = tr._sample(256, 1, random_bg=True)
     assert bg is not None and bg.shape == (256, 3) and depth is None
     red = torch.tensor([1.0, 0.0, 0.0])
     # each target is either the object's red (mask 1) or exactly its own random background (mask 0)
@@ -43,7 +43,7 @@ def test_random_backgrounds_replace_only_the_empty_part():
 
 def test_frozen_stage_uses_the_scene_background():
     tr = _trainer()
-    o, d, target, depth, bg, _ = tr._sample(256, 2, random_bg=False)
+    o, d, target, depth, bg, _, _ = tr._sample(256, 2, random_bg=False)
     assert bg is None and o.shape == (1024, 3) and target.shape == (256, 3)
     white, red = torch.ones(3), torch.tensor([1.0, 0.0, 0.0])
     ok = ((target - white).abs().amax(-1) < 1e-6) | ((target - red).abs().amax(-1) < 1e-6)

@@ -72,7 +72,7 @@ def test_sub_rays_carry_their_pixels_depth():
     scene.depths[:, :, 2:] = 4.0
     cfg = TrainConfig(model=ModelConfig(resolution=4, feature_dim=4, hidden=8), steps=10, carve_resolution=0)
     tr = Trainer(scene, cfg, "cpu")
-    o, d, target, depth, bg, _ = tr._sample(32, 2)
+    o, d, target, depth, bg, _, _ = tr._sample(32, 2)
     assert depth is not None and depth.shape == (128,) and o.shape == (128, 3)
     z = depth * (d * torch.tensor([0.0, 0.0, -1.0])).sum(-1)  # distance along the ray -> z-depth
     # each pixel's four sub-rays share one z-depth, one of the two in the map

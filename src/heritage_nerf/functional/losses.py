@@ -25,11 +25,20 @@ def sparsity_loss(alpha: torch.Tensor) -> torch.Tensor:
     return alpha.abs().mean() if alpha.numel() else alpha.sum() * 0
 
 
-def depth_loss(pred: torch.Tensor, target: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
-    """Squared error of expected ray distance ``pred [R]`` against ``target [R]`` where ``valid``."""
+def depth_loss(pred: torch.Tensor, target: torch.Tensor, valid: torch.Tensor,
+               weight: torch.Tensor | None = None) -> torch.Tensor:
+    """Squared error of expected ray distance ``pred [R]`` against ``target [R]`` where ``valid``,
+    the weighted mean ``Σ w e² / Σ w`` with per-ray confidences ``weight [R]`` (None: all 1; SfM
+    points carry one from their reprojection error)."""
+    if weight is not None:
+        valid = valid & (weight > 0)
     if not bool(valid.any()):
         return pred.sum() * 0
-    return ((pred - target)[valid] ** 2).mean()
+    err = (pred - target)[valid] ** 2
+    if weight is None:
+        return err.mean()
+    w = weight[valid]
+    return (w * err).sum() / w.sum()
 
 
 def binarization_loss(alpha: torch.Tensor, transmittance: torch.Tensor, n_rays: int) -> torch.Tensor:

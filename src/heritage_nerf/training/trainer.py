@@ -66,6 +66,9 @@ class Trainer:
         self.intr = scene.intrinsics.to(dev).float()
         self.dist = None if scene.distortion is None else scene.distortion.to(dev).float()
         self.depths = None if scene.depths is None else scene.depths.to(dev)
+        # per-pixel confidence of the depth (sparse SfM points: from their reprojection error)
+        dw = getattr(scene, "depth_weights", None)
+        self.depth_weights = None if self.depths is None or dw is None else dw.to(dev)
         # With an alpha mask, train over random backgrounds: fog in empty space can no longer
         # pass for the background colour, so opacity must really go to zero there.
         self.masks = None if scene.masks is None or scene.background is None else scene.masks.to(dev)
@@ -147,9 +150,9 @@ class Trainer:
     # ------------------------------------------------------------------ one step
     def _sample(self, n_pix: int, s: int, random_bg: bool = True):
         """Random pixels of random training images -> rays (``s*s`` sub-rays each), targets,
-        per-ray distances from depth maps (or None; sub-rays share their pixel's z-depth),
-        per-pixel backgrounds (or None: the scene's own, also when ``random_bg`` is off) and the
-        image index of each pixel ``[n_pix]``."""
+        per-ray distances from depth maps (or None; sub-rays share their pixel's z-depth, 0 where
+        unknown), per-pixel backgrounds (or None: the scene's own, also when ``random_bg`` is off),
+        the image index of each pixel ``[n_pix]`` and per-ray depth weights (or None: 1)."""
         dev = self.device
         n_img, h, w = self.images.shape[:3]
         img = torch.randint(0, n_img, (n_pix,), device=dev, generator=self.gen)
@@ -163,19 +166,21 @@ class Trainer:
             target = target + (1 - self.masks[img, py, px])[:, None] * (bg - self.fixed_bg)
         base = torch.stack([px, py], -1).float()
         z = None if self.depths is None else self.depths[img, py, px]
+        zw = None if self.depth_weights is None else self.depth_weights[img, py, px]
         if s == 1:  # jitter inside the pixel: the target is the pixel's area average
             uv = base + torch.rand(n_pix, 2, device=dev, generator=self.gen)
         else:
             uv = (base[:, None, :] + subpixel_offsets(s, dev)[None]).reshape(-1, 2)
             img = img.repeat_interleave(s * s)
             z = None if z is None else z.repeat_interleave(s * s)  # each sub-ray: its pixel's depth
+            zw = None if zw is None else zw.repeat_interleave(s * s)
         dist = None if self.dist is None else self.dist[img]
         o, d = camera_rays(self.c2w[img], self.intr[img], uv, dist)
         depth = None
         if z is not None:
             forward = -self.c2w[img, :3, 2]
             depth = z / (d * forward).sum(-1).clamp(min=1e-6)  # z-depth -> distance along the ray
-        return o, d, target, depth, bg, img_pix
+        return o, d, target, depth, bg, img_pix, zw
 
     def train_step(self) -> dict:
         cfg, m = self.cfg, self.model
@@ -193,7 +198,8 @@ class Trainer:
         # Random backgrounds keep opacity honest (a white wall cannot pass for empty space); once
         # opacity is frozen they only teach edge colours to blend with a mid-grey average, so the
         # last stage fits the background the asset is shown on.
-        o, d, target, depth, bg, img = self._sample(n_pix, s, random_bg=stage < 3 or cfg.random_background_binary)
+        random_bg = stage < 3 or cfg.random_background_binary
+        o, d, target, depth, bg, img, depth_w = self._sample(n_pix, s, random_bg=random_bg)
         if bg is None:
             bg = self.fixed_bg if self.fixed_bg is not None else torch.sigmoid(self.bg_logit)
         out = m.render(o, d, bg, continuous=stage < 3, binary=stage >= 2,
@@ -231,7 +237,7 @@ class Trainer:
         if stage < 3:
             if depth is not None and cfg.depth_weight > 0:
                 valid = depth > 0
-                dl = losses.depth_loss(out["depth"], depth, valid)
+                dl = losses.depth_loss(out["depth"], depth, valid, depth_w)
                 extra["depth_rmse"] = float(dl.detach()) ** 0.5
                 loss = loss + cfg.depth_weight * dl
             if cfg.sparsity_weight > 0:
