@@ -71,6 +71,7 @@ def run(args) -> int:
     import uvicorn
 
     from heritage_nerf.server.app import create_app
+    from heritage_nerf.server.config import ConfigError
     from heritage_nerf.server.storage import StoreError
     from heritage_nerf.server.worker import Supervisor
 
@@ -79,7 +80,7 @@ def run(args) -> int:
     port = cfg.port or _free_port(cfg.host)
     try:
         app = create_app(cfg)
-    except StoreError as e:
+    except (StoreError, ConfigError) as e:
         raise UsageError(str(e)) from None
     workers = Supervisor(cfg, cfg.workers, args.device, args.threads)
     shown = f"[{cfg.host}]" if ":" in cfg.host else cfg.host

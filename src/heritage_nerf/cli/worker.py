@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import logging
 
+from heritage_nerf.cli.errors import UsageError
 from heritage_nerf.cli.serve import add_common, config_from
 
 
@@ -24,8 +25,11 @@ def run(args) -> int:
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s worker %(levelname)s %(message)s")
     if args.device not in ("auto", "cpu") and not args.device.startswith("cuda"):
-        from heritage_nerf.cli.errors import UsageError
-
         raise UsageError(f"--device {args.device!r}: use auto, cpu or cuda")
+    from heritage_nerf.server.config import ConfigError
+
     cfg = config_from(args)
-    return run_worker(cfg, args.device, args.parent_pid, args.threads)
+    try:
+        return run_worker(cfg, args.device, args.parent_pid, args.threads)
+    except ConfigError as e:
+        raise UsageError(str(e)) from None

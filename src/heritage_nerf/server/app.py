@@ -66,7 +66,9 @@ def create_app(cfg: ServerConfig) -> FastAPI:
 
     cfg.check()
     store = Store(cfg.data_dir, wal=cfg.queue_kind != "redis")
-    platform = Platform(cfg, store, JobQueue(cfg), make_channel(cfg))
+    queue = JobQueue(cfg)
+    queue.check()
+    platform = Platform(cfg, store, queue, make_channel(cfg))
 
     @asynccontextmanager
     async def lifespan(app):

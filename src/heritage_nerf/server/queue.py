@@ -34,7 +34,7 @@ class JobQueue:
     """
 
     def __init__(self, cfg: ServerConfig, handler=None):
-        self.kind = cfg.queue_kind
+        self.kind, self.url = cfg.queue_kind, cfg.queue
         self.handler = handler
         self.hueys = {}
         self.tasks = {}
@@ -47,6 +47,19 @@ class JobQueue:
                 h = SqliteHuey(name, filename=str(cfg.data_dir / "queue.db"), results=False, timeout=60)
             self.hueys[key] = h
             self.tasks[key] = h.task(name=TASK_NAME)(self._run)
+
+    def check(self) -> None:
+        """Raise :class:`~heritage_nerf.server.config.ConfigError` when Redis cannot be reached."""
+        if self.kind != "redis":
+            return
+        from redis.exceptions import RedisError
+
+        from heritage_nerf.server.config import ConfigError
+
+        try:
+            self.hueys["main"].storage.conn.ping()
+        except RedisError as e:
+            raise ConfigError(f"cannot reach Redis at {self.url} ({e}): start redis-server there, or fix --queue")
 
     def _run(self, job_id: str) -> None:
         if self.handler is None:

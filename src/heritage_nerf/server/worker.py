@@ -36,6 +36,7 @@ def run_worker(cfg: ServerConfig, device: str = "auto", parent_pid: int | None =
     channel = make_channel(cfg)
     runner = JobRunner(cfg, store, channel, device=device)
     queue = JobQueue(cfg, handler=runner.run)
+    queue.check()
     runner.queue = queue
     queues = ["cuda", "main"] if device.startswith("cuda") else ["main"]
     info = {"pid": os.getpid(), "device": device, "queues": queues, "host": runner.worker_id.split(":")[0]}
