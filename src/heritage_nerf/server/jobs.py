@@ -94,16 +94,17 @@ class JobContext:
 
     def progress(self, fraction: float, step: int = 0, eta: float | None = None, force: bool = False,
                  detail: str | None = None) -> None:
-        """Progress within the current stage (``fraction`` 0..1); written to the database at most
-        twice a second (the WebSocket carries every event)."""
+        """Progress within the current stage (``fraction`` 0..1): the job's overall progress is
+        written to the database and sent as a ``job_progress`` event at most twice a second."""
         now = time.monotonic()
         if force or now - self._last_db > 0.5:
             self._last_db = now
             overall = self._base + self._weight * max(0.0, min(1.0, fraction))
             stage = self._stage if detail is None else f"{self._stage}: {detail}"
-            self.store.update_job(self.job["id"], self.lease, progress={
-                "fraction": round(overall, 4), "stage": stage, "step": int(step),
-                "eta": None if eta is None or eta != eta else round(float(eta), 1)})
+            progress = {"fraction": round(overall, 4), "stage": stage, "step": int(step),
+                        "eta": None if eta is None or eta != eta else round(float(eta), 1)}
+            self.store.update_job(self.job["id"], self.lease, progress=progress)
+            self.publish({"type": "job_progress", **progress})  # the whole job's bar, every stage
 
     def artifact(self, name: str, path: Path) -> None:
         rel = os.path.relpath(path, self.data_dir)
