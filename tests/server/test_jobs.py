@@ -43,3 +43,21 @@ def test_train_bake_render_jobs_and_project_crud(platform, lego_zip):
         assert c.get(f"/api/projects/{pid}").status_code == 404
         assert not (platform.data_dir / "projects" / pid).exists()
         assert not any((platform.data_dir / "jobs" / j).exists() for j in jobs)
+
+
+def test_a_failing_capture_ends_failed_with_the_reason(platform):
+    import numpy as np
+    from PIL import Image
+    from server_helpers import make_project
+
+    with platform.client() as c:
+        pid = make_project(c, "two photos")
+        files = []
+        for i in range(2):
+            buf = io.BytesIO()
+            Image.fromarray(np.random.default_rng(i).integers(0, 255, (64, 64, 3), dtype=np.uint8)).save(buf, "JPEG")
+            files.append(("files", (f"{i}.jpg", buf.getvalue(), "image/jpeg")))
+        assert c.post(f"/api/projects/{pid}/uploads", files=files).status_code == 200
+        job = wait_job(c, c.post(f"/api/projects/{pid}/jobs", json={"kind": "pipeline", "preset": "tiny"}).json()["id"])
+        assert job["state"] == "failed"
+        assert "at least 3" in job["error"] and job["artifacts"] == {}
