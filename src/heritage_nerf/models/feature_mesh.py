@@ -287,7 +287,8 @@ class FeatureMesh(nn.Module):
     # ---------------------------------------------------------------- rendering
     def render(self, origins: torch.Tensor, dirs: torch.Tensor, background: torch.Tensor | None = None,
                *, continuous: bool = True, binary: bool = True, supersample: int = 1,
-               quantize: bool = False, near: float = 0.0, colour_eps: float = 1e-4) -> dict:
+               quantize: bool = False, near: float = 0.0, colour_eps: float = 1e-4,
+               early_stop: bool = False) -> dict:
         """Render rays.
 
         Args:
@@ -302,6 +303,9 @@ class FeatureMesh(nn.Module):
                 to 8 bits, as the baked asset will (quantisation-aware finishing).
             near: minimum ray distance.
             colour_eps: continuous hits behind transmittance below this skip the colour MLPs.
+            early_stop: without gradients, stop each ray once its colour is settled
+                (models/windowed: the same images, several times faster on real scenes); only
+                the colour, depth and coverage outputs are then returned.
 
         Returns: dict with ``rgb``, ``depth``, ``acc`` (continuous, ``[R, 3]``/``[R]``) and
         ``rgb_binary``, ``depth_binary``, ``acc_binary`` (per pixel), plus ``hits`` (number of
@@ -309,6 +313,17 @@ class FeatureMesh(nn.Module):
         codes of the hits), ``overflow`` (rays cut at ``max_hits``) and, for the continuous
         model, ``hit_cell`` / ``hit_weight`` (``[M]`` flat cell and compositing weight of each hit).
         """
+        if early_stop and not torch.is_grad_enabled():
+            from heritage_nerf.models.windowed import render_windowed
+
+            if continuous and binary:
+                a = render_windowed(self, origins, dirs, background, continuous=True, binary=False, near=near,
+                                    colour_eps=colour_eps)
+                b = render_windowed(self, origins, dirs, background, continuous=False, binary=True,
+                                    supersample=supersample, quantize=quantize, near=near)
+                return {**a, **{k: v for k, v in b.items() if k.endswith("_binary")}}
+            return render_windowed(self, origins, dirs, background, continuous=continuous, binary=binary,
+                                   supersample=supersample, quantize=quantize, near=near, colour_eps=colour_eps)
         if self.opacity_frozen and continuous and binary:
             if supersample > 1:
                 raise ValueError("render the continuous and the supersampled binary model separately")

@@ -44,6 +44,12 @@ class TrainConfig:
     """Target hits per step while carving (its grid starts full: smaller steps, more of them)."""
     carve_threshold: float = 0.02
     """A coarse cell is kept when some training ray gave a hit in it at least this weight."""
+    recarve_threshold: float = 0.01
+    """Entering the joint stage, cells that never carried this much compositing weight for a
+    training ray in stage 1 (dilated by one cell) leave the search: hidden behind surfaces or
+    empty, no training view depends on them. Real scenes leave most of a contracted grid at
+    its initial opacity otherwise (fox: 78 % of the cells searched, ~125 hits per ray).
+    0 = off."""
     stage1_end: float = 0.4
     """Fraction of the schedule trained with continuous opacity only (carving included)."""
     stage2_end: float = 0.75

@@ -86,6 +86,7 @@ class Trainer:
             self.coarse = carve.make_coarse(self.model, cfg, cfg.carve_resolution)
             self.coarse_opts = self._optimizers(self.coarse)
             self.weight_max = carve.WeightMax(self.coarse.res, dev)
+        self.seen = None  # stage 1: per fine cell, the most weight any training ray gave it
         self.step = 0
         self.elapsed = 0.0
         self.stage = -1
@@ -127,6 +128,10 @@ class Trainer:
     def _enter_stage(self, stage: int) -> None:
         if stage >= 1 and self.coarse is not None:
             self._finish_carving()
+        if stage == 1 and self.cfg.recarve_threshold > 0:
+            self.seen = carve.WeightMax(self.model.res, self.device)
+        if stage >= 2 and self.seen is not None:
+            self._recarve()
         if stage == 3 and not self.model.opacity_frozen:
             self.model.freeze_opacity()
             # Opacity is final: refresh the grid thoroughly once, at the binary threshold.
@@ -146,6 +151,14 @@ class Trainer:
         self.occupied = self.model.update_occupancy(cfg.occ_threshold, 0.0, generator=self.gen)
         self.coarse = self.coarse_opts = self.weight_max = None
         self.n_rays = self.cfg.min_rays
+
+    def _recarve(self) -> None:
+        """Search only cells some stage-1 training ray gave weight (see ``recarve_threshold``)."""
+        m = self.model
+        mask = carve.carve_mask(self.seen.value, m.res, m.res, self.cfg.recarve_threshold)
+        m.set_carve(mask & m.carve if m.carve.numel() else mask)
+        self.occupied = float(m.occupancy.float().mean())
+        self.seen = None
 
     # ------------------------------------------------------------------ one step
     def _sample(self, n_pix: int, s: int, random_bg: bool = True):
@@ -214,6 +227,8 @@ class Trainer:
         if stage == 0 and (self.step >= cfg.carve_steps // 2 or f > 0.5 * cfg.carve_max_fraction):
             # the second half of carving records where the compositing weight goes
             self.weight_max.add(out["hit_cell"], out["hit_weight"])
+        if stage == 1 and self.seen is not None:
+            self.seen.add(out["hit_cell"], out["hit_weight"])
         if stage <= 1:
             loss_main = losses.rgb_loss(out["rgb"], target)
             loss = loss_main
@@ -322,6 +337,7 @@ class Trainer:
                 "opt": self.opt.state_dict(),
                 "sparse_opt": self.sparse_opt.state_dict(), "bg_logit": self.bg_logit.detach(),
                 "step": self.step, "elapsed": self.elapsed, "stage": self.stage, "n_rays": self.n_rays,
+                "seen": None if self.seen is None else self.seen.value,
                 "rng": self.gen.get_state(), "torch_rng": torch.get_rng_state(),
                 "coarse": None if self.coarse is None else {
                     "model": self.coarse.state_dict(), "opt": self.coarse_opts[1].state_dict(),
@@ -349,6 +365,10 @@ class Trainer:
         if self.appearance is not None and sd.get("appearance") is not None:
             self.appearance.load_state_dict(sd["appearance"])
         self.step, self.elapsed, self.stage = int(sd["step"]), float(sd["elapsed"]), int(sd["stage"])
+        self.seen = None  # a run saved without it (or after stage 1) is not re-carved
+        if sd.get("seen") is not None:
+            self.seen = carve.WeightMax(self.model.res, self.device)
+            self.seen.value.copy_(sd["seen"])
         self.n_rays = int(sd["n_rays"])
         self.gen.set_state(sd["rng"])
         torch.set_rng_state(sd["torch_rng"])

@@ -1,0 +1,178 @@
+"""Real captures benchmark: an object in its room, a forward-facing scene, an RGB-D room, a few
+photos of a façade, and lego (must not regress) -- held-out views only.
+
+For each scene a fresh process trains the ``fast`` preset for a wall-clock budget (the scene's
+kind picks its scene space: models/space), evaluates the binary (shipped) model on the held-out
+views, bakes the asset and scores it with the reference renderer (the viewer's maths), and saves
+``benchmarks/figures/real_<scene>.png``: held-out photos above our baked renders. Results go to
+``benchmarks/results.md`` (section ``real``).
+
+Scenes (``../shared/datasets``; skipped with a note when absent):
+
+- ``fox``: instant-ngp fox, 50 photos, sorted index % 8 == 0 held out (7 views), downscale 4;
+- ``fern``: LLFF fern, images_8 (504x378), llffhold 8;
+- ``kitchen`` / ``kitchen-nodepth``: 7-Scenes redkitchen RGB-D, frames 0, 10, ..., 990, every 8th
+  held out, downscale 4, with and without the sensor-depth loss (depth RMSE reported);
+- ``sceaux``: 11 photos of a castle through ``hnerf process`` first (SfM, sparse depth), every
+  8th held out, downscale 4;
+- ``lego``: the bundled lego 100x100, 25 test views.
+
+Usage::
+
+    .venv/bin/python benchmarks/real_bench.py [--minutes 10] [--scenes fox,fern,...] [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "src"))
+sys.path.insert(0, str(REPO / "benchmarks"))
+
+from results import update_section  # noqa: E402
+
+SHARED = Path(os.environ.get("HNERF_SHARED", REPO.parent / "shared")) / "datasets"
+SCENES_DIR = REPO / "runs" / "bench-scenes"
+FIGURES = REPO / "benchmarks" / "figures"
+ALL = ["fox", "fern", "kitchen", "kitchen-nodepth", "sceaux", "lego"]
+
+
+def scene_source(name: str) -> tuple[str, int, dict]:
+    """``(scene dir, downscale, train overrides)``; processes captures on first use."""
+    if name == "lego":
+        return str(REPO / "samples" / "lego_100"), 1, {}
+    if name == "fox":
+        return _need(SHARED / "instant_ngp_fox" / "fox"), 4, {}
+    if name == "fern":
+        return _need(SHARED / "nerf_llff_data" / "fern"), 8, {}
+    if name.startswith("kitchen"):
+        out = _processed("kitchen", ["--rgbd", _need(SHARED / "7scenes_redkitchen_tsdf_fusion" / "data")])
+        return out, 4, ({"depth_weight": 0.0} if name == "kitchen-nodepth" else {})
+    if name == "sceaux":
+        return _processed("sceaux", ["--images", _need(SHARED / "sceaux_castle" / "images"),
+                                     "--max-size", "1200"]), 4, {}
+    raise SystemExit(f"unknown scene {name!r}; choose from {', '.join(ALL)}")
+
+
+def _need(path: Path) -> str:
+    if not path.exists():
+        raise FileNotFoundError(f"{path} is not there (../shared/datasets is needed for this scene)")
+    return str(path)
+
+
+def _processed(name: str, args: list[str]) -> str:
+    out = SCENES_DIR / name
+    if not (out / "transforms.json").is_file():
+        cmd = [str(REPO / ".venv" / "bin" / "hnerf"), "process", *args, "--out", str(out)]
+        print("+", " ".join(cmd), flush=True)
+        subprocess.run(cmd, check=True)
+    return str(out)
+
+
+def one(name: str, minutes: float, device: str) -> dict:
+    """Train, evaluate, bake, evaluate the asset and draw the figure, in this process."""
+    import torch
+
+    from heritage_nerf.bake import bake_run
+    from heritage_nerf.data import load_scene
+    from heritage_nerf.eval.run_eval import evaluate_run
+    from heritage_nerf.files import png_bytes, to_uint8, write_atomic
+    from heritage_nerf.models.views import scene_camera
+    from heritage_nerf.render import evaluate_asset, load_asset, render_asset
+    from heritage_nerf.training import train
+
+    data, ds, overrides = scene_source(name)
+    with tempfile.TemporaryDirectory() as tmp:
+        run, asset_dir = Path(tmp) / "run", Path(tmp) / "asset"
+        res = train(data, run, preset="fast", minutes=minutes, downscale=ds, device=device,
+                    overrides=dict(overrides))
+        ev = evaluate_run(run, device=device)
+        bake_run(run, asset_dir)
+        ea = evaluate_asset(asset_dir, device=device)
+        # the figure: up to 4 held-out photos above the baked asset's renders
+        scene = load_scene(data, "test", ds)
+        asset = load_asset(asset_dir, torch.device(device))
+        pick = list(range(min(4, scene.num_images)))
+        top = torch.cat([scene.images[i] for i in pick], 1)
+        bottom = torch.cat([render_asset(asset, scene_camera(scene, i))["rgb"].clamp(0, 1) for i in pick], 1)
+        write_atomic(FIGURES / f"real_{name}.png", png_bytes(to_uint8(torch.cat([top, bottom], 0))))
+    rss_gb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024 ** 2
+    return {"scene": name, "minutes": minutes, "steps": res["step"], "train_s": res["elapsed"],
+            "kind": res.get("kind"), "space": res.get("space", {}).get("kind"), "grid": res.get("space", {}).get("res"),
+            "views": ev.get("views"), "binary": ev["binary"], "continuous": ev["continuous"],
+            "baked": ea["baked"], "asset_mb": ea["asset_mb"], "peak_gb": rss_gb}
+
+
+PROTOCOL = {
+    "fox": "instant-ngp fox, 1 in 8 of the 50 photos held out, 270×480",
+    "fern": "LLFF fern, llffhold 8, 504×378",
+    "kitchen": "7-Scenes redkitchen RGB-D, frames 0, 10, …; every 8th held out, 160×120, sensor depth",
+    "kitchen-nodepth": "the same without the depth loss",
+    "sceaux": "sceaux castle, 11 photos through `hnerf process`, every 8th held out, 300×225",
+    "lego": "lego 100×100, 25 test views",
+}
+
+
+def table(rows: list[dict], device: str, skipped: list[str]) -> str:
+    cpu = platform.processor() or platform.machine()
+    lines = [f"`fast` preset, {device} ({os.cpu_count()} cores, {cpu}), held-out views only. "
+             "Command: `.venv/bin/python benchmarks/real_bench.py`. Pictures: `benchmarks/figures/real_*.png` "
+             "(held-out photos above the baked asset rendered with the viewer's maths).", "",
+             "| scene | protocol | kind → space (grid) | budget | steps | binary PSNR / SSIM / LPIPS | "
+             "baked PSNR | continuous PSNR | depth RMSE | asset | peak mem |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        b, c, k = r["binary"], r["continuous"], r["baked"]
+        depth = f"{b['depth_rmse']:.3f}" if "depth_rmse" in b else "–"
+        lines.append(f"| {r['scene']} | {PROTOCOL[r['scene']]} | {r['kind']} → {r['space']} ({r['grid']}³) | "
+                     f"{r['minutes']:g} min | {r['steps']} | {b['psnr']:.2f} / {b['ssim']:.3f} / {b['lpips']:.3f} | "
+                     f"{k['psnr']:.2f} | {c['psnr']:.2f} | {depth} | {r['asset_mb']:.1f} MB | {r['peak_gb']:.2f} GB |")
+    for s in skipped:
+        lines.append(f"\nSkipped: {s}")
+    return "\n".join(lines)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--minutes", type=float, default=10.0)
+    ap.add_argument("--scenes", default=",".join(ALL))
+    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--quick", action="store_true", help="1 minute per scene (a smoke run)")
+    ap.add_argument("--one", help=argparse.SUPPRESS)
+    ap.add_argument("--no-write", action="store_true", help="print only")
+    args = ap.parse_args()
+    minutes = 1.0 if args.quick else args.minutes
+    if args.one:
+        print(json.dumps(one(args.one, minutes, args.device)))
+        return 0
+    rows, skipped = [], []
+    for name in args.scenes.split(","):
+        t0 = time.time()
+        out = subprocess.run([sys.executable, __file__, "--one", name, "--minutes", str(minutes),
+                              "--device", args.device], capture_output=True, text=True)
+        if out.returncode != 0:
+            tail = out.stderr.strip().splitlines()[-1:] or ["?"]
+            print(out.stderr[-3000:], file=sys.stderr)
+            skipped.append(f"{name}: {tail[0]}")
+            continue
+        rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
+        print(json.dumps(rows[-1]), f"({time.time() - t0:.0f} s)", flush=True)
+    md = table(rows, args.device, skipped)
+    print(md)
+    if not args.no_write and rows:
+        update_section("real", md, title="Real captures (held-out views)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,110 @@
+"""Rendering without gradients that stops each ray early (evaluation, previews, videos).
+
+:meth:`FeatureMesh.render` evaluates features and opacity at every hit a ray has before it
+composites. Without gradients most of that is wasted in real scenes: a ray through a contracted
+grid crosses ~120 quads, but its colour is settled after the first few (continuous: once
+transmittance is below ``stop_T``; binary: at the first opaque hit). Here the depth-sorted hits
+are taken in growing windows (8, 16, 32, ... columns) and only for rays still open.
+
+Same results as ``render`` under ``torch.no_grad()`` up to ``stop_T`` (the colour and depth left
+behind a closed ray are at most ``stop_T`` times the background and the farthest hit);
+tests/models/test_windowed.py checks the agreement.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from heritage_nerf.functional import quads
+
+
+@torch.no_grad()
+def render_windowed(model, origins: torch.Tensor, dirs: torch.Tensor, background, *, continuous: bool,
+                    binary: bool, supersample: int = 1, quantize: bool = False, near: float = 0.0,
+                    colour_eps: float = 1e-4, stop_T: float = 1e-5, window: int = 8) -> dict:
+    """The outputs of ``model.render`` (same arguments, one of ``continuous`` / ``binary``)."""
+    if continuous and binary:
+        raise ValueError("render the continuous and the binary model separately")
+    dev, R, n = origins.device, origins.shape[0], model.res
+    snap = model.opacity_frozen and continuous
+    occ = model.occupancy
+    if binary and model.occupancy_binary.numel():
+        occ = model.occupancy_binary
+    h = model.trace_rays(origins, dirs, occ, near)
+    K = h.K
+    valid = torch.zeros(R * K, dtype=torch.bool, device=dev).index_fill_(0, h.lin, True).reshape(R, K)
+    idx = torch.zeros(R * K, dtype=torch.long, device=dev).index_copy_(
+        0, h.lin, torch.arange(h.lin.shape[0], device=dev)).reshape(R, K)
+    og, dg = h.segments.og, h.segments.dg
+    open_ = torch.ones(R, dtype=torch.bool, device=dev)
+    T = torch.ones(R, device=dev)
+    rgb = torch.zeros(R, 3, device=dev)
+    depth = torch.zeros(R, device=dev)
+    first_f = torch.zeros(R, 8, device=dev)
+    first_t = torch.zeros(R, device=dev)
+    found = torch.zeros(R, dtype=torch.bool, device=dev)
+    texture_mlp = model.snap_texture_mlp if snap else None
+    colour_mlp = model.snap_colour_mlp if snap else model.colour_mlp
+    evaluated = 0
+    k0 = 0
+    while k0 < K and bool(open_.any()):
+        k1 = min(K, k0 + window)
+        rk = (valid[:, k0:k1] & open_[:, None]).nonzero()
+        if rk.numel():
+            ri, col = rk[:, 0], rk[:, 1]
+            j = idx[ri, col + k0]
+            qt_h, cell_h, seg_h = h.qt[j], h.cell[j], h.seg[j]
+            t_s, b1, b2, frac = quads.hit_geometry(qt_h, cell_h, seg_h, og, dg, model.offsets, n)
+            t_h = model.space.hit_distance(h.segments, seg_h, t_s, origins, dirs)
+            if quantize:
+                cijk, frac = model._texel_points(qt_h, b1, b2)
+            else:
+                cijk = quads.unflatten_index(cell_h, n)
+            feat = model.features(cijk, frac, model.frozen_table if snap else None)
+            alpha = model.alpha_at(cijk, frac, feat)
+            evaluated += int(j.shape[0])
+            W = k1 - k0
+            if continuous:
+                a = torch.zeros(R, W, device=dev).index_put_((ri, col), alpha)
+                keep = 1 - a
+                excl = torch.cumprod(torch.cat([torch.ones(R, 1, device=dev), keep[:, :-1]], 1), 1)
+                T_h = (T[:, None] * excl)[ri, col]
+                w_h = T_h * alpha
+                shade = (T_h > colour_eps).nonzero()[:, 0]
+                f = model.texture_at(feat[shade], quantize, texture_mlp)
+                c = colour_mlp.rgb(f, dirs[ri[shade]])
+                rgb.index_add_(0, ri[shade], w_h[shade, None] * c)
+                depth.index_add_(0, ri, w_h * t_h)
+                T = T * keep.prod(1)
+                open_ &= T >= stop_T
+            else:
+                opaque = alpha > 0.5
+                best = torch.full((R,), W, dtype=torch.long, device=dev)
+                best = best.scatter_reduce(0, ri[opaque], col[opaque], reduce="amin")
+                win = (opaque & (col == best[ri])).nonzero()[:, 0]
+                r_w = ri[win]
+                first_f[r_w] = model.texture_at(feat[win], quantize)
+                first_t[r_w] = t_h[win]
+                found[r_w] = True
+                open_ &= ~found
+        k0, window = k1, 2 * window
+    out = {"hits": evaluated, "overflow": h.overflow}
+    if continuous:
+        bg = background
+        if background is not None and background.dim() == 2 and supersample > 1:
+            bg = background.repeat_interleave(supersample ** 2, 0)
+        out["rgb"] = rgb if bg is None else rgb + T[:, None] * bg
+        out["depth"] = depth
+        out["acc"] = 1 - T
+        return out
+    wb = found.float()[:, None]
+    if supersample > 1 or model.opacity_frozen:
+        out.update(model._pixel_shade(wb, first_f[:, None], dirs, first_t[:, None], supersample, background))
+        return out
+    c = torch.zeros(R, 3, device=dev)
+    hit = found.nonzero()[:, 0]
+    c[hit] = model.colour_mlp.rgb(first_f[hit], dirs[hit])
+    out["rgb_binary"] = c if background is None else c + (1 - wb) * background
+    out["depth_binary"] = first_t * wb[:, 0]
+    out["acc_binary"] = wb[:, 0]
+    return out
