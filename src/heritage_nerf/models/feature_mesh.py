@@ -336,7 +336,6 @@ class FeatureMesh(nn.Module):
         snap = self.opacity_frozen and continuous
         R = origins.shape[0]
         dev = origins.device
-        n = self.res
         occ = self.occupancy
         if binary and not continuous and self.occupancy_binary.numel():
             occ = self.occupancy_binary
@@ -344,15 +343,7 @@ class FeatureMesh(nn.Module):
         K, lin, qt_h, cell_h, over = hits.K, hits.lin, hits.qt, hits.cell, hits.overflow
         seg = hits.segments
         valid = torch.zeros(R * K, dtype=torch.bool, device=dev).index_fill_(0, lin, True).reshape(R, K)
-        t_s, b1, b2, frac = quads.hit_geometry(qt_h, cell_h, hits.seg, seg.og, seg.dg, self.offsets, n,
-                                               self.sinks.get("offsets"))
-        t_h = self.space.hit_distance(seg, hits.seg, t_s, origins, dirs)
-        if quantize:
-            cijk, frac = self._texel_points(qt_h, b1, b2)
-        else:
-            cijk = quads.unflatten_index(cell_h, n)
-        h = self.features(cijk, frac, self.frozen_table if snap else None)
-        alpha_h = self.alpha_at(cijk, frac, h)
+        t_h, h, alpha_h = self.hit_fields(qt_h, cell_h, hits.seg, seg, origins, dirs, quantize, snap)
         scatter = lambda v, width=None: _scatter(v, lin, R, K, width)  # noqa: E731
         alpha = scatter(alpha_h)
         tgrid = scatter(t_h)
@@ -403,6 +394,20 @@ class FeatureMesh(nn.Module):
                 out["depth_binary"] = (wb * tgrid).sum(1)
                 out["acc_binary"] = 1 - Tb_final
         return out
+
+    def hit_fields(self, qt_h, cell_h, seg_h, seg, origins, dirs, quantize: bool, snap: bool):
+        """At hits ``[M]`` (codes, cells, segment indices into ``seg``): world distance along the
+        ray ``[M]``, features ``[M, F]`` and opacity ``[M]`` -- at the hit point, or at its
+        quad's nearest texel with ``quantize``; from the frozen table with ``snap``."""
+        t_s, b1, b2, frac = quads.hit_geometry(qt_h, cell_h, seg_h, seg.og, seg.dg, self.offsets, self.res,
+                                               self.sinks.get("offsets"))
+        t_h = self.space.hit_distance(seg, seg_h, t_s, origins, dirs)
+        if quantize:
+            cijk, frac = self._texel_points(qt_h, b1, b2)
+        else:
+            cijk = quads.unflatten_index(cell_h, self.res)
+        h = self.features(cijk, frac, self.frozen_table if snap else None)
+        return t_h, h, self.alpha_at(cijk, frac, h)
 
     def _pixel_shade(self, wb, feats, dirs, tgrid, s: int, background):
         """Viewer shading of binary hits: per pixel, average the first-hit features and view

@@ -15,8 +15,6 @@ from __future__ import annotations
 
 import torch
 
-from heritage_nerf.functional import quads
-
 
 @torch.no_grad()
 def render_windowed(model, origins: torch.Tensor, dirs: torch.Tensor, background, *, continuous: bool,
@@ -25,7 +23,7 @@ def render_windowed(model, origins: torch.Tensor, dirs: torch.Tensor, background
     """The outputs of ``model.render`` (same arguments, one of ``continuous`` / ``binary``)."""
     if continuous and binary:
         raise ValueError("render the continuous and the binary model separately")
-    dev, R, n = origins.device, origins.shape[0], model.res
+    dev, R = origins.device, origins.shape[0]
     snap = model.opacity_frozen and continuous
     occ = model.occupancy
     if binary and model.occupancy_binary.numel():
@@ -35,7 +33,6 @@ def render_windowed(model, origins: torch.Tensor, dirs: torch.Tensor, background
     valid = torch.zeros(R * K, dtype=torch.bool, device=dev).index_fill_(0, h.lin, True).reshape(R, K)
     idx = torch.zeros(R * K, dtype=torch.long, device=dev).index_copy_(
         0, h.lin, torch.arange(h.lin.shape[0], device=dev)).reshape(R, K)
-    og, dg = h.segments.og, h.segments.dg
     open_ = torch.ones(R, dtype=torch.bool, device=dev)
     T = torch.ones(R, device=dev)
     rgb = torch.zeros(R, 3, device=dev)
@@ -54,14 +51,7 @@ def render_windowed(model, origins: torch.Tensor, dirs: torch.Tensor, background
             ri, col = rk[:, 0], rk[:, 1]
             j = idx[ri, col + k0]
             qt_h, cell_h, seg_h = h.qt[j], h.cell[j], h.seg[j]
-            t_s, b1, b2, frac = quads.hit_geometry(qt_h, cell_h, seg_h, og, dg, model.offsets, n)
-            t_h = model.space.hit_distance(h.segments, seg_h, t_s, origins, dirs)
-            if quantize:
-                cijk, frac = model._texel_points(qt_h, b1, b2)
-            else:
-                cijk = quads.unflatten_index(cell_h, n)
-            feat = model.features(cijk, frac, model.frozen_table if snap else None)
-            alpha = model.alpha_at(cijk, frac, feat)
+            t_h, feat, alpha = model.hit_fields(qt_h, cell_h, seg_h, h.segments, origins, dirs, quantize, snap)
             evaluated += int(j.shape[0])
             W = k1 - k0
             if continuous:
