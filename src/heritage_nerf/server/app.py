@@ -12,9 +12,11 @@ import shutil
 import threading
 from contextlib import asynccontextmanager
 from dataclasses import dataclass
+from pathlib import Path
 
 from fastapi import FastAPI, Form, HTTPException, Request
-from fastapi.responses import HTMLResponse, RedirectResponse
+from fastapi.responses import FileResponse, HTMLResponse, RedirectResponse
+from fastapi.staticfiles import StaticFiles
 
 from heritage_nerf import __version__
 from heritage_nerf.server.auth import COOKIE, LOGIN_PAGE, Guard
@@ -24,6 +26,8 @@ from heritage_nerf.server.queue import JobQueue
 from heritage_nerf.server.storage import Store
 
 log = logging.getLogger("heritage_nerf.server")
+STATIC = Path(__file__).parent / "static"
+"""The built web app (web/app: cd web/app && npm ci && npm run build)."""
 
 
 @dataclass
@@ -109,8 +113,14 @@ def create_app(cfg: ServerConfig) -> FastAPI:
         resp.set_cookie(COOKIE, token, httponly=True, samesite="strict")
         return resp
 
+    # the platform web app (web/app, built into server/static): the page at /, its files at /assets
+    if (STATIC / "index.html").is_file():
+        app.mount("/assets", StaticFiles(directory=STATIC / "assets", check_dir=False), name="app-assets")
+
     @app.get("/", include_in_schema=False)
     def root(request: Request):
+        if (STATIC / "index.html").is_file():
+            return FileResponse(STATIC / "index.html", headers={"Cache-Control": "no-cache"})
         return {"heritage-nerf": __version__, "api": "/docs"}
 
     app.add_middleware(Guard, token=cfg.token, max_request_bytes=cfg.limits.max_request_bytes)

@@ -1,0 +1,68 @@
+/** One project: its metadata (editable), what it holds, its jobs, and where to go next. */
+
+import { api, META_FIELDS, type Job, type Meta, type Project } from '../api';
+import { Bar, ErrorBox, MetaForm, StateBadge, useAsync, when } from '../components';
+import { go } from '../router';
+
+export function ProjectPage({ pid }: { pid: string }) {
+  const project = useAsync(() => api<Project>(`/api/projects/${pid}`), [pid]);
+  const jobs = useAsync(() => api<Job[]>(`/api/projects/${pid}/jobs`), [pid]);
+  const p = project.data;
+  if (project.error) {
+    return (
+      <section>
+        <h1 tabIndex={-1}>Project not found</h1>
+        <ErrorBox message={project.error} />
+        <a href="#/">Back to the projects</a>
+      </section>
+    );
+  }
+  if (!p) return <section><h1 tabIndex={-1}>Project</h1><p role="status">Loading…</p></section>;
+  const initial = Object.fromEntries(META_FIELDS.map(([k]) => [k, p[k] ?? ''])) as Meta;
+  const remove = async () => {
+    if (!window.confirm(`Delete "${p.title}" with its photos, jobs and files?`)) return;
+    try {
+      await api(`/api/projects/${pid}`, { method: 'DELETE' });
+      go('/');
+    } catch (e) {
+      window.alert((e as Error).message);
+    }
+  };
+  return (
+    <section>
+      <h1 tabIndex={-1}>{p.title || '(untitled)'}</h1>
+      <div className="row">
+        <a className="button" href={`#/projects/${pid}/upload`}>Upload and process</a>
+        {p.asset ? <a className="button primary" href={`#/projects/${pid}/viewer`}>Open the viewer</a>
+          : <span className="muted">No model yet: upload photos and process them.</span>}
+        <span className="muted">{p.uploads ?? 0} file{p.uploads === 1 ? '' : 's'} uploaded</span>
+      </div>
+      <h2>Jobs</h2>
+      <ErrorBox message={jobs.error} />
+      {jobs.data && jobs.data.length === 0 ? <p className="muted">No jobs yet.</p> : null}
+      {jobs.data && jobs.data.length ? (
+        <table className="jobs">
+          <thead><tr><th scope="col">Kind</th><th scope="col">State</th><th scope="col">Progress</th><th scope="col">Started</th><th scope="col"><span className="sr-only">Open</span></th></tr></thead>
+          <tbody>
+            {[...jobs.data].reverse().map((j) => (
+              <tr key={j.id}>
+                <td>{j.kind}</td>
+                <td><StateBadge state={j.state} /></td>
+                <td><Bar fraction={j.progress.fraction ?? 0} label={`${j.kind} job progress`} /> {j.progress.stage ?? ''}</td>
+                <td>{when(j.started ?? j.created)}</td>
+                <td><a href={`#/jobs/${j.id}`}>Open {j.kind} job</a></td>
+              </tr>
+            ))}
+          </tbody>
+        </table>
+      ) : null}
+      <h2>Metadata</h2>
+      <MetaForm initial={initial} submitLabel="Save metadata" onSubmit={async (meta) => {
+        await api(`/api/projects/${pid}`, { method: 'PUT', json: meta });
+        project.reload();
+      }} />
+      <h2>Danger zone</h2>
+      <button className="danger" onClick={() => void remove()}>Delete project</button>
+    </section>
+  );
+}

@@ -1,0 +1,166 @@
+/**
+ * Upload and process: drop or pick photos, one video or a zip; each file goes up in its own
+ * request (so each has its own progress bar and, when the server refuses it, the server's message
+ * beside it); then "Process" starts a pipeline job with the chosen options.
+ */
+
+import { useRef, useState, type DragEvent, type FormEvent } from 'react';
+
+import { api, uploadFile, type Job, type UploadRow } from '../api';
+import { Bar, ErrorBox, useAsync } from '../components';
+import { go } from '../router';
+
+interface Item {
+  key: number;
+  file: File;
+  progress: number;
+  status: 'waiting' | 'uploading' | 'done' | 'error';
+  message: string;
+}
+
+const PARALLEL = 2;
+let nextKey = 1;
+
+export function UploadPage({ pid }: { pid: string }) {
+  const stored = useAsync(() => api<{ files: UploadRow[] }>(`/api/projects/${pid}/uploads`), [pid]);
+  const [items, setItems] = useState<Item[]>([]);
+  const [over, setOver] = useState(false);
+  const picker = useRef<HTMLInputElement>(null);
+  const itemsRef = useRef<Item[]>([]);
+  const running = useRef(0);
+
+  const update = (key: number, patch: Partial<Item>) => {
+    itemsRef.current = itemsRef.current.map((it) => (it.key === key ? { ...it, ...patch } : it));
+    setItems(itemsRef.current);
+  };
+
+  const pump = () => {
+    while (running.current < PARALLEL) {
+      const it = itemsRef.current.find((x) => x.status === 'waiting');
+      if (!it) break;
+      running.current++;
+      update(it.key, { status: 'uploading' });
+      uploadFile(pid, it.file, (f) => update(it.key, { progress: f })).done
+        .then(() => update(it.key, { status: 'done', progress: 1, message: 'uploaded' }))
+        .catch((e: Error) => update(it.key, { status: 'error', message: e.message }))
+        .finally(() => {
+          running.current--;
+          if (!itemsRef.current.some((x) => x.status === 'waiting' || x.status === 'uploading')) stored.reload();
+          pump();
+        });
+    }
+  };
+
+  const add = (files: FileList | null) => {
+    if (!files || !files.length) return;
+    const fresh = Array.from(files).map((file): Item => ({ key: nextKey++, file, progress: 0, status: 'waiting', message: '' }));
+    itemsRef.current = [...itemsRef.current, ...fresh];
+    setItems(itemsRef.current);
+    pump();
+  };
+
+  const onDrop = (e: DragEvent) => {
+    e.preventDefault();
+    setOver(false);
+    add(e.dataTransfer.files);
+  };
+
+  const busy = items.some((x) => x.status === 'waiting' || x.status === 'uploading');
+  const count = stored.data?.files.length ?? 0;
+  return (
+    <section>
+      <h1 tabIndex={-1}>Upload and process</h1>
+      <p><a href={`#/projects/${pid}`}>Back to the project</a></p>
+      <div className={`dropzone${over ? ' over' : ''}`}
+           onDragOver={(e) => { e.preventDefault(); setOver(true); }}
+           onDragLeave={() => setOver(false)} onDrop={onDrop}>
+        <p>Drop photos (JPEG, PNG), one video or a zip here, or</p>
+        <button type="button" onClick={() => picker.current?.click()}>Choose files…</button>
+        <input ref={picker} id="file-picker" className="sr-only" type="file" multiple aria-label="Choose files to upload"
+               accept="image/*,video/*,.zip,application/zip"
+               onChange={(e) => { add(e.target.files); e.target.value = ''; }} />
+      </div>
+      {items.length ? (
+        <ul className="uploads" aria-label="Files being uploaded">
+          {items.map((it) => (
+            <li key={it.key} className={`upload upload-${it.status}`} data-name={it.file.name}>
+              <span className="name">{it.file.name}</span>
+              <span className="size muted">{(it.file.size / 1e6).toFixed(2)} MB</span>
+              <Bar fraction={it.progress} label={`upload of ${it.file.name}`} />
+              <span className={`upload-message${it.status === 'error' ? ' error-text' : ''}`}
+                    role={it.status === 'error' ? 'alert' : undefined}>
+                {it.status === 'error' ? it.message : it.status === 'done' ? 'uploaded' : it.status}
+              </span>
+            </li>
+          ))}
+        </ul>
+      ) : null}
+      <p className="muted" role="status" data-uploaded={count}>
+        {stored.data ? `${count} file${count === 1 ? '' : 's'} stored in this project` : 'Loading…'}
+        {stored.data && count ? ` (${summarise(stored.data.files)})` : ''}
+      </p>
+      <ProcessForm pid={pid} disabled={busy || count === 0} />
+    </section>
+  );
+}
+
+function summarise(files: UploadRow[]): string {
+  const by: Record<string, number> = {};
+  for (const f of files) by[f.kind] = (by[f.kind] ?? 0) + 1;
+  return Object.entries(by).map(([k, n]) => `${n} ${k}${n === 1 ? '' : 's'}`).join(', ');
+}
+
+const FIELDS: Array<{ name: string; label: string; initial: string; hint: string; min?: number; max?: number }> = [
+  { name: 'minutes', label: 'Training minutes', initial: '', hint: 'wall-clock budget (empty: the preset\'s)', min: 0.1 },
+  { name: 'steps', label: 'Training steps', initial: '', hint: 'empty: the preset\'s', min: 1 },
+  { name: 'downscale', label: 'Downscale', initial: '1', hint: 'train on images this many times smaller', min: 1, max: 64 },
+  { name: 'max_size', label: 'Max image size (px)', initial: '1600', hint: 'longest side kept by the capture', min: 32, max: 8192 },
+  { name: 'max_features', label: 'Max features', initial: '8192', hint: 'SfM features per image', min: 256, max: 65536 },
+  { name: 'frames', label: 'Video frames', initial: '', hint: 'frames kept from a video (empty: automatic)', min: 3, max: 10000 },
+  { name: 'bake_views', label: 'Bake views', initial: '', hint: 'extra views for the bake (fewer bake faster)', min: 0, max: 1024 },
+  { name: 'video_size', label: 'Video size (px)', initial: '256', hint: 'the orbit video made at the end', min: 16, max: 4096 },
+];
+
+function ProcessForm({ pid, disabled }: { pid: string; disabled: boolean }) {
+  const [preset, setPreset] = useState('fast');
+  const [values, setValues] = useState<Record<string, string>>(Object.fromEntries(FIELDS.map((f) => [f.name, f.initial])));
+  const [error, setError] = useState<string | null>(null);
+  const submit = async (e: FormEvent) => {
+    e.preventDefault();
+    setError(null);
+    const body: Record<string, unknown> = { kind: 'pipeline', preset };
+    for (const f of FIELDS) if (values[f.name] !== '') body[f.name] = Number(values[f.name]);
+    try {
+      const job = await api<Job>(`/api/projects/${pid}/jobs`, { method: 'POST', json: body });
+      go(`/jobs/${job.id}`);
+    } catch (err) {
+      setError((err as Error).message);
+    }
+  };
+  return (
+    <form className="process" onSubmit={submit} aria-labelledby="process-title">
+      <h2 id="process-title">Process</h2>
+      <p className="muted">Capture (camera poses) → training → bake → an orbit video, as one job.</p>
+      <div className="grid">
+        <label><span>Preset</span>
+          <select name="preset" value={preset} onChange={(e) => setPreset(e.target.value)}>
+            <option value="tiny">tiny (a quick look)</option>
+            <option value="fast">fast</option>
+            <option value="quality">quality</option>
+          </select>
+        </label>
+        {FIELDS.map((f) => (
+          <label key={f.name} title={f.hint}><span>{f.label}</span>
+            <input name={f.name} type="number" min={f.min} max={f.max} step="any" value={values[f.name]}
+                   placeholder={f.initial === '' ? 'auto' : undefined} aria-describedby={`hint-${f.name}`}
+                   onChange={(e) => setValues({ ...values, [f.name]: e.target.value })} />
+            <small id={`hint-${f.name}`} className="muted">{f.hint}</small>
+          </label>
+        ))}
+      </div>
+      <button type="submit" className="primary" disabled={disabled}>Process</button>
+      {disabled ? <span className="muted"> (upload files first, and wait for them to finish)</span> : null}
+      <ErrorBox message={error} />
+    </form>
+  );
+}

@@ -1,0 +1,161 @@
+/**
+ * The viewer page: the project's baked asset in the embedded viewer core (web/src/viewer.ts, as
+ * is) with its camera-path editor, the annotations (click on the model to place a hotspot at the
+ * 3D point under the cursor, read from the G-buffer's distance), "Render video" and "Export".
+ * Empty states: no WebGL 2, no asset yet (a job still baking: the page waits for it), a broken asset.
+ */
+
+import { useEffect, useRef, useState } from 'react';
+import * as THREE from 'three';
+
+import { loadAsset } from '../../../src/asset';
+import { PathPlayer } from '../../../src/player';
+import { PathPanel } from '../../../src/ui';
+import { Viewer } from '../../../src/viewer';
+import { api, type Job, type Project } from '../api';
+import { Annotations } from '../Annotations';
+import { Bar, ErrorBox } from '../components';
+import { VideoPanel } from '../VideoPanel';
+
+type Phase =
+  | { kind: 'checking' }
+  | { kind: 'nowebgl' }
+  | { kind: 'baking'; job: Job | null }
+  | { kind: 'loading'; fraction: number; what: string }
+  | { kind: 'ready' }
+  | { kind: 'error'; message: string };
+
+export interface Embedded {
+  viewer: Viewer;
+  player: PathPlayer;
+  /** The world point under CSS pixel (x, y) of the canvas, or null over the background. */
+  pick(x: number, y: number): [number, number, number] | null;
+}
+
+declare global {
+  interface Window {
+    hnerfApp?: { viewer?: Embedded; ready?: boolean };
+  }
+}
+
+function makePick(viewer: Viewer) {
+  return (x: number, y: number): [number, number, number] | null => {
+    const gb = (viewer as unknown as { gbuffer: THREE.WebGLRenderTarget | null }).gbuffer;
+    if (!gb) return null;
+    viewer.renderFrame();
+    const rect = viewer.canvas.getBoundingClientRect();
+    const gx = Math.min(gb.width - 1, Math.floor((x / rect.width) * gb.width));
+    const gy = Math.min(gb.height - 1, Math.floor((1 - y / rect.height) * gb.height));
+    const px = new Float32Array(4);
+    viewer.renderer.readRenderTargetPixels(gb, gx, gy, 1, 1, px, undefined, 2);
+    const dist = px[3];
+    if (!(dist > 0) || !Number.isFinite(dist)) return null;
+    const eye = viewer.camera.position;
+    return [eye.x + px[0] * dist, eye.y + px[1] * dist, eye.z + px[2] * dist];
+  };
+}
+
+export function ViewerPage({ pid }: { pid: string }) {
+  const box = useRef<HTMLDivElement>(null);
+  const [phase, setPhase] = useState<Phase>({ kind: 'checking' });
+  const [project, setProject] = useState<Project | null>(null);
+  const [embedded, setEmbedded] = useState<Embedded | null>(null);
+
+  useEffect(() => {
+    let alive = true;
+    let viewer: Viewer | null = null;
+    let timer: number | undefined;
+    let ro: ResizeObserver | null = null;
+    window.hnerfApp = { ready: false };
+    const open = async () => {
+      if (!document.createElement('canvas').getContext('webgl2')) {
+        setPhase({ kind: 'nowebgl' });
+        return;
+      }
+      let p: Project;
+      try {
+        p = await api<Project>(`/api/projects/${pid}`);
+      } catch (e) {
+        setPhase({ kind: 'error', message: (e as Error).message });
+        return;
+      }
+      if (!alive) return;
+      setProject(p);
+      if (!p.asset) {
+        const jobs = await api<Job[]>(`/api/projects/${pid}/jobs`).catch(() => [] as Job[]);
+        const busy = jobs.filter((j) => j.state === 'running' || j.state === 'queued').pop() ?? null;
+        setPhase({ kind: 'baking', job: busy });
+        if (busy && alive) timer = window.setTimeout(() => void open(), 3000);
+        return;
+      }
+      setPhase({ kind: 'loading', fraction: 0, what: 'manifest.json' });
+      try {
+        const asset = await loadAsset(`/api/projects/${pid}/asset/`, (l, t, what) => {
+          if (alive) setPhase({ kind: 'loading', fraction: t ? l / t : 0, what });
+        });
+        if (!alive || !box.current) return;
+        viewer = new Viewer(box.current, { up: [0, 0, 1] });
+        viewer.setAsset(asset);
+        const player = new PathPlayer(viewer);
+        new PathPanel(box.current, viewer, player);
+        ro = new ResizeObserver(() => viewer?.resize());
+        ro.observe(box.current);
+        viewer.start();
+        const emb = { viewer, player, pick: makePick(viewer) };
+        window.hnerfApp = { viewer: emb, ready: true };
+        setEmbedded(emb);
+        setPhase({ kind: 'ready' });
+      } catch (e) {
+        setPhase({ kind: 'error', message: (e as Error).message });
+      }
+    };
+    void open();
+    return () => {
+      alive = false;
+      window.clearTimeout(timer);
+      ro?.disconnect();
+      viewer?.dispose();
+      box.current?.querySelectorAll('.hv-overlay').forEach((n) => n.remove());
+    };
+  }, [pid]);
+
+  return (
+    <section className="viewer-page">
+      <div className="row spread">
+        <h1 tabIndex={-1}>{project?.title || 'Viewer'}</h1>
+        <div className="row">
+          <a href={`#/projects/${pid}`}>Project</a>
+          {phase.kind === 'ready' ? <a className="button" href={`/api/projects/${pid}/export`} download>Export (zip)</a> : null}
+        </div>
+      </div>
+      {phase.kind === 'nowebgl' ? (
+        <ErrorBox message="This browser has no WebGL 2, which the viewer needs."
+                  advice="Use a current Chrome, Firefox, Edge or Safari, with hardware acceleration on." />
+      ) : null}
+      {phase.kind === 'error' ? <ErrorBox message={`Could not open the model: ${phase.message}`}
+                                          advice="Run the processing again from the project page." /> : null}
+      {phase.kind === 'baking' ? (
+        <div className="notice" role="status">
+          {phase.job ? <>The model is still being made ({phase.job.progress.stage ?? phase.job.kind},{' '}
+            {Math.round(100 * (phase.job.progress.fraction ?? 0))} %). This page opens it when it is ready.{' '}
+            <a href={`#/jobs/${phase.job.id}`}>Watch the job</a>.</>
+            : <>This project has no model yet. <a href={`#/projects/${pid}/upload`}>Upload photos and process them</a>.</>}
+        </div>
+      ) : null}
+      {phase.kind === 'loading' ? (
+        <div role="status"><p>Loading the model… {Math.round(100 * phase.fraction)} % ({phase.what})</p>
+          <Bar fraction={phase.fraction} label="model download" /></div>
+      ) : null}
+      <div className="viewer-layout">
+        <div className="viewer-box" ref={box} aria-label="3D view of the model: drag to orbit, right-drag to pan, wheel to zoom"
+             role="application" data-ready={phase.kind === 'ready' ? '1' : '0'} />
+        {embedded ? (
+          <aside className="side">
+            <Annotations pid={pid} embedded={embedded} box={box} />
+            <VideoPanel pid={pid} player={embedded.player} />
+          </aside>
+        ) : null}
+      </div>
+    </section>
+  );
+}

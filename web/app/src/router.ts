@@ -1,0 +1,38 @@
+/** A small hash router: `#/projects/ID/upload` and friends, so the server only serves `/`. */
+
+import { useEffect, useState } from 'react';
+
+export type Route =
+  | { page: 'projects' }
+  | { page: 'new' }
+  | { page: 'project'; pid: string }
+  | { page: 'upload'; pid: string }
+  | { page: 'job'; jid: string }
+  | { page: 'viewer'; pid: string }
+  | { page: 'missing'; path: string };
+
+export function parseRoute(hash: string): Route {
+  const path = hash.replace(/^#/, '') || '/';
+  const parts = path.split('/').filter(Boolean);
+  if (parts.length === 0 || (parts.length === 1 && parts[0] === 'projects')) return { page: 'projects' };
+  if (parts[0] === 'projects' && parts[1] === 'new' && parts.length === 2) return { page: 'new' };
+  if (parts[0] === 'projects' && parts.length === 2) return { page: 'project', pid: parts[1] };
+  if (parts[0] === 'projects' && parts.length === 3 && parts[2] === 'upload') return { page: 'upload', pid: parts[1] };
+  if (parts[0] === 'projects' && parts.length === 3 && parts[2] === 'viewer') return { page: 'viewer', pid: parts[1] };
+  if (parts[0] === 'jobs' && parts.length === 2) return { page: 'job', jid: parts[1] };
+  return { page: 'missing', path };
+}
+
+export function useRoute(): Route {
+  const [route, setRoute] = useState(() => parseRoute(location.hash));
+  useEffect(() => {
+    const on = () => setRoute(parseRoute(location.hash));
+    window.addEventListener('hashchange', on);
+    return () => window.removeEventListener('hashchange', on);
+  }, []);
+  return route;
+}
+
+export function go(path: string): void {
+  location.hash = `#${path}`;
+}
