@@ -39,7 +39,12 @@ export function VideoPanel({ pid, player }: { pid: string; player: PathPlayer })
     }
   };
 
-  const n = player.path.keyframes.length;
+  // the editor (web/src/ui.ts) changes the path in place: look at its keyframes twice a second
+  const [n, setN] = useState(player.path.keyframes.length);
+  useEffect(() => {
+    const t = window.setInterval(() => setN(player.path.keyframes.length), 500);
+    return () => window.clearInterval(t);
+  }, [player]);
   const busy = job !== null && (job.state === 'queued' || job.state === 'running');
   return (
     <section className="video" aria-labelledby="video-title">
@@ -57,7 +62,8 @@ export function VideoPanel({ pid, player }: { pid: string; player: PathPlayer })
           <input name="video-seconds" type="number" min={0.5} max={600} step={0.5} value={seconds}
                  onChange={(e) => setSeconds(Number(e.target.value))} /></label>
       </div>
-      <button onClick={() => void start()} disabled={busy}>Render video {n >= 2 ? '(camera path)' : '(orbit)'}</button>
+      <button onClick={() => void start()} disabled={busy}>Render video</button>
+      <span className="muted small" role="status" data-keyframes={n}>{n >= 2 ? ` along the path (${n} keyframes)` : ' as an orbit'}</span>
       <ErrorBox message={error} />
       {job ? (
         <div className="video-job" data-state={job.state}>

@@ -140,6 +140,19 @@ export function uploadFile(pid: string, file: File, onProgress: (fraction: numbe
   return { done, abort: () => xhr.abort() };
 }
 
+/** An event's JSON; Python writes NaN (a loss before the first step, say) where JSON has null. */
+function parseEvent(text: string): Record<string, unknown> | null {
+  try {
+    return JSON.parse(text) as Record<string, unknown>;
+  } catch {
+    try {
+      return JSON.parse(text.replace(/\bNaN\b|-?\bInfinity\b/g, 'null')) as Record<string, unknown>;
+    } catch {
+      return null;
+    }
+  }
+}
+
 export type SocketStatus = 'connecting' | 'open' | 'reconnecting' | 'closed';
 
 /**
@@ -177,7 +190,8 @@ export class JobSocket {
         this.onFrame(m.data as Blob, this.lastPreview);
         return;
       }
-      const ev = JSON.parse(m.data) as Record<string, unknown>;
+      const ev = parseEvent(m.data);
+      if (!ev) return;
       const seq = typeof ev.seq === 'number' ? ev.seq : null;
       if (seq !== null) {
         if (seq <= this.lastSeq) return;

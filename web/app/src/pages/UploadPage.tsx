@@ -150,12 +150,14 @@ function ProcessForm({ pid, disabled }: { pid: string; disabled: boolean }) {
           </select>
         </label>
         {FIELDS.map((f) => (
-          <label key={f.name} title={f.hint}><span>{f.label}</span>
-            <input name={f.name} type="number" min={f.min} max={f.max} step="any" value={values[f.name]}
-                   placeholder={f.initial === '' ? 'auto' : undefined} aria-describedby={`hint-${f.name}`}
-                   onChange={(e) => setValues({ ...values, [f.name]: e.target.value })} />
+          <div key={f.name} className="field">
+            <label><span>{f.label}</span>
+              <input name={f.name} type="number" min={f.min} max={f.max} step="any" value={values[f.name]}
+                     placeholder={f.initial === '' ? 'auto' : undefined} aria-describedby={`hint-${f.name}`}
+                     onChange={(e) => setValues({ ...values, [f.name]: e.target.value })} />
+            </label>
             <small id={`hint-${f.name}`} className="muted">{f.hint}</small>
-          </label>
+          </div>
         ))}
       </div>
       <button type="submit" className="primary" disabled={disabled}>Process</button>
