@@ -86,6 +86,12 @@ def test_the_whole_journey(browser, worker_server, shots, shared_datasets, tmp_p
     page.wait_for_function("document.querySelector('.preview-img')?.dataset.width === '192'", timeout=60_000)
     page.wait_for_function("document.querySelector('.preview-img').naturalWidth === 192", timeout=10_000)
     page.screenshot(path=shots / "training-depth.png")
+    # a lost WebSocket reconnects by itself, and frames come again
+    frames = int(page.locator(".preview-img").get_attribute("data-frames"))
+    page.evaluate("window.hnerfJobSocket.drop()")
+    page.get_by_text("connection lost: reconnecting").wait_for(timeout=5_000)
+    page.locator(".conn-open").wait_for(timeout=30_000)
+    page.wait_for_function(f"document.querySelector('.preview-img').dataset.frames > {frames}", timeout=60_000)
     assert "Achieved: previews took" in page.get_by_test_id("achieved").inner_text()
 
     # the pipeline goes on: bake and the orbit video; then the viewer
@@ -181,5 +187,18 @@ def test_the_whole_journey(browser, worker_server, shots, shared_datasets, tmp_p
     finally:
         proc.terminate()
         proc.wait(10)
+    # a job that fails says why and what to do: two photos are too few to pose
+    with srv.client() as c:
+        bad = c.post("/api/projects", json={"title": "too few"}).json()["id"]
+        for p in photos[:2]:
+            assert c.post(f"/api/projects/{bad}/uploads", files=[("files", (p.name, p.read_bytes(), "image/jpeg"))]
+                          ).status_code == 200
+        job = c.post(f"/api/projects/{bad}/jobs", json={"kind": "pipeline", "preset": "tiny", "max_size": 160}).json()
+    page.goto(f"{srv.url}/#/jobs/{job['id']}")
+    alert = page.locator(".error", has_text="The job failed")
+    alert.wait_for(timeout=120_000)
+    text = alert.inner_text()
+    assert job["id"] and len(text) > len("The job failed: ") + 10, text  # the reason, then the advice
+    page.screenshot(path=shots / "job-failed.png")
     assert not page.errors, page.errors
     page.close()

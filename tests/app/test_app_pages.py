@@ -92,3 +92,15 @@ def test_projects_upload_errors_and_empty_states(browser, app_server, shots, tmp
     assert page.evaluate("document.documentElement.scrollWidth <= window.innerWidth + 1")
     assert not page.errors, page.errors
     page.close()
+
+
+def test_no_webgl2_says_so(browser, app_server):
+    with app_server.client() as c:
+        pid = c.post("/api/projects", json={"title": "no gl"}).json()["id"]
+    page = browser.new_page(viewport={"width": 1280, "height": 800})
+    page.add_init_script("""const get = HTMLCanvasElement.prototype.getContext;
+        HTMLCanvasElement.prototype.getContext = function (kind, ...rest) {
+          return kind === 'webgl2' ? null : get.call(this, kind, ...rest); };""")
+    page.goto(f"{app_server.url}/#/projects/{pid}/viewer")
+    page.get_by_role("alert").get_by_text("no WebGL 2").wait_for()
+    page.close()
