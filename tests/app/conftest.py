@@ -17,7 +17,6 @@ from heritage_nerf.viewer.browser import unavailable  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[2]
 SHOTS = Path(os.environ.get("HNERF_APP_SCREENSHOTS", REPO / "tests" / "app" / "screenshots"))
-VIEWPORT = {"width": 1280, "height": 800}
 
 
 def skip_without_browser():
@@ -54,11 +53,3 @@ def app_server(tmp_path_factory):
     srv = Server(tmp_path_factory.mktemp("app") / "data", workers=0, extra=["--max-file-mb", "4"]).start()
     yield srv
     srv.stop()
-
-
-def new_page(browser, url: str):
-    page = browser.new_page(viewport=VIEWPORT, device_scale_factor=1, accept_downloads=True)
-    page.errors = []  # type: ignore[attr-defined]
-    page.on("pageerror", lambda e: page.errors.append(str(e)))
-    page.goto(url)
-    return page

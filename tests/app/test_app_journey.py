@@ -22,7 +22,7 @@ import zipfile
 
 import numpy as np
 import pytest
-from conftest import VIEWPORT, new_page
+from app_helpers import VIEWPORT, new_page
 from PIL import Image
 from server_helpers import Server, free_port
 

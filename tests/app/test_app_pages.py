@@ -9,7 +9,7 @@ from __future__ import annotations
 import io
 
 import numpy as np
-from conftest import new_page
+from app_helpers import new_page
 from PIL import Image
 
 

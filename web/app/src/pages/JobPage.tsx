@@ -147,14 +147,14 @@ export function JobPage({ jid }: { jid: string }) {
         </div>
       ) : null}
       <ErrorBox message={error} />
-      <div className="live">
+      {active || c.ls.length > 0 || frame !== null ? <div className="live">
         <div className="curves">
           <Chart title="Loss" xs={c.ls} ys={c.loss} version={version} color="#f96" />
           <Chart title="PSNR" xs={c.ps} ys={c.psnr} version={version} color="#6cf" unit="dB" />
         </div>
         <PreviewPanel ref={controls} socket={sock} frame={frame} active={active}
                       renderShare={live.renderShare} renderShareTotal={live.renderShareTotal} />
-      </div>
+      </div> : null}
       {job.artifacts.capture_report ? <CaptureReport url={job.artifacts.capture_report} /> : null}
     </section>
   );
