@@ -64,3 +64,17 @@ def test_served_at_root_beside_the_api(tmp_path):
         assert c.get("/assets/app.js").status_code == 200
         assert c.get("/api/health").json()["ok"] is True
         assert c.get("/api/projects").json() == []
+
+
+def test_a_browser_without_the_token_is_sent_to_the_login_page(tmp_path):
+    from fastapi.testclient import TestClient
+
+    from heritage_nerf.server.app import create_app
+    from heritage_nerf.server.config import ServerConfig
+
+    with TestClient(create_app(ServerConfig(data_dir=tmp_path / "data", token="secret-token"))) as c:
+        r = c.get("/", follow_redirects=False)
+        assert r.status_code == 303 and r.headers["location"] == "/login"
+        assert c.get("/api/projects").status_code == 401  # the API still answers 401 with its message
+        assert c.post("/api/login", data={"token": "secret-token"}, follow_redirects=False).status_code == 303
+        assert '<div id="root">' in c.get("/").text  # the cookie now carries the token

@@ -60,6 +60,8 @@ class Guard:
                     await receive()  # the connect message
                     await send({"type": "websocket.close", "code": 4401, "reason": "access token needed"})
                     return
+                if scope["path"] == "/" and scope.get("method") in ("GET", "HEAD"):  # a browser opening the app
+                    return await _redirect(send, "/login")
                 return await _reply(send, 401, NEED_TOKEN)
         if scope["type"] == "http":
             for k, v in scope.get("headers", []):
@@ -74,3 +76,9 @@ async def _reply(send, status: int, detail: str) -> None:
     await send({"type": "http.response.start", "status": status,
                 "headers": [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode())]})
     await send({"type": "http.response.body", "body": body})
+
+
+async def _redirect(send, location: str) -> None:
+    await send({"type": "http.response.start", "status": 303,
+                "headers": [(b"location", location.encode()), (b"content-length", b"0")]})
+    await send({"type": "http.response.body", "body": b""})
