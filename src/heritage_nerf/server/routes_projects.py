@@ -136,6 +136,30 @@ def list_uploads(pid: str, request: Request):
     return {"files": [public_upload(u) for u in platform_of(request).store.uploads(pid)]}
 
 
+@router.get("/projects/{pid}/uploads/{uid}/thumbnail", tags=["uploads"])
+def upload_thumbnail(pid: str, uid: str, request: Request, size: int = 160):
+    """A small JPEG of an uploaded photo (longest side ``size``, 16..512), for the web app's lists."""
+    project_or_404(request, pid)
+    pf = platform_of(request)
+    u = pf.store.upload(uid)
+    if u is None or u["project_id"] != pid:
+        raise HTTPException(404, f"no upload {uid!r} in project {pid!r}: GET /api/projects/{pid}/uploads lists them")
+    if u["kind"] != "image":
+        raise HTTPException(404, f"upload {uid} is a {u['kind']}: only photos have thumbnails")
+    if not 16 <= size <= 512:
+        raise HTTPException(422, "size: the longest side in pixels, 16..512")
+    import io
+
+    from PIL import Image
+
+    with Image.open(pf.cfg.data_dir / u["path"]) as im:
+        im = im.convert("RGB")
+        im.thumbnail((size, size))
+        buf = io.BytesIO()
+        im.save(buf, "JPEG", quality=80)
+    return Response(buf.getvalue(), media_type="image/jpeg", headers={"Cache-Control": "max-age=3600"})
+
+
 # ------------------------------------------------------------------------------ annotations
 def public_annotation(a: dict) -> dict:
     return {"id": a["id"], **a["body"], "created": a["created"], "updated": a["updated"]}

@@ -1,7 +1,7 @@
 /** The capture report (artifact capture_report): registered N of M, the unregistered photos,
  *  the reprojection error and the capture's advice. */
 
-import { api } from './api';
+import { api, thumbnailUrl } from './api';
 import { ErrorBox, useAsync } from './components';
 
 interface Report {
@@ -16,7 +16,7 @@ interface Report {
   [k: string]: unknown;
 }
 
-export function CaptureReport({ url }: { url: string }) {
+export function CaptureReport({ url, pid }: { url: string; pid: string }) {
   const { data, error } = useAsync(() => api<Report>(url), [url]);
   return (
     <section className="report" aria-labelledby="report-title">
@@ -29,7 +29,14 @@ export function CaptureReport({ url }: { url: string }) {
             {data.mean_reprojection_error != null ? `; mean reprojection error ${data.mean_reprojection_error.toFixed(3)} px` : ''}
             {typeof data.points === 'number' ? `; ${data.points} sparse points` : ''}.</p>
           {data.unregistered && data.unregistered.length ? (
-            <p>Not placed: {data.unregistered.join(', ')}</p>
+            <>
+              <p>Not placed ({data.unregistered.length}): these photos share too little with the others.</p>
+              <ul className="gallery" aria-label="Photos the capture could not place">
+                {data.unregistered.map((name) => (
+                  <li key={name}><img src={thumbnailUrl(pid, name.replace(/\.[^.]*$/, ''), 96)} alt={name} title={name} /></li>
+                ))}
+              </ul>
+            </>
           ) : null}
           {data.advice && data.advice.length ? (
             <ul className="advice-list">{data.advice.map((a, i) => <li key={i}>{a}</li>)}</ul>

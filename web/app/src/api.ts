@@ -228,6 +228,10 @@ export class JobSocket {
   }
 }
 
+export function thumbnailUrl(pid: string, uid: string, size = 160): string {
+  return `/api/projects/${pid}/uploads/${uid}/thumbnail?size=${size}`;
+}
+
 export function formatEta(s: number | null | undefined): string {
   if (s == null || !Number.isFinite(s)) return '–';
   if (s < 60) return `${Math.round(s)} s`;

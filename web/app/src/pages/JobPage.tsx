@@ -155,7 +155,7 @@ export function JobPage({ jid }: { jid: string }) {
         <PreviewPanel ref={controls} socket={sock} frame={frame} active={active}
                       renderShare={live.renderShare} renderShareTotal={live.renderShareTotal} />
       </div> : null}
-      {job.artifacts.capture_report ? <CaptureReport url={job.artifacts.capture_report} /> : null}
+      {job.artifacts.capture_report ? <CaptureReport url={job.artifacts.capture_report} pid={job.project_id} /> : null}
     </section>
   );
 }

@@ -1,16 +1,18 @@
 /** Projects: the list (thumbnail, title, state of the latest job) and the create form. */
 
-import { api, emptyMeta, type Job, type Project } from '../api';
+import { api, emptyMeta, thumbnailUrl, type Job, type Project, type UploadRow } from '../api';
 import { ErrorBox, MetaForm, StateBadge, useAsync, when } from '../components';
 import { go } from '../router';
 
 interface Row {
   project: Project;
   latest: Job | null;
+  thumb: string | null;
 }
 
-/** A tile with the title's initial and a colour from the id: there is no photo route to show. */
-function Thumb({ p }: { p: Project }) {
+/** The first photo of the project, or a tile with the title's initial. */
+function Thumb({ p, src }: { p: Project; src: string | null }) {
+  if (src) return <img className="thumb" src={src} alt="" />;
   const hue = parseInt(p.id.slice(0, 4), 16) % 360;
   return (
     <div className="thumb" aria-hidden="true" style={{ background: `hsl(${hue} 35% 35%)` }}>
@@ -23,8 +25,13 @@ export function ProjectsPage() {
   const { data, error } = useAsync(async (): Promise<Row[]> => {
     const projects = await api<Project[]>('/api/projects');
     return Promise.all(projects.reverse().map(async (project) => {
-      const jobs = await api<Job[]>(`/api/projects/${project.id}/jobs`).catch(() => [] as Job[]);
-      return { project, latest: jobs.length ? jobs[jobs.length - 1] : null };
+      const [jobs, ups] = await Promise.all([
+        api<Job[]>(`/api/projects/${project.id}/jobs`).catch(() => [] as Job[]),
+        api<{ files: UploadRow[] }>(`/api/projects/${project.id}/uploads`).catch(() => ({ files: [] as UploadRow[] })),
+      ]);
+      const photo = ups.files.find((f) => f.kind === 'image');
+      return { project, latest: jobs.length ? jobs[jobs.length - 1] : null,
+        thumb: photo ? thumbnailUrl(project.id, photo.id) : null };
     }));
   }, []);
   return (
@@ -44,9 +51,9 @@ export function ProjectsPage() {
       ) : null}
       {data && data.length ? (
         <ul className="project-list" aria-label="Projects">
-          {data.map(({ project: p, latest }) => (
+          {data.map(({ project: p, latest, thumb }) => (
             <li key={p.id} className="project-card">
-              <Thumb p={p} />
+              <Thumb p={p} src={thumb} />
               <div className="grow">
                 <h2><a href={`#/projects/${p.id}`}>{p.title || '(untitled)'}</a></h2>
                 <p className="muted">{[p.object, p.place].filter(Boolean).join(' · ') || 'no description'}</p>

@@ -6,7 +6,7 @@
 
 import { useRef, useState, type DragEvent, type FormEvent } from 'react';
 
-import { api, uploadFile, type Job, type UploadRow } from '../api';
+import { api, thumbnailUrl, uploadFile, type Job, type UploadRow } from '../api';
 import { Bar, ErrorBox, useAsync } from '../components';
 import { go } from '../router';
 
@@ -99,6 +99,13 @@ export function UploadPage({ pid }: { pid: string }) {
         {stored.data ? `${count} file${count === 1 ? '' : 's'} stored in this project` : 'Loading…'}
         {stored.data && count ? ` (${summarise(stored.data.files)})` : ''}
       </p>
+      {stored.data && count ? (
+        <ul className="gallery" aria-label="Stored photos">
+          {stored.data.files.filter((f) => f.kind === 'image').slice(0, 48).map((f) => (
+            <li key={f.id}><img src={thumbnailUrl(pid, f.id, 96)} alt={f.name} title={f.name} loading="lazy" /></li>
+          ))}
+        </ul>
+      ) : null}
       <ProcessForm pid={pid} disabled={busy || count === 0} />
     </section>
   );
