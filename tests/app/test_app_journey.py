@@ -100,6 +100,12 @@ def test_the_whole_journey(browser, worker_server, shots, shared_datasets, tmp_p
         job = c.get(f"/api/jobs/{jid}").json()
         assert job["state"] == "done", job["error"]
         background = c.get(f"/api/projects/{pid}/asset/manifest.json").json()["background"]
+    page.get_by_test_id("registered").wait_for()  # the capture report, with its point view
+    page.locator(".points-box canvas").wait_for()
+    with srv.client() as c:
+        scene = c.get(f"/api/projects/{pid}/scene").json()
+    assert len(scene["points"]) > 10 and len(scene["points"][0]) == 6 and len(scene["cameras"]) >= 3
+    page.locator(".report").scroll_into_view_if_needed()
     page.screenshot(path=shots / "job-done.png")
     page.get_by_role("link", name="Open the viewer").click()
     page.wait_for_function("window.hnerfApp && window.hnerfApp.ready === true", timeout=120_000)

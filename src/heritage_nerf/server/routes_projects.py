@@ -160,6 +160,37 @@ def upload_thumbnail(pid: str, uid: str, request: Request, size: int = 160):
     return Response(buf.getvalue(), media_type="image/jpeg", headers={"Cache-Control": "max-age=3600"})
 
 
+@router.get("/projects/{pid}/scene", tags=["asset"])
+def scene_summary(pid: str, request: Request, max_points: int = 4000):
+    """The latest processed scene, small: a sample of its sparse points (``[x, y, z, r, g, b]``,
+    colours in 0..1) and its cameras (column-major camera-to-world), for the web app's point view
+    and its first preview camera."""
+    import json
+
+    import numpy as np
+
+    project_or_404(request, pid)
+    pf = platform_of(request)
+    art = pf.store.latest_artifact(pid, "scene")
+    if art is None:
+        raise HTTPException(404, "this project has no processed scene yet: run a process (or pipeline) job")
+    d = pf.cfg.data_dir / art["path"]
+    points = []
+    if (d / "sparse_points.npy").is_file():
+        a = np.load(d / "sparse_points.npy")
+        if len(a) > max(1, max_points):
+            a = a[np.linspace(0, len(a) - 1, max(1, max_points)).astype(int)]
+        points = np.round(a.astype(np.float64), 4).tolist()
+    cameras = []
+    for t in sorted(d.rglob("transforms*.json"))[:4]:
+        try:
+            frames = json.loads(t.read_text()).get("frames", [])
+            cameras += [np.asarray(f["transform_matrix"], np.float64).T.reshape(-1).round(6).tolist() for f in frames]
+        except (OSError, ValueError, KeyError, TypeError):
+            continue
+    return {"points": points, "cameras": cameras[:1000]}
+
+
 # ------------------------------------------------------------------------------ annotations
 def public_annotation(a: dict) -> dict:
     return {"id": a["id"], **a["body"], "created": a["created"], "updated": a["updated"]}

@@ -1,8 +1,9 @@
 /** The capture report (artifact capture_report): registered N of M, the unregistered photos,
  *  the reprojection error and the capture's advice. */
 
-import { api, thumbnailUrl } from './api';
+import { api, thumbnailUrl, type SceneSummary } from './api';
 import { ErrorBox, useAsync } from './components';
+import { PointView } from './PointView';
 
 interface Report {
   ok?: boolean;
@@ -16,7 +17,7 @@ interface Report {
   [k: string]: unknown;
 }
 
-export function CaptureReport({ url, pid }: { url: string; pid: string }) {
+export function CaptureReport({ url, pid, scene }: { url: string; pid: string; scene: SceneSummary | null }) {
   const { data, error } = useAsync(() => api<Report>(url), [url]);
   return (
     <section className="report" aria-labelledby="report-title">
@@ -38,6 +39,7 @@ export function CaptureReport({ url, pid }: { url: string; pid: string }) {
               </ul>
             </>
           ) : null}
+          {scene && scene.points.length ? <PointView scene={scene} /> : null}
           {data.advice && data.advice.length ? (
             <ul className="advice-list">{data.advice.map((a, i) => <li key={i}>{a}</li>)}</ul>
           ) : null}

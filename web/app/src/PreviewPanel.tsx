@@ -8,8 +8,8 @@
 
 import { useEffect, useImperativeHandle, useRef, useState, type KeyboardEvent, type MutableRefObject, type Ref } from 'react';
 
-import type { JobSocket } from './api';
-import { DEFAULT_ORBIT, dragOrbit, orbitC2w, zoomOrbit, type Orbit } from './orbit';
+import type { JobSocket, SceneSummary } from './api';
+import { DEFAULT_ORBIT, dragOrbit, orbitC2w, orbitFromCameras, zoomOrbit, type Orbit } from './orbit';
 
 export interface PreviewControls {
   requestNow(): void;
@@ -23,8 +23,9 @@ function pct(x: number | null): string {
   return x === null ? '–' : `${(100 * x).toFixed(1)} %`;
 }
 
-export function PreviewPanel({ ref, socket, frame, active, renderShare, renderShareTotal }: {
+export function PreviewPanel({ ref, socket, frame, active, renderShare, renderShareTotal, scene }: {
   ref: Ref<PreviewControls>;
+  scene: SceneSummary | null;
   socket: MutableRefObject<JobSocket | null>;
   frame: { url: string; ev: Record<string, unknown> | null; n: number } | null;
   active: boolean;
@@ -61,8 +62,18 @@ export function PreviewPanel({ ref, socket, frame, active, renderShare, renderSh
   // a changed control is a new request at once
   useEffect(() => { send(); }, [size, output, model, ratio, active]); // eslint-disable-line react-hooks/exhaustive-deps
   useEffect(() => () => window.clearTimeout(pending.current), []);
+  // once the capture's cameras are known, start from a view like theirs (unless the user moved)
+  const moved = useRef(false);
+  useEffect(() => {
+    if (!scene || moved.current) return;
+    const o = orbitFromCameras(scene.cameras);
+    state.current.orbit = o;
+    setOrbit(o);
+    send();
+  }, [scene]); // eslint-disable-line react-hooks/exhaustive-deps
 
   const move = (o: Orbit) => {
+    moved.current = true;
     state.current.orbit = o;
     setOrbit(o);
     sendSoon();

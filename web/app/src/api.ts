@@ -64,6 +64,12 @@ export interface UploadRow {
   bytes: number;
 }
 
+/** GET /api/projects/{id}/scene: sparse points [x, y, z, r, g, b] and cameras (column-major c2w). */
+export interface SceneSummary {
+  points: number[][];
+  cameras: number[][];
+}
+
 export class ApiError extends Error {
   constructor(readonly status: number, message: string) {
     super(message);

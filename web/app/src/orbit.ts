@@ -45,3 +45,16 @@ export function dragOrbit(o: Orbit, dx: number, dy: number, width: number): Orbi
 export function zoomOrbit(o: Orbit, wheel: number): Orbit {
   return { ...o, distance: Math.max(0.2, Math.min(50, o.distance * Math.exp(wheel * 0.001))) };
 }
+
+/** A first orbit that looks like the capture: the median camera distance from the origin, the
+ *  cameras' mean elevation and the first camera's azimuth. */
+export function orbitFromCameras(cams: number[][], base: Orbit = DEFAULT_ORBIT): Orbit {
+  const pos = cams.filter((m) => m.length === 16).map((m): V3 => [m[12], m[13], m[14]]);
+  if (!pos.length) return base;
+  const dist = pos.map((p) => Math.hypot(p[0], p[1], p[2])).sort((a, b) => a - b);
+  const d = dist[Math.floor(dist.length / 2)];
+  if (!(d > 1e-6)) return base;
+  const el = pos.reduce((a, p) => a + Math.asin(Math.max(-1, Math.min(1, p[2] / (Math.hypot(p[0], p[1], p[2]) || 1)))), 0) / pos.length;
+  const az = Math.atan2(pos[0][1], pos[0][0]);
+  return { ...base, distance: d, elevation: (el * 180) / Math.PI, azimuth: (az * 180) / Math.PI, target: [0, 0, 0] };
+}

@@ -7,7 +7,7 @@
 
 import { useEffect, useRef, useState } from 'react';
 
-import { api, formatEta, JobSocket, type Job, type SocketStatus } from '../api';
+import { api, formatEta, JobSocket, type Job, type SceneSummary, type SocketStatus } from '../api';
 import { Chart } from '../Chart';
 import { Bar, ErrorBox, StateBadge } from '../components';
 import { CaptureReport } from '../CaptureReport';
@@ -93,6 +93,22 @@ export function JobPage({ jid }: { jid: string }) {
     return () => s.close();
   }, [jid]);
 
+  // the processed scene (sparse points, cameras): for the report's point view and the first preview camera
+  const [scene, setScene] = useState<SceneSummary | null>(null);
+  const [tries, setTries] = useState(0);
+  const pidOf = job?.project_id;
+  const stageNow = job?.progress?.stage ?? 'process'; // "process: features", "train", ...
+  const captured = Boolean(job?.artifacts.capture_report) || !stageNow.startsWith('process');
+  useEffect(() => {
+    if (!pidOf || !captured || scene || tries > 5) return;
+    let alive = true;
+    let t: number | undefined;
+    api<SceneSummary>(`/api/projects/${pidOf}/scene`)
+      .then((s) => { if (alive) setScene(s); })
+      .catch(() => { if (alive) t = window.setTimeout(() => setTries((n) => n + 1), 3000); });
+    return () => { alive = false; window.clearTimeout(t); };
+  }, [pidOf, captured, scene, tries]);
+
   const cancel = async () => {
     try {
       setJob(await api<Job>(`/api/jobs/${jid}/cancel`, { method: 'POST' }));
@@ -137,7 +153,7 @@ export function JobPage({ jid }: { jid: string }) {
       <Bar fraction={p.fraction ?? 0} label="overall progress" />
       {job.state === 'failed' ? (
         <ErrorBox message={`The job failed${p.stage ? ` during ${p.stage}` : ''}: ${job.error ?? 'no reason given'}`}
-                  advice={ADVICE[p.stage ?? job.kind] ?? 'Start the job again from the project page.'} />
+                  advice={ADVICE[(p.stage ?? job.kind).split(':')[0]] ?? 'Start the job again from the project page.'} />
       ) : null}
       {job.state === 'cancelled' ? <p className="notice">The job was cancelled. Start it again from the <a href={`#/projects/${job.project_id}/upload`}>upload page</a>.</p> : null}
       {job.state === 'done' ? (
@@ -153,9 +169,9 @@ export function JobPage({ jid }: { jid: string }) {
           <Chart title="PSNR" xs={c.ps} ys={c.psnr} version={version} color="#6cf" unit="dB" />
         </div>
         <PreviewPanel ref={controls} socket={sock} frame={frame} active={active}
-                      renderShare={live.renderShare} renderShareTotal={live.renderShareTotal} />
+                      renderShare={live.renderShare} renderShareTotal={live.renderShareTotal} scene={scene} />
       </div> : null}
-      {job.artifacts.capture_report ? <CaptureReport url={job.artifacts.capture_report} pid={job.project_id} /> : null}
+      {job.artifacts.capture_report ? <CaptureReport url={job.artifacts.capture_report} pid={job.project_id} scene={scene} /> : null}
     </section>
   );
 }
