@@ -93,6 +93,11 @@ def test_the_whole_journey(browser, worker_server, shots, shared_datasets, tmp_p
     page.locator(".conn-open").wait_for(timeout=30_000)
     page.wait_for_function(f"document.querySelector('.preview-img').dataset.frames > {frames}", timeout=60_000)
     assert "Achieved: previews took" in page.get_by_test_id("achieved").inner_text()
+    # the viewer of a project whose model is still being made says so
+    other = new_page(browser, f"{srv.url}/#/projects/{pid}/viewer")
+    other.get_by_text("The model is still being made").wait_for(timeout=30_000)
+    other.screenshot(path=shots / "viewer-baking.png")
+    other.close()
 
     # the pipeline goes on: bake and the orbit video; then the viewer
     page.get_by_role("link", name="Open the viewer").wait_for(timeout=600_000)

@@ -87,6 +87,8 @@ def test_projects_upload_errors_and_empty_states(browser, app_server, shots, tmp
         r = c.get(f"/api/projects/{pid}/uploads/{uid}/thumbnail", params={"size": 48})
         assert r.headers["content-type"] == "image/jpeg" and max(Image.open(io.BytesIO(r.content)).size) == 48
         assert c.get(f"/api/projects/{pid}/uploads/0123456789abcdef/thumbnail").status_code == 404
+        r = c.get(f"/api/projects/{pid}/scene")
+        assert r.status_code == 404 and "process" in r.json()["detail"]  # nothing processed yet
     page.goto(f"{app_server.url}/#/projects/{pid}/viewer")
     page.get_by_text("This project has no model yet").wait_for()
     page.goto(f"{app_server.url}/#/jobs/0000000000000000")

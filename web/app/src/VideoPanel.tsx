@@ -49,8 +49,8 @@ export function VideoPanel({ pid, player }: { pid: string; player: PathPlayer })
   return (
     <section className="video" aria-labelledby="video-title">
       <h2 id="video-title">Render video</h2>
-      <p className="muted small">Along the camera path (add two keyframes or more with "+ Keyframe"; its duration
-        is the path's), or else an orbit of the length below.</p>
+      <p className="muted small">Along the camera path (two keyframes or more, "+ Keyframe"; its duration is the
+        path's, the size and fps are these), or else an orbit of the length below.</p>
       <div className="row">
         <label className="inline"><span>Size</span>
           <select name="video-size" value={size} onChange={(e) => setSize(Number(e.target.value))}>
