@@ -65,7 +65,7 @@ def test_the_whole_journey(browser, worker_server, shots, shared_datasets, tmp_p
     page.locator(f'[data-uploaded="{len(photos)}"]').wait_for(timeout=120_000)
     assert page.locator("li.upload-done").count() == len(photos)
     for name, value in {"downscale": "2", "bake_views": "0", "max_size": "320", "max_features": "2048",
-                        "video_size": "64", "steps": "1000", "minutes": "1"}.items():
+                        "video_size": "64", "steps": "1500", "minutes": "1.5"}.items():
         page.locator(f'input[name="{name}"]').fill(value)
     page.locator('select[name="preset"]').select_option("tiny")
     page.screenshot(path=shots / "journey-upload.png")

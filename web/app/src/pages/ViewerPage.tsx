@@ -96,6 +96,7 @@ export function ViewerPage({ pid }: { pid: string }) {
         if (!alive || !box.current) return;
         viewer = new Viewer(box.current, { up: [0, 0, 1] });
         viewer.setAsset(asset);
+        viewer.controls.listenToKeyEvents(box.current); // arrow keys pan when the view has the focus
         const player = new PathPlayer(viewer);
         new PathPanel(box.current, viewer, player);
         ro = new ResizeObserver(() => viewer?.resize());
@@ -147,7 +148,8 @@ export function ViewerPage({ pid }: { pid: string }) {
           <Bar fraction={phase.fraction} label="model download" /></div>
       ) : null}
       <div className="viewer-layout">
-        <div className="viewer-box" ref={box} aria-label="3D view of the model: drag to orbit, right-drag to pan, wheel to zoom"
+        <div className="viewer-box" ref={box} tabIndex={0}
+             aria-label="3D view of the model: drag to orbit, right-drag or the arrow keys to pan, wheel to zoom"
              role="application" data-ready={phase.kind === 'ready' ? '1' : '0'} />
         {embedded ? (
           <aside className="side">
