@@ -33,8 +33,10 @@ def shots() -> Path:
     return SHOTS
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def browser():
+    """Module-scoped: Playwright's sync API allows one instance at a time, and the viewer and export
+    tests start their own."""
     skip_without_browser()
     from playwright.sync_api import sync_playwright
 
