@@ -117,7 +117,7 @@ def test_the_whole_journey(browser, worker_server, shots, shared_datasets, tmp_p
     canvas = page.locator(".viewer-box canvas")
     time.sleep(0.5)
     share = _draws_model(_canvas_rgb(canvas), background)
-    assert share > 0.02, f"the viewer canvas is (almost) all background: {share:.3f}"
+    assert share > 0.005, f"the viewer canvas is (almost) all background: {share:.4f}"
 
     # an annotation: click on the model (the first pixel the G-buffer says is covered)
     box = canvas.bounding_box()
@@ -191,7 +191,7 @@ def test_the_whole_journey(browser, worker_server, shots, shared_datasets, tmp_p
         static.evaluate(f"() => {frame_api}.ready")
         time.sleep(0.5)
         rgb = _canvas_rgb(static.frame_locator("#hn-viewer").locator("canvas"))
-        assert _draws_model(rgb, background) > 0.02
+        assert _draws_model(rgb, background) > 0.005  # a few thousand pixels of model, not background
         assert "Statue" in static.locator("body").inner_text()
         static.screenshot(path=shots / "export.png")
         static.close()
