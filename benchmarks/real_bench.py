@@ -19,7 +19,8 @@ Scenes (``../shared/datasets``; skipped with a note when absent):
 
 Usage::
 
-    .venv/bin/python benchmarks/real_bench.py [--minutes 10] [--scenes fox,fern,...] [--quick]
+    .venv/bin/python benchmarks/real_bench.py [--minutes 10 | --minutes fox=10,kitchen=3] [--scenes fox,fern,...]
+                                              [--quick]
 """
 
 from __future__ import annotations
@@ -43,6 +44,7 @@ from results import update_section  # noqa: E402
 
 SHARED = Path(os.environ.get("HNERF_SHARED", REPO.parent / "shared")) / "datasets"
 SCENES_DIR = REPO / "runs" / "bench-scenes"
+STORE = REPO / "benchmarks" / "real_results.json"  # the latest row of each scene: the table is built from all
 FIGURES = REPO / "benchmarks" / "figures"
 ALL = ["fox", "fern", "kitchen", "kitchen-nodepth", "sceaux", "lego"]
 
@@ -144,20 +146,23 @@ def table(rows: list[dict], device: str, skipped: list[str]) -> str:
 
 def main() -> int:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--minutes", type=float, default=10.0)
+    ap.add_argument("--minutes", default="10",
+                    help="budget per scene: one number, or scene=minutes pairs (fox=10,kitchen=3); default 10")
     ap.add_argument("--scenes", default=",".join(ALL))
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--quick", action="store_true", help="1 minute per scene (a smoke run)")
     ap.add_argument("--one", help=argparse.SUPPRESS)
     ap.add_argument("--no-write", action="store_true", help="print only")
     args = ap.parse_args()
-    minutes = 1.0 if args.quick else args.minutes
+    budgets = dict(kv.split("=") for kv in args.minutes.split(",") if "=" in kv)
+    default = 10.0 if budgets else float(args.minutes)
     if args.one:
-        print(json.dumps(one(args.one, minutes, args.device)))
+        print(json.dumps(one(args.one, 1.0 if args.quick else float(args.minutes), args.device)))
         return 0
     rows, skipped = [], []
     for name in args.scenes.split(","):
         t0 = time.time()
+        minutes = 1.0 if args.quick else float(budgets.get(name, default))
         out = subprocess.run([sys.executable, __file__, "--one", name, "--minutes", str(minutes),
                               "--device", args.device], capture_output=True, text=True)
         if out.returncode != 0:
@@ -167,10 +172,16 @@ def main() -> int:
             continue
         rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
         print(json.dumps(rows[-1]), f"({time.time() - t0:.0f} s)", flush=True)
-    md = table(rows, args.device, skipped)
+    if args.no_write:
+        print(table(rows, args.device, skipped))
+        return 0
+    store = json.loads(STORE.read_text()) if STORE.exists() else {}
+    store.update({r["scene"]: r for r in rows})
+    STORE.write_text(json.dumps(store, indent=1) + "\n")
+    ordered = [store[k] for k in ALL if k in store]
+    md = table(ordered, args.device, skipped)
     print(md)
-    if not args.no_write and rows:
-        update_section("real", md, title="Real captures (held-out views)")
+    update_section("real", md, title="Real captures (held-out views)")
     return 0
 
 
