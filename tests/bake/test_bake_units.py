@@ -99,7 +99,12 @@ def test_texel_points_are_the_models():
     m = _model()
     n = m.res
     g = torch.Generator().manual_seed(0)
-    qt = torch.randint(0, 2 * 3 * n ** 3, (500,), generator=g)
+    # valid quads only (c_u, c_v <= N-2): an invalid one names corner cells outside the grid, whose
+    # offsets would be read from beyond the table (a different answer on every run)
+    axis = torch.randint(0, 3, (500,), generator=g)
+    c = torch.randint(0, n - 1, (500, 3), generator=g)
+    c[torch.arange(500), axis] = torch.randint(0, n, (500,), generator=g)
+    qt = 2 * (axis * n ** 3 + quads.flat_index(c, n)) + torch.randint(0, 2, (500,), generator=g)
     b1, b2 = torch.rand(500, generator=g), torch.rand(500, generator=g)
     want_cell, want_frac = m._texel_points(qt, b1, b2)
     s, t = snap(*quads.quad_st(qt % 2, b1, b2), m.cfg.patch)
