@@ -1,0 +1,83 @@
+"""The paper-tables harness (benchmarks/paper_tables.py): its arithmetic, its tables, a tiny run."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(REPO / "benchmarks"))
+
+import paper_report  # noqa: E402
+
+
+def test_time_to_reach_interpolates_between_snapshots():
+    curve = [(10.0, 12.0, 0.0), (20.0, 16.0, 0.0), (30.0, 20.0, 0.0)]
+    assert paper_report.time_to_reach(curve, 18.0) == pytest.approx(25.0)  # halfway from 16 to 20
+    assert paper_report.time_to_reach(curve, 16.0) == pytest.approx(20.0)
+    assert paper_report.time_to_reach(curve, 11.0) == 10.0  # already above at the first snapshot
+    assert paper_report.time_to_reach(curve, 20.5) is None
+    assert paper_report.time_to_reach([(5.0, 14.0), (15.0, 13.0), (25.0, 15.0)], 14.5) == pytest.approx(22.5)
+
+
+def _row(region, system, psnr, t=180.0, **kw):
+    return {"region": region, "system": system, "psnr": psnr, "ssim": 0.5, "lpips": 0.4, "train_s": t,
+            "steps": 100, "minutes": 3.0, "curve": [(10.0, psnr - 4), (t, psnr)], **kw}
+
+
+def test_tables_have_a_row_per_system_and_region_and_say_why_a_peer_did_not_run():
+    rows = [_row("kitchen-a", "ours-depth", 20.0, depth_rmse_m=0.1234, continuous_psnr=19.0),
+            _row("kitchen-b", "ours-depth", 22.0),
+            _row("kitchen-a", "vanilla-nerf", 17.0),
+            _row("kitchen-b", "vanilla-nerf", 17.5),
+            {"region": "kitchen-a", "system": "nerfacto", "minutes": 3.0, "error": "PeerUnavailable: no venv"}]
+    md = paper_report.markdown(rows, "test machine", 3.0, 4)
+    t1 = md.split("**Table 1**")[1].split("**Table 2**")[0]
+    lines = [ln for ln in t1.splitlines() if ln.startswith("| ") and "method" not in ln]
+    assert len(lines) == 3  # NeRF, nerfacto, ours-depth (systems without rows are left out)
+    ours = next(ln for ln in lines if ln.startswith("| ours, sensor depth"))
+    cells = [c.strip() for c in ours.strip("|").split("|")]
+    assert cells[1] == "21.00" and cells[3] == "0.400" and cells[4] == "3.0 min" and cells[5] == "31.68 / 0.956 / 0.194"
+    assert "not run: PeerUnavailable: no venv" in next(ln for ln in lines if ln.startswith("| nerfacto"))
+    t2 = md.split("**Table 2**")[1].split("**Table 3**")[0]
+    assert len([ln for ln in t2.splitlines() if ln.startswith("| kitchen-")]) == 5
+    assert "| 0.123 |" in t2
+    t3 = md.split("**Table 3**")[1]
+    a = next(ln for ln in t3.splitlines() if ln.startswith("| kitchen-a"))
+    # NeRF ends at 17.0; ours goes 16 -> 20 between 10 s and 180 s: reaches 17 at 10 + 170/4 s
+    assert "52 s" in a and "0.29" in a
+    b = next(ln for ln in t3.splitlines() if ln.startswith("| kitchen-b"))
+    assert "≤ 10 s (first snapshot)" in b and "≤ 0.06" in b  # ours is at 18 dB by its first snapshot
+
+
+@pytest.mark.shared_data
+def test_a_tiny_run_writes_every_table(shared_datasets, tmp_path, monkeypatch):
+    """Two of ours for a few steps on one real region, and a peer whose environment is missing."""
+    import paper_tables
+
+    monkeypatch.setenv("HNERF_PEERS", str(tmp_path / "no-peers"))
+    monkeypatch.setenv("HNERF_PEERS_NO_INSTALL", "1")
+    results, store, fig = tmp_path / "results.md", tmp_path / "store.json", tmp_path / "fig.png"
+    rc = paper_tables.main(["--regions", "kitchen-a", "--systems", "ours-depth,ours-nodepth,nerfacto",
+                            "--preset", "tiny", "--steps", "12", "--work", str(tmp_path / "work"),
+                            "--store", str(store), "--results", str(results), "--figure", str(fig)])
+    assert rc == 0
+    rows = json.loads(store.read_text())
+    assert set(rows) == {"kitchen-a/ours-depth", "kitchen-a/ours-nodepth", "kitchen-a/nerfacto"}
+    for key in ("kitchen-a/ours-depth", "kitchen-a/ours-nodepth"):
+        r = rows[key]
+        assert r["steps"] == 12 and r["views"] == 3 and math.isfinite(r["psnr"]) and r["depth_rmse_m"] > 0
+        assert r["curve"] and r["curve"][-1][0] == pytest.approx(r["train_s"], abs=1e-3)
+    assert "not installed" in rows["kitchen-a/nerfacto"]["error"]
+    md = results.read_text()
+    for part in ("**Table 1**", "**Table 2**", "**Table 3**", "| ours, no depth |", "not run:"):
+        assert part in md
+    assert fig.stat().st_size > 1000
+    # the held-out frames are the region's positions 2, 5 and 8, by name
+    sensor = json.loads((tmp_path / "work" / "kitchen-a" / "sensor" / "transforms.json").read_text())
+    assert sensor["test_filenames"] == [f"images/frame-0000{k}0.png" for k in (2, 5, 8)]
+    assert len(sensor["train_filenames"]) == 7
