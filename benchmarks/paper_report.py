@@ -101,35 +101,44 @@ def markdown(rows: list[dict], machine: str, minutes: float, downscale: int, fig
             out.append(f"| {g} | {NAMES[s]} | {_fmt(r['psnr'])} | {_fmt(r['ssim'], 3)} | {_fmt(r['lpips'], 3)} | "
                        f"{_fmt(r.get('continuous_psnr'))} | {_fmt(r.get('depth_rmse_m'), 3)} | {r['steps']} | "
                        f"{_fmt(r.get('peak_gb'), 1)} GB |")
-    out += ["", "**Table 3** — time to quality: the training time ours (sensor depth, binary model; "
-            "snapshots every 10 s) needs to reach the final PSNR of the NeRF baseline, against the NeRF "
-            "baseline's own training time. The paper reports about 20 % less time than NeRF (ratio ≈ 0.8).", "",
-            "| region | NeRF final PSNR | NeRF time | ours reaches it at | ratio | ours at the same budget |",
-            "|---|---|---|---|---|---|"]
+    out += ["", "**Table 3** — time to quality: the shortest training budget with which ours (sensor depth, "
+            "binary model as shipped, the whole schedule run in that budget) reaches the final PSNR of the NeRF "
+            "baseline, tried at 15, 30, 60 and 120 s, against the NeRF baseline's own training time. The paper "
+            "reports about 20 % less time than NeRF (ratio ≈ 0.8).", "",
+            "| region | NeRF final PSNR | NeRF time | ours reaches it in | its PSNR | ratio | ours at NeRF's budget |",
+            "|---|---|---|---|---|---|---|"]
     for g in regions:
-        base, ours = by.get((g, BASELINE)), by.get((g, "ours-depth"))
-        if not base or not ours or "error" in base or "error" in ours:
-            out.append(f"| {g} | – | – | – | – | needs both the NeRF baseline and ours-depth |")
+        base, ours, ttq = by.get((g, BASELINE)), by.get((g, "ours-depth")), by.get((g, "ours-ttq"))
+        if not base or "error" in base:
+            out.append(f"| {g} | – | – | – | – | – | needs the NeRF baseline's row |")
             continue
-        t = time_to_reach(ours["curve"], base["psnr"])
-        first = ours["curve"][0][0] if ours["curve"] else None
-        reach = "not within the budget" if t is None else (f"≤ {t:.0f} s (first snapshot)" if t == first
-                                                              else f"{t:.0f} s")
-        ratio = "–" if t is None else (f"≤ {t / base['train_s']:.2f}" if t == first else f"{t / base['train_s']:.2f}")
-        out.append(f"| {g} | {_fmt(base['psnr'])} | {base['train_s']:.0f} s | {reach} | {ratio} | "
-                   f"{_fmt(ours['psnr'])} dB |")
+        at_budget = _fmt(ours["psnr"]) + " dB" if ours and "error" not in ours else "–"
+        if not ttq or "error" in ttq:
+            why = ttq["error"] if ttq else "not run"
+            out.append(f"| {g} | {_fmt(base['psnr'])} | {base['train_s']:.0f} s | {why} | – | – | {at_budget} |")
+            continue
+        if ttq.get("reached_s") is None:
+            tried = ", ".join(f"{b:g} s: {p:.2f}" for b, p, _ in ttq["ladder"])
+            out.append(f"| {g} | {_fmt(base['psnr'])} | {base['train_s']:.0f} s | not within 120 s ({tried}) | – | – "
+                       f"| {at_budget} |")
+            continue
+        b, p, t = ttq["ladder"][-1]
+        out.append(f"| {g} | {_fmt(base['psnr'])} | {base['train_s']:.0f} s | {t:.0f} s | {p:.2f} | "
+                   f"{t / base['train_s']:.2f} | {at_budget} |")
     if figure is not None:
         out += ["", f"![test PSNR against training time](figures/{figure.name})", "",
-                "Test PSNR against training time on one region (ours: binary model of snapshots taken during "
-                "the run, so early points belong to a schedule still in its continuous stage; peers: renders at "
-                "a quarter, half and three quarters of the budget and at the end)."]
+                "Held-out PSNR against training time on one region. Ours with sensor depth: the binary and the "
+                "continuous model of snapshots taken every 10 s of one 3-minute run (its binary model trains "
+                "only from the second stage on, so its early points are not what a shorter run ships: Table 3 "
+                "times whole short runs instead); the other two of ours: their final models. Peers: renders "
+                "during their runs (NeRF at half its budget, nerfacto at quarters) and at the end."]
     return "\n".join(out)
 
 
 def plot(rows: list[dict], region: str, path: Path) -> Path | None:
     """PNG of test PSNR against training seconds for every system on ``region``."""
     curves = [(r["system"], r["curve"]) for r in rows
-              if r.get("region") == region and "error" not in r and r.get("curve")]
+              if r.get("region") == region and "error" not in r and r.get("curve") and r["system"] in NAMES]
     if not curves:
         return None
     import matplotlib
@@ -139,7 +148,11 @@ def plot(rows: list[dict], region: str, path: Path) -> Path | None:
 
     fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=120)
     for system, curve in sorted(curves, key=lambda c: ORDER.index(c[0])):
-        ax.plot([c[0] for c in curve], [c[1] for c in curve], marker="o", ms=3, label=NAMES[system])
+        line, = ax.plot([c[0] for c in curve], [c[1] for c in curve], marker="o", ms=3,
+                        label=NAMES[system] + (" (binary)" if system.startswith("ours") else ""))
+        if system == "ours-depth" and len(curve) > 1 and len(curve[0]) > 2:
+            ax.plot([c[0] for c in curve], [c[2] for c in curve], ls="--", color=line.get_color(),
+                    label=NAMES[system] + " (continuous)")
     ax.set_xlabel("training time (s)")
     ax.set_ylabel("held-out PSNR (dB)")
     ax.set_title(f"7-Scenes redkitchen, region {region}: 7 views train, 3 held out")

@@ -45,7 +45,8 @@ import paper_data  # noqa: E402
 import paper_report  # noqa: E402
 
 DOWNSCALE = 4  # 640x480 -> 160x120: the paper's 484x648 costs ~16x the render time of the peers here
-SNAPSHOT_S = 10.0  # our run is copied every this many training seconds for the PSNR-time curve
+SNAPSHOT_S = 10.0  # ours-depth on CURVE_REGION is copied every this many training seconds (the plot)
+LADDER_S = (15.0, 30.0, 60.0, 120.0)  # budgets of the time-to-quality runs (Table 3)
 CURVE_REGION = "kitchen-a"  # the peers render at extra times on this region only (for the plot)
 OURS = {  # system -> (scene folder of the region, training overrides)
     "ours-depth": ("sensor", {}),
@@ -53,16 +54,19 @@ OURS = {  # system -> (scene folder of the region, training overrides)
     "ours-sfm": ("sfm", {}),
 }
 PEERS = ("vanilla-nerf", "nerfacto")
-SYSTEMS = (*PEERS, *OURS)
+TTQ = "ours-ttq"  # time to quality: needs the NeRF baseline's row of the same region first
+SYSTEMS = (*PEERS, *OURS, TTQ)
 
 
 # ---------------------------------------------------------------------------------------- ours
 def run_ours(scene_dir: Path, work: Path, minutes: float, overrides: dict, preset: str = "fast",
-             steps: int | None = None, snapshot_s: float = SNAPSHOT_S) -> dict:
+             steps: int | None = None, snapshot_s: float | None = SNAPSHOT_S, with_lpips: bool = True) -> dict:
     """Train our model on a region (kind room, wall-clock budget), evaluate it and its snapshots.
 
     Returns the cell's row: final binary / continuous metrics, depth RMSE in metres (scenes with
-    sensor depth), ``curve`` ``[(train seconds, binary PSNR, continuous PSNR)]``, steps, time."""
+    sensor depth), ``curve`` ``[(train seconds, binary PSNR, continuous PSNR)]`` (snapshots every
+    ``snapshot_s`` training seconds; None: the final point only -- each snapshot costs a render of
+    every held-out view), steps, time."""
     from heritage_nerf.eval.run_eval import evaluate_run
     from heritage_nerf.training import events as ev
     from heritage_nerf.training import train
@@ -75,9 +79,10 @@ def run_ours(scene_dir: Path, work: Path, minutes: float, overrides: dict, prese
         if isinstance(e, ev.CheckpointSaved):
             shutil.copytree(run, snaps / f"{e.step:07d}")
 
+    every = snapshot_s / 60.0 if snapshot_s else 1e9
     res = train(scene_dir, run, preset=preset, minutes=minutes, steps=steps, downscale=DOWNSCALE, device="cpu",
-                kind="room", sink=sink, overrides={**overrides, "checkpoint_minutes": snapshot_s / 60.0})
-    final = evaluate_run(run, device="cpu")
+                kind="room", sink=sink, overrides={**overrides, "checkpoint_minutes": every})
+    final = evaluate_run(run, device="cpu", with_lpips=with_lpips)
     curve = []
     for snap in sorted(snaps.iterdir()):
         e = evaluate_run(snap, device="cpu", with_lpips=False)
@@ -85,13 +90,30 @@ def run_ours(scene_dir: Path, work: Path, minutes: float, overrides: dict, prese
     curve.append((final["train_seconds"], final["binary"]["psnr"], final["continuous"]["psnr"]))
     curve = sorted({round(t, 3): (t, b, c) for t, b, c in curve}.values())
     metres = 1.0 / json.loads((scene_dir / "transforms.json").read_text()).get("depth_scale", float("nan"))
-    row = {"psnr": final["binary"]["psnr"], "ssim": final["binary"]["ssim"], "lpips": final["binary"]["lpips"],
+    row = {"psnr": final["binary"]["psnr"], "ssim": final["binary"]["ssim"], "lpips": final["binary"].get("lpips"),
            "continuous_psnr": final["continuous"]["psnr"], "steps": res["step"], "train_s": res["elapsed"],
            "curve": curve, "views": final["views"]}
     if "depth_rmse" in final["binary"]:
         row["depth_rmse_m"] = final["binary"]["depth_rmse"] * metres
     shutil.rmtree(snaps, ignore_errors=True)
     return row
+
+
+def run_ladder(scene_dir: Path, work: Path, target: float, budgets_s=LADDER_S, preset: str = "fast",
+               steps: int | None = None) -> dict:
+    """Time to quality: whole runs of ours (sensor depth) with growing budgets until one's binary
+    model reaches ``target`` PSNR. A snapshot mid-run would understate a short run (its schedule is
+    set by its full budget: the binary model trains only in the later stages), so each budget is a
+    run of its own. Returns ``{"ladder": [(budget s, binary PSNR, train s)], "reached_s"}``."""
+    ladder, reached = [], None
+    for b in budgets_s:
+        r = run_ours(scene_dir, work / f"b{b:g}", b / 60.0, {}, preset=preset, steps=steps, snapshot_s=None,
+                     with_lpips=False)
+        ladder.append((b, r["psnr"], r["train_s"]))
+        if r["psnr"] >= target:
+            reached = r["train_s"]
+            break
+    return {"ladder": ladder, "reached_s": reached, "target": target}
 
 
 # --------------------------------------------------------------------------------------- peers
@@ -139,10 +161,16 @@ def cell(region: str, system: str, args) -> dict:
     root = Path(args.work)
     sensor = paper_data.build_sensor(region, root)
     work = root / region / system
-    if system in OURS:
+    if system == TTQ:
+        if args.target is None:
+            raise RuntimeError(f"no NeRF baseline result for {region} yet: run vanilla-nerf first")
+        row = run_ladder(sensor, work, args.target, preset=args.preset, steps=args.steps)
+    elif system in OURS:
         folder, overrides = OURS[system]
         scene = sensor if folder == "sensor" else paper_data.build_sfm(region, root)
-        row = run_ours(scene, work, args.minutes, dict(overrides), preset=args.preset, steps=args.steps)
+        snap = SNAPSHOT_S if (system == "ours-depth" and region == CURVE_REGION) else None
+        row = run_ours(scene, work, args.minutes, dict(overrides), preset=args.preset, steps=args.steps,
+                       snapshot_s=snap)
     else:
         ns_scene = paper_data.build_nerfstudio(sensor, DOWNSCALE)
         budget = 60.0 * args.minutes
@@ -183,6 +211,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--store", default=str(HERE / "paper_results.json"))
     ap.add_argument("--results", default=str(HERE / "results.md"), help="markdown file to write the section into")
     ap.add_argument("--figure", default=str(HERE / "figures" / "paper_psnr_time.png"))
+    ap.add_argument("--target", type=float, help=argparse.SUPPRESS)  # a ladder cell's PSNR to reach
     ap.add_argument("--report-only", action="store_true", help="rebuild the tables from --store, run nothing")
     ap.add_argument("--cell", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
@@ -207,6 +236,9 @@ def main(argv: list[str] | None = None) -> int:
                "--preset", args.preset, "--seed", str(args.seed), "--work", args.work]
         if args.steps:
             cmd += ["--steps", str(args.steps)]
+        base = store.get(f"{region}/vanilla-nerf", {})
+        if system == TTQ and "psnr" in base:
+            cmd += ["--target", str(base["psnr"])]
         out = subprocess.run(cmd, capture_output=True, text=True)
         if out.returncode != 0:
             lines = [ln for ln in out.stderr.strip().splitlines() if ln.strip()] or ["?"]
