@@ -79,3 +79,25 @@ def test_sub_rays_carry_their_pixels_depth():
     zp = z.reshape(32, 4)
     assert torch.allclose(zp, zp[:, :1].expand(32, 4), atol=1e-5)
     assert bool(((zp[:, 0] - 2.5).abs() < 1e-5).logical_or((zp[:, 0] - 4.0).abs() < 1e-5).all())
+
+
+def _joint_step_with_depth(depth_weight_binary: float):
+    scene = _scene()
+    scene.depths = torch.full((2, 4, 4), 2.5)
+    cfg = TrainConfig(model=ModelConfig(resolution=4, feature_dim=4, hidden=8), steps=10, carve_resolution=0,
+                      stage1_end=0.0, stage2_end=1.0, supersample_joint=True, min_rays=64, max_rays=64,
+                      depth_weight=1.0, depth_weight_binary=depth_weight_binary)
+    tr = Trainer(scene, cfg, "cpu")
+    tr.step = 1  # w > 0
+    return tr.train_step()
+
+
+def test_joint_step_puts_the_depth_loss_on_the_binary_depth_too():
+    torch.manual_seed(0)
+    on = _joint_step_with_depth(1.0)
+    assert on["stage"] == 2 and torch.isfinite(torch.tensor(on["loss"]))
+    # per pixel (16 pixels of 2x2 sub-rays): an error against the 2.5 map, not a shape broadcast
+    assert 0 < on["extra"]["depth_rmse_binary"] < 10
+    torch.manual_seed(0)
+    off = _joint_step_with_depth(0.0)
+    assert "depth_rmse_binary" not in off["extra"] and off["loss"] < on["loss"]

@@ -84,8 +84,16 @@ class TrainConfig:
     """Adam learning rate of the colour corrections."""
     sparsity_weight: float = 1e-4
     """L1 on hit opacities, against floaters."""
-    depth_weight: float = 0.004
-    """Weight of the depth loss when the scene has depth (per squared world unit)."""
+    depth_weight: float = 0.02
+    """Weight of the depth loss when the scene has depth (per squared world unit). 7-Scenes
+    kitchen region, 7 views, 1000 steps (benchmarks/paper_tables.py's scene): 0.004 -> 0.02 took
+    held-out binary PSNR 20.9 -> 21.6 dB, SSIM 0.64 -> 0.71."""
+    depth_weight_binary: float = 1.0
+    """In the joint stage, the depth loss also on the binary model's depth (its first opaque
+    hit, through the straight-through opacity), relative to ``depth_weight`` and phased in like
+    the binary loss: the continuous model can hide faint floaters in front of a surface that
+    binarisation then turns into the first opaque hit. Same scene: held-out binary depth RMSE
+    0.38 -> 0.20 world units at the same PSNR (21.6 / 21.5 dB)."""
     occ_threshold: float = 0.01
     """Cells whose max opacity falls below this are skipped while opacity trains."""
     occ_threshold_binary: float = 0.2

@@ -255,6 +255,14 @@ class Trainer:
                 dl = losses.depth_loss(out["depth"], depth, valid, depth_w)
                 extra["depth_rmse"] = float(dl.detach()) ** 0.5
                 loss = loss + cfg.depth_weight * dl
+                if stage == 2 and cfg.depth_weight_binary > 0:
+                    # the binary depth is per pixel (its covered sub-rays' mean): so is its target
+                    n = out["depth_binary"].shape[0]
+                    d_px, v_px = depth.reshape(n, -1).mean(1), valid.reshape(n, -1).all(1)
+                    w_px = None if depth_w is None else depth_w.reshape(n, -1).mean(1)
+                    dl_b = losses.depth_loss(out["depth_binary"], d_px, v_px, w_px)
+                    extra["depth_rmse_binary"] = float(dl_b.detach()) ** 0.5
+                    loss = loss + w * cfg.depth_weight_binary * cfg.depth_weight * dl_b
             if cfg.sparsity_weight > 0:
                 loss = loss + cfg.sparsity_weight * losses.sparsity_loss(out["alpha"])
             if cfg.offset_weight > 0 and out["hits"] and m.offsets.requires_grad:
