@@ -64,7 +64,7 @@ def markdown(rows: list[dict], machine: str, minutes: float, downscale: int, fig
         "supervision) on the data we have — three regions of 10 consecutive shared frames of the 7-Scenes "
         "redkitchen RGB-D sequence (`../shared/datasets/7scenes_redkitchen_tsdf_fusion`; regions and held-out "
         f"positions fixed in `benchmarks/paper_data.py`), at {640 // downscale}×{480 // downscale} instead of the "
-        f"paper's 484×648 (the nearest this CPU affords: the peers render ~1,000 rays/s), every system trained "
+        f"paper's 484×648 (the nearest this CPU affords: the peers render 250 (NeRF) to ~1,000 (nerfacto) rays/s here), every system trained "
         f"for the same {'/'.join(f'{b:g}' for b in budgets)} wall-clock minutes on this CPU (training iterations only) "
         "and scored with heritage-nerf's metric code on the same pixels (LPIPS-Alex). Ours is the shipped binary "
         "model, `fast` preset, kind room. The peers run from nerfstudio 1.1.5 in their own virtual environment "
@@ -146,7 +146,7 @@ def plot(rows: list[dict], region: str, path: Path) -> Path | None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=120)
+    fig, ax = plt.subplots(figsize=(6.4, 4.8), dpi=120)
     for system, curve in sorted(curves, key=lambda c: ORDER.index(c[0])):
         line, = ax.plot([c[0] for c in curve], [c[1] for c in curve], marker="o", ms=3,
                         label=NAMES[system] + (" (binary)" if system.startswith("ours") else ""))
@@ -157,7 +157,7 @@ def plot(rows: list[dict], region: str, path: Path) -> Path | None:
     ax.set_ylabel("held-out PSNR (dB)")
     ax.set_title(f"7-Scenes redkitchen, region {region}: 7 views train, 3 held out")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2)  # below: no curve hidden
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.stem + ".tmp.png")
