@@ -139,7 +139,10 @@ def test_pack_features_rules():
 def test_bake_patches_match_the_quantised_model():
     m = _model(seed=3)
     P = m.cfg.patch
-    ids = torch.tensor([0, 17, 3 * 6 ** 3 - 40, 250])
+    # quads of the grid only: 17 and 3 * 6^3 - 40 (used here before) have a corner cell past the
+    # grid's edge, so their patches were baked from offsets read beyond the table (the kernels
+    # now refuse such ids)
+    ids = torch.tensor([0, 8, 3 * 6 ** 3 - 50, 250])
     occ, feats = bake_patches(m, ids, P, chunk=3 * P * P)  # chunks of 3 quads
     s, t = texel_coords(P)
     for i, q in enumerate(ids.tolist()):
@@ -165,7 +168,7 @@ def test_candidate_mask_brute_force():
     axis, c = ids // n ** 3, quads.unflatten_index(ids % n ** 3, n)
     u, v = (axis + 1) % 3, (axis + 2) % 3
     valid = (c.gather(1, u[:, None])[:, 0] <= n - 2) & (c.gather(1, v[:, None])[:, 0] <= n - 2)
-    corners = quads.quad_corner_cells(ids, n).clamp(0, n ** 3 - 1)
+    corners = quads.quad_corner_cells_reference(ids, n).clamp(0, n ** 3 - 1)  # invalid ids included
     want = valid & occ[corners].any(1)
     assert torch.equal(mask, want)
 

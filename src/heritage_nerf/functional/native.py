@@ -25,6 +25,7 @@ from pathlib import Path
 import torch
 
 _SRCS = [Path(__file__).with_name("csrc") / name for name in ("trace.c", "rows.c", "trilerp.c", "hits.c")]
+_HEADERS = [Path(__file__).with_name("csrc") / "field.h"]  # part of the cache key, not compiled alone
 _lock = threading.Lock()
 _lib: ctypes.CDLL | None = None
 _error: str | None = None
@@ -35,7 +36,7 @@ def cache_dir() -> Path:
 
 
 def _library_path() -> Path:
-    digest = hashlib.sha256(b"".join(p.read_bytes() for p in _SRCS)).hexdigest()[:16]
+    digest = hashlib.sha256(b"".join(p.read_bytes() for p in _SRCS + _HEADERS)).hexdigest()[:16]
     return cache_dir() / "native" / f"hnerf-{digest}.so"
 
 
@@ -83,20 +84,22 @@ def _load() -> ctypes.CDLL | None:
         p = ctypes.c_void_p
         lib.hnerf_trace.restype = ctypes.c_int
         lib.hnerf_trace.argtypes = [ctypes.c_int, p, p, p, p, ctypes.c_int, p, ctypes.c_float, p, p,
-                                    ctypes.c_int, ctypes.c_int, p, p, p, p]
-        lib.hnerf_gather_rows.restype = None
-        lib.hnerf_gather_rows.argtypes = [ctypes.c_int64, ctypes.c_int, p, p, p]
+                                    ctypes.c_int, ctypes.c_int, p, p, p, p, p, p, ctypes.c_int]
+        lib.hnerf_gather_rows.restype = ctypes.c_int64
+        lib.hnerf_gather_rows.argtypes = [ctypes.c_int64, ctypes.c_int, p, ctypes.c_int64, p, p]
         lib.hnerf_scatter_add_rows.restype = None
         lib.hnerf_scatter_add_rows.argtypes = [ctypes.c_int64, ctypes.c_int, p, p, p, p]
         i64, i32, f32 = ctypes.c_int64, ctypes.c_int, ctypes.c_float
-        lib.hnerf_hits_fwd.restype = None
+        lib.hnerf_hits_fwd.restype = i64
         lib.hnerf_hits_fwd.argtypes = [i64, i32, p, f32, p, p, p, p, p, p, p, p]
         lib.hnerf_hits_bwd.restype = None
         lib.hnerf_hits_bwd.argtypes = [i64, i32, p, f32, p, p, p, p, p, p, p, p, p, p, p]
         lib.hnerf_row_adam.restype = i64
         lib.hnerf_row_adam.argtypes = [i64, i32, p, p, p, p, p, f32, f32, f32, f32, f32, f32, i32]
-        lib.hnerf_trilerp_fwd.restype = None
+        lib.hnerf_trilerp_fwd.restype = i64
         lib.hnerf_trilerp_fwd.argtypes = [i64, i32, p, i64, i32, i32, p, p, p]
+        lib.hnerf_corner_cells.restype = i64
+        lib.hnerf_corner_cells.argtypes = [i64, i32, p, i32, p]
         lib.hnerf_trilerp_bwd.restype = None
         lib.hnerf_trilerp_bwd.argtypes = [i64, i32, p, i64, i32, i32, p, p, p, p, p, p]
         _lib = lib
@@ -117,9 +120,35 @@ def _ptr(t: torch.Tensor) -> int:
     return t.data_ptr()
 
 
+class _Stop(ctypes.Structure):
+    """``hnerf_stop_t`` of csrc/field.h (same field order and types)."""
+
+    _fields_ = [("table", ctypes.c_void_p), ("T", ctypes.c_int64), ("F", ctypes.c_int32),
+                ("hashed", ctypes.c_int32), ("w1", ctypes.c_void_p), ("b1", ctypes.c_void_p),
+                ("w2", ctypes.c_void_p), ("b2", ctypes.c_float), ("H", ctypes.c_int32),
+                ("texel_m", ctypes.c_int32), ("stop_T", ctypes.c_float), ("opaque", ctypes.c_float),
+                ("n_opaque", ctypes.c_int32)]
+
+
+MAX_FIELD_DIM, MAX_HIDDEN = 64, 256  # csrc/field.h: HNERF_MAX_F, HNERF_MAX_H
+
+
+def _stop_struct(rule, res: int):
+    """``(struct, tensors kept alive)`` for a :class:`heritage_nerf.functional.early_stop.StopRule`."""
+    f = rule.field
+    keep = [x.detach().to(torch.float32).contiguous() for x in (f.table, f.w1, f.b1, f.w2)]
+    table, w1, b1, w2 = keep
+    if table.shape[1] > MAX_FIELD_DIM or w1.shape[0] > MAX_HIDDEN:
+        raise ValueError(f"opacity field too wide for the tracer (F {table.shape[1]}, H {w1.shape[0]})")
+    st = _Stop(table.data_ptr(), table.shape[0], table.shape[1], int((res + 1) ** 3 > table.shape[0]),
+               w1.data_ptr(), b1.data_ptr(), w2.data_ptr(), float(f.b2.detach().reshape(-1)[0]), w1.shape[0],
+               max(0, f.patch - 1), float(rule.stop_T), float(rule.opaque), int(rule.n_opaque))
+    return st, keep
+
+
 def trace(origins: torch.Tensor, dirs: torch.Tensor, t_near: torch.Tensor, t_far: torch.Tensor,
           offsets: torch.Tensor, limit: float, occupancy: torch.Tensor, res: int, cap: int,
-          macro: torch.Tensor | None = None, block: int = 0):
+          macro: torch.Tensor | None = None, block: int = 0, stop=None, group_start: torch.Tensor | None = None):
     """Find every ray / quad-triangle intersection in occupied cells, in depth order.
 
     Args:
@@ -133,6 +162,10 @@ def trace(origins: torch.Tensor, dirs: torch.Tensor, t_near: torch.Tensor, t_far
             (``M = ceil(res / block)``): a block marked 0 must hold no occupied cell.
         res: grid resolution N.
         cap: maximum hits kept per ray.
+        stop: optional :class:`heritage_nerf.functional.early_stop.StopRule`: each ray ends at the
+            hit after which it is settled (early ray termination; see that module).
+        group_start: with ``stop``, ``[G + 1]`` int32: segments ``group_start[g] ..
+            group_start[g+1] - 1`` are the consecutive parts of one ray (None: one ray each).
 
     Returns:
         ``(qt [R, K] int32, cell [R, K] int32, t [R, K] float32, count [R] int32, overflowed)``
@@ -154,9 +187,14 @@ def trace(origins: torch.Tensor, dirs: torch.Tensor, t_near: torch.Tensor, t_far
     t = torch.empty(R, cap, dtype=torch.float32)
     count = torch.empty(R, dtype=torch.int32)
     mac = None if macro is None or block <= 0 else macro.detach().to(torch.uint8).contiguous()
+    st, alive = (None, None) if stop is None else _stop_struct(stop, res)
+    gs = None if stop is None or group_start is None else group_start.to(torch.int32).contiguous()
     over = lib.hnerf_trace(R, _ptr(o), _ptr(d), _ptr(tn), _ptr(tf), res, _ptr(v), limit, _ptr(occ),
                            None if mac is None else _ptr(mac), block if mac is not None else 0, cap,
-                           _ptr(qt), _ptr(cell), _ptr(t), _ptr(count))
+                           _ptr(qt), _ptr(cell), _ptr(t), _ptr(count),
+                           None if st is None else ctypes.addressof(st), None if gs is None else _ptr(gs),
+                           0 if gs is None else gs.shape[0] - 1)
+    del alive
     k = int(count.max()) if R else 0
     return qt[:, :k], cell[:, :k], t[:, :k], count, int(over)
 
@@ -166,7 +204,27 @@ def gather_rows(table: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
     lib = _load()
     idx = idx.contiguous()
     out = torch.empty(idx.shape[0], table.shape[1], dtype=torch.float32)
-    lib.hnerf_gather_rows(idx.shape[0], table.shape[1], _ptr(table), _ptr(idx), _ptr(out))
+    bad = lib.hnerf_gather_rows(idx.shape[0], table.shape[1], _ptr(table), table.shape[0], _ptr(idx), _ptr(out))
+    _refuse(bad, idx.shape[0], f"row indices outside a table of {table.shape[0]} rows")
+    return out
+
+
+def _refuse(bad: int, total: int, what: str) -> None:
+    """The kernels check their indices (an index beyond a table would read foreign memory, a
+    different answer on every run) and report how many were bad; refuse the whole call."""
+    if bad:
+        raise IndexError(f"{bad} of {total} {what}")
+
+
+def corner_cells(ids: torch.Tensor, res: int, triangles: bool) -> torch.Tensor:
+    """Flat corner cells of quads (``ids`` quad ids -> ``[M, 4]`` V00, V10, V11, V01) or of
+    triangles (``ids`` hit codes ``2 * quad + tri`` -> ``[M, 3]``); see functional/quads.
+    Raises IndexError for ids that are no quad of the grid."""
+    lib = _load()
+    ids = ids.to(torch.int64).contiguous()
+    out = torch.empty(ids.shape[0], 3 if triangles else 4, dtype=torch.int64)
+    bad = lib.hnerf_corner_cells(ids.shape[0], res, _ptr(ids), int(triangles), _ptr(out))
+    _refuse(bad, ids.shape[0], f"ids that are no quad of a {res}^3 grid")
     return out
 
 
@@ -186,8 +244,9 @@ def hits_forward(offsets, limit, qt, cell, ray, og, dg, res):
     t = torch.empty(M, dtype=torch.float32)
     b = torch.empty(M, 2, dtype=torch.float32)
     frac = torch.empty(M, 3, dtype=torch.float32)
-    lib.hnerf_hits_fwd(M, res, _ptr(offsets), limit, _ptr(qt), _ptr(cell), _ptr(ray), _ptr(og), _ptr(dg),
-                       _ptr(t), _ptr(b), _ptr(frac))
+    bad = lib.hnerf_hits_fwd(M, res, _ptr(offsets), limit, _ptr(qt), _ptr(cell), _ptr(ray), _ptr(og), _ptr(dg),
+                             _ptr(t), _ptr(b), _ptr(frac))
+    _refuse(bad, M, f"hits whose quad or cell is outside the {res}^3 grid")
     return t, b, frac
 
 
@@ -215,7 +274,9 @@ def trilerp_forward(table: torch.Tensor, cell: torch.Tensor, frac: torch.Tensor,
     lib = _load()
     M, F = cell.shape[0], table.shape[1]
     out = torch.empty(M, F, dtype=torch.float32)
-    lib.hnerf_trilerp_fwd(M, F, _ptr(table), table.shape[0], res, int(hashed), _ptr(cell), _ptr(frac), _ptr(out))
+    bad = lib.hnerf_trilerp_fwd(M, F, _ptr(table), table.shape[0], res, int(hashed), _ptr(cell), _ptr(frac),
+                                _ptr(out))
+    _refuse(bad, M, f"points whose cell is outside the {res}^3 grid")
     return out
 
 

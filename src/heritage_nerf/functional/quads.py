@@ -53,7 +53,17 @@ def vertex_positions(offsets: torch.Tensor, centres: torch.Tensor) -> torch.Tens
 
 
 def quad_corner_cells(quad_id: torch.Tensor, res: int) -> torch.Tensor:
-    """``[M]`` quad ids -> ``[M, 4]`` flat cells of its vertices ``V00, V10, V11, V01``."""
+    """``[M]`` quad ids -> ``[M, 4]`` flat cells of its vertices ``V00, V10, V11, V01``.
+
+    On the CPU the compiled kernel (which also refuses, with IndexError, ids that are no quad of
+    the grid); elsewhere :func:`quad_corner_cells_reference`."""
+    if quad_id.device.type == "cpu" and native.available():
+        return native.corner_cells(quad_id.reshape(-1), res, triangles=False)
+    return quad_corner_cells_reference(quad_id, res)
+
+
+def quad_corner_cells_reference(quad_id: torch.Tensor, res: int) -> torch.Tensor:
+    """Plain-torch :func:`quad_corner_cells` (no validity check)."""
     n3 = res ** 3
     axis = quad_id // n3
     c = unflatten_index(quad_id % n3, res)
@@ -65,8 +75,16 @@ def quad_corner_cells(quad_id: torch.Tensor, res: int) -> torch.Tensor:
 
 
 def triangle_corner_cells(qt: torch.Tensor, res: int) -> torch.Tensor:
-    """``[M]`` hit codes ``2*quad+tri`` -> ``[M, 3]`` flat cells of the triangle's vertices."""
-    quad = quad_corner_cells(qt // 2, res)
+    """``[M]`` hit codes ``2*quad+tri`` -> ``[M, 3]`` flat cells of the triangle's vertices
+    (compiled on the CPU, as :func:`quad_corner_cells`)."""
+    if qt.device.type == "cpu" and native.available():
+        return native.corner_cells(qt.reshape(-1), res, triangles=True)
+    return triangle_corner_cells_reference(qt, res)
+
+
+def triangle_corner_cells_reference(qt: torch.Tensor, res: int) -> torch.Tensor:
+    """Plain-torch :func:`triangle_corner_cells` (no validity check)."""
+    quad = quad_corner_cells_reference(qt // 2, res)
     tri = (qt % 2).bool()
     t0 = quad[:, [0, 1, 2]]
     t1 = quad[:, [0, 2, 3]]
@@ -116,6 +134,27 @@ def quad_point(corners: torch.Tensor, s: torch.Tensor, t: torch.Tensor) -> torch
     p0 = v00 + (s_ - t_) * (v10 - v00) + t_ * (v11 - v00)
     p1 = v00 + s_ * (v11 - v00) + (t_ - s_) * (v01 - v00)
     return torch.where(on_t0, p0, p1)
+
+
+def texel_point(qt: torch.Tensor, b1: torch.Tensor, b2: torch.Tensor, offsets: torch.Tensor, res: int,
+                patch: int):
+    """Nearest texel centre of each hit's quad patch (what baking stores, no gradients).
+
+    Args: ``qt [M]`` hit codes, ``b1, b2 [M]`` their barycentrics (:func:`hit_geometry`),
+        ``offsets [N^3, 3]``, ``patch`` texels per side.
+    Returns: ``(cell [M, 3] int64, frac [M, 3])``: the texel point's cell and position inside it.
+    """
+    m = patch - 1
+    s, t = quad_st(qt % 2, b1.detach(), b2.detach())
+    s = torch.round(s.clamp(0, 1) * m) / m
+    t = torch.round(t.clamp(0, 1) * m) / m
+    with torch.no_grad():
+        vc = quad_corner_cells(qt // 2, res).reshape(-1)
+        centre = unflatten_index(vc, res).to(offsets.dtype) + 0.5
+        corners = vertex_positions(offsets.detach().index_select(0, vc), centre).reshape(-1, 4, 3)
+        x = quad_point(corners, s, t)
+        cijk = x.floor().long().clamp(0, res - 1)
+        return cijk, (x - cijk).clamp(0, 1)
 
 
 def hit_geometry(qt: torch.Tensor, cell: torch.Tensor, ray: torch.Tensor, og: torch.Tensor,
@@ -195,7 +234,8 @@ def macro_block(res: int) -> int:
 
 
 def trace(origins, dirs, t_near, t_far, offsets, occupancy, res: int, cap: int = 1024,
-          use_native: bool | None = None, macro: torch.Tensor | None = None, cap_hint: int = 0):
+          use_native: bool | None = None, macro: torch.Tensor | None = None, cap_hint: int = 0,
+          stop=None, seg_ray: torch.Tensor | None = None):
     """Every hit of rays with the quads in occupied cells, in depth order (no gradients).
 
     Args:
@@ -209,20 +249,33 @@ def trace(origins, dirs, t_near, t_far, offsets, occupancy, res: int, cap: int =
             (small output rows are much cheaper) and searches the rays that filled them again
             with ``cap``. Same result either way.
         use_native: force (True) or forbid (False) the compiled kernel; default: when available.
+        stop: optional :class:`~heritage_nerf.functional.early_stop.StopRule`: each ray keeps
+            its hits only up to the one after which it is settled (early ray termination). The
+            compiled search stops walking there; the reference trims a full search.
+        seg_ray: with ``stop``, ``[R]`` int64 the ray each row belongs to, when rows are
+            consecutive segments of fewer rays (contracted spaces); None: one ray per row.
 
     Returns: ``(qt [R, K] int64, cell [R, K] int64, t [R, K], valid [R, K] bool, overflowed)``.
     """
     want = native.available() if use_native is None else use_native
     dev = origins.device
     if want and dev.type == "cpu":
+        groups = None
+        if stop is not None and seg_ray is not None:
+            groups = _group_start(seg_ray)
         first = min(cap, cap_hint) if cap_hint > 0 else cap
         qt, cell, t, count, over = native.trace(origins, dirs, t_near, t_far, offsets, OFFSET_LIMIT,
-                                                occupancy, res, first, macro, macro_block(res))
+                                                occupancy, res, first, macro, macro_block(res), stop, groups)
         if over and first < cap:
             redo = (count >= first).nonzero()[:, 0]
+            sub = None
+            if groups is not None:  # whole rays: the transmittance runs over all their segments
+                sel = torch.zeros(int(seg_ray.max()) + 1, dtype=torch.bool).index_fill_(0, seg_ray[redo], True)
+                redo = sel.index_select(0, seg_ray).nonzero()[:, 0]
+                sub = _group_start(seg_ray[redo])
             q2, c2, t2, n2, over = native.trace(origins[redo], dirs[redo], t_near[redo], t_far[redo],
                                                 offsets, OFFSET_LIMIT, occupancy, res, cap, macro,
-                                                macro_block(res))
+                                                macro_block(res), stop, sub)
             k = max(qt.shape[1], q2.shape[1])
             qt, cell, t = (torch.nn.functional.pad(x, (0, k - x.shape[1])) for x in (qt, cell, t))
             qt[redo, :q2.shape[1]], cell[redo, :q2.shape[1]], t[redo, :q2.shape[1]] = q2, c2, t2
@@ -235,7 +288,28 @@ def trace(origins, dirs, t_near, t_far, offsets, occupancy, res: int, cap: int =
     qt = torch.where(valid, qt.long(), torch.zeros((), dtype=torch.long))
     cell = torch.where(valid, cell.long(), torch.zeros((), dtype=torch.long))
     t = torch.where(valid, t, torch.zeros((), dtype=t.dtype))
-    return qt.to(dev), cell.to(dev), t.to(dev), valid.to(dev), over
+    qt, cell, t, valid = qt.to(dev), cell.to(dev), t.to(dev), valid.to(dev)
+    if stop is not None and not (want and dev.type == "cpu"):
+        from heritage_nerf.functional import early_stop
+
+        lin = valid.reshape(-1).nonzero()[:, 0]
+        seg_h = lin // max(k, 1)
+        a = early_stop.field_alpha(stop.field, qt.reshape(-1)[lin], cell.reshape(-1)[lin], seg_h,
+                                   origins, dirs, offsets, res)
+        alpha = torch.zeros(valid.numel(), device=dev, dtype=a.dtype).index_copy_(0, lin, a).reshape(valid.shape)
+        n = early_stop.trim_rows(alpha, valid, seg_ray, stop.stop_T, stop.opaque, stop.n_opaque)
+        valid = torch.arange(k, device=dev)[None, :] < n[:, None]
+        qt, cell = torch.where(valid, qt, 0), torch.where(valid, cell, 0)
+        t = torch.where(valid, t, torch.zeros((), dtype=t.dtype, device=dev))
+    return qt, cell, t, valid, over
+
+
+def _group_start(seg_ray: torch.Tensor) -> torch.Tensor:
+    """``[G + 1]`` int32 starts of the runs of equal, consecutive values in ``seg_ray [S]``."""
+    if seg_ray.numel() == 0:
+        return torch.zeros(1, dtype=torch.int32)
+    _, counts = torch.unique_consecutive(seg_ray.cpu(), return_counts=True)
+    return torch.cat([torch.zeros(1, dtype=torch.long), torch.cumsum(counts, 0)]).to(torch.int32)
 
 
 def _cells_on_rays(o, d, t_near, t_far, res):
@@ -284,7 +358,7 @@ def trace_reference(origins, dirs, t_near, t_far, verts, occupancy, res: int, ca
                         quad = a * n3 + flat_index(q.clamp(0, res - 1), res)
                         for tri in (0, 1):
                             qt = 2 * quad + tri
-                            vc = triangle_corner_cells(qt, res).clamp(0, n3 - 1)  # invalid: masked by ok
+                            vc = triangle_corner_cells_reference(qt, res).clamp(0, n3 - 1)  # invalid: masked by ok
                             p = verts[vc]  # [M, 3, 3]
                             t, b1, b2 = ray_triangle(o[ray], d[ray], p[:, 0], p[:, 1], p[:, 2])
                             hit = ok & (b1 >= 0) & (b1 <= 1) & (b2 >= 0) & (b1 + b2 <= 1) & (t >= t0) & (t < t1)

@@ -20,6 +20,7 @@ from torch import nn
 
 from heritage_nerf.functional import composite as comp
 from heritage_nerf.functional import hashgrid, quads
+from heritage_nerf.functional.early_stop import OpacityField, StopRule
 from heritage_nerf.functional.rowgrad import RowGrad, gather_rows
 from heritage_nerf.models.mlps import MLP, ColourMLP
 from heritage_nerf.models.space import BoxSpace, SceneSpace
@@ -123,11 +124,14 @@ class FeatureMesh(nn.Module):
         """Grid points ``[..., 3]`` -> world points (the scene space's inverse warp)."""
         return self.space.to_world(x_grid)
 
-    def trace_rays(self, origins: torch.Tensor, dirs: torch.Tensor, occ: torch.Tensor, near: float = 0.0):
+    def trace_rays(self, origins: torch.Tensor, dirs: torch.Tensor, occ: torch.Tensor, near: float = 0.0,
+                   stop: StopRule | None = None):
         """Every hit of world rays ``[R, 3]`` with the quads of occupied cells ``occ [G^3]``.
 
         The scene space turns each ray into grid segments (one, or chords in a contracted
-        shell); their hits are concatenated per ray, which keeps them in depth order.
+        shell); their hits are concatenated per ray, which keeps them in depth order. With
+        ``stop`` (:meth:`stop_rule`), each ray's hits end where it is settled (early ray
+        termination, functional/early_stop).
 
         Returns: ``Hits`` with, per hit ``[M]``: ``qt`` triangle code, ``cell`` flat cell, ``seg``
         segment index, ``ray`` ray index, ``lin`` flat index into the ``[R, K]`` per-ray layout
@@ -136,8 +140,10 @@ class FeatureMesh(nn.Module):
         seg = self.space.segments(origins, dirs, near)
         cap = self.cfg.max_hits or 4 * self.res
         hint = self.__dict__.get("_cap_hint", 64)
+        seg_ray = seg.ray if stop is not None and seg.ray.shape[0] != origins.shape[0] else None
         qt, cell, _, valid, over = quads.trace(seg.og, seg.dg, seg.tn, seg.tf, self.offsets, occ, self.res,
-                                               cap, macro=self._macro(occ), cap_hint=hint)
+                                               cap, macro=self._macro(occ), cap_hint=hint, stop=stop,
+                                               seg_ray=seg_ray)
         # next time, rows a little wider than this batch's longest (rays are alike step to step)
         self.__dict__["_cap_hint"] = max(16, 2 * valid.shape[1])
         ks = valid.shape[1]
@@ -153,6 +159,25 @@ class FeatureMesh(nn.Module):
         pos = torch.arange(ray_h.shape[0], device=ray_h.device) - start.index_select(0, ray_h)
         return Hits(qt.reshape(-1).index_select(0, lin_s), cell.reshape(-1).index_select(0, lin_s), seg_h,
                     ray_h, ray_h * K + pos, K, seg, over)
+
+    def stop_rule(self, continuous: bool, binary: bool, quantize: bool = False,
+                  stop_T: float = 1e-4) -> StopRule | None:
+        """When a ray of :meth:`render` (same flags) is settled: the continuous model once its
+        transmittance is below ``stop_T / 2`` (the renderer gives no colour to hits behind
+        ``colour_eps``; half of it is a margin for float differences between the tracer's
+        opacity and torch's), the binary one after its first hit with opacity above 0.5 + 1e-3
+        (a margin the other way) -- its second while opacity trains with gradients, which the
+        straight-through estimator passes to the first opaque hit from what lies behind it.
+        None when the opacity MLP is not the one-hidden-layer shape the tracer evaluates."""
+        layers = self.opacity_mlp.layers
+        if len(layers) != 2 or layers[1].out_features != 1:
+            return None
+        field = OpacityField(self.frozen_table if self.opacity_frozen else self.table, layers[0].weight,
+                             layers[0].bias, layers[1].weight, layers[1].bias,
+                             self.cfg.patch if quantize else 0)
+        trains_opacity = torch.is_grad_enabled() and not self.opacity_frozen and layers[1].weight.requires_grad
+        return StopRule(field, 0.5 * stop_T if continuous else 0.0, 0.5 + 1e-3 if binary else 1.0,
+                        2 if trains_opacity else 1)
 
     def vertices(self) -> torch.Tensor:
         """``[N^3, 3]`` vertex positions in grid units (differentiable in the offsets)."""
@@ -288,7 +313,7 @@ class FeatureMesh(nn.Module):
     def render(self, origins: torch.Tensor, dirs: torch.Tensor, background: torch.Tensor | None = None,
                *, continuous: bool = True, binary: bool = True, supersample: int = 1,
                quantize: bool = False, near: float = 0.0, colour_eps: float = 1e-4,
-               early_stop: bool = False) -> dict:
+               early_stop: bool = False, terminate: bool = False) -> dict:
         """Render rays.
 
         Args:
@@ -306,6 +331,10 @@ class FeatureMesh(nn.Module):
             early_stop: without gradients, stop each ray once its colour is settled
                 (models/windowed: the same images, several times faster on real scenes); only
                 the colour, depth and coverage outputs are then returned.
+            terminate: early ray termination in the trace (:meth:`stop_rule`): hits behind a
+                ray's settling point are never found. The images and gradients differ from the
+                full render by less than ``colour_eps`` (their weight); the per-hit outputs
+                (``alpha``, ``hits``...) cover only the hits kept.
 
         Returns: dict with ``rgb``, ``depth``, ``acc`` (continuous, ``[R, 3]``/``[R]``) and
         ``rgb_binary``, ``depth_binary``, ``acc_binary`` (per pixel), plus ``hits`` (number of
@@ -318,19 +347,20 @@ class FeatureMesh(nn.Module):
 
             if continuous and binary:
                 a = render_windowed(self, origins, dirs, background, continuous=True, binary=False, near=near,
-                                    colour_eps=colour_eps)
+                                    colour_eps=colour_eps, terminate=terminate)
                 b = render_windowed(self, origins, dirs, background, continuous=False, binary=True,
-                                    supersample=supersample, quantize=quantize, near=near)
+                                    supersample=supersample, quantize=quantize, near=near, terminate=terminate)
                 return {**a, **{k: v for k, v in b.items() if k.endswith("_binary")}}
             return render_windowed(self, origins, dirs, background, continuous=continuous, binary=binary,
-                                   supersample=supersample, quantize=quantize, near=near, colour_eps=colour_eps)
+                                   supersample=supersample, quantize=quantize, near=near, colour_eps=colour_eps,
+                                   terminate=terminate)
         if self.opacity_frozen and continuous and binary:
             if supersample > 1:
                 raise ValueError("render the continuous and the supersampled binary model separately")
             a = self.render(origins, dirs, background, continuous=True, binary=False, near=near,
-                            colour_eps=colour_eps)
+                            colour_eps=colour_eps, terminate=terminate)
             b = self.render(origins, dirs, background, continuous=False, binary=True,
-                            supersample=supersample, quantize=quantize, near=near)
+                            supersample=supersample, quantize=quantize, near=near, terminate=terminate)
             return {**a, **{k: v for k, v in b.items() if k.endswith("_binary")}}
         # once opacity is frozen, "continuous" means the snapshot taken at that moment
         snap = self.opacity_frozen and continuous
@@ -339,7 +369,8 @@ class FeatureMesh(nn.Module):
         occ = self.occupancy
         if binary and not continuous and self.occupancy_binary.numel():
             occ = self.occupancy_binary
-        hits = self.trace_rays(origins, dirs, occ, near)
+        rule = self.stop_rule(continuous, binary, quantize, colour_eps) if terminate else None
+        hits = self.trace_rays(origins, dirs, occ, near, rule)
         K, lin, qt_h, cell_h, over = hits.K, hits.lin, hits.qt, hits.cell, hits.overflow
         seg = hits.segments
         valid = torch.zeros(R * K, dtype=torch.bool, device=dev).index_fill_(0, lin, True).reshape(R, K)
@@ -435,15 +466,7 @@ class FeatureMesh(nn.Module):
 
     def _texel_points(self, qt_h, b1, b2):
         """Cell and in-cell position of the nearest texel centre of each hit's quad patch."""
-        n, m = self.res, self.cfg.patch - 1
-        s, t = quads.quad_st(qt_h % 2, b1.detach(), b2.detach())
-        s = torch.round(s.clamp(0, 1) * m) / m
-        t = torch.round(t.clamp(0, 1) * m) / m
-        with torch.no_grad():
-            corners = self.vertices_of(quads.quad_corner_cells(qt_h // 2, n))
-        x = quads.quad_point(corners, s, t)
-        cijk = x.floor().long().clamp(0, n - 1)
-        return cijk, (x - cijk).clamp(0, 1)
+        return quads.texel_point(qt_h, b1, b2, self.offsets, self.res, self.cfg.patch)
 
 
 @dataclass

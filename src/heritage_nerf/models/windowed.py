@@ -19,8 +19,11 @@ import torch
 @torch.no_grad()
 def render_windowed(model, origins: torch.Tensor, dirs: torch.Tensor, background, *, continuous: bool,
                     binary: bool, supersample: int = 1, quantize: bool = False, near: float = 0.0,
-                    colour_eps: float = 1e-4, stop_T: float = 1e-5, window: int = 8) -> dict:
-    """The outputs of ``model.render`` (same arguments, one of ``continuous`` / ``binary``)."""
+                    colour_eps: float = 1e-4, stop_T: float = 1e-5, window: int = 8,
+                    terminate: bool = False) -> dict:
+    """The outputs of ``model.render`` (same arguments, one of ``continuous`` / ``binary``).
+    ``terminate``: the trace itself already stops rays at ``stop_T`` / their first opaque hit
+    (FeatureMesh.stop_rule), so the hits behind are never searched."""
     if continuous and binary:
         raise ValueError("render the continuous and the binary model separately")
     dev, R = origins.device, origins.shape[0]
@@ -28,7 +31,8 @@ def render_windowed(model, origins: torch.Tensor, dirs: torch.Tensor, background
     occ = model.occupancy
     if binary and model.occupancy_binary.numel():
         occ = model.occupancy_binary
-    h = model.trace_rays(origins, dirs, occ, near)
+    rule = model.stop_rule(continuous, binary, quantize, stop_T) if terminate else None
+    h = model.trace_rays(origins, dirs, occ, near, rule)
     K = h.K
     valid = torch.zeros(R * K, dtype=torch.bool, device=dev).index_fill_(0, h.lin, True).reshape(R, K)
     idx = torch.zeros(R * K, dtype=torch.long, device=dev).index_copy_(

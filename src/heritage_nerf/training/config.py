@@ -86,6 +86,11 @@ class TrainConfig:
     """L1 on hit opacities, against floaters."""
     depth_weight: float = 0.004
     """Weight of the depth loss when the scene has depth (per squared world unit)."""
+    terminate_rays: bool = False
+    """Early ray termination in the trace (FeatureMesh.render ``terminate``): a training ray
+    ends at the hit after which its transmittance is below half the colour cut-off (1e-4) and
+    the binary model has seen its second opaque hit; the hits behind are never searched,
+    evaluated or back-propagated."""
     occ_threshold: float = 0.01
     """Cells whose max opacity falls below this are skipped while opacity trains."""
     occ_threshold_binary: float = 0.2

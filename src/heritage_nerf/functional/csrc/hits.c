@@ -15,6 +15,63 @@
 
 static inline int64_t flat3(int N, int i, int j, int k) { return ((int64_t)i * N + j) * N + k; }
 
+/* Is quad id `quad` a quad of the grid: axis 0..2 and corner cell c with c_u, c_v <= N-2 (its
+ * other corners c + e_u, c + e_v, c + e_u + e_v inside the grid)? Other ids would name vertices
+ * beyond the offsets table. */
+static inline int quad_ok(int N, int64_t quad) {
+  int64_t n3 = (int64_t)N * N * N;
+  if (quad < 0 || quad >= 3 * n3) return 0;
+  int a = (int)(quad / n3);
+  int64_t c = quad % n3;
+  int ci[3] = {(int)(c / ((int64_t)N * N)), (int)((c / N) % N), (int)(c % N)};
+  return ci[(a + 1) % 3] <= N - 2 && ci[(a + 2) % 3] <= N - 2;
+}
+
+/* flat cells of the quad's corners V00, V10, V11, V01 (same as quads.quad_corner_cells) */
+static inline void quad_cells(int N, int64_t quad, int64_t *out) {
+  int64_t n3 = (int64_t)N * N * N;
+  int a = (int)(quad / n3);
+  int64_t c = quad % n3;
+  int ci[3] = {(int)(c / ((int64_t)N * N)), (int)((c / N) % N), (int)(c % N)};
+  int u = (a + 1) % 3, v = (a + 2) % 3;
+  int c10[3] = {ci[0], ci[1], ci[2]}, c11[3], c01[3] = {ci[0], ci[1], ci[2]};
+  c10[u] += 1;
+  c01[v] += 1;
+  c11[0] = c10[0]; c11[1] = c10[1]; c11[2] = c10[2];
+  c11[v] += 1;
+  out[0] = flat3(N, ci[0], ci[1], ci[2]);
+  out[1] = flat3(N, c10[0], c10[1], c10[2]);
+  out[2] = flat3(N, c11[0], c11[1], c11[2]);
+  out[3] = flat3(N, c01[0], c01[1], c01[2]);
+}
+
+/* Corner cells of quads (tri < 0: [M, 4] V00, V10, V11, V01 of quad ids) or of triangles
+ * (tri >= 0: [M, 3] of hit codes 2 * quad + tri, T0 = V00 V10 V11, T1 = V00 V11 V01).
+ * Returns the number of invalid ids (their rows are left -1). */
+int64_t hnerf_corner_cells(int64_t M, int N, const int64_t *ids, int triangles, int64_t *out) {
+  int64_t bad = 0;
+  int w = triangles ? 3 : 4;
+#pragma omp parallel for schedule(static) reduction(+ : bad)
+  for (int64_t m = 0; m < M; ++m) {
+    int64_t quad = triangles ? ids[m] / 2 : ids[m], q[4];
+    int64_t *o = out + w * m;
+    if (ids[m] < 0 || !quad_ok(N, quad)) {
+      for (int k = 0; k < w; ++k) o[k] = -1;
+      ++bad;
+      continue;
+    }
+    quad_cells(N, quad, q);
+    if (!triangles) {
+      for (int k = 0; k < 4; ++k) o[k] = q[k];
+    } else if (ids[m] % 2) {
+      o[0] = q[0]; o[1] = q[2]; o[2] = q[3];
+    } else {
+      o[0] = q[0]; o[1] = q[1]; o[2] = q[2];
+    }
+  }
+  return bad;
+}
+
 /* flat cells of the triangle's corners (same as quads.triangle_corner_cells) */
 static inline void tri_cells(int N, int64_t qt, int64_t *out) {
   int64_t n3 = (int64_t)N * N * N;
@@ -53,11 +110,20 @@ static inline void cross(const float *a, const float *b, float *c) {
 
 static inline float dot(const float *a, const float *b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
 
-void hnerf_hits_fwd(int64_t M, int N, const float *offsets, float lim, const int64_t *qt,
-                    const int64_t *cell, const int64_t *ray, const float *og, const float *dg,
-                    float *t_out, float *b_out /* M x 2 */, float *frac_out /* M x 3 */) {
-#pragma omp parallel for schedule(static)
+/* Returns the number of invalid hit codes (quads outside the grid, cells out of range): their
+ * outputs are NaN, and nothing is read for them. */
+int64_t hnerf_hits_fwd(int64_t M, int N, const float *offsets, float lim, const int64_t *qt,
+                       const int64_t *cell, const int64_t *ray, const float *og, const float *dg,
+                       float *t_out, float *b_out /* M x 2 */, float *frac_out /* M x 3 */) {
+  int64_t bad = 0, n3 = (int64_t)N * N * N;
+#pragma omp parallel for schedule(static) reduction(+ : bad)
   for (int64_t m = 0; m < M; ++m) {
+    if (qt[m] < 0 || !quad_ok(N, qt[m] / 2) || cell[m] < 0 || cell[m] >= n3) {
+      t_out[m] = b_out[2 * m] = b_out[2 * m + 1] = NAN;
+      frac_out[3 * m] = frac_out[3 * m + 1] = frac_out[3 * m + 2] = NAN;
+      ++bad;
+      continue;
+    }
     int64_t vc[3];
     tri_cells(N, qt[m], vc);
     float p0[3], p1[3], p2[3];
@@ -86,6 +152,7 @@ void hnerf_hits_fwd(int64_t M, int N, const float *offsets, float lim, const int
       frac_out[3 * m + k] = f < 0.0f ? 0.0f : (f > 1.0f ? 1.0f : f);
     }
   }
+  return bad;
 }
 
 /* grad[vertex cell] += dL/d offset; touched[vertex cell] = 1. Serial (vertices are shared). */
@@ -94,6 +161,7 @@ void hnerf_hits_bwd(int64_t M, int N, const float *offsets, float lim, const int
                     const float *t_in, const float *b_in, const float *g_t, const float *g_frac,
                     float *grad, uint8_t *touched) {
   for (int64_t m = 0; m < M; ++m) {
+    if (qt[m] < 0 || !quad_ok(N, qt[m] / 2)) continue; /* refused by the forward already */
     int64_t vc[3];
     tri_cells(N, qt[m], vc);
     float p[3][3];

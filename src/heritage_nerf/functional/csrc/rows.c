@@ -8,9 +8,15 @@
 #include <math.h>
 #include <string.h>
 
-void hnerf_gather_rows(int64_t M, int C, const float *table, const int64_t *idx, float *out) {
-#pragma omp parallel for schedule(static)
-  for (int64_t m = 0; m < M; ++m) memcpy(out + m * C, table + idx[m] * C, sizeof(float) * C);
+/* Returns the number of indices outside [0, T) (their rows are left unwritten, nothing read). */
+int64_t hnerf_gather_rows(int64_t M, int C, const float *table, int64_t T, const int64_t *idx, float *out) {
+  int64_t bad = 0;
+#pragma omp parallel for schedule(static) reduction(+ : bad)
+  for (int64_t m = 0; m < M; ++m) {
+    if (idx[m] < 0 || idx[m] >= T) { ++bad; continue; }
+    memcpy(out + m * C, table + idx[m] * C, sizeof(float) * C);
+  }
+  return bad;
 }
 
 /* grad[idx[m]] += g[m]; touched[idx[m]] = 1. Serial: rows repeat, and it is memory bound. */

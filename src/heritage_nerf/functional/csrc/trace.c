@@ -15,9 +15,17 @@
  * Output per ray r, in depth order, at most `cap` entries: qt = 2 * quad_id + triangle with
  * quad_id = a * N^3 + flat(c); the cell holding the hit; t. Returns the number of rays that had
  * more than `cap` hits (their farthest hits are dropped).
+ *
+ * Early ray termination (optional `stop`): after each cell, the opacity of its new hits is
+ * evaluated (field.h) in depth order, and a ray ends at the hit after which neither the
+ * continuous model (transmittance still >= stop_T) nor the binary one (fewer than n_opaque hits
+ * above `opaque` yet) can see anything more. Segments of one ray (contracted spaces) are traced in order by one
+ * thread, carrying the transmittance, so the rule holds across them.
  */
 #include <math.h>
 #include <stdint.h>
+
+#include "field.h"
 
 #define EPS_DET 1e-12f
 
@@ -121,75 +129,159 @@ static int cell_hits(int N, const float *offsets, float lim, const float *o, con
   return count;
 }
 
-/* macro: occupancy of BxBxB blocks of cells (M = ceil(N / B) per axis), any cell occupied. A ray
- * jumps over an empty block in one step instead of walking its cells. Pass B = 0 for none. */
-int hnerf_trace(int R, const float *orig, const float *dir, const float *tnear, const float *tfar,
-                int N, const float *offsets, float lim, const uint8_t *occ, const uint8_t *macro, int B,
-                int cap, int32_t *out_qt, int32_t *out_cell, float *out_t, int32_t *out_count) {
-  int overflowed = 0;
-  int M = B > 0 ? (N + B - 1) / B : 0;
-#pragma omp parallel for schedule(dynamic, 64) reduction(+ : overflowed)
-  for (int r = 0; r < R; ++r) {
-    const float *o = orig + 3 * (int64_t)r;
-    const float *d = dir + 3 * (int64_t)r;
-    int32_t *qt = out_qt + (int64_t)r * cap;
-    int32_t *cell_out = out_cell + (int64_t)r * cap;
-    float *t_out = out_t + (int64_t)r * cap;
-    int count = 0, overflow = 0;
-    float t = tnear[r], t_end = tfar[r];
-    if (!(t < t_end)) { out_count[r] = 0; continue; }
-    int c[3], step[3];
-    float inv[3], tmax[3];
+/* Opacity of a found hit (triangle code qt in cell `cell`, ray parameter t): at the hit point, or
+ * with texel_m > 0 at the nearest texel centre of its quad's patch -- the same arithmetic, in the
+ * same order, as FeatureMesh._texel_points and functional/hits.c (barycentrics recomputed). */
+static float hit_alpha(const hnerf_stop_t *s, int N, const float *offsets, float lim, const float *o,
+                       const float *d, int32_t qt, int32_t cell, float t) {
+  int c[3] = {cell / (N * N), (cell / N) % N, cell % N};
+  float f[3];
+  if (s->texel_m <= 0) {
     for (int k = 0; k < 3; ++k) {
-      int ci = (int)floorf(o[k] + t * d[k]);
-      c[k] = ci < 0 ? 0 : (ci > N - 1 ? N - 1 : ci);
-      step[k] = d[k] > 0.0f ? 1 : (d[k] < 0.0f ? -1 : 0);
-      inv[k] = step[k] != 0 ? 1.0f / d[k] : 0.0f;
+      float x = o[k] + t * d[k] - (float)c[k];
+      f[k] = x < 0.0f ? 0.0f : (x > 1.0f ? 1.0f : x);
     }
-    while (t < t_end) {
-      if (M) {
-        int b[3] = {c[0] / B, c[1] / B, c[2] / B};
-        if (!macro[(b[0] * M + b[1]) * M + b[2]]) {
-          /* leave the empty block: exit t over the three axes, then the cell just past it */
-          float tb = INFINITY;
-          int axis = 0;
-          for (int k = 0; k < 3; ++k) {
-            if (step[k] == 0) continue;
-            int edge = (b[k] + (step[k] > 0)) * B;
-            if (edge > N) edge = N;
-            float tk = ((float)edge - o[k]) * inv[k];
-            if (tk < tb) { tb = tk; axis = k; }
+    return hnerf_field_alpha(s, N, c, f);
+  }
+  int quad = qt / 2, tri = qt % 2, n3 = N * N * N;
+  int a = quad / n3, q = quad % n3, u = (a + 1) % 3, v = (a + 2) % 3;
+  int c00[3] = {q / (N * N), (q / N) % N, q % N}, c10[3], c11[3], c01[3];
+  for (int k = 0; k < 3; ++k) c10[k] = c11[k] = c01[k] = c00[k];
+  c10[u] += 1; c11[u] += 1; c11[v] += 1; c01[v] += 1;
+  float v00[3], v10[3], v11[3], v01[3];
+  vertex(N, offsets, lim, c00, v00);
+  vertex(N, offsets, lim, c10, v10);
+  vertex(N, offsets, lim, c11, v11);
+  vertex(N, offsets, lim, c01, v01);
+  const float *p1 = tri ? v11 : v10, *p2 = tri ? v01 : v11;
+  float e1[3], e2[3], pv[3], sv[3], qv[3];
+  for (int k = 0; k < 3; ++k) { e1[k] = p1[k] - v00[k]; e2[k] = p2[k] - v00[k]; sv[k] = o[k] - v00[k]; }
+  pv[0] = d[1] * e2[2] - d[2] * e2[1]; pv[1] = d[2] * e2[0] - d[0] * e2[2]; pv[2] = d[0] * e2[1] - d[1] * e2[0];
+  float det = e1[0] * pv[0] + e1[1] * pv[1] + e1[2] * pv[2];
+  float inv = fabsf(det) > 1e-12f ? 1.0f / det : 0.0f;
+  float b1 = (sv[0] * pv[0] + sv[1] * pv[1] + sv[2] * pv[2]) * inv;
+  qv[0] = sv[1] * e1[2] - sv[2] * e1[1]; qv[1] = sv[2] * e1[0] - sv[0] * e1[2]; qv[2] = sv[0] * e1[1] - sv[1] * e1[0];
+  float b2 = (d[0] * qv[0] + d[1] * qv[1] + d[2] * qv[2]) * inv;
+  float ss = tri ? b1 : b1 + b2, tt = tri ? b1 + b2 : b2;  /* quads.quad_st */
+  float m = (float)s->texel_m;
+  ss = rintf((ss < 0.0f ? 0.0f : (ss > 1.0f ? 1.0f : ss)) * m) / m;  /* round half to even, as torch */
+  tt = rintf((tt < 0.0f ? 0.0f : (tt > 1.0f ? 1.0f : tt)) * m) / m;
+  for (int k = 0; k < 3; ++k) {  /* quads.quad_point */
+    float x = ss >= tt ? v00[k] + (ss - tt) * (v10[k] - v00[k]) + tt * (v11[k] - v00[k])
+                       : v00[k] + ss * (v11[k] - v00[k]) + (tt - ss) * (v01[k] - v00[k]);
+    int ci = (int)floorf(x);
+    ci = ci < 0 ? 0 : (ci > N - 1 ? N - 1 : ci);
+    c[k] = ci;
+    float fr = x - (float)ci;
+    f[k] = fr < 0.0f ? 0.0f : (fr > 1.0f ? 1.0f : fr);
+  }
+  return hnerf_field_alpha(s, N, c, f);
+}
+
+/* State of one ray's compositing while its segments are traced (early termination). */
+typedef struct {
+  float T;
+  int seen_opaque, done;
+} ray_state;
+
+/* Walk one segment; returns its hit count. With `stop`, updates `st` and ends the walk (and
+ * sets st->done) at the hit after which the ray is settled. */
+static int trace_segment(const float *o, const float *d, float t, float t_end, int N, const float *offsets,
+                         float lim, const uint8_t *occ, const uint8_t *macro, int B, int M, int cap,
+                         int32_t *qt, int32_t *cell_out, float *t_out, int *overflow,
+                         const hnerf_stop_t *stop, ray_state *st) {
+  int count = 0;
+  if (!(t < t_end)) return 0;
+  int c[3], step[3];
+  float inv[3], tmax[3];
+  for (int k = 0; k < 3; ++k) {
+    int ci = (int)floorf(o[k] + t * d[k]);
+    c[k] = ci < 0 ? 0 : (ci > N - 1 ? N - 1 : ci);
+    step[k] = d[k] > 0.0f ? 1 : (d[k] < 0.0f ? -1 : 0);
+    inv[k] = step[k] != 0 ? 1.0f / d[k] : 0.0f;
+  }
+  int need_c = stop && stop->stop_T > 0.0f, need_b = stop && stop->opaque < 1.0f;
+  while (t < t_end) {
+    if (M) {
+      int b[3] = {c[0] / B, c[1] / B, c[2] / B};
+      if (!macro[(b[0] * M + b[1]) * M + b[2]]) {
+        /* leave the empty block: exit t over the three axes, then the cell just past it */
+        float tb = INFINITY;
+        int axis = 0;
+        for (int k = 0; k < 3; ++k) {
+          if (step[k] == 0) continue;
+          int edge = (b[k] + (step[k] > 0)) * B;
+          if (edge > N) edge = N;
+          float tk = ((float)edge - o[k]) * inv[k];
+          if (tk < tb) { tb = tk; axis = k; }
+        }
+        if (!(tb < t_end)) break;
+        if (tb > t) t = tb;
+        int next = step[axis] > 0 ? (b[axis] + 1) * B : b[axis] * B - 1;
+        if (next < 0 || next >= N) break;
+        for (int k = 0; k < 3; ++k) {
+          if (k == axis) { c[k] = next; continue; }
+          int ci = (int)floorf(o[k] + t * d[k]);
+          ci = ci < 0 ? 0 : (ci > N - 1 ? N - 1 : ci);
+          /* never step backwards (rounding at a block edge): the walk stays monotone */
+          if ((step[k] > 0 && ci > c[k]) || (step[k] < 0 && ci < c[k])) c[k] = ci;
+        }
+        continue;
+      }
+    }
+    /* boundaries recomputed from the cell index (no drift from accumulation) */
+    for (int k = 0; k < 3; ++k)
+      tmax[k] = step[k] != 0 ? ((float)(c[k] + (step[k] > 0)) - o[k]) * inv[k] : INFINITY;
+    int axis = tmax[0] < tmax[1] ? (tmax[0] < tmax[2] ? 0 : 2) : (tmax[1] < tmax[2] ? 1 : 2);
+    float t_exit = tmax[axis] < t_end ? tmax[axis] : t_end;
+    if (t_exit > t) {
+      int cf = flat(N, c[0], c[1], c[2]);
+      if (occ[cf]) {
+        int before = count;
+        count = cell_hits(N, offsets, lim, o, d, c, cf, t, t_exit, count, cap, qt, cell_out, t_out, overflow);
+        if (stop) {
+          for (int h = before; h < count; ++h) {
+            float al = hit_alpha(stop, N, offsets, lim, o, d, qt[h], cell_out[h], t_out[h]);
+            st->T *= 1.0f - al;
+            if (al > stop->opaque) st->seen_opaque += 1;
+            if (!(need_c && st->T >= stop->stop_T) && !(need_b && st->seen_opaque < stop->n_opaque)) {
+              st->done = 1;
+              return h + 1;
+            }
           }
-          if (!(tb < t_end)) break;
-          if (tb > t) t = tb;
-          int next = step[axis] > 0 ? (b[axis] + 1) * B : b[axis] * B - 1;
-          if (next < 0 || next >= N) break;
-          for (int k = 0; k < 3; ++k) {
-            if (k == axis) { c[k] = next; continue; }
-            int ci = (int)floorf(o[k] + t * d[k]);
-            ci = ci < 0 ? 0 : (ci > N - 1 ? N - 1 : ci);
-            /* never step backwards (rounding at a block edge): the walk stays monotone */
-            if ((step[k] > 0 && ci > c[k]) || (step[k] < 0 && ci < c[k])) c[k] = ci;
-          }
-          continue;
         }
       }
-      /* boundaries recomputed from the cell index (no drift from accumulation) */
-      for (int k = 0; k < 3; ++k)
-        tmax[k] = step[k] != 0 ? ((float)(c[k] + (step[k] > 0)) - o[k]) * inv[k] : INFINITY;
-      int axis = tmax[0] < tmax[1] ? (tmax[0] < tmax[2] ? 0 : 2) : (tmax[1] < tmax[2] ? 1 : 2);
-      float t_exit = tmax[axis] < t_end ? tmax[axis] : t_end;
-      if (t_exit > t) {
-        int cf = flat(N, c[0], c[1], c[2]);
-        if (occ[cf])
-          count = cell_hits(N, offsets, lim, o, d, c, cf, t, t_exit, count, cap, qt, cell_out, t_out, &overflow);
-        t = t_exit;
-      }
-      c[axis] += step[axis];
-      if (c[axis] < 0 || c[axis] >= N) break;
+      t = t_exit;
     }
-    out_count[r] = count;
-    overflowed += overflow;
+    c[axis] += step[axis];
+    if (c[axis] < 0 || c[axis] >= N) break;
+  }
+  return count;
+}
+
+/* macro: occupancy of BxBxB blocks of cells (M = ceil(N / B) per axis), any cell occupied. A ray
+ * jumps over an empty block in one step instead of walking its cells. Pass B = 0 for none.
+ * group_start [G + 1] (with `stop`): segments group_start[g] .. group_start[g+1]-1 belong to one
+ * ray, in depth order; NULL: every segment is its own ray. */
+int hnerf_trace(int R, const float *orig, const float *dir, const float *tnear, const float *tfar,
+                int N, const float *offsets, float lim, const uint8_t *occ, const uint8_t *macro, int B,
+                int cap, int32_t *out_qt, int32_t *out_cell, float *out_t, int32_t *out_count,
+                const hnerf_stop_t *stop, const int32_t *group_start, int G) {
+  int overflowed = 0;
+  int M = B > 0 ? (N + B - 1) / B : 0;
+  if (!group_start) G = R;
+#pragma omp parallel for schedule(dynamic, 64) reduction(+ : overflowed)
+  for (int g = 0; g < G; ++g) {
+    int s0 = group_start ? group_start[g] : g, s1 = group_start ? group_start[g + 1] : g + 1;
+    ray_state st = {1.0f, 0, 0};
+    for (int r = s0; r < s1; ++r) {
+      int overflow = 0;
+      if (st.done) { out_count[r] = 0; continue; }
+      out_count[r] = trace_segment(orig + 3 * (int64_t)r, dir + 3 * (int64_t)r, tnear[r], tfar[r], N, offsets,
+                                   lim, occ, macro, B, M, cap, out_qt + (int64_t)r * cap,
+                                   out_cell + (int64_t)r * cap, out_t + (int64_t)r * cap, &overflow, stop, &st);
+      overflowed += overflow;
+    }
   }
   return overflowed;
 }

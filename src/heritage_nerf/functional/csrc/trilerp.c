@@ -4,13 +4,12 @@
  * slot is direct (x + M(y + M z), M = res + 1) when `hashed` is 0, else the uint32 XOR hash of
  * Instant-NGP mod T. out[m] = sum_k w_k(frac[m]) table[slot_k].
  */
+#include <math.h>
 #include <stdint.h>
 
-static inline int64_t slot(int64_t x, int64_t y, int64_t z, int64_t Mv, int64_t T, int hashed) {
-  if (!hashed) return x + Mv * (y + Mv * z);
-  uint32_t h = (uint32_t)x * 1u ^ (uint32_t)y * 2654435761u ^ (uint32_t)z * 805459861u;
-  return (int64_t)(h % (uint32_t)T);
-}
+#include "field.h"
+
+#define slot hnerf_slot
 
 static inline void corners(const int64_t *c, const float *f, int64_t Mv, int64_t T, int hashed,
                            int64_t *s, float *w) {
@@ -21,11 +20,19 @@ static inline void corners(const int64_t *c, const float *f, int64_t Mv, int64_t
   }
 }
 
-void hnerf_trilerp_fwd(int64_t M, int F, const float *table, int64_t T, int res, int hashed,
-                       const int64_t *cell, const float *frac, float *out) {
-  int64_t Mv = res + 1;
-#pragma omp parallel for schedule(static)
+/* Returns the number of points whose cell lies outside the grid (their rows are NaN, nothing is
+ * read for them: their corners' slots would be beyond the table). */
+int64_t hnerf_trilerp_fwd(int64_t M, int F, const float *table, int64_t T, int res, int hashed,
+                          const int64_t *cell, const float *frac, float *out) {
+  int64_t Mv = res + 1, bad = 0;
+#pragma omp parallel for schedule(static) reduction(+ : bad)
   for (int64_t m = 0; m < M; ++m) {
+    const int64_t *c = cell + 3 * m;
+    if (c[0] < 0 || c[1] < 0 || c[2] < 0 || c[0] >= res || c[1] >= res || c[2] >= res) {
+      for (int j = 0; j < F; ++j) out[m * F + j] = NAN;
+      ++bad;
+      continue;
+    }
     int64_t s[8];
     float w[8];
     corners(cell + 3 * m, frac + 3 * m, Mv, T, hashed, s, w);
@@ -36,6 +43,7 @@ void hnerf_trilerp_fwd(int64_t M, int F, const float *table, int64_t T, int res,
       for (int j = 0; j < F; ++j) o[j] += w[k] * row[j];
     }
   }
+  return bad;
 }
 
 /* gtable[slot] += w * gout (if gtable), touched[slot] = 1; gfrac[m] = d<out, gout>/d frac (if gfrac). */
