@@ -73,7 +73,9 @@ def one(tree: str, steps: int, overrides: dict, evaluate: bool) -> dict:
         if evaluate:
             from heritage_nerf.eval.run_eval import evaluate_run
 
+            t0 = time.perf_counter()
             ev = evaluate_run(run, device="cpu")
+            row["eval_s"] = time.perf_counter() - t0
             row["binary_psnr"] = ev["binary"]["psnr"]
             row["continuous_psnr"] = ev["continuous"]["psnr"]
     return row
@@ -104,17 +106,18 @@ def table(rows: list[dict], args, baseline_label: str) -> str:
              f"--runs {args.runs}{' --eval' if args.eval else ''}"
              + "".join(f" --variant {v}" for v in args.variant) + "`.", "",
              "| configuration | steps/s | × baseline | hits/ray | rays/step | reference workload s | "
-             "steps/s × ref s |" + (" binary PSNR | continuous PSNR |" if args.eval else ""),
-             "|---|---|---|---|---|---|---|" + ("---|---|" if args.eval else "")]
+             "steps/s × ref s |" + (" binary PSNR | continuous PSNR | eval s |" if args.eval else ""),
+             "|---|---|---|---|---|---|---|" + ("---|---|---|" if args.eval else "")]
     for r in rows:
         line = (f"| {r['name']} | {r['steps_per_s']:.2f} | {r['steps_per_s'] / base['steps_per_s']:.2f} | "
                 f"{r['hits_per_ray']:.2f} | {r['rays']:.0f} | {r['ref_s']:.2f} | {r['steps_per_s'] * r['ref_s']:.2f} |")
         if args.eval:
-            line += f" {r['binary_psnr']:.2f} | {r['continuous_psnr']:.2f} |"
+            line += f" {r['binary_psnr']:.2f} | {r['continuous_psnr']:.2f} | {r['eval_s']:.1f} |"
         lines.append(line)
     lines += ["", "hits/ray and rays/step: means over the logged steps (every 25th) of the whole schedule "
               "(carving at 32³ included). The reference workload is timed in each run's own process; "
-              "its column is the median too."]
+              "its column is the median too."
+              + (" eval s: `evaluate_run` of the 25 test views (both models, PSNR / SSIM / LPIPS)." if args.eval else "")]
     return "\n".join(lines)
 
 

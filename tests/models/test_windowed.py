@@ -26,7 +26,8 @@ def _rays(R=96):
 
 @pytest.mark.parametrize("space", [BoxSpace([0.0, 0.0, 0.0], 1.0, 8), ContractedSpace([0.0, 0.0, 0.0], 1.0, 8, 2, 8.0)])
 @pytest.mark.parametrize("frozen", [False, True])
-def test_windowed_matches_full_render(space, frozen):
+@pytest.mark.parametrize("terminate", [False, True])
+def test_windowed_matches_full_render(space, frozen, terminate):
     m = _model(space, frozen)
     o, d = _rays()
     bg = torch.tensor([0.2, 0.5, 0.9])
@@ -35,7 +36,7 @@ def test_windowed_matches_full_render(space, frozen):
                    {"continuous": False, "binary": True},
                    {"continuous": False, "binary": True, "supersample": 2, "quantize": True}):
             ref = m.render(o, d, bg, **kw)
-            fast = m.render(o, d, bg, early_stop=True, **kw)
+            fast = m.render(o, d, bg, early_stop=True, terminate=terminate, **kw)
             for k in ("rgb", "depth", "acc", "rgb_binary", "depth_binary", "acc_binary"):
                 if k in ref:
                     assert torch.allclose(fast[k], ref[k], atol=1e-4), (k, kw, (fast[k] - ref[k]).abs().max())

@@ -98,6 +98,8 @@ def _load() -> ctypes.CDLL | None:
         lib.hnerf_row_adam.argtypes = [i64, i32, p, p, p, p, p, f32, f32, f32, f32, f32, f32, i32]
         lib.hnerf_trilerp_fwd.restype = i64
         lib.hnerf_trilerp_fwd.argtypes = [i64, i32, p, i64, i32, i32, p, p, p]
+        lib.hnerf_pack_hits.restype = None
+        lib.hnerf_pack_hits.argtypes = [i64, i64, p, p, p, p, p, p, p, p]
         lib.hnerf_corner_cells.restype = i64
         lib.hnerf_corner_cells.argtypes = [i64, i32, p, i32, p]
         lib.hnerf_trilerp_bwd.restype = None
@@ -197,6 +199,22 @@ def trace(origins: torch.Tensor, dirs: torch.Tensor, t_near: torch.Tensor, t_far
     del alive
     k = int(count.max()) if R else 0
     return qt[:, :k], cell[:, :k], t[:, :k], count, int(over)
+
+
+def pack_hits(qt: torch.Tensor, cell: torch.Tensor, count: torch.Tensor):
+    """Rows of :func:`trace` -> flat hits: ``(qt [M], cell [M], row [M], pos [M])`` int64, row
+    by row in depth order (``M = count.sum()``)."""
+    lib = _load()
+    S = qt.shape[0]
+    if qt.stride(1) != 1 or cell.stride() != qt.stride():
+        qt, cell = qt.contiguous(), cell.contiguous()
+    K = qt.stride(0) if S else 0  # row stride: trace's rows are views of wider buffers
+    count = count.to(torch.int32).contiguous()
+    start = (torch.cumsum(count, 0, dtype=torch.int64) - count).contiguous()
+    M = int(count.sum())
+    outs = [torch.empty(M, dtype=torch.int64) for _ in range(4)]
+    lib.hnerf_pack_hits(S, K, _ptr(count), _ptr(start), _ptr(qt), _ptr(cell), *map(_ptr, outs))
+    return tuple(outs)
 
 
 def gather_rows(table: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:

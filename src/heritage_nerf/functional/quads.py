@@ -21,6 +21,8 @@ differentiably.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import torch
 
 from heritage_nerf.functional import native
@@ -235,7 +237,7 @@ def macro_block(res: int) -> int:
 
 def trace(origins, dirs, t_near, t_far, offsets, occupancy, res: int, cap: int = 1024,
           use_native: bool | None = None, macro: torch.Tensor | None = None, cap_hint: int = 0,
-          stop=None, seg_ray: torch.Tensor | None = None):
+          stop=None, seg_ray: torch.Tensor | None = None, packed: bool = False):
     """Every hit of rays with the quads in occupied cells, in depth order (no gradients).
 
     Args:
@@ -254,8 +256,10 @@ def trace(origins, dirs, t_near, t_far, offsets, occupancy, res: int, cap: int =
             compiled search stops walking there; the reference trims a full search.
         seg_ray: with ``stop``, ``[R]`` int64 the ray each row belongs to, when rows are
             consecutive segments of fewer rays (contracted spaces); None: one ray per row.
+        packed: return the hits flat instead (:class:`PackedHits`), skipping the padded rows.
 
-    Returns: ``(qt [R, K] int64, cell [R, K] int64, t [R, K], valid [R, K] bool, overflowed)``.
+    Returns: ``(qt [R, K] int64, cell [R, K] int64, t [R, K], valid [R, K] bool, overflowed)``,
+        or with ``packed`` ``(PackedHits, overflowed)``.
     """
     want = native.available() if use_native is None else use_native
     dev = origins.device
@@ -280,6 +284,9 @@ def trace(origins, dirs, t_near, t_far, offsets, occupancy, res: int, cap: int =
             qt, cell, t = (torch.nn.functional.pad(x, (0, k - x.shape[1])) for x in (qt, cell, t))
             qt[redo, :q2.shape[1]], cell[redo, :q2.shape[1]], t[redo, :q2.shape[1]] = q2, c2, t2
             count[redo] = n2
+        if packed:
+            q, c, row, pos = native.pack_hits(qt, cell, count)
+            return PackedHits(q, c, row, pos, count.long(), int(count.max()) if count.numel() else 0), over
     else:
         verts = vertex_positions(offsets.detach(), cell_centres(res, offsets.device))
         qt, cell, t, count, over = trace_reference(origins, dirs, t_near, t_far, verts, occupancy, res, cap)
@@ -301,7 +308,31 @@ def trace(origins, dirs, t_near, t_far, offsets, occupancy, res: int, cap: int =
         valid = torch.arange(k, device=dev)[None, :] < n[:, None]
         qt, cell = torch.where(valid, qt, 0), torch.where(valid, cell, 0)
         t = torch.where(valid, t, torch.zeros((), dtype=t.dtype, device=dev))
+    if packed:
+        lin = valid.reshape(-1).nonzero()[:, 0]
+        kk = max(valid.shape[1], 1)
+        n = valid.sum(1)
+        return PackedHits(qt.reshape(-1)[lin], cell.reshape(-1)[lin], lin // kk, lin % kk, n,
+                          int(n.max()) if n.numel() else 0), over
     return qt, cell, t, valid, over
+
+
+@dataclass
+class PackedHits:
+    """Hits of :func:`trace` flat, row by row in depth order (``M`` hits of ``S`` rows)."""
+
+    qt: torch.Tensor
+    """``[M]`` int64 triangle codes."""
+    cell: torch.Tensor
+    """``[M]`` int64 flat cells holding the hits."""
+    row: torch.Tensor
+    """``[M]`` int64 row (ray or segment) of each hit."""
+    pos: torch.Tensor
+    """``[M]`` int64 position of each hit in its row."""
+    count: torch.Tensor
+    """``[S]`` int64 hits per row."""
+    width: int
+    """Most hits of a row."""
 
 
 def _group_start(seg_ray: torch.Tensor) -> torch.Tensor:

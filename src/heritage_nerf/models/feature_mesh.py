@@ -141,24 +141,23 @@ class FeatureMesh(nn.Module):
         cap = self.cfg.max_hits or 4 * self.res
         hint = self.__dict__.get("_cap_hint", 64)
         seg_ray = seg.ray if stop is not None and seg.ray.shape[0] != origins.shape[0] else None
-        qt, cell, _, valid, over = quads.trace(seg.og, seg.dg, seg.tn, seg.tf, self.offsets, occ, self.res,
-                                               cap, macro=self._macro(occ), cap_hint=hint, stop=stop,
-                                               seg_ray=seg_ray)
+        ph, over = quads.trace(seg.og, seg.dg, seg.tn, seg.tf, self.offsets, occ, self.res, cap,
+                               macro=self._macro(occ), cap_hint=hint, stop=stop, seg_ray=seg_ray, packed=True)
         # next time, rows a little wider than this batch's longest (rays are alike step to step)
-        self.__dict__["_cap_hint"] = max(16, 2 * valid.shape[1])
-        ks = valid.shape[1]
+        self.__dict__["_cap_hint"] = max(16, 2 * ph.width)
         # Hits are addressed by flat indices: index_select / index_copy on one dimension are far
         # cheaper on the CPU than 2-D advanced indexing.
-        lin_s = valid.reshape(-1).nonzero()[:, 0]
-        seg_h = lin_s // max(ks, 1)
+        seg_h = ph.row
         R = origins.shape[0]
-        ray_h = seg.ray.index_select(0, seg_h)
-        counts = torch.bincount(ray_h, minlength=R)
-        K = int(counts.max()) if ray_h.numel() else 0
-        start = torch.cumsum(counts, 0) - counts
-        pos = torch.arange(ray_h.shape[0], device=ray_h.device) - start.index_select(0, ray_h)
-        return Hits(qt.reshape(-1).index_select(0, lin_s), cell.reshape(-1).index_select(0, lin_s), seg_h,
-                    ray_h, ray_h * K + pos, K, seg, over)
+        if seg.ray.shape[0] == R:  # one segment per ray (box, NDC): rows are rays
+            counts, K, ray_h, pos = ph.count, ph.width, seg_h, ph.pos
+        else:
+            ray_h = seg.ray.index_select(0, seg_h)
+            counts = torch.bincount(ray_h, minlength=R)
+            K = int(counts.max()) if ray_h.numel() else 0
+            start = torch.cumsum(counts, 0) - counts
+            pos = torch.arange(ray_h.shape[0], device=ray_h.device) - start.index_select(0, ray_h)
+        return Hits(ph.qt, ph.cell, seg_h, ray_h, ray_h * K + pos, K, seg, over)
 
     def stop_rule(self, continuous: bool, binary: bool, quantize: bool = False,
                   stop_T: float = 1e-4) -> StopRule | None:

@@ -67,7 +67,7 @@ def render_view(model, cam: Camera, background: torch.Tensor | None, *, binary: 
     step = max(1, chunk // (s * s)) * s * s
     for i in range(0, o.shape[0], step):
         out = model.render(o[i:i + step], d[i:i + step], bg, continuous=continuous, binary=binary,
-                           supersample=s, quantize=quantize, early_stop=True)
+                           supersample=s, quantize=quantize, early_stop=True, terminate=True)
         for k in ("rgb", "depth", "acc", "rgb_binary", "depth_binary", "acc_binary"):
             if k in out:
                 parts.setdefault(k, []).append(out[k].float().cpu())

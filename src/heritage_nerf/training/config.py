@@ -86,11 +86,13 @@ class TrainConfig:
     """L1 on hit opacities, against floaters."""
     depth_weight: float = 0.004
     """Weight of the depth loss when the scene has depth (per squared world unit)."""
-    terminate_rays: bool = False
+    terminate_rays: bool = True
     """Early ray termination in the trace (FeatureMesh.render ``terminate``): a training ray
     ends at the hit after which its transmittance is below half the colour cut-off (1e-4) and
     the binary model has seen its second opaque hit; the hits behind are never searched,
-    evaluated or back-propagated."""
+    evaluated or back-propagated. Lego 100×100, ``fast``, 600 steps, seeds 0 / 1: binary test
+    PSNR 27.30 / 27.46 dB off, 27.33 / 27.67 on; continuous 26.93 / 26.97 off, 26.78 / 27.16
+    on; hits per ray 9.5 / 9.1 -> 6.0 / 5.6."""
     occ_threshold: float = 0.01
     """Cells whose max opacity falls below this are skipped while opacity trains."""
     occ_threshold_binary: float = 0.2

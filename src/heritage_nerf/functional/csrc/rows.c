@@ -55,3 +55,20 @@ int64_t hnerf_row_adam(int64_t T, int C, float *param, float *grad, float *m, fl
   }
   return n;
 }
+
+/* Packs the first count[s] entries of each row s of [S, K] int32 trace outputs into flat int64
+ * arrays (row-major), with each entry's row and position; start[s] = sum of count[< s]. */
+void hnerf_pack_hits(int64_t S, int64_t K, const int32_t *count, const int64_t *start, const int32_t *qt,
+                     const int32_t *cell, int64_t *out_qt, int64_t *out_cell, int64_t *out_seg,
+                     int64_t *out_pos) {
+#pragma omp parallel for schedule(static)
+  for (int64_t s = 0; s < S; ++s) {
+    int64_t o = start[s];
+    for (int64_t k = 0; k < count[s]; ++k) {
+      out_qt[o + k] = qt[s * K + k];
+      out_cell[o + k] = cell[s * K + k];
+      out_seg[o + k] = s;
+      out_pos[o + k] = k;
+    }
+  }
+}
