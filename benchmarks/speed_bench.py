@@ -35,7 +35,7 @@ BASELINE = "5c3677e"
 
 
 def reference_workload() -> float:
-XX
+    """Seconds for a fixed CPU workload (64 products of 512x512 float32 matrices, torch's own
     thread count): the yardstick that makes rows of different days comparable."""
     import torch
 
