@@ -35,7 +35,7 @@ BASELINE = "5c3677e"
 
 
 def reference_workload() -> float:
-    """Seconds for a fixed CPU workload (64 products of 512x512 float32 matrices, torch's own
+    """Seconds for a fixed CPU workload (512 products of 512x512 float32 matrices, torch's own
     thread count): the yardstick that makes rows of different days comparable."""
     import torch
 
@@ -44,7 +44,7 @@ def reference_workload() -> float:
     b = torch.randn(512, 512, generator=g)
     (a @ b).sum()  # warm up the BLAS
     t0 = time.perf_counter()
-    for _ in range(64):
+    for _ in range(512):
         a = torch.tanh(a @ b * 0.05)
     float(a.sum())
     return time.perf_counter() - t0
