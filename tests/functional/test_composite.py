@@ -99,3 +99,22 @@ def test_composite_with_background():
     # row 0: .5 * (.2, .4, .6) + .5 * (1, 0, 0); row 1: .25 * 1 + 0.375 * 0 + 0.375 * (0, 0, 1)
     want = torch.tensor([[0.6, 0.2, 0.3], [0.25, 0.25, 0.625]])
     assert torch.allclose(out, want)
+
+
+def test_packed_composite_is_the_dense_one():
+    g = torch.Generator().manual_seed(0)
+    R, K, C = 7, 5, 3
+    w = torch.rand(R, K, generator=g, dtype=torch.float64, requires_grad=True)
+    v = torch.rand(R, K, C, generator=g, dtype=torch.float64)
+    keep = torch.rand(R, K, generator=g) < 0.6  # hits without a value weigh nothing
+    t_final = torch.rand(R, generator=g, dtype=torch.float64)
+    bg = torch.tensor([0.2, 0.4, 0.6], dtype=torch.float64)
+    lin = keep.reshape(-1).nonzero()[:, 0]
+    vals = v.reshape(-1, C)[lin].requires_grad_()
+    dense_v = torch.zeros(R * K, C, dtype=torch.float64).index_copy(0, lin, vals).reshape(R, K, C)
+    want = comp.composite(w, dense_v, t_final, bg)
+    got = comp.composite_packed(w.reshape(-1)[lin], vals, lin // K, t_final, bg)
+    assert torch.allclose(got, want, atol=1e-12)
+    gw, gv = torch.autograd.grad(want.square().sum(), (w, vals))
+    hw, hv = torch.autograd.grad(got.square().sum(), (w, vals))
+    assert torch.allclose(hw, gw, atol=1e-12) and torch.allclose(hv, gv, atol=1e-12)

@@ -43,3 +43,22 @@ def composite(weights: torch.Tensor, values: torch.Tensor, t_final: torch.Tensor
     if background is not None:
         out = out + t_final[:, None] * background
     return out
+
+
+def composite_packed(weights: torch.Tensor, values: torch.Tensor, ray: torch.Tensor, t_final: torch.Tensor,
+                     background: torch.Tensor | None = None) -> torch.Tensor:
+    """:func:`composite` over packed hits: ``Σ_{i of ray r} w_i v_i + T_final · background``.
+
+    The hits that carry a value are a small part of a padded ``[R, K]`` layout (rays stop, most
+    rows are short): summing them straight into their ray costs ``M x C`` instead of
+    ``R x K x C``, in the forward and in the backward.
+
+    Args: ``weights [M]``, ``values [M, C]``, ``ray [M]`` int64 ray of each hit, ``t_final [R]``,
+        ``background`` ``[C]`` or ``[R, C]`` (None: nothing behind).
+    Returns: ``[R, C]``.
+    """
+    R = t_final.shape[0]
+    out = values.new_zeros(R, values.shape[1]).index_add(0, ray, weights[:, None] * values)
+    if background is not None:
+        out = out + t_final[:, None] * background
+    return out

@@ -399,28 +399,28 @@ class FeatureMesh(nn.Module):
         sel = need.reshape(-1).index_select(0, lin)
         sel_idx = sel.nonzero()[:, 0]
         lin_s = lin.index_select(0, sel_idx)
-        dirs_s = dirs.index_select(0, lin_s // max(K, 1))
+        ray_s = lin_s // max(K, 1)
+        dirs_s = dirs.index_select(0, ray_s)
         f = self.texture_at(h.index_select(0, sel_idx), quantize, self.snap_texture_mlp if snap else None)
         colour_mlp = self.snap_colour_mlp if snap else self.colour_mlp
-        feats = _scatter(f, lin_s, R, K, TEXTURE_DIM)
 
         if continuous:
             rgb_h = colour_mlp.rgb(f, dirs_s)
-            colours = _scatter(rgb_h, lin_s, R, K, 3)
             bg_c = background
             if background is not None and background.dim() == 2 and supersample > 1:
                 bg_c = background.repeat_interleave(supersample ** 2, 0)  # per pixel -> per sub-ray
-            out["rgb"] = comp.composite(w, colours, T_final, bg_c)
+            # only the hits in lin_s carry a colour (the rest are behind colour_eps): packed sums
+            out["rgb"] = comp.composite_packed(w.reshape(-1).index_select(0, lin_s), rgb_h, ray_s, T_final, bg_c)
             out["depth"] = (w * tgrid).sum(1)
             out["acc"] = 1 - T_final
         if binary:
+            wb_s = wb.reshape(-1).index_select(0, lin_s)
             if per_pixel:
-                out.update(self._pixel_shade(wb, feats, dirs, tgrid, supersample, background))
+                out.update(self._pixel_shade(wb, wb_s, f, ray_s, dirs, tgrid, supersample, background))
             else:
                 if not continuous:
                     rgb_h = self.colour_mlp.rgb(f, dirs_s)
-                    colours = _scatter(rgb_h, lin_s, R, K, 3)
-                out["rgb_binary"] = comp.composite(wb, colours, Tb_final, background)
+                out["rgb_binary"] = comp.composite_packed(wb_s, rgb_h, ray_s, Tb_final, background)
                 out["depth_binary"] = (wb * tgrid).sum(1)
                 out["acc_binary"] = 1 - Tb_final
         return out
@@ -439,14 +439,18 @@ class FeatureMesh(nn.Module):
         h = self.features(cijk, frac, self.frozen_table if snap else None)
         return t_h, h, self.alpha_at(cijk, frac, h)
 
-    def _pixel_shade(self, wb, feats, dirs, tgrid, s: int, background):
+    def _pixel_shade(self, wb, wb_s, f_s, ray_s, dirs, tgrid, s: int, background):
         """Viewer shading of binary hits: per pixel, average the first-hit features and view
         directions of its covered sub-samples, run the colour MLP once, blend with the background
-        by coverage (``rgb = cov * MLP(f, d) + (1 - cov) * bg``)."""
+        by coverage (``rgb = cov * MLP(f, d) + (1 - cov) * bg``).
+
+        ``wb [R, K]`` binary compositing weights; ``wb_s, f_s, ray_s`` the weight, texture
+        features ``[M, 8]`` and ray of the hits that carry features (the others weigh 0)."""
         R = wb.shape[0]
         ss = s * s
         cov_r = wb.sum(1).clamp(0, 1)  # [R] 1 where the sub-ray hits something opaque
-        f_r = (wb[..., None] * feats).sum(1)  # [R, 8] first-hit features
+        # [R, 8] first-hit features: summed from the packed hits (wb_s is 1 at the first opaque)
+        f_r = f_s.new_zeros(R, f_s.shape[1]).index_add(0, ray_s, wb_s[:, None] * f_s)
         P = R // ss
         cov_n = cov_r.reshape(P, ss).sum(1)
         f_sum = f_r.reshape(P, ss, -1).sum(1)
