@@ -57,74 +57,129 @@ static inline int tri_hit(const float *o, const float *d, const float *p0, const
   return (fabsf(det) >= EPS_DET) & (b1 >= 0.0f) & (b1 <= 1.0f) & (b2 >= 0.0f) & (b1 + b2 <= 1.0f);
 }
 
-/* Hits of one ray inside one cell, appended in depth order. Returns the new count.
- * The 12 candidate quads use the vertices of the cells c + delta with delta in {-1,0,1}^3 and at
- * least one zero component (19 cells); each is computed once per cell visit. */
+/* Moller-Trumbore for the (up to) 24 candidate triangles of a cell at once, stored by coordinate
+ * (structure of arrays), so that the compiler runs the lanes side by side in vector registers.
+ * Per lane exactly the arithmetic of tri_hit (same IEEE operations in the same order), so the
+ * hits are bit for bit those of the one-at-a-time test (and of csrc/hits.c). */
+#define NCAND 24
+typedef struct {
+  float ax[NCAND], ay[NCAND], az[NCAND];  /* p0 */
+  float bx[NCAND], by[NCAND], bz[NCAND];  /* p1 */
+  float cx[NCAND], cy[NCAND], cz[NCAND];  /* p2 */
+} cand_t;
+
+static void tri_hits(const cand_t *restrict cd, const float *o, const float *d, float *restrict t_out,
+                     int *restrict hit) {
+  const float ox = o[0], oy = o[1], oz = o[2], dx = d[0], dy = d[1], dz = d[2];
+  for (int j = 0; j < NCAND; ++j) {
+    float e1x = cd->bx[j] - cd->ax[j], e1y = cd->by[j] - cd->ay[j], e1z = cd->bz[j] - cd->az[j];
+    float e2x = cd->cx[j] - cd->ax[j], e2y = cd->cy[j] - cd->ay[j], e2z = cd->cz[j] - cd->az[j];
+    float pvx = dy * e2z - dz * e2y, pvy = dz * e2x - dx * e2z, pvz = dx * e2y - dy * e2x;
+    float det = e1x * pvx + e1y * pvy + e1z * pvz;
+    float sx = ox - cd->ax[j], sy = oy - cd->ay[j], sz = oz - cd->az[j];
+    float qx = sy * e1z - sz * e1y, qy = sz * e1x - sx * e1z, qz = sx * e1y - sy * e1x;
+    float inv = 1.0f / det;
+    float b1 = (sx * pvx + sy * pvy + sz * pvz) * inv;
+    float b2 = (dx * qx + dy * qy + dz * qz) * inv;
+    t_out[j] = (e2x * qx + e2y * qy + e2z * qz) * inv;
+    hit[j] = (fabsf(det) >= EPS_DET) & (b1 >= 0.0f) & (b1 <= 1.0f) & (b2 >= 0.0f) & (b1 + b2 <= 1.0f);
+  }
+}
+
+/* The 24 candidate triangles of a cell c, as a table: candidate j = 2 * quad + tri of quad
+ * (axis a, du, dv) in the order of the search (axis, du, dv, triangle: ties in t keep it); its
+ * corners are the vertices of cells c + delta, delta in {-1,0,1}^3 with a zero component (19
+ * cells, numbered by slot = 9 (dx+1) + 3 (dy+1) + (dz+1)). */
+static int cand_slot[NCAND][3];   /* slots of the triangle's 3 corners */
+static int quad_delta[NCAND / 2][3]; /* q - c of each quad */
+static int quad_axis[NCAND / 2];
+static int near_slots[19];
+
+__attribute__((constructor)) static void init_tables(void) {
+  int n = 0;
+  for (int a = 0; a < 3; ++a) {
+    int u = (a + 1) % 3, v = (a + 2) % 3;
+    for (int du = 0; du < 2; ++du)
+      for (int dv = 0; dv < 2; ++dv) {
+        int slot[4];
+        for (int corner = 0; corner < 4; ++corner) {
+          int e[3] = {0, 0, 0};
+          e[u] -= du;
+          e[v] -= dv;
+          if (corner == 1 || corner == 2) e[u] += 1;
+          if (corner == 2 || corner == 3) e[v] += 1;
+          slot[corner] = (e[0] + 1) * 9 + (e[1] + 1) * 3 + (e[2] + 1);
+        }
+        int qi = n / 2;
+        quad_axis[qi] = a;
+        for (int k = 0; k < 3; ++k) quad_delta[qi][k] = 0;
+        quad_delta[qi][u] = -du;
+        quad_delta[qi][v] = -dv;
+        cand_slot[n][0] = slot[0]; cand_slot[n][1] = slot[1]; cand_slot[n][2] = slot[2];
+        ++n;
+        cand_slot[n][0] = slot[0]; cand_slot[n][1] = slot[2]; cand_slot[n][2] = slot[3];
+        ++n;
+      }
+  }
+  int m = 0;
+  for (int s = 0; s < 27; ++s) {
+    int e0 = s / 9 - 1, e1 = (s / 3) % 3 - 1, e2 = s % 3 - 1;
+    if (!(e0 && e1 && e2)) near_slots[m++] = s;
+  }
+}
+
+/* Hits of one ray inside one cell, appended in depth order. Returns the new count. */
 static int cell_hits(int N, const float *offsets, float lim, const float *o, const float *d, const int *c,
                      int cell_flat, float t0, float t1, int count, int cap, int32_t *qt,
                      int32_t *cell_out, float *t_out, int *overflow) {
   int start = count;
-  float vcache[27][3];
-  uint32_t have = 0;
-  /* The 19 neighbour vertices are scattered over a 25 MB array: request them all at once so
-   * the cache misses overlap instead of stalling one after another. */
-  for (int e0 = -1; e0 <= 1; ++e0)
-    for (int e1 = -1; e1 <= 1; ++e1)
-      for (int e2 = -1; e2 <= 1; ++e2) {
-        if (e0 && e1 && e2) continue;
-        int x = c[0] + e0, y = c[1] + e1, z = c[2] + e2;
-        if (x < 0 || y < 0 || z < 0 || x >= N || y >= N || z >= N) continue;
-        __builtin_prefetch(offsets + 3 * (int64_t)flat(N, x, y, z));
-      }
-  for (int a = 0; a < 3; ++a) {
-    int u = (a + 1) % 3, v = (a + 2) % 3;
-    for (int du = 0; du < 2; ++du) {
-      for (int dv = 0; dv < 2; ++dv) {
-        int q[3] = {c[0], c[1], c[2]};
-        q[u] -= du;
-        q[v] -= dv;
-        if (q[u] < 0 || q[v] < 0 || q[u] > N - 2 || q[v] > N - 2) continue;
-        /* corners V00, V10, V11, V01 as offsets from c in {-1,0,1}^3 */
-        float *p[4];
-        for (int corner = 0; corner < 4; ++corner) {
-          int e[3] = {q[0] - c[0], q[1] - c[1], q[2] - c[2]};
-          if (corner == 1 || corner == 2) e[u] += 1;
-          if (corner == 2 || corner == 3) e[v] += 1;
-          int slot = (e[0] + 1) * 9 + (e[1] + 1) * 3 + (e[2] + 1);
-          if (!(have & (1u << slot))) {
-            int cc[3] = {c[0] + e[0], c[1] + e[1], c[2] + e[2]};
-            vertex(N, offsets, lim, cc, vcache[slot]);
-            have |= 1u << slot;
-          }
-          p[corner] = vcache[slot];
-        }
-        int32_t quad_id = a * N * N * N + flat(N, q[0], q[1], q[2]);
-        for (int tri = 0; tri < 2; ++tri) {
-          float t;
-          int hit = tri == 0 ? tri_hit(o, d, p[0], p[1], p[2], &t) : tri_hit(o, d, p[0], p[2], p[3], &t);
-          if (!hit || t < t0 || t >= t1) continue;
-          /* insertion into this cell's sorted run; when full, the farthest hit of this cell
-           * gives way to a nearer one (earlier cells' hits are all nearer) */
-          int pos;
-          if (count < cap) {
-            pos = count++;
-          } else {
-            *overflow = 1;
-            if (count - 1 < start || t >= t_out[count - 1]) continue;
-            pos = count - 1;
-          }
-          while (pos > start && t_out[pos - 1] > t) {
-            t_out[pos] = t_out[pos - 1];
-            qt[pos] = qt[pos - 1];
-            cell_out[pos] = cell_out[pos - 1];
-            --pos;
-          }
-          t_out[pos] = t;
-          qt[pos] = 2 * quad_id + tri;
-          cell_out[pos] = cell_flat;
-        }
-      }
+  float vx[27], vy[27], vz[27];
+  /* the 19 neighbour vertices (cells past the grid's edge clamped inside: only quads that are
+   * not in the grid use them, and those are masked out below) */
+  for (int k = 0; k < 19; ++k) {
+    int s = near_slots[k];
+    int cc[3] = {c[0] + s / 9 - 1, c[1] + (s / 3) % 3 - 1, c[2] + s % 3 - 1};
+    for (int i = 0; i < 3; ++i) cc[i] = cc[i] < 0 ? 0 : (cc[i] > N - 1 ? N - 1 : cc[i]);
+    float p[3];
+    vertex(N, offsets, lim, cc, p);
+    vx[s] = p[0]; vy[s] = p[1]; vz[s] = p[2];
+  }
+  cand_t cd;
+  for (int j = 0; j < NCAND; ++j) {
+    int s0 = cand_slot[j][0], s1 = cand_slot[j][1], s2 = cand_slot[j][2];
+    cd.ax[j] = vx[s0]; cd.ay[j] = vy[s0]; cd.az[j] = vz[s0];
+    cd.bx[j] = vx[s1]; cd.by[j] = vy[s1]; cd.bz[j] = vz[s1];
+    cd.cx[j] = vx[s2]; cd.cy[j] = vy[s2]; cd.cz[j] = vz[s2];
+  }
+  float tc[NCAND];
+  int hc[NCAND];
+  tri_hits(&cd, o, d, tc, hc);
+  for (int j = 0; j < NCAND; ++j) {
+    float t = tc[j];
+    if (!hc[j] || t < t0 || t >= t1) continue;
+    const int *dq = quad_delta[j / 2];
+    int a = quad_axis[j / 2], u = (a + 1) % 3, v = (a + 2) % 3;
+    int q[3] = {c[0] + dq[0], c[1] + dq[1], c[2] + dq[2]};
+    if (q[u] < 0 || q[v] < 0 || q[u] > N - 2 || q[v] > N - 2) continue; /* no quad of the grid */
+    /* insertion into this cell's sorted run; when full, the farthest hit of this cell
+     * gives way to a nearer one (earlier cells' hits are all nearer) */
+    int pos;
+    if (count < cap) {
+      pos = count++;
+    } else {
+      *overflow = 1;
+      if (count - 1 < start || t >= t_out[count - 1]) continue;
+      pos = count - 1;
     }
+    while (pos > start && t_out[pos - 1] > t) {
+      t_out[pos] = t_out[pos - 1];
+      qt[pos] = qt[pos - 1];
+      cell_out[pos] = cell_out[pos - 1];
+      --pos;
+    }
+    t_out[pos] = t;
+    qt[pos] = 2 * (a * N * N * N + flat(N, q[0], q[1], q[2])) + (j & 1);
+    cell_out[pos] = cell_flat;
   }
   return count;
 }
