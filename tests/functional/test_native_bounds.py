@@ -50,3 +50,19 @@ def test_trilerp_and_gather_refuse_out_of_range_indices():
         hashgrid.interpolate(table, cell, torch.full((2, 3), 0.5), N)
     with pytest.raises(IndexError):
         native.gather_rows(table, torch.tensor([0, table.shape[0]]))
+
+
+def test_packed_trace_is_the_padded_one():
+    g = torch.Generator().manual_seed(3)
+    n = 6
+    offsets = (torch.rand(n ** 3, 3, generator=g) - 0.5) * 0.6
+    occ = torch.rand(n ** 3, generator=g) < 0.5
+    o = torch.rand(200, 3, generator=g) * n
+    d = torch.nn.functional.normalize(torch.randn(200, 3, generator=g), dim=-1)
+    tn, tf = torch.zeros(200), torch.full((200,), 3.0 * n)
+    qt, cell, _, valid, _ = quads.trace(o, d, tn, tf, offsets, occ, n)
+    ph, _ = quads.trace(o, d, tn, tf, offsets, occ, n, packed=True, cap_hint=2)  # retraced rows too
+    lin = valid.reshape(-1).nonzero()[:, 0]
+    assert torch.equal(ph.qt, qt.reshape(-1)[lin]) and torch.equal(ph.cell, cell.reshape(-1)[lin])
+    assert torch.equal(ph.row * valid.shape[1] + ph.pos, lin) and torch.equal(ph.count, valid.sum(1))
+    assert ph.width == valid.shape[1] and int(ph.count.sum()) > 0
