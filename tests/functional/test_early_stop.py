@@ -34,8 +34,15 @@ def test_trim_rows_carries_transmittance_across_segments():
     # ray 0 = segments 0, 1; ray 1 = segment 2. alpha 0.9 each: T after 2 hits = 0.01
     alpha = torch.full((3, 2), 0.9)
     valid = torch.ones(3, 2, dtype=torch.bool)
-    n = early_stop.trim_rows(alpha, valid, torch.tensor([0, 0, 1]), stop_T=0.05, opaque=1.0)
+    n = early_stop.trim_rows(alpha, valid, torch.tensor([0, 0, 1]), stop_T=0.05, opaque=1.0).sum(1)
     assert n.tolist() == [2, 0, 2]
+
+
+def test_clear_hits_are_dropped_and_count_for_nothing():
+    alpha = torch.tensor([[0.0005, 0.9, 0.0002, 0.95, 0.5]])
+    valid = torch.ones(1, 5, dtype=torch.bool)
+    keep = early_stop.keep_prefix(alpha, valid, stop_T=1e-2, opaque=1.0, min_alpha=1e-3)
+    assert keep.tolist() == [[False, True, False, True, False]]  # T after the 0.95 hit: 0.005
 
 
 def _model(space, seed=0, frozen=False, patch=3):
@@ -69,10 +76,11 @@ RULES = [pytest.param(dict(continuous=True, binary=False), id="continuous"),
 @needs_native
 @pytest.mark.parametrize("space", SPACES)
 @pytest.mark.parametrize("flags", RULES)
-def test_native_termination_keeps_the_reference_prefix(space, flags):
+@pytest.mark.parametrize("min_alpha", [0.0, 0.05])
+def test_native_termination_keeps_the_reference_prefix(space, flags, min_alpha):
     m = _model(space)
     o, d = _rays()
-    rule = m.stop_rule(flags["continuous"], flags["binary"], flags.get("quantize", False), 1e-2)
+    rule = m.stop_rule(flags["continuous"], flags["binary"], flags.get("quantize", False), 1e-2, min_alpha)
     seg = m.space.segments(o, d)
     seg_ray = seg.ray if seg.ray.shape[0] != o.shape[0] else None
     args = (seg.og, seg.dg, seg.tn, seg.tf, m.offsets, m.occupancy, m.res, 64)

@@ -67,18 +67,25 @@ class StopRule:
     """Binary model: needed until ``n_opaque`` hits' opacity exceeds this (>= 1 = not rendered)."""
     n_opaque: int = 1
     """Opaque hits the binary model needs: 1 for its image, 2 for the opacities' gradients."""
+    min_alpha: float = 0.0
+    """Hits with opacity below this are dropped wherever they are (0: none): they weigh at most
+    that much in the image, and every gradient through them carries the factor
+    ``α (1 - α)`` of the sigmoid (or their weight), so they teach almost nothing either."""
 
 
 def keep_prefix(alpha: torch.Tensor, valid: torch.Tensor, stop_T: float, opaque: float,
-                n_opaque: int = 1) -> torch.Tensor:
+                n_opaque: int = 1, min_alpha: float = 0.0) -> torch.Tensor:
     """The hits a ray needs, by the rule of the module docstring.
 
     Args:
         alpha: ``[R, K]`` opacity of each ray's depth-sorted hits (anything at padding).
         valid: ``[R, K]`` bool, real hits (a prefix of each row).
-        stop_T, opaque, n_opaque: as in :class:`StopRule`.
-    Returns: ``[R, K]`` bool, ``valid`` cut after each ray's settling hit.
+        stop_T, opaque, n_opaque, min_alpha: as in :class:`StopRule`.
+    Returns: ``[R, K]`` bool, ``valid`` cut after each ray's settling hit, without the hits
+        clearer than ``min_alpha`` (which count for nothing in the rule either).
     """
+    clear = valid & (alpha < min_alpha)
+    valid = valid & ~clear
     a = torch.where(valid, alpha, torch.zeros((), dtype=alpha.dtype, device=alpha.device))
     T_after = torch.cumprod(1 - a, dim=1)
     seen = torch.cumsum((a > opaque).to(torch.int32), dim=1) >= n_opaque
@@ -111,12 +118,12 @@ def field_alpha(field: OpacityField, qt: torch.Tensor, cell: torch.Tensor, seg: 
 
 
 def trim_rows(alpha: torch.Tensor, valid: torch.Tensor, seg_ray: torch.Tensor | None, stop_T: float,
-              opaque: float, n_opaque: int = 1) -> torch.Tensor:
+              opaque: float, n_opaque: int = 1, min_alpha: float = 0.0) -> torch.Tensor:
     """:func:`keep_prefix` on traced rows: ``alpha, valid [S, K]`` per segment, ``seg_ray [S]`` the
     ray of each segment (consecutive segments of a ray in depth order; None: one ray each).
-    Returns ``[S]`` the number of hits each segment keeps (its row's kept prefix)."""
+    Returns ``[S, K]`` bool, the hits each segment keeps."""
     if seg_ray is None:
-        return keep_prefix(alpha, valid, stop_T, opaque, n_opaque).sum(1)
+        return keep_prefix(alpha, valid, stop_T, opaque, n_opaque, min_alpha)
     S, K = valid.shape
     lin = valid.reshape(-1).nonzero()[:, 0]
     ray = seg_ray.index_select(0, lin // max(K, 1))
@@ -127,6 +134,6 @@ def trim_rows(alpha: torch.Tensor, valid: torch.Tensor, seg_ray: torch.Tensor | 
     dst = ray * Kr + pos
     a = alpha.new_zeros(R * Kr).index_copy_(0, dst, alpha.reshape(-1).index_select(0, lin)).reshape(R, Kr)
     v = torch.zeros(R * Kr, dtype=torch.bool, device=valid.device).index_fill_(0, dst, True).reshape(R, Kr)
-    keep = keep_prefix(a, v, stop_T, opaque, n_opaque).reshape(-1).index_select(0, dst)
-    seg_keep = torch.zeros(S * K, dtype=torch.int64, device=valid.device).index_copy_(0, lin, keep.long())
-    return seg_keep.reshape(S, K).sum(1)
+    keep = keep_prefix(a, v, stop_T, opaque, n_opaque, min_alpha).reshape(-1).index_select(0, dst)
+    seg_keep = torch.zeros(S * K, dtype=torch.bool, device=valid.device).index_copy_(0, lin, keep)
+    return seg_keep.reshape(S, K)

@@ -129,7 +129,7 @@ class _Stop(ctypes.Structure):
                 ("hashed", ctypes.c_int32), ("w1", ctypes.c_void_p), ("b1", ctypes.c_void_p),
                 ("w2", ctypes.c_void_p), ("b2", ctypes.c_float), ("H", ctypes.c_int32),
                 ("texel_m", ctypes.c_int32), ("stop_T", ctypes.c_float), ("opaque", ctypes.c_float),
-                ("n_opaque", ctypes.c_int32)]
+                ("n_opaque", ctypes.c_int32), ("min_alpha", ctypes.c_float)]
 
 
 MAX_FIELD_DIM, MAX_HIDDEN = 64, 256  # csrc/field.h: HNERF_MAX_F, HNERF_MAX_H
@@ -144,7 +144,8 @@ def _stop_struct(rule, res: int):
         raise ValueError(f"opacity field too wide for the tracer (F {table.shape[1]}, H {w1.shape[0]})")
     st = _Stop(table.data_ptr(), table.shape[0], table.shape[1], int((res + 1) ** 3 > table.shape[0]),
                w1.data_ptr(), b1.data_ptr(), w2.data_ptr(), float(f.b2.detach().reshape(-1)[0]), w1.shape[0],
-               max(0, f.patch - 1), float(rule.stop_T), float(rule.opaque), int(rule.n_opaque))
+               max(0, f.patch - 1), float(rule.stop_T), float(rule.opaque), int(rule.n_opaque),
+               float(rule.min_alpha))
     return st, keep
 
 

@@ -304,10 +304,18 @@ def trace(origins, dirs, t_near, t_far, offsets, occupancy, res: int, cap: int =
         a = early_stop.field_alpha(stop.field, qt.reshape(-1)[lin], cell.reshape(-1)[lin], seg_h,
                                    origins, dirs, offsets, res)
         alpha = torch.zeros(valid.numel(), device=dev, dtype=a.dtype).index_copy_(0, lin, a).reshape(valid.shape)
-        n = early_stop.trim_rows(alpha, valid, seg_ray, stop.stop_T, stop.opaque, stop.n_opaque)
+        keep = early_stop.trim_rows(alpha, valid, seg_ray, stop.stop_T, stop.opaque, stop.n_opaque,
+                                    stop.min_alpha)
+        # close the gaps the dropped hits leave: each kept hit moves to its rank in the row
+        n = keep.sum(1)
+        dst = (torch.cumsum(keep.long(), 1) - 1).clamp(min=0)
+        rows = torch.arange(keep.shape[0], device=dev)[:, None].expand_as(keep)
+        qt2, cell2, t2 = torch.zeros_like(qt), torch.zeros_like(cell), torch.zeros_like(t)
+        qt2[rows[keep], dst[keep]] = qt[keep]
+        cell2[rows[keep], dst[keep]] = cell[keep]
+        t2[rows[keep], dst[keep]] = t[keep]
+        qt, cell, t = qt2, cell2, t2
         valid = torch.arange(k, device=dev)[None, :] < n[:, None]
-        qt, cell = torch.where(valid, qt, 0), torch.where(valid, cell, 0)
-        t = torch.where(valid, t, torch.zeros((), dtype=t.dtype, device=dev))
     if packed:
         lin = valid.reshape(-1).nonzero()[:, 0]
         kk = max(valid.shape[1], 1)

@@ -160,14 +160,15 @@ class FeatureMesh(nn.Module):
         return Hits(ph.qt, ph.cell, seg_h, ray_h, ray_h * K + pos, K, seg, over)
 
     def stop_rule(self, continuous: bool, binary: bool, quantize: bool = False,
-                  stop_T: float = 1e-4) -> StopRule | None:
+                  stop_T: float = 1e-4, min_alpha: float = 0.0) -> StopRule | None:
         """When a ray of :meth:`render` (same flags) is settled: the continuous model once its
         transmittance is below ``stop_T / 2`` (the renderer gives no colour to hits behind
         ``colour_eps``; half of it is a margin for float differences between the tracer's
         opacity and torch's), the binary one after its first hit with opacity above 0.5 + 1e-3
         (a margin the other way) -- its second while opacity trains with gradients, which the
         straight-through estimator passes to the first opaque hit from what lies behind it.
-        None when the opacity MLP is not the one-hidden-layer shape the tracer evaluates."""
+        Hits clearer than ``min_alpha`` are dropped (early_stop.StopRule). None when the
+        opacity MLP is not the one-hidden-layer shape the tracer evaluates."""
         layers = self.opacity_mlp.layers
         if len(layers) != 2 or layers[1].out_features != 1:
             return None
@@ -176,7 +177,7 @@ class FeatureMesh(nn.Module):
                              self.cfg.patch if quantize else 0)
         trains_opacity = torch.is_grad_enabled() and not self.opacity_frozen and layers[1].weight.requires_grad
         return StopRule(field, 0.5 * stop_T if continuous else 0.0, 0.5 + 1e-3 if binary else 1.0,
-                        2 if trains_opacity else 1)
+                        2 if trains_opacity else 1, min_alpha)
 
     def vertices(self) -> torch.Tensor:
         """``[N^3, 3]`` vertex positions in grid units (differentiable in the offsets)."""
@@ -312,7 +313,7 @@ class FeatureMesh(nn.Module):
     def render(self, origins: torch.Tensor, dirs: torch.Tensor, background: torch.Tensor | None = None,
                *, continuous: bool = True, binary: bool = True, supersample: int = 1,
                quantize: bool = False, near: float = 0.0, colour_eps: float = 1e-4,
-               early_stop: bool = False, terminate: bool = False) -> dict:
+               early_stop: bool = False, terminate: bool = False, min_alpha: float = 0.0) -> dict:
         """Render rays.
 
         Args:
@@ -334,6 +335,8 @@ class FeatureMesh(nn.Module):
                 ray's settling point are never found. The images and gradients differ from the
                 full render by less than ``colour_eps`` (their weight); the per-hit outputs
                 (``alpha``, ``hits``...) cover only the hits kept.
+            min_alpha: with ``terminate``, hits clearer than this are not reported at all (a
+                per-hit occupancy test; see functional/early_stop.StopRule.min_alpha).
 
         Returns: dict with ``rgb``, ``depth``, ``acc`` (continuous, ``[R, 3]``/``[R]``) and
         ``rgb_binary``, ``depth_binary``, ``acc_binary`` (per pixel), plus ``hits`` (number of
@@ -357,9 +360,10 @@ class FeatureMesh(nn.Module):
             if supersample > 1:
                 raise ValueError("render the continuous and the supersampled binary model separately")
             a = self.render(origins, dirs, background, continuous=True, binary=False, near=near,
-                            colour_eps=colour_eps, terminate=terminate)
+                            colour_eps=colour_eps, terminate=terminate, min_alpha=min_alpha)
             b = self.render(origins, dirs, background, continuous=False, binary=True,
-                            supersample=supersample, quantize=quantize, near=near, terminate=terminate)
+                            supersample=supersample, quantize=quantize, near=near, terminate=terminate,
+                            min_alpha=min_alpha)
             return {**a, **{k: v for k, v in b.items() if k.endswith("_binary")}}
         # once opacity is frozen, "continuous" means the snapshot taken at that moment
         snap = self.opacity_frozen and continuous
@@ -368,7 +372,7 @@ class FeatureMesh(nn.Module):
         occ = self.occupancy
         if binary and not continuous and self.occupancy_binary.numel():
             occ = self.occupancy_binary
-        rule = self.stop_rule(continuous, binary, quantize, colour_eps) if terminate else None
+        rule = self.stop_rule(continuous, binary, quantize, colour_eps, min_alpha) if terminate else None
         hits = self.trace_rays(origins, dirs, occ, near, rule)
         K, lin, qt_h, cell_h, over = hits.K, hits.lin, hits.qt, hits.cell, hits.overflow
         seg = hits.segments

@@ -93,6 +93,10 @@ class TrainConfig:
     evaluated or back-propagated. Lego 100×100, ``fast``, 600 steps, seeds 0 / 1: binary test
     PSNR 27.30 / 27.46 dB off, 27.33 / 27.67 on; continuous 26.93 / 26.97 off, 26.78 / 27.16
     on; hits per ray 9.5 / 9.1 -> 6.0 / 5.6."""
+    min_hit_alpha: float = 0.0
+    """With ``terminate_rays``: hits whose opacity is below this are dropped by the tracer (a
+    per-hit occupancy test: they weigh at most this much, and their gradients carry the factor
+    α (1 - α)); 0 = keep every hit."""
     occ_threshold: float = 0.01
     """Cells whose max opacity falls below this are skipped while opacity trains."""
     occ_threshold_binary: float = 0.2

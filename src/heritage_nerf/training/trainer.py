@@ -216,7 +216,7 @@ class Trainer:
         if bg is None:
             bg = self.fixed_bg if self.fixed_bg is not None else torch.sigmoid(self.bg_logit)
         out = m.render(o, d, bg, continuous=stage < 3, binary=stage >= 2,
-                       supersample=s, quantize=stage == 3 and cfg.quantize_final, terminate=cfg.terminate_rays)
+                       supersample=s, quantize=stage == 3 and cfg.quantize_final, terminate=cfg.terminate_rays, min_alpha=cfg.min_hit_alpha)
         if self.appearance is not None:  # training only: each photo's own exposure
             if "rgb" in out:
                 per_ray = img if out["rgb"].shape[0] == img.shape[0] else img.repeat_interleave(s * s)

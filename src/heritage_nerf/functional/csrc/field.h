@@ -32,6 +32,7 @@ typedef struct {
   float stop_T;        /* continuous: stop once transmittance falls below this (0: no such need) */
   float opaque;        /* binary: stop after n_opaque hits whose opacity exceeds this (>= 1: no need) */
   int32_t n_opaque;    /* 1 for the binary image, 2 for its straight-through opacity gradients */
+  float min_alpha;     /* hits clearer than this are dropped (0: none) */
 } hnerf_stop_t;
 
 /* Opacity at point (cell c, frac f in [0,1]^3). */

@@ -295,15 +295,20 @@ static int trace_segment(const float *o, const float *d, float t, float t_end, i
         int before = count;
         count = cell_hits(N, offsets, lim, o, d, c, cf, t, t_exit, count, cap, qt, cell_out, t_out, overflow);
         if (stop) {
+          int w = before;
           for (int h = before; h < count; ++h) {
             float al = hit_alpha(stop, N, offsets, lim, o, d, qt[h], cell_out[h], t_out[h]);
+            if (al < stop->min_alpha) continue;  /* too clear to matter: not reported */
+            if (w != h) { qt[w] = qt[h]; cell_out[w] = cell_out[h]; t_out[w] = t_out[h]; }
+            ++w;
             st->T *= 1.0f - al;
             if (al > stop->opaque) st->seen_opaque += 1;
             if (!(need_c && st->T >= stop->stop_T) && !(need_b && st->seen_opaque < stop->n_opaque)) {
               st->done = 1;
-              return h + 1;
+              return w;
             }
           }
+          count = w;
         }
       }
       t = t_exit;
