@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import torch
 
+from heritage_nerf.functional import native
+
 
 @torch.no_grad()
 def render_windowed(model, origins: torch.Tensor, dirs: torch.Tensor, background, *, continuous: bool,
@@ -31,7 +33,10 @@ def render_windowed(model, origins: torch.Tensor, dirs: torch.Tensor, background
     occ = model.occupancy
     if binary and model.occupancy_binary.numel():
         occ = model.occupancy_binary
-    rule = model.stop_rule(continuous, binary, quantize, stop_T) if terminate else None
+    # Only where the compiled tracer stops the walk: elsewhere (CUDA) the rule would trim a full
+    # trace after evaluating every hit once more, work the windows below already avoid.
+    native_trace = origins.device.type == "cpu" and native.available()
+    rule = model.stop_rule(continuous, binary, quantize, stop_T) if terminate and native_trace else None
     h = model.trace_rays(origins, dirs, occ, near, rule)
     K = h.K
     valid = torch.zeros(R * K, dtype=torch.bool, device=dev).index_fill_(0, h.lin, True).reshape(R, K)

@@ -96,7 +96,10 @@ class TrainConfig:
     min_hit_alpha: float = 0.0
     """With ``terminate_rays``: hits whose opacity is below this are dropped by the tracer (a
     per-hit occupancy test: they weigh at most this much, and their gradients carry the factor
-    α (1 - α)); 0 = keep every hit."""
+    α (1 - α)); 0 = keep every hit. Lego 100×100, ``fast``, 600 steps, seeds 0 / 1, 1e-3 against
+    0: hits per ray 6.1 / 5.7 -> 3.5 / 3.0, steps/s +8 / +12 %, binary test PSNR 27.17 / 27.51
+    against 27.26 / 27.50 dB, continuous 26.60 / 27.21 against 26.74 / 27.12: within noise but
+    not better at equal steps, so off by default."""
     occ_threshold: float = 0.01
     """Cells whose max opacity falls below this are skipped while opacity trains."""
     occ_threshold_binary: float = 0.2
