@@ -39,6 +39,8 @@ def render_windowed(model, origins: torch.Tensor, dirs: torch.Tensor, background
     rule = model.stop_rule(continuous, binary, quantize, stop_T) if terminate and native_trace else None
     h = model.trace_rays(origins, dirs, occ, near, rule)
     K = h.K
+    if rule is not None:  # the trace has already cut every ray where it settles: one window
+        window = max(window, K)
     valid = torch.zeros(R * K, dtype=torch.bool, device=dev).index_fill_(0, h.lin, True).reshape(R, K)
     idx = torch.zeros(R * K, dtype=torch.long, device=dev).index_copy_(
         0, h.lin, torch.arange(h.lin.shape[0], device=dev)).reshape(R, K)
