@@ -50,8 +50,9 @@ def reference_workload() -> float:
     return time.perf_counter() - t0
 
 
-def one(tree: str, steps: int, overrides: dict, evaluate: bool) -> dict:
-    """Train (and optionally evaluate) once with the package of ``tree``; returns the row."""
+def one(tree: str, steps: int, overrides: dict, evaluate: bool, minutes: float | None = None) -> dict:
+    """Train (and optionally evaluate) once with the package of ``tree``; returns the row.
+    ``minutes``: a wall-clock budget for the schedule instead of ``steps``."""
     sys.path.insert(0, str(Path(tree) / "src"))
     from heritage_nerf.training import train
 
@@ -65,8 +66,9 @@ def one(tree: str, steps: int, overrides: dict, evaluate: bool) -> dict:
 
     with tempfile.TemporaryDirectory() as tmp:
         run = Path(tmp) / "run"
-        res = train(str(REPO / "samples" / "lego_100"), run, preset="fast", steps=steps, device="cpu",
-                    sink=sink, overrides=dict(overrides))
+        budget = {"minutes": minutes} if minutes else {"steps": steps}
+        res = train(str(REPO / "samples" / "lego_100"), run, preset="fast", device="cpu", sink=sink,
+                    overrides=dict(overrides), **budget)
         row = {"steps": res["step"], "train_s": res["elapsed"], "steps_per_s": res["step"] / res["elapsed"],
                "hits_per_ray": statistics.fmean(hits) if hits else float("nan"),
                "rays": statistics.fmean(rays) if rays else float("nan"), "ref_s": ref_s}
@@ -100,16 +102,18 @@ def _worktree(commit: str, where: Path) -> Path:
 def table(rows: list[dict], args, baseline_label: str) -> str:
     cpu = platform.processor() or platform.machine()
     base = next((r for r in rows if r["name"] == baseline_label), rows[0])
-    lines = [f"lego 100×100 (`samples/lego_100`), `fast` preset schedule over {args.steps} steps, CPU "
+    budget = f"{args.minutes:g} minutes" if args.minutes else f"{args.steps} steps"
+    flag = f"--minutes {args.minutes:g}" if args.minutes else f"--steps {args.steps}"
+    lines = [f"lego 100×100 (`samples/lego_100`), `fast` preset schedule over {budget}, CPU "
              f"({os.cpu_count()} cores, {cpu}); each row the median of {args.runs} runs (fresh processes, "
-             f"interleaved). Command: `.venv/bin/python benchmarks/speed_bench.py --steps {args.steps} "
+             f"interleaved). Command: `.venv/bin/python benchmarks/speed_bench.py {flag} "
              f"--runs {args.runs}{' --eval' if args.eval else ''}"
              + "".join(f" --variant {v}" for v in args.variant) + "`.", "",
-             "| configuration | steps/s | × baseline | hits/ray | rays/step | reference workload s | "
+             "| configuration | steps | steps/s | × baseline | hits/ray | rays/step | reference workload s | "
              "steps/s × ref s |" + (" binary PSNR | continuous PSNR | eval s |" if args.eval else ""),
-             "|---|---|---|---|---|---|---|" + ("---|---|---|" if args.eval else "")]
+             "|---|---|---|---|---|---|---|---|" + ("---|---|---|" if args.eval else "")]
     for r in rows:
-        line = (f"| {r['name']} | {r['steps_per_s']:.2f} | {r['steps_per_s'] / base['steps_per_s']:.2f} | "
+        line = (f"| {r['name']} | {r['steps']:.0f} | {r['steps_per_s']:.2f} | {r['steps_per_s'] / base['steps_per_s']:.2f} | "
                 f"{r['hits_per_ray']:.2f} | {r['rays']:.0f} | {r['ref_s']:.2f} | {r['steps_per_s'] * r['ref_s']:.2f} |")
         if args.eval:
             line += f" {r['binary_psnr']:.2f} | {r['continuous_psnr']:.2f} | {r['eval_s']:.1f} |"
@@ -124,6 +128,8 @@ def table(rows: list[dict], args, baseline_label: str) -> str:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--steps", type=int, default=600)
+    ap.add_argument("--minutes", type=float, default=None,
+                    help="a wall-clock budget per run instead of --steps (equal-time comparison)")
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--baseline", default=BASELINE, help="commit to compare against (a temporary worktree)")
     ap.add_argument("--variant", action="append", default=[],
@@ -135,7 +141,7 @@ def main() -> int:
     args = ap.parse_args()
     if args.one:
         tree, steps, over = args.one
-        print(json.dumps(one(tree, int(steps), json.loads(over), args.eval)))
+        print(json.dumps(one(tree, int(steps), json.loads(over), args.eval, args.minutes)))
         return 0
     baseline_label = f"before ({args.baseline})"
     configs = [(baseline_label, None, {}), ("after (defaults)", REPO, {})]
@@ -154,6 +160,8 @@ def main() -> int:
                     cmd = [sys.executable, __file__, "--one", str(tree or base_tree), str(args.steps), json.dumps(over)]
                     if args.eval:
                         cmd.append("--eval")
+                    if args.minutes:
+                        cmd += ["--minutes", str(args.minutes)]
                     env = {**os.environ, "PYTHONPATH": str(Path(tree or base_tree) / "src")}
                     out = subprocess.run(cmd, capture_output=True, text=True, env=env)
                     if out.returncode != 0:
@@ -176,7 +184,9 @@ def main() -> int:
         sys.path.insert(0, str(REPO / "benchmarks"))
         from results import update_section
 
-        update_section("speed", md, title="Training speed: before / after (issue 14)")
+        name = f"speed-{args.minutes:g}min" if args.minutes else "speed"
+        title = "Training speed: before / after (issue 14)" + (f", {args.minutes:g}-minute budget" if args.minutes else "")
+        update_section(name, md, title=title)
     return 0
 
 
