@@ -150,7 +150,7 @@ class FeatureMesh(nn.Module):
         seg_h = ph.row
         R = origins.shape[0]
         if seg.ray.shape[0] == R:  # one segment per ray (box, NDC): rows are rays
-            counts, K, ray_h, pos = ph.count, ph.width, seg_h, ph.pos
+            K, ray_h, pos = ph.width, seg_h, ph.pos
         else:
             ray_h = seg.ray.index_select(0, seg_h)
             counts = torch.bincount(ray_h, minlength=R)
