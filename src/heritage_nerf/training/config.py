@@ -92,7 +92,9 @@ class TrainConfig:
     the binary model has seen its second opaque hit; the hits behind are never searched,
     evaluated or back-propagated. Lego 100×100, ``fast``, 600 steps, seeds 0 / 1: binary test
     PSNR 27.30 / 27.46 dB off, 27.33 / 27.67 on; continuous 26.93 / 26.97 off, 26.78 / 27.16
-    on; hits per ray 9.5 / 9.1 -> 6.0 / 5.6."""
+    on; hits per ray 9.5 / 9.1 -> 6.0 / 5.6. 400 steps, seeds 0 / 1 / 2 (noisier): binary
+    26.80 / 26.95 / 25.69 off, 26.31 / 26.90 / 26.28 on (means 26.48, 26.50). At equal time
+    (2 minutes) it trains 3x the steps: +1.4 dB (benchmarks/results.md, speed-2min)."""
     min_hit_alpha: float = 0.0
     """With ``terminate_rays``: hits whose opacity is below this are dropped by the tracer (a
     per-hit occupancy test: they weigh at most this much, and their gradients carry the factor
