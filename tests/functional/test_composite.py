@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pytest
 import torch
 
 from heritage_nerf.functional import composite as comp
@@ -118,3 +119,21 @@ def test_packed_composite_is_the_dense_one():
     gw, gv = torch.autograd.grad(want.square().sum(), (w, vals))
     hw, hv = torch.autograd.grad(got.square().sum(), (w, vals))
     assert torch.allclose(hw, gw, atol=1e-12) and torch.allclose(hv, gv, atol=1e-12)
+
+
+@pytest.mark.parametrize("binary", [False, True])
+def test_packed_transmittance_matches_the_padded_one(binary):
+    g = torch.Generator().manual_seed(1)
+    count = torch.tensor([3, 0, 5, 1, 4])
+    start = torch.cumsum(count, 0) - count
+    a = torch.rand(int(count.sum()), generator=g)
+    if binary:  # exact zeros of 1 - alpha: the case a division-based backward gets wrong
+        a = (a > 0.5).float()
+    a.requires_grad_()
+    gT, gTf = torch.randn(a.shape[0], generator=g), torch.randn(5, generator=g)
+    T1, F1 = comp.transmittance_packed(a, start, count)
+    T0, F0 = comp.transmittance_packed_reference(a, start, count)
+    assert torch.allclose(T1, T0, atol=1e-6) and torch.allclose(F1, F0, atol=1e-6)
+    (g1,) = torch.autograd.grad((T1 * gT).sum() + (F1 * gTf).sum(), a)
+    (g0,) = torch.autograd.grad((T0 * gT).sum() + (F0 * gTf).sum(), a)
+    assert torch.allclose(g1, g0, atol=1e-5)

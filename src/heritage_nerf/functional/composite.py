@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import torch
 
+from heritage_nerf.functional import native
+
 
 def binarize(alpha: torch.Tensor) -> torch.Tensor:
     """Straight-through estimator: forward ``1[α > 0.5]``, backward the identity (dα_b/dα = 1)."""
@@ -62,3 +64,41 @@ def composite_packed(weights: torch.Tensor, values: torch.Tensor, ray: torch.Ten
     if background is not None:
         out = out + t_final[:, None] * background
     return out
+
+
+def transmittance_packed(alpha: torch.Tensor, start: torch.Tensor, count: torch.Tensor):
+    """:func:`transmittance` over packed hits, ray by ray.
+
+    Args: ``alpha [M]`` opacities, ray ``r``'s hits at ``start[r] .. start[r] + count[r] - 1``
+        in depth order (``start, count [R]`` int64).
+    Returns: ``(T [M], T_final [R])``, differentiable in ``alpha`` (compiled on the CPU, exact
+    for opacities of 1; elsewhere :func:`transmittance_packed_reference`).
+    """
+    if alpha.device.type == "cpu" and alpha.dtype == torch.float32 and native.available():
+        return _Transmit.apply(alpha, start.contiguous(), count.contiguous())
+    return transmittance_packed_reference(alpha, start, count)
+
+
+def transmittance_packed_reference(alpha, start, count):
+    """Plain-torch :func:`transmittance_packed` (through the padded ``[R, K]`` layout)."""
+    R = start.shape[0]
+    K = int(count.max()) if R and alpha.numel() else 0
+    ray = torch.repeat_interleave(torch.arange(R, device=alpha.device), count)
+    lin = ray * K + torch.arange(alpha.shape[0], device=alpha.device) - start.index_select(0, ray)
+    a = alpha.new_zeros(R * K).index_copy(0, lin, alpha).reshape(R, K)
+    T, T_final = transmittance(a)
+    return T.reshape(-1).index_select(0, lin), T_final
+
+
+class _Transmit(torch.autograd.Function):
+    @staticmethod
+    def forward(ctx, alpha, start, count):
+        a = alpha.detach().contiguous()
+        T, Tf = native.transmit_forward(a, start, count)
+        ctx.save_for_backward(a, start, count, T)
+        return T, Tf
+
+    @staticmethod
+    def backward(ctx, gT, gTf):
+        a, start, count, T = ctx.saved_tensors
+        return native.transmit_backward(a, start, count, T, gT, gTf), None, None

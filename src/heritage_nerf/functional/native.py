@@ -98,6 +98,10 @@ def _load() -> ctypes.CDLL | None:
         lib.hnerf_row_adam.argtypes = [i64, i32, p, p, p, p, p, f32, f32, f32, f32, f32, f32, i32]
         lib.hnerf_trilerp_fwd.restype = i64
         lib.hnerf_trilerp_fwd.argtypes = [i64, i32, p, i64, i32, i32, p, p, p]
+        lib.hnerf_transmit_fwd.restype = None
+        lib.hnerf_transmit_fwd.argtypes = [i64, p, p, p, p, p]
+        lib.hnerf_transmit_bwd.restype = None
+        lib.hnerf_transmit_bwd.argtypes = [i64, p, p, p, p, p, p, p]
         lib.hnerf_pack_hits.restype = None
         lib.hnerf_pack_hits.argtypes = [i64, i64, p, p, p, p, p, p, p, p]
         lib.hnerf_corner_cells.restype = i64
@@ -200,6 +204,27 @@ def trace(origins: torch.Tensor, dirs: torch.Tensor, t_near: torch.Tensor, t_far
     del alive
     k = int(count.max()) if R else 0
     return qt[:, :k], cell[:, :k], t[:, :k], count, int(over)
+
+
+def transmit_forward(alpha: torch.Tensor, start: torch.Tensor, count: torch.Tensor):
+    """Packed exclusive transmittance (csrc/rows.c): ``(T [M], T_final [R])``."""
+    lib = _load()
+    a = alpha.detach().to(torch.float32).contiguous()
+    T = torch.empty_like(a)
+    Tf = torch.empty(start.shape[0], dtype=torch.float32)
+    lib.hnerf_transmit_fwd(start.shape[0], _ptr(start), _ptr(count), _ptr(a), _ptr(T), _ptr(Tf))
+    return T, Tf
+
+
+def transmit_backward(alpha, start, count, T, gT, gTf) -> torch.Tensor:
+    """Gradient ``[M]`` of :func:`transmit_forward` wrt ``alpha`` (``gT``, ``gTf`` may be None)."""
+    lib = _load()
+    gT = None if gT is None else gT.to(torch.float32).contiguous()
+    gTf = None if gTf is None else gTf.to(torch.float32).contiguous()
+    ga = torch.empty_like(T)
+    lib.hnerf_transmit_bwd(start.shape[0], _ptr(start), _ptr(count), _ptr(alpha), _ptr(T),
+                           None if gT is None else _ptr(gT), None if gTf is None else _ptr(gTf), _ptr(ga))
+    return ga
 
 
 def pack_hits(qt: torch.Tensor, cell: torch.Tensor, count: torch.Tensor):

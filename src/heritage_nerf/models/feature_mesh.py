@@ -374,58 +374,59 @@ class FeatureMesh(nn.Module):
             occ = self.occupancy_binary
         rule = self.stop_rule(continuous, binary, quantize, colour_eps, min_alpha) if terminate else None
         hits = self.trace_rays(origins, dirs, occ, near, rule)
-        K, lin, qt_h, cell_h, over = hits.K, hits.lin, hits.qt, hits.cell, hits.overflow
+        lin, qt_h, cell_h, over = hits.lin, hits.qt, hits.cell, hits.overflow
         seg = hits.segments
-        valid = torch.zeros(R * K, dtype=torch.bool, device=dev).index_fill_(0, lin, True).reshape(R, K)
         t_h, h, alpha_h = self.hit_fields(qt_h, cell_h, hits.seg, seg, origins, dirs, quantize, snap)
-        scatter = lambda v, width=None: _scatter(v, lin, R, K, width)  # noqa: E731
-        alpha = scatter(alpha_h)
-        tgrid = scatter(t_h)
+        # Compositing runs on the packed hits, ray by ray (hits are ray-major, in depth order):
+        # no padded [R, K] layout, whose width is the batch's longest ray.
+        ray_h = hits.ray
+        count = torch.bincount(ray_h, minlength=R)
+        start = torch.cumsum(count, 0) - count
         out = {"hits": int(lin.shape[0]), "alpha": alpha_h, "overflow": over, "hit_qt": qt_h}
 
-        need = torch.zeros(R, K, dtype=torch.bool, device=dev)
+        need = torch.zeros(lin.shape[0], dtype=torch.bool, device=dev)
         if continuous:
-            T, T_final = comp.transmittance(alpha)
-            w = T * alpha
-            need |= valid & (T > colour_eps)
+            T, T_final = comp.transmittance_packed(alpha_h, start, count)
+            w = T * alpha_h
+            need |= T > colour_eps
             out["hit_cell"] = cell_h
-            out["hit_weight"] = w.detach().reshape(-1).index_select(0, lin)
-            out["hit_T"] = T.detach().reshape(-1).index_select(0, lin)
+            out["hit_weight"] = w.detach()
+            out["hit_T"] = T.detach()
         if binary:
-            ab = comp.binarize(alpha)
-            Tb, Tb_final = comp.transmittance(ab)
+            ab = comp.binarize(alpha_h)
+            Tb, Tb_final = comp.transmittance_packed(ab, start, count)
             wb = Tb * ab
             per_pixel = supersample > 1 or self.opacity_frozen
             if per_pixel or not torch.is_grad_enabled():
-                need |= valid & (wb > 0.5)  # the first opaque hit only
+                need |= wb > 0.5  # the first opaque hit only
             else:
-                need |= valid & (Tb > 0.5)  # hits up to the first opaque one carry alpha gradients
-        sel = need.reshape(-1).index_select(0, lin)
-        sel_idx = sel.nonzero()[:, 0]
-        lin_s = lin.index_select(0, sel_idx)
-        ray_s = lin_s // max(K, 1)
+                need |= Tb > 0.5  # hits up to the first opaque one carry alpha gradients
+        sel_idx = need.nonzero()[:, 0]
+        ray_s = ray_h.index_select(0, sel_idx)
         dirs_s = dirs.index_select(0, ray_s)
         f = self.texture_at(h.index_select(0, sel_idx), quantize, self.snap_texture_mlp if snap else None)
         colour_mlp = self.snap_colour_mlp if snap else self.colour_mlp
+        per_ray = lambda v: v.new_zeros(R).index_add(0, ray_h, v)  # noqa: E731  [M] -> [R] sums
 
         if continuous:
             rgb_h = colour_mlp.rgb(f, dirs_s)
             bg_c = background
             if background is not None and background.dim() == 2 and supersample > 1:
                 bg_c = background.repeat_interleave(supersample ** 2, 0)  # per pixel -> per sub-ray
-            # only the hits in lin_s carry a colour (the rest are behind colour_eps): packed sums
-            out["rgb"] = comp.composite_packed(w.reshape(-1).index_select(0, lin_s), rgb_h, ray_s, T_final, bg_c)
-            out["depth"] = (w * tgrid).sum(1)
+            # only the selected hits carry a colour (the rest are behind colour_eps)
+            out["rgb"] = comp.composite_packed(w.index_select(0, sel_idx), rgb_h, ray_s, T_final, bg_c)
+            out["depth"] = per_ray(w * t_h)
             out["acc"] = 1 - T_final
         if binary:
-            wb_s = wb.reshape(-1).index_select(0, lin_s)
+            wb_s = wb.index_select(0, sel_idx)
             if per_pixel:
-                out.update(self._pixel_shade(wb, wb_s, f, ray_s, dirs, tgrid, supersample, background))
+                out.update(self._pixel_shade(per_ray(wb), per_ray(wb * t_h), wb_s, f, ray_s, dirs, supersample,
+                                             background))
             else:
                 if not continuous:
                     rgb_h = self.colour_mlp.rgb(f, dirs_s)
                 out["rgb_binary"] = comp.composite_packed(wb_s, rgb_h, ray_s, Tb_final, background)
-                out["depth_binary"] = (wb * tgrid).sum(1)
+                out["depth_binary"] = per_ray(wb * t_h)
                 out["acc_binary"] = 1 - Tb_final
         return out
 
@@ -443,16 +444,17 @@ class FeatureMesh(nn.Module):
         h = self.features(cijk, frac, self.frozen_table if snap else None)
         return t_h, h, self.alpha_at(cijk, frac, h)
 
-    def _pixel_shade(self, wb, wb_s, f_s, ray_s, dirs, tgrid, s: int, background):
+    def _pixel_shade(self, wb_r, wt_r, wb_s, f_s, ray_s, dirs, s: int, background):
         """Viewer shading of binary hits: per pixel, average the first-hit features and view
         directions of its covered sub-samples, run the colour MLP once, blend with the background
         by coverage (``rgb = cov * MLP(f, d) + (1 - cov) * bg``).
 
-        ``wb [R, K]`` binary compositing weights; ``wb_s, f_s, ray_s`` the weight, texture
-        features ``[M, 8]`` and ray of the hits that carry features (the others weigh 0)."""
-        R = wb.shape[0]
+        ``wb_r, wt_r [R]``: per sub-ray sums of the binary compositing weights and of weight times
+        distance; ``wb_s, f_s, ray_s`` the weight, texture features ``[M, 8]`` and ray of the hits
+        that carry features (the others weigh 0)."""
+        R = wb_r.shape[0]
         ss = s * s
-        cov_r = wb.sum(1).clamp(0, 1)  # [R] 1 where the sub-ray hits something opaque
+        cov_r = wb_r.clamp(0, 1)  # [R] 1 where the sub-ray hits something opaque
         # [R, 8] first-hit features: summed from the packed hits (wb_s is 1 at the first opaque)
         f_r = f_s.new_zeros(R, f_s.shape[1]).index_add(0, ray_s, wb_s[:, None] * f_s)
         P = R // ss
@@ -464,11 +466,11 @@ class FeatureMesh(nn.Module):
         d_avg = d_sum[hit] / d_sum[hit].norm(dim=-1, keepdim=True).clamp(min=1e-12)
         rgb_hit = self.colour_mlp.rgb(f_avg, d_avg)
         cov = cov_n / ss
-        rgb = torch.zeros(P, 3, device=wb.device, dtype=rgb_hit.dtype).index_put((hit.nonzero()[:, 0],), rgb_hit)
+        rgb = torch.zeros(P, 3, device=wb_r.device, dtype=rgb_hit.dtype).index_put((hit.nonzero()[:, 0],), rgb_hit)
         rgb = cov[:, None] * rgb
         if background is not None:
             rgb = rgb + (1 - cov)[:, None] * background
-        depth_r = (wb * tgrid).sum(1).reshape(P, ss).sum(1) / cov_n.clamp(min=1)
+        depth_r = wt_r.reshape(P, ss).sum(1) / cov_n.clamp(min=1)
         return {"rgb_binary": rgb, "acc_binary": cov, "depth_binary": depth_r}
 
     def _texel_points(self, qt_h, b1, b2):
@@ -488,11 +490,3 @@ class Hits:
     K: int
     segments: object
     overflow: int
-
-
-def _scatter(values: torch.Tensor, lin: torch.Tensor, R: int, K: int, width: int | None = None):
-    """Packed per-hit ``values [M]`` / ``[M, C]`` -> ``[R, K]`` / ``[R, K, C]`` zeros elsewhere
-    (differentiable in ``values``)."""
-    shape = (R * K,) if width is None else (R * K, width)
-    out = values.new_zeros(shape).index_copy(0, lin, values)
-    return out.reshape(R, K) if width is None else out.reshape(R, K, width)

@@ -100,8 +100,8 @@ def render_windowed(model, origins: torch.Tensor, dirs: torch.Tensor, background
         return out
     wb = found.float()[:, None]
     if supersample > 1 or model.opacity_frozen:
-        out.update(model._pixel_shade(wb, wb[:, 0], first_f, torch.arange(R, device=dev), dirs, first_t[:, None],
-                                      supersample, background))
+        out.update(model._pixel_shade(wb[:, 0], first_t * wb[:, 0], wb[:, 0], first_f, torch.arange(R, device=dev),
+                                      dirs, supersample, background))
         return out
     c = torch.zeros(R, 3, device=dev)
     hit = found.nonzero()[:, 0]

@@ -72,3 +72,36 @@ void hnerf_pack_hits(int64_t S, int64_t K, const int32_t *count, const int64_t *
     }
   }
 }
+
+/* Exclusive transmittance along rays of packed hits (functional/composite.transmittance_packed):
+ * ray r's hits are a[start[r]] .. a[start[r] + count[r] - 1], in depth order.
+ * T[i] = prod_{j < i, same ray} (1 - a[j]); Tf[r] = the product over all of ray r's hits. */
+void hnerf_transmit_fwd(int64_t R, const int64_t *start, const int64_t *count, const float *a, float *T,
+                        float *Tf) {
+#pragma omp parallel for schedule(static)
+  for (int64_t r = 0; r < R; ++r) {
+    float p = 1.0f;
+    for (int64_t i = start[r], e = start[r] + count[r]; i < e; ++i) {
+      T[i] = p;
+      p *= 1.0f - a[i];
+    }
+    Tf[r] = p;
+  }
+}
+
+/* Backward: ga[j] = -T[j] S[j] with S[j] = sum_{i > j} gT[i] prod_{j < k < i} (1 - a[k])
+ * + gTf[r] prod_{k > j} (1 - a[k]), by the recursion S[last] = gTf, S[j] = gT[j+1] + (1 - a[j+1]) S[j+1]:
+ * no division, so opacities of exactly 1 (binary hits) are handled exactly. */
+void hnerf_transmit_bwd(int64_t R, const int64_t *start, const int64_t *count, const float *a, const float *T,
+                        const float *gT, const float *gTf, float *ga) {
+#pragma omp parallel for schedule(static)
+  for (int64_t r = 0; r < R; ++r) {
+    int64_t s0 = start[r], n = count[r];
+    if (n == 0) continue;
+    float S = gTf ? gTf[r] : 0.0f;
+    for (int64_t j = s0 + n - 1; j >= s0; --j) {
+      ga[j] = -T[j] * S;
+      S = (gT ? gT[j] : 0.0f) + (1.0f - a[j]) * S;
+    }
+  }
+}
