@@ -20,6 +20,7 @@ from torch import nn
 
 from heritage_nerf.functional import composite as comp
 from heritage_nerf.functional import hashgrid, quads
+from heritage_nerf.functional.early_stop import OpacityField, StopRule
 from heritage_nerf.functional.rowgrad import RowGrad, gather_rows
 from heritage_nerf.models.mlps import MLP, ColourMLP
 from heritage_nerf.models.space import BoxSpace, SceneSpace
@@ -123,11 +124,14 @@ class FeatureMesh(nn.Module):
         """Grid points ``[..., 3]`` -> world points (the scene space's inverse warp)."""
         return self.space.to_world(x_grid)
 
-    def trace_rays(self, origins: torch.Tensor, dirs: torch.Tensor, occ: torch.Tensor, near: float = 0.0):
+    def trace_rays(self, origins: torch.Tensor, dirs: torch.Tensor, occ: torch.Tensor, near: float = 0.0,
+                   stop: StopRule | None = None):
         """Every hit of world rays ``[R, 3]`` with the quads of occupied cells ``occ [G^3]``.
 
         The scene space turns each ray into grid segments (one, or chords in a contracted
-        shell); their hits are concatenated per ray, which keeps them in depth order.
+        shell); their hits are concatenated per ray, which keeps them in depth order. With
+        ``stop`` (:meth:`stop_rule`), each ray's hits end where it is settled (early ray
+        termination, functional/early_stop).
 
         Returns: ``Hits`` with, per hit ``[M]``: ``qt`` triangle code, ``cell`` flat cell, ``seg``
         segment index, ``ray`` ray index, ``lin`` flat index into the ``[R, K]`` per-ray layout
@@ -136,23 +140,44 @@ class FeatureMesh(nn.Module):
         seg = self.space.segments(origins, dirs, near)
         cap = self.cfg.max_hits or 4 * self.res
         hint = self.__dict__.get("_cap_hint", 64)
-        qt, cell, _, valid, over = quads.trace(seg.og, seg.dg, seg.tn, seg.tf, self.offsets, occ, self.res,
-                                               cap, macro=self._macro(occ), cap_hint=hint)
+        seg_ray = seg.ray if stop is not None and seg.ray.shape[0] != origins.shape[0] else None
+        ph, over = quads.trace(seg.og, seg.dg, seg.tn, seg.tf, self.offsets, occ, self.res, cap,
+                               macro=self._macro(occ), cap_hint=hint, stop=stop, seg_ray=seg_ray, packed=True)
         # next time, rows a little wider than this batch's longest (rays are alike step to step)
-        self.__dict__["_cap_hint"] = max(16, 2 * valid.shape[1])
-        ks = valid.shape[1]
+        self.__dict__["_cap_hint"] = max(16, 2 * ph.width)
         # Hits are addressed by flat indices: index_select / index_copy on one dimension are far
         # cheaper on the CPU than 2-D advanced indexing.
-        lin_s = valid.reshape(-1).nonzero()[:, 0]
-        seg_h = lin_s // max(ks, 1)
+        seg_h = ph.row
         R = origins.shape[0]
-        ray_h = seg.ray.index_select(0, seg_h)
-        counts = torch.bincount(ray_h, minlength=R)
-        K = int(counts.max()) if ray_h.numel() else 0
-        start = torch.cumsum(counts, 0) - counts
-        pos = torch.arange(ray_h.shape[0], device=ray_h.device) - start.index_select(0, ray_h)
-        return Hits(qt.reshape(-1).index_select(0, lin_s), cell.reshape(-1).index_select(0, lin_s), seg_h,
-                    ray_h, ray_h * K + pos, K, seg, over)
+        if seg.ray.shape[0] == R:  # one segment per ray (box, NDC): rows are rays
+            K, ray_h, pos = ph.width, seg_h, ph.pos
+        else:
+            ray_h = seg.ray.index_select(0, seg_h)
+            counts = torch.bincount(ray_h, minlength=R)
+            K = int(counts.max()) if ray_h.numel() else 0
+            start = torch.cumsum(counts, 0) - counts
+            pos = torch.arange(ray_h.shape[0], device=ray_h.device) - start.index_select(0, ray_h)
+        return Hits(ph.qt, ph.cell, seg_h, ray_h, ray_h * K + pos, K, seg, over)
+
+    def stop_rule(self, continuous: bool, binary: bool, quantize: bool = False,
+                  stop_T: float = 1e-4, min_alpha: float = 0.0) -> StopRule | None:
+        """When a ray of :meth:`render` (same flags) is settled: the continuous model once its
+        transmittance is below ``stop_T / 2`` (the renderer gives no colour to hits behind
+        ``colour_eps``; half of it is a margin for float differences between the tracer's
+        opacity and torch's), the binary one after its first hit with opacity above 0.5 + 1e-3
+        (a margin the other way) -- its second while opacity trains with gradients, which the
+        straight-through estimator passes to the first opaque hit from what lies behind it.
+        Hits clearer than ``min_alpha`` are dropped (early_stop.StopRule). None when the
+        opacity MLP is not the one-hidden-layer shape the tracer evaluates."""
+        layers = self.opacity_mlp.layers
+        if len(layers) != 2 or layers[1].out_features != 1:
+            return None
+        field = OpacityField(self.frozen_table if self.opacity_frozen else self.table, layers[0].weight,
+                             layers[0].bias, layers[1].weight, layers[1].bias,
+                             self.cfg.patch if quantize else 0)
+        trains_opacity = torch.is_grad_enabled() and not self.opacity_frozen and layers[1].weight.requires_grad
+        return StopRule(field, 0.5 * stop_T if continuous else 0.0, 0.5 + 1e-3 if binary else 1.0,
+                        2 if trains_opacity else 1, min_alpha)
 
     def vertices(self) -> torch.Tensor:
         """``[N^3, 3]`` vertex positions in grid units (differentiable in the offsets)."""
@@ -288,7 +313,7 @@ class FeatureMesh(nn.Module):
     def render(self, origins: torch.Tensor, dirs: torch.Tensor, background: torch.Tensor | None = None,
                *, continuous: bool = True, binary: bool = True, supersample: int = 1,
                quantize: bool = False, near: float = 0.0, colour_eps: float = 1e-4,
-               early_stop: bool = False) -> dict:
+               early_stop: bool = False, terminate: bool = False, min_alpha: float = 0.0) -> dict:
         """Render rays.
 
         Args:
@@ -306,6 +331,12 @@ class FeatureMesh(nn.Module):
             early_stop: without gradients, stop each ray once its colour is settled
                 (models/windowed: the same images, several times faster on real scenes); only
                 the colour, depth and coverage outputs are then returned.
+            terminate: early ray termination in the trace (:meth:`stop_rule`): hits behind a
+                ray's settling point are never found. The images and gradients differ from the
+                full render by less than ``colour_eps`` (their weight); the per-hit outputs
+                (``alpha``, ``hits``...) cover only the hits kept.
+            min_alpha: with ``terminate``, hits clearer than this are not reported at all (a
+                per-hit occupancy test; see functional/early_stop.StopRule.min_alpha).
 
         Returns: dict with ``rgb``, ``depth``, ``acc`` (continuous, ``[R, 3]``/``[R]``) and
         ``rgb_binary``, ``depth_binary``, ``acc_binary`` (per pixel), plus ``hits`` (number of
@@ -318,19 +349,21 @@ class FeatureMesh(nn.Module):
 
             if continuous and binary:
                 a = render_windowed(self, origins, dirs, background, continuous=True, binary=False, near=near,
-                                    colour_eps=colour_eps)
+                                    colour_eps=colour_eps, terminate=terminate)
                 b = render_windowed(self, origins, dirs, background, continuous=False, binary=True,
-                                    supersample=supersample, quantize=quantize, near=near)
+                                    supersample=supersample, quantize=quantize, near=near, terminate=terminate)
                 return {**a, **{k: v for k, v in b.items() if k.endswith("_binary")}}
             return render_windowed(self, origins, dirs, background, continuous=continuous, binary=binary,
-                                   supersample=supersample, quantize=quantize, near=near, colour_eps=colour_eps)
+                                   supersample=supersample, quantize=quantize, near=near, colour_eps=colour_eps,
+                                   terminate=terminate)
         if self.opacity_frozen and continuous and binary:
             if supersample > 1:
                 raise ValueError("render the continuous and the supersampled binary model separately")
             a = self.render(origins, dirs, background, continuous=True, binary=False, near=near,
-                            colour_eps=colour_eps)
+                            colour_eps=colour_eps, terminate=terminate, min_alpha=min_alpha)
             b = self.render(origins, dirs, background, continuous=False, binary=True,
-                            supersample=supersample, quantize=quantize, near=near)
+                            supersample=supersample, quantize=quantize, near=near, terminate=terminate,
+                            min_alpha=min_alpha)
             return {**a, **{k: v for k, v in b.items() if k.endswith("_binary")}}
         # once opacity is frozen, "continuous" means the snapshot taken at that moment
         snap = self.opacity_frozen and continuous
@@ -339,59 +372,61 @@ class FeatureMesh(nn.Module):
         occ = self.occupancy
         if binary and not continuous and self.occupancy_binary.numel():
             occ = self.occupancy_binary
-        hits = self.trace_rays(origins, dirs, occ, near)
-        K, lin, qt_h, cell_h, over = hits.K, hits.lin, hits.qt, hits.cell, hits.overflow
+        rule = self.stop_rule(continuous, binary, quantize, colour_eps, min_alpha) if terminate else None
+        hits = self.trace_rays(origins, dirs, occ, near, rule)
+        lin, qt_h, cell_h, over = hits.lin, hits.qt, hits.cell, hits.overflow
         seg = hits.segments
-        valid = torch.zeros(R * K, dtype=torch.bool, device=dev).index_fill_(0, lin, True).reshape(R, K)
         t_h, h, alpha_h = self.hit_fields(qt_h, cell_h, hits.seg, seg, origins, dirs, quantize, snap)
-        scatter = lambda v, width=None: _scatter(v, lin, R, K, width)  # noqa: E731
-        alpha = scatter(alpha_h)
-        tgrid = scatter(t_h)
+        # Compositing runs on the packed hits, ray by ray (hits are ray-major, in depth order):
+        # no padded [R, K] layout, whose width is the batch's longest ray.
+        ray_h = hits.ray
+        count = torch.bincount(ray_h, minlength=R)
+        start = torch.cumsum(count, 0) - count
         out = {"hits": int(lin.shape[0]), "alpha": alpha_h, "overflow": over, "hit_qt": qt_h}
 
-        need = torch.zeros(R, K, dtype=torch.bool, device=dev)
+        need = torch.zeros(lin.shape[0], dtype=torch.bool, device=dev)
         if continuous:
-            T, T_final = comp.transmittance(alpha)
-            w = T * alpha
-            need |= valid & (T > colour_eps)
+            T, T_final = comp.transmittance_packed(alpha_h, start, count)
+            w = T * alpha_h
+            need |= T > colour_eps
             out["hit_cell"] = cell_h
-            out["hit_weight"] = w.detach().reshape(-1).index_select(0, lin)
-            out["hit_T"] = T.detach().reshape(-1).index_select(0, lin)
+            out["hit_weight"] = w.detach()
+            out["hit_T"] = T.detach()
         if binary:
-            ab = comp.binarize(alpha)
-            Tb, Tb_final = comp.transmittance(ab)
+            ab = comp.binarize(alpha_h)
+            Tb, Tb_final = comp.transmittance_packed(ab, start, count)
             wb = Tb * ab
             per_pixel = supersample > 1 or self.opacity_frozen
             if per_pixel or not torch.is_grad_enabled():
-                need |= valid & (wb > 0.5)  # the first opaque hit only
+                need |= wb > 0.5  # the first opaque hit only
             else:
-                need |= valid & (Tb > 0.5)  # hits up to the first opaque one carry alpha gradients
-        sel = need.reshape(-1).index_select(0, lin)
-        sel_idx = sel.nonzero()[:, 0]
-        lin_s = lin.index_select(0, sel_idx)
-        dirs_s = dirs.index_select(0, lin_s // max(K, 1))
+                need |= Tb > 0.5  # hits up to the first opaque one carry alpha gradients
+        sel_idx = need.nonzero()[:, 0]
+        ray_s = ray_h.index_select(0, sel_idx)
+        dirs_s = dirs.index_select(0, ray_s)
         f = self.texture_at(h.index_select(0, sel_idx), quantize, self.snap_texture_mlp if snap else None)
         colour_mlp = self.snap_colour_mlp if snap else self.colour_mlp
-        feats = _scatter(f, lin_s, R, K, TEXTURE_DIM)
+        per_ray = lambda v: v.new_zeros(R).index_add(0, ray_h, v)  # noqa: E731  [M] -> [R] sums
 
         if continuous:
             rgb_h = colour_mlp.rgb(f, dirs_s)
-            colours = _scatter(rgb_h, lin_s, R, K, 3)
             bg_c = background
             if background is not None and background.dim() == 2 and supersample > 1:
                 bg_c = background.repeat_interleave(supersample ** 2, 0)  # per pixel -> per sub-ray
-            out["rgb"] = comp.composite(w, colours, T_final, bg_c)
-            out["depth"] = (w * tgrid).sum(1)
+            # only the selected hits carry a colour (the rest are behind colour_eps)
+            out["rgb"] = comp.composite_packed(w.index_select(0, sel_idx), rgb_h, ray_s, T_final, bg_c)
+            out["depth"] = per_ray(w * t_h)
             out["acc"] = 1 - T_final
         if binary:
+            wb_s = wb.index_select(0, sel_idx)
             if per_pixel:
-                out.update(self._pixel_shade(wb, feats, dirs, tgrid, supersample, background))
+                out.update(self._pixel_shade(per_ray(wb), per_ray(wb * t_h), wb_s, f, ray_s, dirs, supersample,
+                                             background))
             else:
                 if not continuous:
                     rgb_h = self.colour_mlp.rgb(f, dirs_s)
-                    colours = _scatter(rgb_h, lin_s, R, K, 3)
-                out["rgb_binary"] = comp.composite(wb, colours, Tb_final, background)
-                out["depth_binary"] = (wb * tgrid).sum(1)
+                out["rgb_binary"] = comp.composite_packed(wb_s, rgb_h, ray_s, Tb_final, background)
+                out["depth_binary"] = per_ray(wb * t_h)
                 out["acc_binary"] = 1 - Tb_final
         return out
 
@@ -409,14 +444,19 @@ class FeatureMesh(nn.Module):
         h = self.features(cijk, frac, self.frozen_table if snap else None)
         return t_h, h, self.alpha_at(cijk, frac, h)
 
-    def _pixel_shade(self, wb, feats, dirs, tgrid, s: int, background):
+    def _pixel_shade(self, wb_r, wt_r, wb_s, f_s, ray_s, dirs, s: int, background):
         """Viewer shading of binary hits: per pixel, average the first-hit features and view
         directions of its covered sub-samples, run the colour MLP once, blend with the background
-        by coverage (``rgb = cov * MLP(f, d) + (1 - cov) * bg``)."""
-        R = wb.shape[0]
+        by coverage (``rgb = cov * MLP(f, d) + (1 - cov) * bg``).
+
+        ``wb_r, wt_r [R]``: per sub-ray sums of the binary compositing weights and of weight times
+        distance; ``wb_s, f_s, ray_s`` the weight, texture features ``[M, 8]`` and ray of the hits
+        that carry features (the others weigh 0)."""
+        R = wb_r.shape[0]
         ss = s * s
-        cov_r = wb.sum(1).clamp(0, 1)  # [R] 1 where the sub-ray hits something opaque
-        f_r = (wb[..., None] * feats).sum(1)  # [R, 8] first-hit features
+        cov_r = wb_r.clamp(0, 1)  # [R] 1 where the sub-ray hits something opaque
+        # [R, 8] first-hit features: summed from the packed hits (wb_s is 1 at the first opaque)
+        f_r = f_s.new_zeros(R, f_s.shape[1]).index_add(0, ray_s, wb_s[:, None] * f_s)
         P = R // ss
         cov_n = cov_r.reshape(P, ss).sum(1)
         f_sum = f_r.reshape(P, ss, -1).sum(1)
@@ -426,24 +466,16 @@ class FeatureMesh(nn.Module):
         d_avg = d_sum[hit] / d_sum[hit].norm(dim=-1, keepdim=True).clamp(min=1e-12)
         rgb_hit = self.colour_mlp.rgb(f_avg, d_avg)
         cov = cov_n / ss
-        rgb = torch.zeros(P, 3, device=wb.device, dtype=rgb_hit.dtype).index_put((hit.nonzero()[:, 0],), rgb_hit)
+        rgb = torch.zeros(P, 3, device=wb_r.device, dtype=rgb_hit.dtype).index_put((hit.nonzero()[:, 0],), rgb_hit)
         rgb = cov[:, None] * rgb
         if background is not None:
             rgb = rgb + (1 - cov)[:, None] * background
-        depth_r = (wb * tgrid).sum(1).reshape(P, ss).sum(1) / cov_n.clamp(min=1)
+        depth_r = wt_r.reshape(P, ss).sum(1) / cov_n.clamp(min=1)
         return {"rgb_binary": rgb, "acc_binary": cov, "depth_binary": depth_r}
 
     def _texel_points(self, qt_h, b1, b2):
         """Cell and in-cell position of the nearest texel centre of each hit's quad patch."""
-        n, m = self.res, self.cfg.patch - 1
-        s, t = quads.quad_st(qt_h % 2, b1.detach(), b2.detach())
-        s = torch.round(s.clamp(0, 1) * m) / m
-        t = torch.round(t.clamp(0, 1) * m) / m
-        with torch.no_grad():
-            corners = self.vertices_of(quads.quad_corner_cells(qt_h // 2, n))
-        x = quads.quad_point(corners, s, t)
-        cijk = x.floor().long().clamp(0, n - 1)
-        return cijk, (x - cijk).clamp(0, 1)
+        return quads.texel_point(qt_h, b1, b2, self.offsets, self.res, self.cfg.patch)
 
 
 @dataclass
@@ -458,11 +490,3 @@ class Hits:
     K: int
     segments: object
     overflow: int
-
-
-def _scatter(values: torch.Tensor, lin: torch.Tensor, R: int, K: int, width: int | None = None):
-    """Packed per-hit ``values [M]`` / ``[M, C]`` -> ``[R, K]`` / ``[R, K, C]`` zeros elsewhere
-    (differentiable in ``values``)."""
-    shape = (R * K,) if width is None else (R * K, width)
-    out = values.new_zeros(shape).index_copy(0, lin, values)
-    return out.reshape(R, K) if width is None else out.reshape(R, K, width)

@@ -15,12 +15,17 @@ from __future__ import annotations
 
 import torch
 
+from heritage_nerf.functional import native
+
 
 @torch.no_grad()
 def render_windowed(model, origins: torch.Tensor, dirs: torch.Tensor, background, *, continuous: bool,
                     binary: bool, supersample: int = 1, quantize: bool = False, near: float = 0.0,
-                    colour_eps: float = 1e-4, stop_T: float = 1e-5, window: int = 8) -> dict:
-    """The outputs of ``model.render`` (same arguments, one of ``continuous`` / ``binary``)."""
+                    colour_eps: float = 1e-4, stop_T: float = 1e-5, window: int = 8,
+                    terminate: bool = False) -> dict:
+    """The outputs of ``model.render`` (same arguments, one of ``continuous`` / ``binary``).
+    ``terminate``: the trace itself already stops rays at ``stop_T`` / their first opaque hit
+    (FeatureMesh.stop_rule), so the hits behind are never searched."""
     if continuous and binary:
         raise ValueError("render the continuous and the binary model separately")
     dev, R = origins.device, origins.shape[0]
@@ -28,8 +33,14 @@ def render_windowed(model, origins: torch.Tensor, dirs: torch.Tensor, background
     occ = model.occupancy
     if binary and model.occupancy_binary.numel():
         occ = model.occupancy_binary
-    h = model.trace_rays(origins, dirs, occ, near)
+    # Only where the compiled tracer stops the walk: elsewhere (CUDA) the rule would trim a full
+    # trace after evaluating every hit once more, work the windows below already avoid.
+    native_trace = origins.device.type == "cpu" and native.available()
+    rule = model.stop_rule(continuous, binary, quantize, stop_T) if terminate and native_trace else None
+    h = model.trace_rays(origins, dirs, occ, near, rule)
     K = h.K
+    if rule is not None:  # the trace has already cut every ray where it settles: one window
+        window = max(window, K)
     valid = torch.zeros(R * K, dtype=torch.bool, device=dev).index_fill_(0, h.lin, True).reshape(R, K)
     idx = torch.zeros(R * K, dtype=torch.long, device=dev).index_copy_(
         0, h.lin, torch.arange(h.lin.shape[0], device=dev)).reshape(R, K)
@@ -89,7 +100,8 @@ def render_windowed(model, origins: torch.Tensor, dirs: torch.Tensor, background
         return out
     wb = found.float()[:, None]
     if supersample > 1 or model.opacity_frozen:
-        out.update(model._pixel_shade(wb, first_f[:, None], dirs, first_t[:, None], supersample, background))
+        out.update(model._pixel_shade(wb[:, 0], first_t * wb[:, 0], wb[:, 0], first_f, torch.arange(R, device=dev),
+                                      dirs, supersample, background))
         return out
     c = torch.zeros(R, 3, device=dev)
     hit = found.nonzero()[:, 0]

@@ -94,6 +94,22 @@ class TrainConfig:
     the binary loss: the continuous model can hide faint floaters in front of a surface that
     binarisation then turns into the first opaque hit. Same scene: held-out binary depth RMSE
     0.38 -> 0.20 world units at the same PSNR (21.6 / 21.5 dB)."""
+    terminate_rays: bool = True
+    """Early ray termination in the trace (FeatureMesh.render ``terminate``): a training ray
+    ends at the hit after which its transmittance is below half the colour cut-off (1e-4) and
+    the binary model has seen its second opaque hit; the hits behind are never searched,
+    evaluated or back-propagated. Lego 100×100, ``fast``, 600 steps, seeds 0 / 1: binary test
+    PSNR 27.30 / 27.46 dB off, 27.33 / 27.67 on; continuous 26.93 / 26.97 off, 26.78 / 27.16
+    on; hits per ray 9.5 / 9.1 -> 6.0 / 5.6. 400 steps, seeds 0 / 1 / 2 (noisier): binary
+    26.80 / 26.95 / 25.69 off, 26.31 / 26.90 / 26.28 on (means 26.48, 26.50). At equal time
+    (2 minutes) it trains 3x the steps: +1.4 dB (benchmarks/results.md, speed-2min)."""
+    min_hit_alpha: float = 0.0
+    """With ``terminate_rays``: hits whose opacity is below this are dropped by the tracer (a
+    per-hit occupancy test: they weigh at most this much, and their gradients carry the factor
+    α (1 - α)); 0 = keep every hit. Lego 100×100, ``fast``, 600 steps, seeds 0 / 1, 1e-3 against
+    0: hits per ray 6.1 / 5.7 -> 3.5 / 3.0, steps/s +8 / +12 %, binary test PSNR 27.17 / 27.51
+    against 27.26 / 27.50 dB, continuous 26.60 / 27.21 against 26.74 / 27.12: within noise but
+    not better at equal steps, so off by default."""
     occ_threshold: float = 0.01
     """Cells whose max opacity falls below this are skipped while opacity trains."""
     occ_threshold_binary: float = 0.2
