@@ -14,12 +14,15 @@ Geometry (all in *grid units*: cell ``(i, j, k)`` spans ``[i, i+1] x [j, j+1] x 
   and the viewer use the same ``(s, t)``.
 
 The discrete search (which triangles a ray hits, in depth order, skipping unoccupied cells) is
-done by :func:`trace` -- the compiled kernel when available, else :func:`trace_reference`.
+done by :func:`trace` -- the compiled kernel when available, else the plain-torch
+:func:`heritage_nerf.functional.trace_reference.trace_reference`.
 Gradients to the vertex offsets come from :func:`ray_triangle`, which recomputes the found hits
 differentiably.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import torch
 
@@ -53,7 +56,17 @@ def vertex_positions(offsets: torch.Tensor, centres: torch.Tensor) -> torch.Tens
 
 
 def quad_corner_cells(quad_id: torch.Tensor, res: int) -> torch.Tensor:
-    """``[M]`` quad ids -> ``[M, 4]`` flat cells of its vertices ``V00, V10, V11, V01``."""
+    """``[M]`` quad ids -> ``[M, 4]`` flat cells of its vertices ``V00, V10, V11, V01``.
+
+    On the CPU the compiled kernel (which also refuses, with IndexError, ids that are no quad of
+    the grid); elsewhere :func:`quad_corner_cells_reference`."""
+    if quad_id.device.type == "cpu" and native.available():
+        return native.corner_cells(quad_id.reshape(-1), res, triangles=False)
+    return quad_corner_cells_reference(quad_id, res)
+
+
+def quad_corner_cells_reference(quad_id: torch.Tensor, res: int) -> torch.Tensor:
+    """Plain-torch :func:`quad_corner_cells` (no validity check)."""
     n3 = res ** 3
     axis = quad_id // n3
     c = unflatten_index(quad_id % n3, res)
@@ -65,8 +78,16 @@ def quad_corner_cells(quad_id: torch.Tensor, res: int) -> torch.Tensor:
 
 
 def triangle_corner_cells(qt: torch.Tensor, res: int) -> torch.Tensor:
-    """``[M]`` hit codes ``2*quad+tri`` -> ``[M, 3]`` flat cells of the triangle's vertices."""
-    quad = quad_corner_cells(qt // 2, res)
+    """``[M]`` hit codes ``2*quad+tri`` -> ``[M, 3]`` flat cells of the triangle's vertices
+    (compiled on the CPU, as :func:`quad_corner_cells`)."""
+    if qt.device.type == "cpu" and native.available():
+        return native.corner_cells(qt.reshape(-1), res, triangles=True)
+    return triangle_corner_cells_reference(qt, res)
+
+
+def triangle_corner_cells_reference(qt: torch.Tensor, res: int) -> torch.Tensor:
+    """Plain-torch :func:`triangle_corner_cells` (no validity check)."""
+    quad = quad_corner_cells_reference(qt // 2, res)
     tri = (qt % 2).bool()
     t0 = quad[:, [0, 1, 2]]
     t1 = quad[:, [0, 2, 3]]
@@ -116,6 +137,27 @@ def quad_point(corners: torch.Tensor, s: torch.Tensor, t: torch.Tensor) -> torch
     p0 = v00 + (s_ - t_) * (v10 - v00) + t_ * (v11 - v00)
     p1 = v00 + s_ * (v11 - v00) + (t_ - s_) * (v01 - v00)
     return torch.where(on_t0, p0, p1)
+
+
+def texel_point(qt: torch.Tensor, b1: torch.Tensor, b2: torch.Tensor, offsets: torch.Tensor, res: int,
+                patch: int):
+    """Nearest texel centre of each hit's quad patch (what baking stores, no gradients).
+
+    Args: ``qt [M]`` hit codes, ``b1, b2 [M]`` their barycentrics (:func:`hit_geometry`),
+        ``offsets [N^3, 3]``, ``patch`` texels per side.
+    Returns: ``(cell [M, 3] int64, frac [M, 3])``: the texel point's cell and position inside it.
+    """
+    m = patch - 1
+    s, t = quad_st(qt % 2, b1.detach(), b2.detach())
+    s = torch.round(s.clamp(0, 1) * m) / m
+    t = torch.round(t.clamp(0, 1) * m) / m
+    with torch.no_grad():
+        vc = quad_corner_cells(qt // 2, res).reshape(-1)
+        centre = unflatten_index(vc, res).to(offsets.dtype) + 0.5
+        corners = vertex_positions(offsets.detach().index_select(0, vc), centre).reshape(-1, 4, 3)
+        x = quad_point(corners, s, t)
+        cijk = x.floor().long().clamp(0, res - 1)
+        return cijk, (x - cijk).clamp(0, 1)
 
 
 def hit_geometry(qt: torch.Tensor, cell: torch.Tensor, ray: torch.Tensor, og: torch.Tensor,
@@ -195,7 +237,8 @@ def macro_block(res: int) -> int:
 
 
 def trace(origins, dirs, t_near, t_far, offsets, occupancy, res: int, cap: int = 1024,
-          use_native: bool | None = None, macro: torch.Tensor | None = None, cap_hint: int = 0):
+          use_native: bool | None = None, macro: torch.Tensor | None = None, cap_hint: int = 0,
+          stop=None, seg_ray: torch.Tensor | None = None, packed: bool = False):
     """Every hit of rays with the quads in occupied cells, in depth order (no gradients).
 
     Args:
@@ -209,25 +252,45 @@ def trace(origins, dirs, t_near, t_far, offsets, occupancy, res: int, cap: int =
             (small output rows are much cheaper) and searches the rays that filled them again
             with ``cap``. Same result either way.
         use_native: force (True) or forbid (False) the compiled kernel; default: when available.
+        stop: optional :class:`~heritage_nerf.functional.early_stop.StopRule`: each ray keeps
+            its hits only up to the one after which it is settled (early ray termination). The
+            compiled search stops walking there; the reference trims a full search.
+        seg_ray: with ``stop``, ``[R]`` int64 the ray each row belongs to, when rows are
+            consecutive segments of fewer rays (contracted spaces); None: one ray per row.
+        packed: return the hits flat instead (:class:`PackedHits`), skipping the padded rows.
 
-    Returns: ``(qt [R, K] int64, cell [R, K] int64, t [R, K], valid [R, K] bool, overflowed)``.
+    Returns: ``(qt [R, K] int64, cell [R, K] int64, t [R, K], valid [R, K] bool, overflowed)``,
+        or with ``packed`` ``(PackedHits, overflowed)``.
     """
     want = native.available() if use_native is None else use_native
     dev = origins.device
     if want and dev.type == "cpu":
+        groups = None
+        if stop is not None and seg_ray is not None:
+            groups = _group_start(seg_ray)
         first = min(cap, cap_hint) if cap_hint > 0 else cap
         qt, cell, t, count, over = native.trace(origins, dirs, t_near, t_far, offsets, OFFSET_LIMIT,
-                                                occupancy, res, first, macro, macro_block(res))
+                                                occupancy, res, first, macro, macro_block(res), stop, groups)
         if over and first < cap:
             redo = (count >= first).nonzero()[:, 0]
+            sub = None
+            if groups is not None:  # whole rays: the transmittance runs over all their segments
+                sel = torch.zeros(int(seg_ray.max()) + 1, dtype=torch.bool).index_fill_(0, seg_ray[redo], True)
+                redo = sel.index_select(0, seg_ray).nonzero()[:, 0]
+                sub = _group_start(seg_ray[redo])
             q2, c2, t2, n2, over = native.trace(origins[redo], dirs[redo], t_near[redo], t_far[redo],
                                                 offsets, OFFSET_LIMIT, occupancy, res, cap, macro,
-                                                macro_block(res))
+                                                macro_block(res), stop, sub)
             k = max(qt.shape[1], q2.shape[1])
             qt, cell, t = (torch.nn.functional.pad(x, (0, k - x.shape[1])) for x in (qt, cell, t))
             qt[redo, :q2.shape[1]], cell[redo, :q2.shape[1]], t[redo, :q2.shape[1]] = q2, c2, t2
             count[redo] = n2
+        if packed:
+            q, c, row, pos = native.pack_hits(qt, cell, count)
+            return PackedHits(q, c, row, pos, count.long(), int(count.max()) if count.numel() else 0), over
     else:
+        from heritage_nerf.functional.trace_reference import trace_reference
+
         verts = vertex_positions(offsets.detach(), cell_centres(res, offsets.device))
         qt, cell, t, count, over = trace_reference(origins, dirs, t_near, t_far, verts, occupancy, res, cap)
     k = qt.shape[1]
@@ -235,86 +298,57 @@ def trace(origins, dirs, t_near, t_far, offsets, occupancy, res: int, cap: int =
     qt = torch.where(valid, qt.long(), torch.zeros((), dtype=torch.long))
     cell = torch.where(valid, cell.long(), torch.zeros((), dtype=torch.long))
     t = torch.where(valid, t, torch.zeros((), dtype=t.dtype))
-    return qt.to(dev), cell.to(dev), t.to(dev), valid.to(dev), over
+    qt, cell, t, valid = qt.to(dev), cell.to(dev), t.to(dev), valid.to(dev)
+    if stop is not None and not (want and dev.type == "cpu"):
+        from heritage_nerf.functional import early_stop
+
+        lin = valid.reshape(-1).nonzero()[:, 0]
+        seg_h = lin // max(k, 1)
+        a = early_stop.field_alpha(stop.field, qt.reshape(-1)[lin], cell.reshape(-1)[lin], seg_h,
+                                   origins, dirs, offsets, res)
+        alpha = torch.zeros(valid.numel(), device=dev, dtype=a.dtype).index_copy_(0, lin, a).reshape(valid.shape)
+        keep = early_stop.trim_rows(alpha, valid, seg_ray, stop.stop_T, stop.opaque, stop.n_opaque,
+                                    stop.min_alpha)
+        # close the gaps the dropped hits leave: each kept hit moves to its rank in the row
+        n = keep.sum(1)
+        dst = (torch.cumsum(keep.long(), 1) - 1).clamp(min=0)
+        rows = torch.arange(keep.shape[0], device=dev)[:, None].expand_as(keep)
+        qt2, cell2, t2 = torch.zeros_like(qt), torch.zeros_like(cell), torch.zeros_like(t)
+        qt2[rows[keep], dst[keep]] = qt[keep]
+        cell2[rows[keep], dst[keep]] = cell[keep]
+        t2[rows[keep], dst[keep]] = t[keep]
+        qt, cell, t = qt2, cell2, t2
+        valid = torch.arange(k, device=dev)[None, :] < n[:, None]
+    if packed:
+        lin = valid.reshape(-1).nonzero()[:, 0]
+        kk = max(valid.shape[1], 1)
+        n = valid.sum(1)
+        return PackedHits(qt.reshape(-1)[lin], cell.reshape(-1)[lin], lin // kk, lin % kk, n,
+                          int(n.max()) if n.numel() else 0), over
+    return qt, cell, t, valid, over
 
 
-def _cells_on_rays(o, d, t_near, t_far, res):
-    """All cells each ray crosses inside ``[t_near, t_far)``: ``(ray, cell_ijk, t0, t1)`` packed."""
-    R = o.shape[0]
-    planes = torch.arange(res + 1, device=o.device, dtype=o.dtype)
-    with torch.no_grad():
-        safe_d = torch.where(d.abs() > 1e-12, d, torch.full_like(d, 1e-12))
-        tc = (planes[None, None, :] - o[:, :, None]) / safe_d[:, :, None]  # [R, 3, N+1]
-        tc = tc.reshape(R, -1)
-        inside = (tc > t_near[:, None]) & (tc < t_far[:, None])
-        tc = torch.where(inside, tc, torch.full_like(tc, float("inf")))
-        ts = torch.cat([t_near[:, None], tc, t_far[:, None]], dim=1).sort(dim=1).values
-        ts = torch.where(torch.isinf(ts), t_far[:, None].expand_as(ts), ts)
-        t0, t1 = ts[:, :-1], ts[:, 1:]
-        seg = t1 > t0
-        mid = 0.5 * (t0 + t1)
-        p = o[:, None, :] + mid[..., None] * d[:, None, :]
-        ijk = p.floor().long()
-        seg &= ((ijk >= 0) & (ijk < res)).all(-1)
-        ray = torch.arange(R, device=o.device)[:, None].expand_as(t0)
-        return ray[seg], ijk[seg], t0[seg], t1[seg]
+@dataclass
+class PackedHits:
+    """Hits of :func:`trace` flat, row by row in depth order (``M`` hits of ``S`` rows)."""
+
+    qt: torch.Tensor
+    """``[M]`` int64 triangle codes."""
+    cell: torch.Tensor
+    """``[M]`` int64 flat cells holding the hits."""
+    row: torch.Tensor
+    """``[M]`` int64 row (ray or segment) of each hit."""
+    pos: torch.Tensor
+    """``[M]`` int64 position of each hit in its row."""
+    count: torch.Tensor
+    """``[S]`` int64 hits per row."""
+    width: int
+    """Most hits of a row."""
 
 
-def trace_reference(origins, dirs, t_near, t_far, verts, occupancy, res: int, cap: int = 1024,
-                    chunk: int = 256):
-    """Plain-torch version of the compiled search: same outputs as :func:`native.trace`."""
-    dev = origins.device
-    R = origins.shape[0]
-    out_ray, out_qt, out_cell, out_t = [], [], [], []
-    eye = torch.eye(3, dtype=torch.long, device=dev)
-    n3 = res ** 3
-    with torch.no_grad():
-        for s in range(0, R, chunk):
-            o, d = origins[s:s + chunk].float(), dirs[s:s + chunk].float()
-            ray, ijk, t0, t1 = _cells_on_rays(o, d, t_near[s:s + chunk].float(), t_far[s:s + chunk].float(), res)
-            cf = flat_index(ijk, res)
-            keep = occupancy[cf].bool()
-            ray, ijk, t0, t1, cf = ray[keep], ijk[keep], t0[keep], t1[keep], cf[keep]
-            for a in range(3):
-                u, v = (a + 1) % 3, (a + 2) % 3
-                for du in (0, 1):
-                    for dv in (0, 1):
-                        q = ijk - du * eye[u] - dv * eye[v]
-                        ok = (q[:, u] >= 0) & (q[:, v] >= 0) & (q[:, u] <= res - 2) & (q[:, v] <= res - 2)
-                        quad = a * n3 + flat_index(q.clamp(0, res - 1), res)
-                        for tri in (0, 1):
-                            qt = 2 * quad + tri
-                            vc = triangle_corner_cells(qt, res).clamp(0, n3 - 1)  # invalid: masked by ok
-                            p = verts[vc]  # [M, 3, 3]
-                            t, b1, b2 = ray_triangle(o[ray], d[ray], p[:, 0], p[:, 1], p[:, 2])
-                            hit = ok & (b1 >= 0) & (b1 <= 1) & (b2 >= 0) & (b1 + b2 <= 1) & (t >= t0) & (t < t1)
-                            out_ray.append(ray[hit] + s)
-                            out_qt.append(qt[hit])
-                            out_cell.append(cf[hit])
-                            out_t.append(t[hit])
-        ray = torch.cat(out_ray) if out_ray else torch.zeros(0, dtype=torch.long, device=dev)
-        qt = torch.cat(out_qt) if out_qt else torch.zeros(0, dtype=torch.long, device=dev)
-        cell = torch.cat(out_cell) if out_cell else torch.zeros(0, dtype=torch.long, device=dev)
-        t = torch.cat(out_t) if out_t else torch.zeros(0, device=dev)
-        return _pad_by_ray(ray, qt, cell, t, R, cap)
-
-
-def _pad_by_ray(ray, qt, cell, t, R, cap):
-    """Packed hits -> rows per ray sorted by depth, at most ``cap`` each (native layout)."""
-    dev = t.device
-    order = torch.argsort(t, stable=True)  # by depth, then (stable) by ray: a lexicographic sort
-    order = order[torch.argsort(ray[order], stable=True)]
-    ray, qt, cell, t = ray[order], qt[order], cell[order], t[order]
-    count = torch.bincount(ray, minlength=R)
-    start = torch.cumsum(count, 0) - count
-    pos = torch.arange(ray.shape[0], device=dev) - start[ray]
-    over = int((count > cap).sum())
-    keep = pos < cap
-    k = int(min(cap, int(count.max()) if R and ray.numel() else 0))
-    out_qt = torch.zeros(R, k, dtype=torch.int32, device=dev)
-    out_cell = torch.zeros(R, k, dtype=torch.int32, device=dev)
-    out_t = torch.zeros(R, k, dtype=torch.float32, device=dev)
-    out_qt[ray[keep], pos[keep]] = qt[keep].int()
-    out_cell[ray[keep], pos[keep]] = cell[keep].int()
-    out_t[ray[keep], pos[keep]] = t[keep].float()
-    return out_qt, out_cell, out_t, count.clamp(max=cap).int(), over
+def _group_start(seg_ray: torch.Tensor) -> torch.Tensor:
+    """``[G + 1]`` int32 starts of the runs of equal, consecutive values in ``seg_ray [S]``."""
+    if seg_ray.numel() == 0:
+        return torch.zeros(1, dtype=torch.int32)
+    _, counts = torch.unique_consecutive(seg_ray.cpu(), return_counts=True)
+    return torch.cat([torch.zeros(1, dtype=torch.long), torch.cumsum(counts, 0)]).to(torch.int32)
