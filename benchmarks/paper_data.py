@@ -93,31 +93,30 @@ def _links(folder: Path, files: list[Path]) -> Path:
     return folder
 
 
-def build_sensor(name: str, root: Path, source: Path = SOURCE) -> Path:
-    """``root/name/sensor``: the region through ``hnerf process --rgbd`` (cached)."""
-    out = root / name / "sensor"
+def _build(name: str, root: Path, folder: str, inputs: list[Path], args: list[str], source: Path) -> Path:
+    """``root/name/folder``: the region's ``inputs`` linked into a folder of their own, then
+    ``hnerf process ARGS`` on it and the region's split added (cached once transforms.json exists)."""
+    out = root / name / folder
     if (out / "transforms.json").is_file():
         return out
+    src = _links(root / name / f"{folder}-inputs", inputs)
+    _hnerf([args[0], str(src), "--out", str(out), "--kind", "room", *args[1:]], root / name / f"process-{folder}.log")
+    add_split(out, *split_of(region_frames(name, source)))
+    return out
+
+
+def build_sensor(name: str, root: Path, source: Path = SOURCE) -> Path:
+    """``root/name/sensor``: the region through ``hnerf process --rgbd`` (sensor poses and depth)."""
     stems = region_frames(name, source)
     files = [source / "camera-intrinsics.txt"]
     files += [source / f"{s}.{ext}" for s in stems for ext in ("color.jpg", "depth.png", "pose.txt")]
-    frames = _links(root / name / "rgbd-frames", files)
-    _hnerf(["--rgbd", str(frames), "--out", str(out), "--kind", "room"], root / name / "process-rgbd.log")
-    add_split(out, *split_of(stems))
-    return out
+    return _build(name, root, "sensor", files, ["--rgbd"], source)
 
 
 def build_sfm(name: str, root: Path, source: Path = SOURCE) -> Path:
-    """``root/name/sfm``: COLMAP on the region's colour images alone (cached)."""
-    out = root / name / "sfm"
-    if (out / "transforms.json").is_file():
-        return out
-    stems = region_frames(name, source)
-    photos = _links(root / name / "photos", [source / f"{s}.color.jpg" for s in stems])
-    _hnerf(["--images", str(photos), "--out", str(out), "--kind", "room", "--camera-sharing", "single"],
-           root / name / "process-sfm.log")
-    add_split(out, *split_of(stems))
-    return out
+    """``root/name/sfm``: COLMAP on the region's colour images alone (``hnerf process --images``)."""
+    photos = [source / f"{s}.color.jpg" for s in region_frames(name, source)]
+    return _build(name, root, "sfm", photos, ["--images", "--camera-sharing", "single"], source)
 
 
 def build_nerfstudio(sensor: Path, downscale: int) -> Path:

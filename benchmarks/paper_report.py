@@ -2,8 +2,9 @@
 
 A row is one (region, system) cell: ``psnr``, ``ssim``, ``lpips``, ``train_s``, ``steps``,
 ``curve`` (``[(train seconds, PSNR, ...)]``, for ours the binary PSNR first), optionally
-``depth_rmse_m`` and ``continuous_psnr``; or ``error`` (the system could not run; the tables say
-why). Pure formatting and arithmetic, no training: tests build tables from small rows.
+``depth_rmse_m`` and ``continuous_psnr``; time-to-quality rows carry ``ladder`` instead; or
+``error`` (the system could not run; the tables say why). Pure formatting, no training: tests
+build tables from small rows.
 """
 
 from __future__ import annotations
@@ -22,21 +23,6 @@ ORDER = list(NAMES)
 # The paper's ScanNet numbers (other data: for reference only). Its method trains with depth maps.
 PAPER = {"vanilla-nerf": (29.51, 0.914, 0.342), "ours-depth": (31.68, 0.956, 0.194)}
 BASELINE = "vanilla-nerf"
-
-
-def time_to_reach(curve: list, target: float) -> float | None:
-    """First training time at which ``curve`` (``[(t, psnr, ...)]``, sorted by t) reaches
-    ``target``, linearly interpolated between the two points around the crossing; ``0.0``-based
-    lower bound when the first point is already above (returned as its time); None if never."""
-    prev = None
-    for t, p, *_ in curve:
-        if p >= target:
-            if prev is None or prev[1] >= target:
-                return float(t)
-            t0, f = prev[0], (target - prev[1]) / (p - prev[1])
-            return float(t0 + f * (t - t0))
-        prev = (t, p)
-    return None
 
 
 def _fmt(v, nd=2):
@@ -64,7 +50,8 @@ def markdown(rows: list[dict], machine: str, minutes: float, downscale: int, fig
         "supervision) on the data we have — three regions of 10 consecutive shared frames of the 7-Scenes "
         "redkitchen RGB-D sequence (`../shared/datasets/7scenes_redkitchen_tsdf_fusion`; regions and held-out "
         f"positions fixed in `benchmarks/paper_data.py`), at {640 // downscale}×{480 // downscale} instead of the "
-        f"paper's 484×648 (the nearest this CPU affords: the peers render 250 (NeRF) to ~1,000 (nerfacto) rays/s here), every system trained "
+        f"paper's 484×648 (the nearest this CPU affords: the peers render 250 (NeRF) to ~1,000 (nerfacto) "
+        "rays/s here), every system trained "
         f"for the same {'/'.join(f'{b:g}' for b in budgets)} wall-clock minutes on this CPU (training iterations only) "
         "and scored with heritage-nerf's metric code on the same pixels (LPIPS-Alex). Ours is the shipped binary "
         "model, `fast` preset, kind room. The peers run from nerfstudio 1.1.5 in their own virtual environment "

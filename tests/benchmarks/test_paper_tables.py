@@ -15,15 +15,6 @@ sys.path.insert(0, str(REPO / "benchmarks"))
 import paper_report  # noqa: E402
 
 
-def test_time_to_reach_interpolates_between_snapshots():
-    curve = [(10.0, 12.0, 0.0), (20.0, 16.0, 0.0), (30.0, 20.0, 0.0)]
-    assert paper_report.time_to_reach(curve, 18.0) == pytest.approx(25.0)  # halfway from 16 to 20
-    assert paper_report.time_to_reach(curve, 16.0) == pytest.approx(20.0)
-    assert paper_report.time_to_reach(curve, 11.0) == 10.0  # already above at the first snapshot
-    assert paper_report.time_to_reach(curve, 20.5) is None
-    assert paper_report.time_to_reach([(5.0, 14.0), (15.0, 13.0), (25.0, 15.0)], 14.5) == pytest.approx(22.5)
-
-
 def _row(region, system, psnr, t=180.0, **kw):
     return {"region": region, "system": system, "psnr": psnr, "ssim": 0.5, "lpips": 0.4, "train_s": t,
             "steps": 100, "minutes": 3.0, "curve": [(10.0, psnr - 4), (t, psnr)], **kw}
