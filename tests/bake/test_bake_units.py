@@ -153,7 +153,7 @@ def test_bake_patches_match_the_quantised_model():
         # opacities within a hair of the 0.5 threshold
         clear = (alpha - 0.5).abs() > 1e-3
         assert torch.equal(occ[i].reshape(-1)[clear], (alpha > 0.5)[clear])
-        want = m.texture_at(h, quantize=True) * 255
+        want = m.texture_at(h, quantize=True, pos=cell.float() + frac) * 255
         err = (feats[i].reshape(-1, 8).float() - want).abs().amax(-1)
         assert (err < 1e-3).float().mean() >= 0.95 and err.max() <= 1.0  # at most one 8-bit step
 

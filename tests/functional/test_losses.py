@@ -130,3 +130,22 @@ def test_depth_loss_weighted_by_confidence():
     assert losses.depth_loss(pred, target, valid, w).item() == pytest.approx(2.0 / 1.75)
     assert losses.depth_loss(pred, target, valid).item() == pytest.approx(5.0 / 3)
     assert losses.depth_loss(pred, target, valid, torch.zeros(4)).item() == 0.0
+
+
+def test_distortion_loss_by_hand():
+    from heritage_nerf.functional.losses import distortion_loss
+
+    # ray 0: weights 0.5, 0.5 at s = 0, 2 -> 2 * 0.25 * 2 = 1.0; ray 1: one hit -> 0
+    w = torch.tensor([0.5, 0.5, 0.9], requires_grad=True)
+    s = torch.tensor([0.0, 2.0, 1.0])
+    ray = torch.tensor([0, 0, 1])
+    loss = distortion_loss(w, s, ray, n_rays=2)
+    assert float(loss) == pytest.approx(0.5)
+    loss.backward()
+    # d/dw0 of (2 w0 w1 * 2) / 2 = 2 w1 = 1.0
+    assert w.grad.tolist() == pytest.approx([1.0, 1.0, 0.0])
+    # three hits on one ray, against the double sum
+    w3 = torch.tensor([0.2, 0.3, 0.4])
+    s3 = torch.tensor([0.1, 0.5, 1.5])
+    want = sum(float(w3[i] * w3[j] * (s3[i] - s3[j]).abs()) for i in range(3) for j in range(3))
+    assert float(distortion_loss(w3, s3, torch.zeros(3, dtype=torch.long), 1)) == pytest.approx(want)

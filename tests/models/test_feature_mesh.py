@@ -18,12 +18,16 @@ N = 8
 BG = torch.tensor([0.2, 0.4, 0.6])
 
 
-def make_model(seed=0, textured=True, opaque=False) -> FeatureMesh:
+def make_model(seed=0, textured=True, opaque=False, levels=0) -> FeatureMesh:
     with torch.random.fork_rng():
         torch.manual_seed(seed)
-        m = FeatureMesh(ModelConfig(resolution=N, feature_dim=4, hidden=8), centre=[0.1, -0.2, 0.0], half=1.0)
+        cfg = ModelConfig(resolution=N, feature_dim=4, hidden=8, texture_levels=levels, texture_base=4,
+                          patch=5, texture_log2_table=10)
+        m = FeatureMesh(cfg, centre=[0.1, -0.2, 0.0], half=1.0)
         if textured:  # features and geometry that vary in space
             m.table.data = torch.randn_like(m.table) * 2.0
+            if m.fine is not None:
+                m.fine.data = torch.randn_like(m.fine)
             m.offsets.data = (torch.rand_like(m.offsets) * 2 - 1) * 0.3
             for p in [*m.texture_mlp.parameters(), *m.colour_mlp.parameters()]:
                 p.data *= 3.0
@@ -135,8 +139,9 @@ def _loss(out):
     return ((out["rgb"] - target) ** 2).mean() + ((out["rgb_binary"] - target) ** 2).mean() + out["depth"].mean()
 
 
-def test_gradients_reach_every_parameter():
-    m = make_model()
+@pytest.mark.parametrize("levels", [0, 3])
+def test_gradients_reach_every_parameter(levels):
+    m = make_model(levels=levels)
     o, d = make_rays(12)
     _loss(m.render(o, d, BG)).backward()
     for name, p in m.named_parameters():
@@ -145,12 +150,13 @@ def test_gradients_reach_every_parameter():
             continue
         assert p.grad is not None, name
         assert bool(torch.isfinite(p.grad).all()), name
-        if name.endswith("weight") or name in ("table", "offsets"):
+        if name.endswith("weight") or name in ("table", "offsets", "fine"):
             assert float(p.grad.abs().sum()) > 0, name
 
 
-def test_row_sparse_sinks_match_plain_gradients():
-    a = make_model(seed=3)
+@pytest.mark.parametrize("levels", [0, 3])
+def test_row_sparse_sinks_match_plain_gradients(levels):
+    a = make_model(seed=3, levels=levels)
     b = copy.deepcopy(a)
     sinks = a.use_row_sparse_grads()
     o, d = make_rays(12, seed=3)
@@ -160,7 +166,7 @@ def test_row_sparse_sinks_match_plain_gradients():
     _loss(out_a).backward()
     _loss(out_b).backward()
     assert a.table.grad is None and a.offsets.grad is None  # they went to the sinks
-    for name in ("table", "offsets"):
+    for name in ("table", "offsets", "fine")[:3 if levels else 2]:
         want = getattr(b, name).grad
         assert float(want.abs().sum()) > 0
         assert torch.allclose(sinks[name].grad, want, atol=1e-7, rtol=1e-5), name
@@ -168,7 +174,7 @@ def test_row_sparse_sinks_match_plain_gradients():
     used = quads.triangle_corner_cells(out_a["hit_qt"], a.res).reshape(-1)
     assert set(sinks["offsets"].rows().tolist()) == set(used.tolist())
     for (name, pa), (_, pb) in zip(a.named_parameters(), b.named_parameters()):
-        if pb.grad is not None and name not in ("table", "offsets"):
+        if pb.grad is not None and name not in ("table", "offsets", "fine"):
             assert torch.allclose(pa.grad, pb.grad, atol=1e-7, rtol=1e-5), name
 
 
@@ -250,3 +256,32 @@ def test_frozen_continuous_model_is_the_snapshot():
     assert torch.allclose(before, after, atol=1e-6)
     moved = m.render(o, d, BG, continuous=False)["rgb_binary"]
     assert moved.shape == (12, 3)
+
+
+def test_texture_encoding_layout_and_detail():
+    """The encoding's finest level defaults to one cell per texel; the texture reads it, the
+    opacity does not (so the tracer's stopping rule is unchanged)."""
+    m = make_model(levels=3)
+    lv = m.texture_levels
+    assert lv.res == (4, 11, 32) and m.texture_mlp.layers[0].in_features == 4 + 3 * 2  # 32 = 8 x (5 - 1)
+    cell = torch.tensor([[3, 4, 5], [3, 4, 5]])
+    frac = torch.tensor([[0.5, 0.5, 0.5], [0.52, 0.5, 0.5]])
+    h = m.features(cell, frac)
+    a = m.alpha_at(cell, frac, h)
+    pos = cell.float() + frac
+    f = m.texture_at(h, pos=pos)
+    m.fine.data.zero_()
+    assert torch.equal(m.alpha_at(cell, frac, h), a)  # opacity ignores the encoding
+    assert not torch.allclose(m.texture_at(h, pos=pos), f)  # the texture reads it
+    with pytest.raises(ValueError, match="pos"):
+        m.texture_at(h)
+
+
+def test_frozen_snapshot_keeps_its_texture_encoding():
+    m = make_model(levels=3)
+    o, d = make_rays(16)
+    m.freeze_opacity()
+    before = m.render(o, d, BG, continuous=True, binary=False)["rgb"]
+    m.fine.data.add_(1.0)  # the last stage fine-tunes the binary model's encoding
+    m.texture_mlp.layers[0].bias.data.add_(1.0)
+    assert torch.equal(m.render(o, d, BG, continuous=True, binary=False)["rgb"], before)

@@ -67,7 +67,7 @@ def texel_values(model, cell: torch.Tensor, frac: torch.Tensor) -> tuple[torch.T
     ``model.render(..., quantize=True)`` sees them."""
     h = model.features(cell, frac)
     occupied = model.alpha_at(cell, frac, h) > 0.5
-    f = model.texture_at(h, quantize=False)
+    f = model.texture_at(h, quantize=False, pos=cell.to(frac.dtype) + frac)
     return occupied, torch.round(f * 255).clamp(0, 255).to(torch.uint8)
 
 

@@ -51,3 +51,32 @@ def binarization_loss(alpha: torch.Tensor, transmittance: torch.Tensor, n_rays: 
     if not alpha.numel():
         return alpha.sum() * 0
     return (transmittance.detach() * alpha * (1 - alpha)).sum() / max(1, n_rays)
+
+
+def distortion_loss(weight: torch.Tensor, s: torch.Tensor, ray: torch.Tensor, n_rays: int) -> torch.Tensor:
+    """mip-NeRF 360's distortion loss for point samples, on packed hits:
+    ``Σ_r Σ_{i,j in r} w_i w_j |s_i - s_j| / n_rays``.
+
+    Args:
+        weight: ``[M]`` compositing weights of the hits (differentiable).
+        s: ``[M]`` their distance along the ray in a normalised space (a constant here).
+        ray: ``[M]`` ray index of each hit; hits of a ray are consecutive and sorted by ``s``.
+        n_rays: rays in the batch.
+
+    With the hits of a ray sorted, ``Σ_{i,j} w_i w_j |s_i - s_j| = 2 Σ_i w_i (s_i W_i - S_i)``
+    where ``W_i, S_i`` are the sums of ``w_j`` and ``w_j s_j`` over the ray's hits before ``i``:
+    linear time from exclusive prefix sums. Small when each ray's weight sits in one place (a
+    surface), large for fog spread along it.
+    """
+    if not weight.numel():
+        return weight.sum() * 0
+    s = s.detach().to(torch.float64)
+    w = weight.to(torch.float64)
+    cw = torch.cumsum(w, 0) - w  # exclusive prefix sums over all hits
+    cws = torch.cumsum(w * s, 0) - w * s
+    first = torch.ones_like(ray, dtype=torch.bool)
+    first[1:] = ray[1:] != ray[:-1]
+    start = torch.cummax(torch.where(first, torch.arange(ray.shape[0], device=ray.device), 0), 0).values
+    W = cw - cw.index_select(0, start)  # the same sums restarted at each ray's first hit
+    S = cws - cws.index_select(0, start)
+    return (2 * (w * (s * W - S)).sum() / max(1, n_rays)).to(weight.dtype)

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import torch
 
-_SRCS = [Path(__file__).with_name("csrc") / name for name in ("trace.c", "rows.c", "trilerp.c", "hits.c")]
+_SRCS = [Path(__file__).with_name("csrc") / name for name in ("trace.c", "rows.c", "trilerp.c", "hits.c", "multires.c")]
 _HEADERS = [Path(__file__).with_name("csrc") / "field.h"]  # part of the cache key, not compiled alone
 _lock = threading.Lock()
 _lib: ctypes.CDLL | None = None
@@ -106,6 +106,10 @@ def _load() -> ctypes.CDLL | None:
         lib.hnerf_pack_hits.argtypes = [i64, i64, p, p, p, p, p, p, p, p]
         lib.hnerf_corner_cells.restype = i64
         lib.hnerf_corner_cells.argtypes = [i64, i32, p, i32, p]
+        lib.hnerf_multires_fwd.restype = None
+        lib.hnerf_multires_fwd.argtypes = [i64, i32, i32, p, p, p, p, p, p, p]
+        lib.hnerf_multires_bwd.restype = None
+        lib.hnerf_multires_bwd.argtypes = [i64, i32, i32, p, p, p, p, p, p, p, p]
         lib.hnerf_trilerp_bwd.restype = None
         lib.hnerf_trilerp_bwd.argtypes = [i64, i32, p, i64, i32, i32, p, p, p, p, p, p]
         _lib = lib
@@ -337,6 +341,45 @@ def trilerp_backward(table, cell, frac, res: int, hashed: bool, gout, gtable=Non
                           _ptr(touched) if touched is not None else None,
                           _ptr(gfrac) if gfrac is not None else None)
     return gfrac
+
+
+def _levels_arrays(lv):
+    """The per-level arrays csrc/multires.c reads (res, off, size, direct), cached on the layout."""
+    key = ("_native", lv)
+    got = _LEVELS_CACHE.get(key)
+    if got is None:
+        L = len(lv.res)
+        got = (torch.tensor(lv.res, dtype=torch.int32), torch.tensor(lv.off, dtype=torch.int64),
+               torch.tensor(lv.size, dtype=torch.int64),
+               torch.tensor([int(lv.direct(i)) for i in range(L)], dtype=torch.int32))
+        _LEVELS_CACHE[key] = got
+    return got
+
+
+_LEVELS_CACHE: dict = {}
+
+
+def multires_forward(table: torch.Tensor, points: torch.Tensor, lv) -> torch.Tensor:
+    """``[M, L F]`` multi-resolution encoding of ``points [M, 3]`` (csrc/multires.c)."""
+    lib = _load()
+    if table.shape[0] != lv.rows or table.shape[1] != lv.features:
+        raise ValueError(f"table {tuple(table.shape)} does not match the levels ({lv.rows}, {lv.features})")
+    res, off, size, direct = _levels_arrays(lv)
+    M, L = points.shape[0], len(lv.res)
+    out = torch.empty(M, L * lv.features, dtype=torch.float32)
+    lib.hnerf_multires_fwd(M, L, lv.features, _ptr(table), _ptr(res), _ptr(off), _ptr(size), _ptr(direct),
+                           _ptr(points), _ptr(out))
+    return out
+
+
+def multires_backward(points: torch.Tensor, lv, gout: torch.Tensor, gtable: torch.Tensor,
+                      touched: torch.Tensor) -> None:
+    """``gtable[rows] += w * gout`` for :func:`multires_forward`, marking ``touched`` rows."""
+    lib = _load()
+    res, off, size, direct = _levels_arrays(lv)
+    g = gout.detach().to(torch.float32).contiguous()
+    lib.hnerf_multires_bwd(points.shape[0], len(lv.res), lv.features, _ptr(res), _ptr(off), _ptr(size),
+                           _ptr(direct), _ptr(points), _ptr(g), _ptr(gtable), _ptr(touched))
 
 
 def _main(argv: list[str]) -> int:

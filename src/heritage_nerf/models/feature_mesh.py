@@ -19,7 +19,7 @@ import torch
 from torch import nn
 
 from heritage_nerf.functional import composite as comp
-from heritage_nerf.functional import hashgrid, quads
+from heritage_nerf.functional import hashgrid, multires, quads
 from heritage_nerf.functional.early_stop import OpacityField, StopRule
 from heritage_nerf.functional.rowgrad import RowGrad, gather_rows
 from heritage_nerf.models.mlps import MLP, ColourMLP
@@ -56,10 +56,31 @@ class ModelConfig:
     far: float = 16.0
     """Unbounded scenes: the contracted shell reaches this many box radii from the centre
     (rooms: 4); rays beyond it see the background."""
+    texture_levels: int = 0
+    """Levels of the multi-resolution hash encoding the texture branch reads besides the corner
+    features (functional/multires); 0 = corner features only (the seed's single-resolution
+    grid: texture detail limited to the quad grid's corners)."""
+    texture_features: int = 2
+    """Features per level of that encoding."""
+    texture_base: int = 16
+    """Cells per axis of its coarsest level, across the whole grid."""
+    texture_finest: int = 0
+    """Cells per axis of its finest level across the whole grid; 0 = one per texel,
+    ``grid cells x (patch - 1)`` (the texture cannot hold finer detail than its texels)."""
+    texture_log2_table: int = 17
+    """At most ``2^k`` rows per level (finer levels are hashed into them)."""
 
     @property
     def slots(self) -> int:
         return self.table_size or (self.resolution + 1) ** 3
+
+    def texture_layout(self, grid_res: int) -> "multires.Levels | None":
+        """The texture encoding's levels for a grid of ``grid_res`` cells per axis (None: off)."""
+        if self.texture_levels <= 0:
+            return None
+        finest = self.texture_finest or grid_res * max(1, self.patch - 1)
+        base = min(self.texture_base, finest)
+        return multires.levels(self.texture_levels, self.texture_features, base, finest, self.texture_log2_table)
 
 
 class FeatureMesh(nn.Module):
@@ -87,19 +108,28 @@ class FeatureMesh(nn.Module):
         self.register_buffer("cell_centres", quads.cell_centres(n), persistent=False)
         self.offsets = nn.Parameter(torch.zeros(n ** 3, 3))
         self.table = nn.Parameter(torch.empty(cfg.slots, cfg.feature_dim).uniform_(-1e-4, 1e-4))
+        # Texture detail finer than the quad grid: a multi-resolution encoding of the hit point
+        # that only the texture branch reads (opacity, and so the geometry and the tracer's
+        # stopping rule, stays on the corner features).
+        self.texture_levels = cfg.texture_layout(n)
+        lv = self.texture_levels
+        # (None when off, so that runs saved before it existed load unchanged)
+        self.fine = nn.Parameter(torch.empty(lv.rows, lv.features).uniform_(-1e-4, 1e-4)) if lv else None
+        tex_in = cfg.feature_dim + (lv.dim if lv else 0)
         self.opacity_mlp = MLP([cfg.feature_dim, cfg.hidden, 1],
                                out_bias=math.log(cfg.init_opacity / (1 - cfg.init_opacity)))
-        self.texture_mlp = MLP([cfg.feature_dim, cfg.hidden, TEXTURE_DIM])
+        self.texture_mlp = MLP([tex_in, cfg.hidden, TEXTURE_DIM])
         self.colour_mlp = ColourMLP(TEXTURE_DIM, cfg.colour_hidden, cfg.colour_layers)
         # The continuous model as it was when opacity froze (with frozen_table): the last stage
         # fine-tunes texture and colour for the binary model only, so it would drift otherwise.
-        self.snap_texture_mlp = MLP([cfg.feature_dim, cfg.hidden, TEXTURE_DIM]).requires_grad_(False)
+        self.snap_texture_mlp = MLP([tex_in, cfg.hidden, TEXTURE_DIM]).requires_grad_(False)
         self.snap_colour_mlp = ColourMLP(TEXTURE_DIM, cfg.colour_hidden, cfg.colour_layers).requires_grad_(False)
         self.register_buffer("occupancy", torch.ones(n ** 3, dtype=torch.bool))
         # once opacity is frozen: the (sparser) grid that binary rendering searches
         self.register_buffer("occupancy_binary", torch.zeros(0, dtype=torch.bool))
         self.register_buffer("occ_value", torch.zeros(n ** 3))  # all cells searched until the first update
         self.register_buffer("frozen_table", torch.zeros(0, cfg.feature_dim))
+        self.register_buffer("frozen_fine", torch.zeros(0, lv.features) if lv else None)
         self.register_buffer("carve", torch.zeros(0, dtype=torch.bool))
         self.sinks: dict[str, RowGrad] = {}  # row-sparse gradient buffers, set by the trainer
 
@@ -107,6 +137,8 @@ class FeatureMesh(nn.Module):
         """Route the gradients of ``table`` and ``offsets`` into row-sparse buffers (see
         functional/rowgrad); the optimiser reads them. Returns ``{name: RowGrad}``."""
         self.sinks = {"table": RowGrad(self.table), "offsets": RowGrad(self.offsets)}
+        if self.texture_levels is not None:
+            self.sinks["fine"] = RowGrad(self.fine)
         return self.sinks
 
     # ---------------------------------------------------------------- coordinates and fields
@@ -196,6 +228,8 @@ class FeatureMesh(nn.Module):
     def freeze_opacity(self) -> None:
         """Snapshot the table for the opacity branch: geometry is fixed from now on."""
         self.frozen_table = self.table.detach().clone()
+        if self.texture_levels is not None:
+            self.frozen_fine = self.fine.detach().clone()
         self.snap_texture_mlp.load_state_dict(self.texture_mlp.state_dict())
         self.snap_colour_mlp.load_state_dict(self.colour_mlp.state_dict())
         self.offsets.requires_grad_(False)
@@ -216,10 +250,28 @@ class FeatureMesh(nn.Module):
             h = self.features(cell, frac)
         return torch.sigmoid(self.opacity_mlp(h)[:, 0])
 
-    def texture_at(self, h: torch.Tensor, quantize: bool = False, mlp=None) -> torch.Tensor:
-        """``[M, 8]`` texture features in [0, 1]; ``quantize`` rounds them to 8 bits with a
-        straight-through gradient (what baking stores)."""
-        f = torch.sigmoid((mlp or self.texture_mlp)(h))
+    def texture_input(self, h: torch.Tensor, pos: torch.Tensor | None, snap: bool = False) -> torch.Tensor:
+        """What the texture MLP reads at points: corner features ``h [M, F]`` and, with a
+        texture encoding, its value at grid points ``pos [M, 3]`` (``[M, F + L F']``); ``snap``:
+        the encoding as it was when opacity froze (the continuous snapshot's)."""
+        lv = self.texture_levels
+        if lv is None:
+            return h
+        if pos is None:
+            raise ValueError("this model's texture reads a multi-resolution encoding: pass the points (pos)")
+        table = self.frozen_fine if snap and self.frozen_fine.numel() else self.fine
+        sink = None if table is not self.fine else self.sinks.get("fine")
+        enc = multires.encode(table, pos.detach() / self.res, lv, sink)
+        return torch.cat([h, enc.to(h.dtype)], 1)
+
+    def texture_at(self, h: torch.Tensor, quantize: bool = False, snap: bool = False,
+                   pos: torch.Tensor | None = None) -> torch.Tensor:
+        """``[M, 8]`` texture features in [0, 1] at points with corner features ``h [M, F]`` and
+        grid positions ``pos [M, 3]`` (needed with a texture encoding, see
+        :meth:`texture_input`); ``snap``: the continuous snapshot's texture branch. ``quantize``
+        rounds them to 8 bits with a straight-through gradient (what baking stores)."""
+        mlp = self.snap_texture_mlp if snap else self.texture_mlp
+        f = torch.sigmoid(mlp(self.texture_input(h, pos, snap)))
         if quantize:
             q = torch.round(f * 255)
             # the asset marks occupied texels with feat0.R >= 1, so feature 0 is stored >= 1/255
@@ -251,14 +303,15 @@ class FeatureMesh(nn.Module):
     @torch.no_grad()
     def update_occupancy(self, threshold: float, decay: float = 0.95, samples: int = 1,
                          fraction: float = 1.0, chunk: int = 1 << 18,
-                         generator: torch.Generator | None = None) -> float:
+                         generator: torch.Generator | None = None, cap_at_mean: bool = False) -> float:
         """Refresh the occupancy grid from the current opacity field.
 
         Every cell's remembered value decays by ``decay`` and is raised to the max opacity at
         its 8 corners (:meth:`corner_alpha_max`) and, for a random ``fraction`` of the cells, at
         ``samples`` random points inside (a thin surface can cross a cell anywhere). A cell is
         searched when its value exceeds ``threshold`` and the coarse carve mask (if any) keeps
-        it. Returns the occupied fraction.
+        it. With ``cap_at_mean`` the threshold is at most the mean value over the searchable
+        cells (Instant-NGP's rule). Returns the occupied fraction.
         """
         n3 = self.res ** 3
         dev = self.table.device
@@ -279,7 +332,13 @@ class FeatureMesh(nn.Module):
                 frac = torch.rand(idx.shape[0], 3, device=dev, generator=generator)
                 best = torch.maximum(best, self.alpha_at(ijk, frac))
             self.occ_value[idx] = torch.maximum(self.occ_value[idx], best)
-        occ = self.occ_value > threshold
+        # Instant-NGP's rule: the threshold never exceeds the mean (over the cells that can be
+        # searched), so a field that starts clearer than it (a near-empty initialisation) is not
+        # culled whole before it has learnt anything
+        vals = self.occ_value[self.carve] if self.carve.numel() else self.occ_value
+        if cap_at_mean and vals.numel():
+            threshold = min(threshold, float(vals.mean()))
+        occ = self.occ_value >= threshold
         if self.carve.numel():
             occ &= self.carve
         self.occupancy = occ
@@ -376,7 +435,7 @@ class FeatureMesh(nn.Module):
         hits = self.trace_rays(origins, dirs, occ, near, rule)
         lin, qt_h, cell_h, over = hits.lin, hits.qt, hits.cell, hits.overflow
         seg = hits.segments
-        t_h, h, alpha_h = self.hit_fields(qt_h, cell_h, hits.seg, seg, origins, dirs, quantize, snap)
+        t_h, h, alpha_h, pos_h = self.hit_fields(qt_h, cell_h, hits.seg, seg, origins, dirs, quantize, snap)
         # Compositing runs on the packed hits, ray by ray (hits are ray-major, in depth order):
         # no padded [R, K] layout, whose width is the batch's longest ray.
         ray_h = hits.ray
@@ -392,6 +451,8 @@ class FeatureMesh(nn.Module):
             out["hit_cell"] = cell_h
             out["hit_weight"] = w.detach()
             out["hit_T"] = T.detach()
+            if torch.is_grad_enabled():  # for losses on the weight distribution along rays
+                out["hit_w"], out["hit_ray"], out["hit_pos"] = w, ray_h, pos_h.detach()
         if binary:
             ab = comp.binarize(alpha_h)
             Tb, Tb_final = comp.transmittance_packed(ab, start, count)
@@ -404,7 +465,7 @@ class FeatureMesh(nn.Module):
         sel_idx = need.nonzero()[:, 0]
         ray_s = ray_h.index_select(0, sel_idx)
         dirs_s = dirs.index_select(0, ray_s)
-        f = self.texture_at(h.index_select(0, sel_idx), quantize, self.snap_texture_mlp if snap else None)
+        f = self.texture_at(h.index_select(0, sel_idx), quantize, snap, pos_h.index_select(0, sel_idx))
         colour_mlp = self.snap_colour_mlp if snap else self.colour_mlp
         per_ray = lambda v: v.new_zeros(R).index_add(0, ray_h, v)  # noqa: E731  [M] -> [R] sums
 
@@ -432,8 +493,9 @@ class FeatureMesh(nn.Module):
 
     def hit_fields(self, qt_h, cell_h, seg_h, seg, origins, dirs, quantize: bool, snap: bool):
         """At hits ``[M]`` (codes, cells, segment indices into ``seg``): world distance along the
-        ray ``[M]``, features ``[M, F]`` and opacity ``[M]`` -- at the hit point, or at its
-        quad's nearest texel with ``quantize``; from the frozen table with ``snap``."""
+        ray ``[M]``, features ``[M, F]``, opacity ``[M]`` and the grid point they were taken at
+        ``[M, 3]`` -- the hit point, or its quad's nearest texel with ``quantize``; from the
+        frozen table with ``snap``."""
         t_s, b1, b2, frac = quads.hit_geometry(qt_h, cell_h, seg_h, seg.og, seg.dg, self.offsets, self.res,
                                                self.sinks.get("offsets"))
         t_h = self.space.hit_distance(seg, seg_h, t_s, origins, dirs)
@@ -442,7 +504,7 @@ class FeatureMesh(nn.Module):
         else:
             cijk = quads.unflatten_index(cell_h, self.res)
         h = self.features(cijk, frac, self.frozen_table if snap else None)
-        return t_h, h, self.alpha_at(cijk, frac, h)
+        return t_h, h, self.alpha_at(cijk, frac, h), cijk.to(frac.dtype) + frac.detach()
 
     def _pixel_shade(self, wb_r, wt_r, wb_s, f_s, ray_s, dirs, s: int, background):
         """Viewer shading of binary hits: per pixel, average the first-hit features and view

@@ -20,7 +20,7 @@ from heritage_nerf.models.feature_mesh import FeatureMesh
 
 
 class WeightMax:
-    """Running per-cell max of hit compositing weights ``[N^3]``."""
+    """Running per-cell max of hit compositing weights ``[N^3]`` (flat cells ``value``)."""
 
     def __init__(self, res: int, device):
         self.res = res
@@ -46,11 +46,15 @@ def carve_mask(weight_max: torch.Tensor, coarse_res: int, fine_res: int, thresho
     return fine.reshape(-1) > 0.5
 
 
-def coarse_model_config(cfg, res: int):
-    """The fine model's config at a coarse resolution."""
+def coarse_model_config(cfg, res: int, fine_levels=None):
+    """The fine model's config at a coarse resolution; with the fine model's texture encoding
+    ``fine_levels`` (functional/multires.Levels), the same encoding (warm_start copies it)."""
     from dataclasses import replace
 
-    return replace(cfg.model, resolution=res, table_size=0, max_hits=0)
+    extra = {}
+    if fine_levels is not None:
+        extra = {"texture_base": fine_levels.res[0], "texture_finest": fine_levels.res[-1]}
+    return replace(cfg.model, resolution=res, table_size=0, max_hits=0, **extra)
 
 
 def make_coarse(fine: FeatureMesh, cfg, res: int) -> FeatureMesh:
@@ -59,7 +63,7 @@ def make_coarse(fine: FeatureMesh, cfg, res: int) -> FeatureMesh:
     Its whole grid is a uniform downscaling of the fine one (the shell keeps the same fraction),
     which :func:`carve_mask` and :func:`warm_start` rely on."""
     space = fine.space.with_resolution(res)
-    m = FeatureMesh(coarse_model_config(cfg, res), space=space)
+    m = FeatureMesh(coarse_model_config(cfg, res, fine.texture_levels), space=space)
     return m.to(fine.table.device)
 
 
@@ -81,6 +85,44 @@ def warm_start(fine: FeatureMesh, coarse: FeatureMesh, chunk: int = 1 << 18) -> 
         from heritage_nerf.functional.hashgrid import corner_slots
 
         fine.table.data[corner_slots(v, m, fine.table.shape[0])] = feats
+    if fine.texture_levels is not None and coarse.texture_levels == fine.texture_levels:
+        fine.fine.data.copy_(coarse.fine.data)
     fine.opacity_mlp.load_state_dict(coarse.opacity_mlp.state_dict())
     fine.texture_mlp.load_state_dict(coarse.texture_mlp.state_dict())
     fine.colour_mlp.load_state_dict(coarse.colour_mlp.state_dict())
+
+
+@torch.no_grad()
+def frustum_mask(space, c2w: torch.Tensor, intrinsics: torch.Tensor, width: int, height: int,
+                 near: float, margin: float) -> torch.Tensor:
+    """``[G^3]`` bool: cells some training camera can see (functional/frustum).
+
+    A cell counts as seen when any of its 8 corners (mapped to the world by the scene space)
+    lies in some camera's frustum, beyond ``near`` and within ``margin`` pixels of its image.
+    Cells no camera sees can never be taught anything; searched, they only cost hits and
+    become floaters from new viewpoints (Instant-NGP and nerfacc mark them dead the same way).
+    """
+    from heritage_nerf.functional.frustum import views_seeing
+
+    g = space.res
+    m = g + 1
+    dev = c2w.device
+    ax = torch.arange(m, device=dev, dtype=torch.float32)
+    u = torch.stack(torch.meshgrid(ax, ax, ax, indexing="ij"), -1).reshape(-1, 3)  # x slowest
+    x = space.to_world(u)
+    seen = views_seeing(x, c2w, intrinsics, width, height, near, margin) > 0
+    seen &= torch.isfinite(x).all(-1)
+    cells = F.max_pool3d(seen.float().reshape(1, 1, m, m, m), kernel_size=2, stride=1)
+    return cells.reshape(-1) > 0.5
+
+
+class DecayingWeight(WeightMax):
+    """Per-cell max of recent hit compositing weights: ``v <- max(decay v, new weights)``.
+
+    Occupancy from rendering weight, as Instant-NGP's grid keeps a decaying max of density:
+    where training rays keep finding weight the value stays up; fog that early training spread
+    everywhere fades once surfaces take the weight.
+    """
+
+    def decay(self, factor: float) -> None:
+        self.value.mul_(factor)

@@ -28,6 +28,9 @@ class TrainConfig:
     lr_table: float = 0.1
     """Adam learning rate of the feature table (high: a single-resolution table needs large
     feature moves for empty space to become transparent within tens of steps)."""
+    lr_fine: float = 0.01
+    """Adam learning rate of the texture encoding's table (model.texture_levels > 0;
+    Instant-NGP's 1e-2)."""
     lr_offsets: float = 1e-3
     """Adam learning rate of the vertex offsets (grid units)."""
     lr_mlp: float = 0.02
@@ -50,6 +53,23 @@ class TrainConfig:
     empty, no training view depends on them. Real scenes leave most of a contracted grid at
     its initial opacity otherwise (fox: 78 % of the cells searched, ~125 hits per ray).
     0 = off."""
+    frustum_cull: bool = True
+    """Cells that no training camera sees (outside every frustum, or nearer than
+    ``cull_near``) are dead from the start (training/carve.frustum_mask)."""
+    cull_near: float = 0.02
+    """Near plane of that test, in half-sizes of the training cube."""
+    cull_margin: float = 0.05
+    """Its image margin, as a fraction of the image's larger side (lens distortion, offsets)."""
+    weight_cull: float = 0.0
+    """While opacity trains, cells whose decaying max compositing weight from training rays
+    (training/carve.DecayingWeight) falls below this leave the search for good (dilated by one
+    cell, so surfaces can still move); 0 = off."""
+    weight_cull_every: int = 50
+    """Steps between those culls (the value decays by ``weight_cull_decay`` at each)."""
+    weight_cull_decay: float = 0.5
+    """Decay of the remembered weights at each cull."""
+    weight_cull_after: int = 100
+    """Steps a model trains before its first weight cull (the first weights are all fog)."""
     stage1_end: float = 0.4
     """Fraction of the schedule trained with continuous opacity only (carving included)."""
     stage2_end: float = 0.75
@@ -82,6 +102,11 @@ class TrainConfig:
     """Weight of the L2 penalty that keeps each image's correction near identity."""
     lr_appearance: float = 1e-3
     """Adam learning rate of the colour corrections."""
+    distortion_weight: float = 0.0
+    """Weight of the distortion loss (functional/losses.distortion_loss) while the continuous
+    model trains, on distances in grid space (contracted where the space contracts) divided by
+    the grid size: pulls each ray's weight into one place, so fog becomes surfaces and empty
+    space can be culled. 0 = off."""
     sparsity_weight: float = 1e-4
     """L1 on hit opacities, against floaters."""
     depth_weight: float = 0.02
@@ -118,6 +143,10 @@ class TrainConfig:
     """Steps between occupancy updates."""
     occ_decay: float = 0.5
     """Per-update decay of a cell's remembered max opacity."""
+    holdout_views: int = 3
+    """Held-out views (of the scene's test split, when it has one) rendered at the end of each
+    stage, their mean PSNR emitted as a ``HeldOut`` event and logged (the evaluation time does
+    not count against ``minutes``); 0 = none."""
     seed: int = 0
     """Seed of every random choice (rays, initialisation, occupancy samples)."""
     checkpoint_minutes: float = 5.0

@@ -57,6 +57,23 @@ class StageChanged:
 
 
 @dataclass
+class HeldOut:
+    """Held-out PSNR of both models at the end of a stage (views the run never trains on)."""
+
+    step: int
+    stage: int
+    """The stage that just ended (3: the end of the run)."""
+    elapsed: float
+    continuous: float | None
+    """Mean PSNR of the continuous model (None where it was not rendered)."""
+    binary: float
+    """Mean PSNR of the binary (shipped) model."""
+    views: int
+    seconds: float
+    """Time the evaluation took (not counted as training time)."""
+
+
+@dataclass
 class Preview:
     """A rendered preview frame (``image``: ``[H, W, 3]`` uint8; ``kind``: rgb/depth/binary)."""
 
@@ -79,7 +96,7 @@ class Finished:
     interrupted: bool = False
 
 
-Event = Started | Progress | StageChanged | Preview | CheckpointSaved | Finished
+Event = Started | Progress | StageChanged | HeldOut | Preview | CheckpointSaved | Finished
 
 
 class Sink(Protocol):
@@ -102,13 +119,13 @@ class MultiSink:
 
 
 class MetricsFile:
-    """Appends every :class:`Progress` (and stage / finish) event as one JSON line."""
+    """Appends every :class:`Progress` (and start / stage / held-out / finish) event as one JSON line."""
 
     def __init__(self, path: str | os.PathLike):
         self.path = Path(path)
 
     def __call__(self, event: Event) -> None:
-        if isinstance(event, (Progress, StageChanged, Finished, Started)):
+        if isinstance(event, (Progress, StageChanged, HeldOut, Finished, Started)):
             rec = {"event": type(event).__name__.lower(), **asdict(event)}
             with open(self.path, "a") as f:
                 f.write(json.dumps(rec) + "\n")

@@ -148,7 +148,15 @@ def train(data: str | Path, out: str | Path, *, preset: str = "fast", minutes: f
                                 "space": tr.model.space.to_dict()})
         sinks(ev.CheckpointSaved(tr.step, str(path)))
 
-    trainer = Trainer(scene, cfg, dev, sinks, save)
+    holdout = None
+    if cfg.holdout_views > 0:
+        try:  # views never trained on, for the held-out PSNR at each stage's end
+            holdout = load_scene(data, "test", downscale)
+        except SceneError:
+            holdout = None
+        if holdout is not None and holdout.num_images == 0:
+            holdout = None
+    trainer = Trainer(scene, cfg, dev, sinks, save, holdout=holdout)
     if resume:
         state, _ = checkpoint.load(out / "checkpoint", map_location=dev)
         trainer.load_state_dict(state)
@@ -173,6 +181,8 @@ def load_model(run_dir: str | Path, device: str = "auto") -> tuple[FeatureMesh, 
     model = FeatureMesh(info.config.model, space=space)
     if sd["frozen_table"].shape[0] > 0:
         model.frozen_table = torch.empty_like(sd["frozen_table"])
+        if "frozen_fine" in sd:
+            model.frozen_fine = torch.empty_like(sd["frozen_fine"])
     model.carve = torch.empty_like(sd["carve"])
     model.occupancy_binary = torch.empty_like(sd["occupancy_binary"])
     for name in ("texture_mlp", "colour_mlp"):  # runs saved before the continuous snapshot existed

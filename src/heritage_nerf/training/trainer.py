@@ -49,9 +49,11 @@ class Trainer:
         device: torch device.
         sink: callable receiving :mod:`~heritage_nerf.training.events` events.
         save: ``save(trainer)`` writes a checkpoint (called periodically, at the end, on Ctrl-C).
+        holdout: a :class:`~heritage_nerf.data.scene.Scene` of views never trained on (None: no
+            held-out PSNR at the stage ends).
     """
 
-    def __init__(self, scene, cfg: TrainConfig, device="cpu", sink=ev.null_sink, save=None):
+    def __init__(self, scene, cfg: TrainConfig, device="cpu", sink=ev.null_sink, save=None, holdout=None):
         self.cfg = cfg
         self.device = torch.device(device)
         self.sink = sink
@@ -82,22 +84,68 @@ class Trainer:
         self.sparse_opt, self.opt = self._optimizers(self.model)
         self.coarse = None  # the carving stage's model, while it lasts
         self.weight_max = None
+        self._scene_size = (scene.width, scene.height)
+        if cfg.frustum_cull:
+            self._cull_unseen(self.model)
         if cfg.carve_resolution > 0 and cfg.carve_steps > 0:
             self.coarse = carve.make_coarse(self.model, cfg, cfg.carve_resolution)
+            if cfg.frustum_cull:
+                self._cull_unseen(self.coarse)
             self.coarse_opts = self._optimizers(self.coarse)
             self.weight_max = carve.WeightMax(self.coarse.res, dev)
+        self.recent = None  # while opacity trains: decaying max weight per cell (weight_cull)
+        self.recent_since = 0
         self.seen = None  # stage 1: per fine cell, the most weight any training ray gave it
         self.step = 0
         self.elapsed = 0.0
         self.stage = -1
         self.n_rays = cfg.min_rays
         self.occupied = 1.0
+        self.holdout = holdout if holdout is not None and holdout.num_images > 0 and cfg.holdout_views > 0 else None
+        self.untimed = 0.0  # seconds of the current step spent on held-out evaluation
+        self.held_out: list[dict] = []
+
+    def _cull_unseen(self, model: FeatureMesh) -> None:
+        """Cells no training camera sees leave the search for good (``frustum_cull``)."""
+        cfg = self.cfg
+        w, h = self._scene_size
+        near = cfg.cull_near * float(model.space.half)
+        mask = carve.frustum_mask(model.space, self.c2w, self.intr, w, h, near, cfg.cull_margin * max(w, h))
+        model.set_carve(mask & model.carve if model.carve.numel() else mask)
+        model.occ_value[~mask] = 0
+
+    def _weight_cull(self, model: FeatureMesh, out: dict) -> None:
+        """Track the weight training rays give each cell; cull the cells that lost it."""
+        cfg = self.cfg
+        if self.recent is None or self.recent.res != model.res:
+            self.recent, self.recent_since = carve.DecayingWeight(model.res, self.device), self.step
+        self.recent.add(out["hit_cell"], out["hit_weight"])
+        if (self.step - self.recent_since) % cfg.weight_cull_every or self.step - self.recent_since < cfg.weight_cull_after:
+            return
+        keep = carve.carve_mask(self.recent.value, model.res, model.res, cfg.weight_cull)
+        model.set_carve(keep & model.carve if model.carve.numel() else keep)
+        self.occupied = float(model.occupancy.float().mean())
+        self.recent.decay(cfg.weight_cull_decay)
+
+    @staticmethod
+    def _distortion(m: FeatureMesh, out: dict) -> torch.Tensor:
+        """Distortion loss of the continuous hits, distances in grid space / grid size."""
+        ray, pos = out["hit_ray"], out["hit_pos"]
+        if not ray.numel():
+            return out["hit_w"].sum() * 0
+        first = torch.ones_like(ray, dtype=torch.bool)
+        first[1:] = ray[1:] != ray[:-1]
+        start = torch.cummax(torch.where(first, torch.arange(ray.shape[0], device=ray.device), 0), 0).values
+        s = (pos - pos.index_select(0, start)).norm(dim=-1) / m.res
+        return losses.distortion_loss(out["hit_w"], s, ray, out["rgb"].shape[0])
 
     def _optimizers(self, model: FeatureMesh):
         cfg = self.cfg
         sinks = model.use_row_sparse_grads()
-        sparse = RowSparseAdam([(model.table, sinks["table"], cfg.lr_table),
-                                (model.offsets, sinks["offsets"], cfg.lr_offsets)])
+        groups = [(model.table, sinks["table"], cfg.lr_table), (model.offsets, sinks["offsets"], cfg.lr_offsets)]
+        if "fine" in sinks:
+            groups.append((model.fine, sinks["fine"], cfg.lr_fine))
+        sparse = RowSparseAdam(groups)
         mlp = [*model.opacity_mlp.parameters(), *model.texture_mlp.parameters(),
                *model.colour_mlp.parameters(), self.bg_logit]
         groups = [{"params": mlp, "lr": cfg.lr_mlp, "base_lr": cfg.lr_mlp}]
@@ -126,6 +174,8 @@ class Trainer:
         return self.fraction() >= 1.0
 
     def _enter_stage(self, stage: int) -> None:
+        if self.stage >= 1 and stage > self.stage:
+            self.evaluate_held_out(self.stage)
         if stage >= 1 and self.coarse is not None:
             self._finish_carving()
         if stage == 1 and self.cfg.recarve_threshold > 0:
@@ -141,14 +191,44 @@ class Trainer:
         self.stage = stage
         self.sink(ev.StageChanged(stage, self.step, STAGE_NAMES[stage]))
 
+    @torch.no_grad()
+    def evaluate_held_out(self, stage: int) -> dict | None:
+        """Mean PSNR of the continuous and binary models on the first ``holdout_views`` held-out
+        views, emitted as a ``HeldOut`` event (``stage``: the stage that just ended)."""
+        if self.holdout is None:
+            return None
+        from heritage_nerf.models.views import render_view, scene_camera
+
+        t0 = time.monotonic()
+        cfg, sc = self.cfg, self.holdout
+        bg = sc.background.to(self.device) if sc.background is not None else self.background
+        frozen = self.model.opacity_frozen
+        n = min(cfg.holdout_views, sc.num_images)
+        cont, binary = [], []
+        for i in range(n):
+            out = render_view(self.model, scene_camera(sc, i), bg, binary=True, continuous=not frozen,
+                              supersample=cfg.supersample, quantize=frozen and cfg.quantize_final)
+            gt = sc.images[i]
+            if not frozen:
+                cont.append(_psnr(out["rgb"], gt))
+            binary.append(_psnr(out["rgb_binary"], gt))
+        dt = time.monotonic() - t0
+        self.untimed += dt
+        rec = {"step": self.step, "stage": stage, "elapsed": self.elapsed,
+               "continuous": sum(cont) / len(cont) if cont else None, "binary": sum(binary) / len(binary),
+               "views": n, "seconds": dt}
+        self.held_out.append(rec)
+        self.sink(ev.HeldOut(**rec))
+        return rec
+
     def _finish_carving(self) -> None:
         cfg = self.cfg
         mask = carve.carve_mask(self.weight_max.value, self.weight_max.res, self.model.res,
                                 cfg.carve_threshold)
         carve.warm_start(self.model, self.coarse)
-        self.model.set_carve(mask)
+        self.model.set_carve(mask & self.model.carve if self.model.carve.numel() else mask)
         self.model.occ_value.zero_()
-        self.occupied = self.model.update_occupancy(cfg.occ_threshold, 0.0, generator=self.gen)
+        self.occupied = self.model.update_occupancy(cfg.occ_threshold, 0.0, generator=self.gen, cap_at_mean=True)
         self.coarse = self.coarse_opts = self.weight_max = None
         self.n_rays = self.cfg.min_rays
 
@@ -229,6 +309,8 @@ class Trainer:
             self.weight_max.add(out["hit_cell"], out["hit_weight"])
         if stage == 1 and self.seen is not None:
             self.seen.add(out["hit_cell"], out["hit_weight"])
+        if stage <= 1 and cfg.weight_cull > 0:
+            self._weight_cull(m, out)
         if stage <= 1:
             loss_main = losses.rgb_loss(out["rgb"], target)
             loss = loss_main
@@ -263,6 +345,8 @@ class Trainer:
                     dl_b = losses.depth_loss(out["depth_binary"], d_px, v_px, w_px)
                     extra["depth_rmse_binary"] = float(dl_b.detach()) ** 0.5
                     loss = loss + w * cfg.depth_weight_binary * cfg.depth_weight * dl_b
+            if cfg.distortion_weight > 0 and "hit_w" in out:
+                loss = loss + cfg.distortion_weight * self._distortion(m, out)
             if cfg.sparsity_weight > 0:
                 loss = loss + cfg.sparsity_weight * losses.sparsity_loss(out["alpha"])
             if cfg.offset_weight > 0 and out["hits"] and m.offsets.requires_grad:
@@ -288,7 +372,7 @@ class Trainer:
         if stage < 3 and self.step % every == 0:
             frac = 1.0 if m.res <= 64 else 0.25  # a random quarter of a big grid per update
             self.occupied = m.update_occupancy(cfg.occ_threshold, cfg.occ_decay, fraction=frac,
-                                               generator=self.gen)
+                                               generator=self.gen, cap_at_mean=True)
         self.step += 1
         mse = float(loss_main.detach())
         return {"loss": float(loss.detach()), "psnr": -10 * math.log10(max(mse, 1e-10)), "rays": o.shape[0],
@@ -310,7 +394,8 @@ class Trainer:
             while not self.done():
                 stats = self.train_step()
                 now = time.monotonic()
-                self.elapsed += now - t_prev
+                self.elapsed += now - t_prev - self.untimed  # held-out evaluation is not training
+                self.untimed = 0.0
                 t_prev = now
                 if self.step % cfg.log_every == 0 or self.done():
                     self._progress(stats)
@@ -323,6 +408,9 @@ class Trainer:
         if self.stage == 3 or not interrupted:
             if not self.model.opacity_frozen and not interrupted:
                 self._enter_stage(3)  # a run cut short by --steps still ships a finished model
+            if not interrupted:
+                self.evaluate_held_out(3)
+                self.untimed = 0.0
         if self.save:
             self.save(self)
         self.sink(ev.Finished(self.step, self.elapsed, interrupted))
@@ -365,6 +453,8 @@ class Trainer:
         if frozen.shape[0] > 0:
             self.model.freeze_opacity()
             self.model.frozen_table = frozen.to(self.device)
+            if "frozen_fine" in sd["model"]:
+                self.model.frozen_fine = sd["model"]["frozen_fine"].to(self.device)
         self.model.load_state_dict(sd["model"])
         self.opt.load_state_dict(sd["opt"])
         self.sparse_opt.load_state_dict(sd["sparse_opt"])
@@ -381,3 +471,8 @@ class Trainer:
         self.gen.set_state(sd["rng"])
         torch.set_rng_state(sd["torch_rng"])
         self.occupied = float(self.model.occupancy.float().mean())
+
+
+def _psnr(pred: torch.Tensor, gt: torch.Tensor) -> float:
+    mse = float(((pred.clamp(0, 1).float() - gt.float()) ** 2).mean())
+    return -10 * math.log10(max(mse, 1e-10))
