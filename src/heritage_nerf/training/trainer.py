@@ -120,7 +120,8 @@ class Trainer:
         if self.recent is None or self.recent.res != model.res:
             self.recent, self.recent_since = carve.DecayingWeight(model.res, self.device), self.step
         self.recent.add(out["hit_cell"], out["hit_weight"])
-        if (self.step - self.recent_since) % cfg.weight_cull_every or self.step - self.recent_since < cfg.weight_cull_after:
+        age = self.step - self.recent_since
+        if age % cfg.weight_cull_every or age < cfg.weight_cull_after:
             return
         keep = carve.carve_mask(self.recent.value, model.res, model.res, cfg.weight_cull)
         model.set_carve(keep & model.carve if model.carve.numel() else keep)
@@ -296,7 +297,8 @@ class Trainer:
         if bg is None:
             bg = self.fixed_bg if self.fixed_bg is not None else torch.sigmoid(self.bg_logit)
         out = m.render(o, d, bg, continuous=stage < 3, binary=stage >= 2,
-                       supersample=s, quantize=stage == 3 and cfg.quantize_final, terminate=cfg.terminate_rays, min_alpha=cfg.min_hit_alpha)
+                       supersample=s, quantize=stage == 3 and cfg.quantize_final, terminate=cfg.terminate_rays,
+                       min_alpha=cfg.min_hit_alpha)
         if self.appearance is not None:  # training only: each photo's own exposure
             if "rgb" in out:
                 per_ray = img if out["rgb"].shape[0] == img.shape[0] else img.repeat_interleave(s * s)
