@@ -51,7 +51,9 @@ def evaluate_run(run_dir, data: str | None = None, split: str = "test", downscal
         lp = shared_lpips("cpu")
     for i in range(n):
         cam = scene_camera(scene, i)
-        out = render_view(model, cam, bg, binary=True, continuous=True, **opts)
+        # the continuous model as it was trained (its transmittance cut-off, its clearest hits)
+        out = render_view(model, cam, bg, binary=True, continuous=True, colour_eps=info.config.stop_transmittance,
+                          min_alpha=info.config.min_hit_alpha, **opts)
         gt = scene.images[i]
         for name, key, dkey in (("continuous", "rgb", "depth"), ("binary", "rgb_binary", "depth_binary")):
             if with_lpips:

@@ -408,13 +408,13 @@ class FeatureMesh(nn.Module):
 
             if continuous and binary:
                 a = render_windowed(self, origins, dirs, background, continuous=True, binary=False, near=near,
-                                    colour_eps=colour_eps, terminate=terminate)
+                                    colour_eps=colour_eps, terminate=terminate, min_alpha=min_alpha)
                 b = render_windowed(self, origins, dirs, background, continuous=False, binary=True,
                                     supersample=supersample, quantize=quantize, near=near, terminate=terminate)
                 return {**a, **{k: v for k, v in b.items() if k.endswith("_binary")}}
             return render_windowed(self, origins, dirs, background, continuous=continuous, binary=binary,
                                    supersample=supersample, quantize=quantize, near=near, colour_eps=colour_eps,
-                                   terminate=terminate)
+                                   terminate=terminate, min_alpha=min_alpha)
         if self.opacity_frozen and continuous and binary:
             if supersample > 1:
                 raise ValueError("render the continuous and the supersampled binary model separately")

@@ -47,8 +47,10 @@ def camera_ray_batch(cam: Camera, device, subsample: int = 1):
 @torch.no_grad()
 def render_view(model, cam: Camera, background: torch.Tensor | None, *, binary: bool = True,
                 continuous: bool = False, supersample: int = 1, quantize: bool = False,
-                chunk: int = 1 << 14) -> dict[str, torch.Tensor]:
-    """Render one view.
+                chunk: int = 1 << 14, colour_eps: float = 1e-4, min_alpha: float = 0.0) -> dict[str, torch.Tensor]:
+    """Render one view (``colour_eps``, ``min_alpha``: the continuous model's thresholds, as
+    :meth:`FeatureMesh.render` takes them; a model trained with others renders as it was
+    trained with those).
 
     Returns ``{"rgb", "depth", "acc"}`` for the continuous model and/or
     ``{"rgb_binary", "depth_binary", "acc_binary"}`` for the binary one: ``[H, W, 3]`` / ``[H, W]``
@@ -57,7 +59,8 @@ def render_view(model, cam: Camera, background: torch.Tensor | None, *, binary: 
     dev = model.table.device
     s = supersample if binary else 1
     if continuous and binary and s > 1:  # the two need different sub-sampling: render twice
-        a = render_view(model, cam, background, binary=False, continuous=True, chunk=chunk)
+        a = render_view(model, cam, background, binary=False, continuous=True, chunk=chunk,
+                        colour_eps=colour_eps, min_alpha=min_alpha)
         b = render_view(model, cam, background, binary=True, continuous=False, supersample=s,
                         quantize=quantize, chunk=chunk)
         return {**a, **b}
@@ -67,7 +70,8 @@ def render_view(model, cam: Camera, background: torch.Tensor | None, *, binary: 
     step = max(1, chunk // (s * s)) * s * s
     for i in range(0, o.shape[0], step):
         out = model.render(o[i:i + step], d[i:i + step], bg, continuous=continuous, binary=binary,
-                           supersample=s, quantize=quantize, early_stop=True, terminate=True)
+                           supersample=s, quantize=quantize, early_stop=True, terminate=True,
+                           colour_eps=colour_eps, min_alpha=min_alpha)
         for k in ("rgb", "depth", "acc", "rgb_binary", "depth_binary", "acc_binary"):
             if k in out:
                 parts.setdefault(k, []).append(out[k].float().cpu())

@@ -21,11 +21,15 @@ from heritage_nerf.functional import native
 @torch.no_grad()
 def render_windowed(model, origins: torch.Tensor, dirs: torch.Tensor, background, *, continuous: bool,
                     binary: bool, supersample: int = 1, quantize: bool = False, near: float = 0.0,
-                    colour_eps: float = 1e-4, stop_T: float = 1e-5, window: int = 8,
-                    terminate: bool = False) -> dict:
+                    colour_eps: float = 1e-4, stop_T: float | None = None, window: int = 8,
+                    terminate: bool = False, min_alpha: float = 0.0) -> dict:
     """The outputs of ``model.render`` (same arguments, one of ``continuous`` / ``binary``).
     ``terminate``: the trace itself already stops rays at ``stop_T`` / their first opaque hit
-    (FeatureMesh.stop_rule), so the hits behind are never searched."""
+    (FeatureMesh.stop_rule), so the hits behind are never searched. ``stop_T`` defaults to a
+    tenth of ``colour_eps``; ``min_alpha``: the continuous model's hits clearer than this are
+    dropped (as training saw them with ``TrainConfig.min_hit_alpha``)."""
+    if stop_T is None:
+        stop_T = 0.1 * colour_eps
     if continuous and binary:
         raise ValueError("render the continuous and the binary model separately")
     dev, R = origins.device, origins.shape[0]
@@ -36,7 +40,12 @@ def render_windowed(model, origins: torch.Tensor, dirs: torch.Tensor, background
     # Only where the compiled tracer stops the walk: elsewhere (CUDA) the rule would trim a full
     # trace after evaluating every hit once more, work the windows below already avoid.
     native_trace = origins.device.type == "cpu" and native.available()
-    rule = model.stop_rule(continuous, binary, quantize, stop_T) if terminate and native_trace else None
+    # The binary image needs only each ray's first hit above 0.5: the tracer reports no clearer
+    # hit (a margin below 0.5 for float differences between its opacity and torch's). A foggy
+    # model in training (held-out checks, previews) would otherwise have every ray walk and
+    # shade the whole grid, looking for an opaque hit it may never find.
+    min_alpha = 0.5 - 1e-3 if binary else min_alpha
+    rule = model.stop_rule(continuous, binary, quantize, stop_T, min_alpha) if terminate and native_trace else None
     h = model.trace_rays(origins, dirs, occ, near, rule)
     K = h.K
     if rule is not None:  # the trace has already cut every ray where it settles: one window

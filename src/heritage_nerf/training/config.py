@@ -79,6 +79,10 @@ class TrainConfig:
     """Weight of ``Σ_i T_i α_i (1 - α_i)`` in the joint stage (ramped like the binary loss): pushes
     the opacities that rays see towards 0 or 1, so the continuous and binary models agree (lego
     100×100, 3000 steps: continuous model 26.8 -> 28.1 dB, binary 28.8 -> 28.9)."""
+    binarize_from: float = 1.0
+    """Where in stage 1 (a fraction of it) the binarisation term starts, ramped up to
+    ``binarize_weight`` at the stage's end, so that the continuous model is already close to
+    binary when the binary loss comes in; 1 = only in the joint stage."""
     supersample_joint: bool = True
     """Train the joint stage on supersampled pixels too: the binary loss sees the viewer's
     per-pixel coverage (``supersample``² sub-rays), the continuous loss each sub-ray. Off, each
@@ -128,6 +132,10 @@ class TrainConfig:
     on; hits per ray 9.5 / 9.1 -> 6.0 / 5.6. 400 steps, seeds 0 / 1 / 2 (noisier): binary
     26.80 / 26.95 / 25.69 off, 26.31 / 26.90 / 26.28 on (means 26.48, 26.50). At equal time
     (2 minutes) it trains 3x the steps: +1.4 dB (benchmarks/results.md, speed-2min)."""
+    stop_transmittance: float = 1e-4
+    """Training rays: hits behind a transmittance below this get no colour and, with
+    ``terminate_rays``, end the ray (FeatureMesh.render ``colour_eps``): they can change the
+    pixel by at most this much."""
     min_hit_alpha: float = 0.0
     """With ``terminate_rays``: hits whose opacity is below this are dropped by the tracer (a
     per-hit occupancy test: they weigh at most this much, and their gradients carry the factor

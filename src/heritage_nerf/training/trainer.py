@@ -208,7 +208,8 @@ class Trainer:
         cont, binary = [], []
         for i in range(n):
             out = render_view(self.model, scene_camera(sc, i), bg, binary=True, continuous=not frozen,
-                              supersample=cfg.supersample, quantize=frozen and cfg.quantize_final)
+                              supersample=cfg.supersample, quantize=frozen and cfg.quantize_final,
+                              colour_eps=cfg.stop_transmittance, min_alpha=cfg.min_hit_alpha)
             gt = sc.images[i]
             if not frozen:
                 cont.append(_psnr(out["rgb"], gt))
@@ -298,7 +299,7 @@ class Trainer:
             bg = self.fixed_bg if self.fixed_bg is not None else torch.sigmoid(self.bg_logit)
         out = m.render(o, d, bg, continuous=stage < 3, binary=stage >= 2,
                        supersample=s, quantize=stage == 3 and cfg.quantize_final, terminate=cfg.terminate_rays,
-                       min_alpha=cfg.min_hit_alpha)
+                       min_alpha=cfg.min_hit_alpha, colour_eps=cfg.stop_transmittance)
         if self.appearance is not None:  # training only: each photo's own exposure
             if "rgb" in out:
                 per_ray = img if out["rgb"].shape[0] == img.shape[0] else img.repeat_interleave(s * s)
@@ -316,6 +317,11 @@ class Trainer:
         if stage <= 1:
             loss_main = losses.rgb_loss(out["rgb"], target)
             loss = loss_main
+            if stage == 1 and cfg.binarize_from < 1 and cfg.binarize_weight > 0 and out["hits"]:
+                w1 = (f / max(1e-9, cfg.stage1_end) - cfg.binarize_from) / max(1e-9, 1 - cfg.binarize_from)
+                if w1 > 0:
+                    ent = losses.binarization_loss(out["alpha"], out["hit_T"], out["rgb"].shape[0])
+                    loss = loss + min(1.0, w1) * cfg.binarize_weight * ent
         elif stage == 2:
             # Joint training sums the two losses, the binary one phased in: the continuous
             # model stays a real model (reported by eval) while opacity learns to binarise.
