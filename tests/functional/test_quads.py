@@ -347,3 +347,20 @@ def test_cap_hint_gives_the_same_hits():
     b = quads.trace(o, d, tn, tf, off, occ, N, cap=200, cap_hint=3)
     assert int(a[3].sum(1).max()) > 3  # the hint really was too small for some rays
     assert torch.equal(a[3], b[3]) and torch.equal(a[0], b[0]) and torch.equal(a[2], b[2])
+
+
+@pytest.mark.parametrize("use_native", PATHS)
+def test_trace_quad_mask_drops_exactly_the_masked_quads(use_native):
+    N = 8
+    o, d, tn, tf = random_rays(N, 64, 11)
+    off = random_offsets(N, 11)
+    occ = torch.ones(N ** 3, dtype=torch.bool)
+    g = torch.Generator().manual_seed(2)
+    mask = torch.rand(3 * N ** 3, generator=g) > 0.5
+    full = quads.trace(o, d, tn, tf, off, occ, N, use_native=use_native)
+    cut = quads.trace(o, d, tn, tf, off, occ, N, use_native=use_native, quad_mask=mask)
+    for r in range(o.shape[0]):
+        keep = full[0][r][full[3][r]]
+        keep = keep[mask[keep // 2]]  # the unmasked hits, in the same depth order
+        assert torch.equal(cut[0][r][cut[3][r]], keep)
+    assert int(cut[3].sum()) < int(full[3].sum())

@@ -157,3 +157,33 @@ def test_model_renders_through_every_space(space):
     out["rgb"].sum().backward()
     assert m.table.grad is None or torch.isfinite(m.table.grad).all()
     assert math.isfinite(float(m.offsets.grad.abs().sum()))
+
+
+def test_shell_keeps_only_tube_quads_and_fixes_its_vertices():
+    s = ContractedSpace([0.0, 0.0, 0.0], 1.0, 8, 2, 8.0)  # grid 12: shell cells 0, 1 and 10, 11
+    g = s.res
+    mask = s.quad_mask().reshape(3, g, g, g)
+    # inside the box (quad centres within it) every quad is kept
+    assert bool(mask[:, 3:8, 3:8, 3:8].all())
+    # in the +x slab of the shell (cell x = 10, away from its edges): quads across x (axis 0)
+    # stay -- constant radius -- and the radial ones (axes 1 and 2) go
+    assert bool(mask[0, 10, 4:7, 4:7].all())
+    assert not bool(mask[1, 10, 4:7, 4:7].any()) and not bool(mask[2, 10, 4:7, 4:7].any())
+    # only box cells may move their vertex
+    df = s.deformable().reshape(g, g, g)
+    assert bool(df[2:10, 2:10, 2:10].all()) and int(df.sum()) == 8 ** 3
+    assert BoxSpace([0.0, 0.0, 0.0], 1.0, 4).quad_mask() is None
+
+
+def test_model_with_shell_tubes_never_hits_a_radial_shell_quad():
+    space = ContractedSpace([0.0, 0.0, 0.0], 1.0, 8, 2, 8.0)
+    m = FeatureMesh(ModelConfig(resolution=8, feature_dim=4, hidden=8, init_opacity=0.05, shell_tubes=True),
+                    space=space)
+    R = 128
+    o = torch.tensor([[0.2, 0.1, 3.0]]).repeat(R, 1)
+    d = torch.nn.functional.normalize(torch.randn(R, 3, generator=torch.Generator().manual_seed(0)) * 0.5
+                                      + torch.tensor([0.0, 0.0, -1.0]), dim=-1)
+    out = m.render(o, d, torch.zeros(3), continuous=True, binary=False)
+    quad = out["hit_qt"] // 2
+    assert out["hits"] > R and bool(m.quad_ok[quad].all())
+    assert int(m.fixed_cells.numel()) == space.res ** 3 - 8 ** 3

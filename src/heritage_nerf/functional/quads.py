@@ -238,7 +238,8 @@ def macro_block(res: int) -> int:
 
 def trace(origins, dirs, t_near, t_far, offsets, occupancy, res: int, cap: int = 1024,
           use_native: bool | None = None, macro: torch.Tensor | None = None, cap_hint: int = 0,
-          stop=None, seg_ray: torch.Tensor | None = None, packed: bool = False):
+          stop=None, seg_ray: torch.Tensor | None = None, packed: bool = False,
+          quad_mask: torch.Tensor | None = None):
     """Every hit of rays with the quads in occupied cells, in depth order (no gradients).
 
     Args:
@@ -258,6 +259,8 @@ def trace(origins, dirs, t_near, t_far, offsets, occupancy, res: int, cap: int =
         seg_ray: with ``stop``, ``[R]`` int64 the ray each row belongs to, when rows are
             consecutive segments of fewer rays (contracted spaces); None: one ray per row.
         packed: return the hits flat instead (:class:`PackedHits`), skipping the padded rows.
+        quad_mask: optional ``[3 N^3]`` bool by quad id: quads marked False are never hit
+            (empty or None: every quad).
 
     Returns: ``(qt [R, K] int64, cell [R, K] int64, t [R, K], valid [R, K] bool, overflowed)``,
         or with ``packed`` ``(PackedHits, overflowed)``.
@@ -270,7 +273,8 @@ def trace(origins, dirs, t_near, t_far, offsets, occupancy, res: int, cap: int =
             groups = _group_start(seg_ray)
         first = min(cap, cap_hint) if cap_hint > 0 else cap
         qt, cell, t, count, over = native.trace(origins, dirs, t_near, t_far, offsets, OFFSET_LIMIT,
-                                                occupancy, res, first, macro, macro_block(res), stop, groups)
+                                                occupancy, res, first, macro, macro_block(res), stop, groups,
+                                                quad_mask)
         if over and first < cap:
             redo = (count >= first).nonzero()[:, 0]
             sub = None
@@ -280,7 +284,7 @@ def trace(origins, dirs, t_near, t_far, offsets, occupancy, res: int, cap: int =
                 sub = _group_start(seg_ray[redo])
             q2, c2, t2, n2, over = native.trace(origins[redo], dirs[redo], t_near[redo], t_far[redo],
                                                 offsets, OFFSET_LIMIT, occupancy, res, cap, macro,
-                                                macro_block(res), stop, sub)
+                                                macro_block(res), stop, sub, quad_mask)
             k = max(qt.shape[1], q2.shape[1])
             qt, cell, t = (torch.nn.functional.pad(x, (0, k - x.shape[1])) for x in (qt, cell, t))
             qt[redo, :q2.shape[1]], cell[redo, :q2.shape[1]], t[redo, :q2.shape[1]] = q2, c2, t2
@@ -292,7 +296,8 @@ def trace(origins, dirs, t_near, t_far, offsets, occupancy, res: int, cap: int =
         from heritage_nerf.functional.trace_reference import trace_reference
 
         verts = vertex_positions(offsets.detach(), cell_centres(res, offsets.device))
-        qt, cell, t, count, over = trace_reference(origins, dirs, t_near, t_far, verts, occupancy, res, cap)
+        qt, cell, t, count, over = trace_reference(origins, dirs, t_near, t_far, verts, occupancy, res, cap,
+                                                   quad_mask=quad_mask)
     k = qt.shape[1]
     valid = torch.arange(k, device=count.device)[None, :] < count[:, None].long()
     qt = torch.where(valid, qt.long(), torch.zeros((), dtype=torch.long))

@@ -33,8 +33,10 @@ def _cells_on_rays(o, d, t_near, t_far, res):
 
 
 def trace_reference(origins, dirs, t_near, t_far, verts, occupancy, res: int, cap: int = 1024,
-                    chunk: int = 256):
+                    chunk: int = 256, quad_mask: torch.Tensor | None = None):
     """Plain-torch version of the compiled search: same outputs as :func:`native.trace`."""
+    if quad_mask is not None and quad_mask.numel() == 0:
+        quad_mask = None
     dev = origins.device
     R = origins.shape[0]
     out_ray, out_qt, out_cell, out_t = [], [], [], []
@@ -54,6 +56,8 @@ def trace_reference(origins, dirs, t_near, t_far, verts, occupancy, res: int, ca
                         q = ijk - du * eye[u] - dv * eye[v]
                         ok = (q[:, u] >= 0) & (q[:, v] >= 0) & (q[:, u] <= res - 2) & (q[:, v] <= res - 2)
                         quad = a * n3 + flat_index(q.clamp(0, res - 1), res)
+                        if quad_mask is not None:
+                            ok = ok & quad_mask[quad]
                         for tri in (0, 1):
                             qt = 2 * quad + tri
                             vc = triangle_corner_cells_reference(qt, res).clamp(0, n3 - 1)  # invalid: masked by ok

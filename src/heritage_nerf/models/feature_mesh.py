@@ -69,6 +69,10 @@ class ModelConfig:
     ``grid cells x (patch - 1)`` (the texture cannot hold finer detail than its texels)."""
     texture_log2_table: int = 17
     """At most ``2^k`` rows per level (finer levels are hashed into them)."""
+    shell_tubes: bool = False
+    """Contracted spaces: in the shell, only quads across the radius (SceneSpace.quad_mask) and
+    no vertex offsets (SceneSpace.deformable), as MobileNeRF's background tubes; False = every
+    quad, every offset (the seed's grid: radial streaks in the shell)."""
 
     @property
     def slots(self) -> int:
@@ -125,6 +129,11 @@ class FeatureMesh(nn.Module):
         self.snap_texture_mlp = MLP([tex_in, cfg.hidden, TEXTURE_DIM]).requires_grad_(False)
         self.snap_colour_mlp = ColourMLP(TEXTURE_DIM, cfg.colour_hidden, cfg.colour_layers).requires_grad_(False)
         self.register_buffer("occupancy", torch.ones(n ** 3, dtype=torch.bool))
+        # the quads the space can use (empty: all) and the cells whose vertices may move (empty: all)
+        qm, df = (space.quad_mask(), space.deformable()) if cfg.shell_tubes else (None, None)
+        self.register_buffer("quad_ok", torch.zeros(0, dtype=torch.bool) if qm is None else qm, persistent=False)
+        self.register_buffer("fixed_cells", torch.zeros(0, dtype=torch.long) if df is None else (~df).nonzero()[:, 0],
+                             persistent=False)
         # once opacity is frozen: the (sparser) grid that binary rendering searches
         self.register_buffer("occupancy_binary", torch.zeros(0, dtype=torch.bool))
         self.register_buffer("occ_value", torch.zeros(n ** 3))  # all cells searched until the first update
@@ -174,7 +183,8 @@ class FeatureMesh(nn.Module):
         hint = self.__dict__.get("_cap_hint", 64)
         seg_ray = seg.ray if stop is not None and seg.ray.shape[0] != origins.shape[0] else None
         ph, over = quads.trace(seg.og, seg.dg, seg.tn, seg.tf, self.offsets, occ, self.res, cap,
-                               macro=self._macro(occ), cap_hint=hint, stop=stop, seg_ray=seg_ray, packed=True)
+                               macro=self._macro(occ), cap_hint=hint, stop=stop, seg_ray=seg_ray, packed=True,
+                               quad_mask=self.quad_ok)
         # next time, rows a little wider than this batch's longest (rays are alike step to step)
         self.__dict__["_cap_hint"] = max(16, 2 * ph.width)
         # Hits are addressed by flat indices: index_select / index_copy on one dimension are far

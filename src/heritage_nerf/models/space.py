@@ -87,6 +87,14 @@ class SceneSpace:
     def to_dict(self) -> dict:
         raise NotImplementedError
 
+    def quad_mask(self) -> torch.Tensor | None:
+        """``[3 G^3]`` bool by quad id: the quads this space can use (None: all of them)."""
+        return None
+
+    def deformable(self) -> torch.Tensor | None:
+        """``[G^3]`` bool: cells whose vertex may move off its centre (None: all of them)."""
+        return None
+
     def with_resolution(self, n: int) -> "SceneSpace":
         """The same space with ``n`` cells across its object region (a uniformly coarser or
         finer grid: grid coordinates scale by ``new.res / self.res``)."""
@@ -253,6 +261,38 @@ class ContractedSpace(SceneSpace):
         tn, tf = _clip(og, dg, tn, tf, self.res)
         ray = torch.arange(R, device=dev).repeat_interleave(P)
         return Segments(og, dg, tn, tf, ray)
+
+    def _quad_centres_z(self):
+        """Contracted coordinates ``[3, G^3, 3]`` of every quad's centre, by axis and corner cell:
+        the quad of axis ``a`` at cell ``q`` lies in the plane ``u_a = q_a + 1/2`` (its vertices
+        are cell centres) and is centred at ``q + 1/2 + (e_u + e_v) / 2``."""
+        g = self.res
+        ax = torch.arange(g, dtype=torch.float32)
+        q = torch.stack(torch.meshgrid(ax, ax, ax, indexing="ij"), -1).reshape(-1, 3)
+        out = []
+        for a in range(3):
+            c = q + 1.0
+            c[:, a] = q[:, a] + 0.5
+            out.append(self._u_to_z(c))
+        return torch.stack(out)
+
+    def quad_mask(self):
+        """In the shell only the quads across the contraction's radius: MobileNeRF's "tubes",
+        faces of constant max-norm radius. A radial quad there spans up to ``far`` box radii
+        along a viewing direction -- from any camera off the centre, a long streak -- and a
+        background needs none: every ray outwards crosses the tube faces."""
+        z = self._quad_centres_z().abs()  # [3, G^3, 3]
+        rho = z.amax(-1)
+        axis = torch.arange(3)[:, None]
+        own = z.gather(-1, axis[:, :, None].expand(3, z.shape[1], 1))[..., 0]
+        return ((rho <= 1.0 + 1e-6) | (own >= rho - 1e-6)).reshape(-1)
+
+    def deformable(self):
+        """Only the object box's cells: a shell cell spans a stretch of depth that grows to
+        infinity, so half a cell of offset there moves a vertex by a large world distance."""
+        g, m, n = self.res, self.shell, self.inner
+        inside = (torch.arange(g) >= m) & (torch.arange(g) < m + n)
+        return (inside[:, None, None] & inside[None, :, None] & inside[None, None, :]).reshape(-1)
 
     def with_resolution(self, n):
         shell = max(1, round(n * self.shell / self.inner))

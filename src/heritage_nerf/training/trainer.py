@@ -369,6 +369,8 @@ class Trainer:
         opt.zero_grad(set_to_none=True)
         if loss.requires_grad:
             loss.backward()
+            if m.fixed_cells.numel() and "offsets" in m.sinks:  # cells whose vertex stays at its centre
+                m.sinks["offsets"].grad.index_fill_(0, m.fixed_cells, 0.0)
             opt.step()
             sparse_opt.step()
         # keep the number of hits per step near the target

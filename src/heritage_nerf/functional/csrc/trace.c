@@ -131,7 +131,7 @@ __attribute__((constructor)) static void init_tables(void) {
 /* Hits of one ray inside one cell, appended in depth order. Returns the new count. */
 static int cell_hits(int N, const float *offsets, float lim, const float *o, const float *d, const int *c,
                      int cell_flat, float t0, float t1, int count, int cap, int32_t *qt,
-                     int32_t *cell_out, float *t_out, int *overflow) {
+                     int32_t *cell_out, float *t_out, int *overflow, const uint8_t *qmask) {
   int start = count;
   float vx[27], vy[27], vz[27];
   /* the 19 neighbour vertices (cells past the grid's edge clamped inside: only quads that are
@@ -161,6 +161,8 @@ static int cell_hits(int N, const float *offsets, float lim, const float *o, con
     int a = quad_axis[j / 2], u = (a + 1) % 3, v = (a + 2) % 3;
     int q[3] = {c[0] + dq[0], c[1] + dq[1], c[2] + dq[2]};
     if (q[u] < 0 || q[v] < 0 || q[u] > N - 2 || q[v] > N - 2) continue; /* no quad of the grid */
+    int64_t quad = (int64_t)a * N * N * N + flat(N, q[0], q[1], q[2]);
+    if (qmask && !qmask[quad]) continue; /* a quad the scene space has no use for */
     /* insertion into this cell's sorted run; when full, the farthest hit of this cell
      * gives way to a nearer one (earlier cells' hits are all nearer) */
     int pos;
@@ -178,7 +180,7 @@ static int cell_hits(int N, const float *offsets, float lim, const float *o, con
       --pos;
     }
     t_out[pos] = t;
-    qt[pos] = 2 * (a * N * N * N + flat(N, q[0], q[1], q[2])) + (j & 1);
+    qt[pos] = (int32_t)(2 * quad + (j & 1));
     cell_out[pos] = cell_flat;
   }
   return count;
@@ -244,7 +246,7 @@ typedef struct {
 static int trace_segment(const float *o, const float *d, float t, float t_end, int N, const float *offsets,
                          float lim, const uint8_t *occ, const uint8_t *macro, int B, int M, int cap,
                          int32_t *qt, int32_t *cell_out, float *t_out, int *overflow,
-                         const hnerf_stop_t *stop, ray_state *st) {
+                         const hnerf_stop_t *stop, ray_state *st, const uint8_t *qmask) {
   int count = 0;
   if (!(t < t_end)) return 0;
   int c[3], step[3];
@@ -293,7 +295,8 @@ static int trace_segment(const float *o, const float *d, float t, float t_end, i
       int cf = flat(N, c[0], c[1], c[2]);
       if (occ[cf]) {
         int before = count;
-        count = cell_hits(N, offsets, lim, o, d, c, cf, t, t_exit, count, cap, qt, cell_out, t_out, overflow);
+        count = cell_hits(N, offsets, lim, o, d, c, cf, t, t_exit, count, cap, qt, cell_out, t_out, overflow,
+                          qmask);
         if (stop) {
           int w = before;
           for (int h = before; h < count; ++h) {
@@ -319,6 +322,7 @@ static int trace_segment(const float *o, const float *d, float t, float t_end, i
   return count;
 }
 
+/* qmask (optional, [3 N^3] by quad id): quads marked 0 are never reported. */
 /* macro: occupancy of BxBxB blocks of cells (M = ceil(N / B) per axis), any cell occupied. A ray
  * jumps over an empty block in one step instead of walking its cells. Pass B = 0 for none.
  * group_start [G + 1] (with `stop`): segments group_start[g] .. group_start[g+1]-1 belong to one
@@ -326,7 +330,7 @@ static int trace_segment(const float *o, const float *d, float t, float t_end, i
 int hnerf_trace(int R, const float *orig, const float *dir, const float *tnear, const float *tfar,
                 int N, const float *offsets, float lim, const uint8_t *occ, const uint8_t *macro, int B,
                 int cap, int32_t *out_qt, int32_t *out_cell, float *out_t, int32_t *out_count,
-                const hnerf_stop_t *stop, const int32_t *group_start, int G) {
+                const hnerf_stop_t *stop, const int32_t *group_start, int G, const uint8_t *qmask) {
   int overflowed = 0;
   int M = B > 0 ? (N + B - 1) / B : 0;
   if (!group_start) G = R;
@@ -339,7 +343,8 @@ int hnerf_trace(int R, const float *orig, const float *dir, const float *tnear, 
       if (st.done) { out_count[r] = 0; continue; }
       out_count[r] = trace_segment(orig + 3 * (int64_t)r, dir + 3 * (int64_t)r, tnear[r], tfar[r], N, offsets,
                                    lim, occ, macro, B, M, cap, out_qt + (int64_t)r * cap,
-                                   out_cell + (int64_t)r * cap, out_t + (int64_t)r * cap, &overflow, stop, &st);
+                                   out_cell + (int64_t)r * cap, out_t + (int64_t)r * cap, &overflow, stop, &st,
+                                   qmask);
       overflowed += overflow;
     }
   }
