@@ -15,7 +15,12 @@ Scenes (``../shared/datasets``; skipped with a note when absent):
   held out, downscale 4, with and without the sensor-depth loss (depth RMSE reported);
 - ``sceaux``: 11 photos of a castle through ``hnerf process`` first (SfM, sparse depth), every
   8th held out, downscale 4;
-- ``lego``: the bundled lego 100x100, 25 test views.
+- ``lego``: the bundled lego 100x100, 25 test views; ``lego200`` / ``lego400``: the shared
+  800x800 lego at 200 / 400 px (downscale 4 / 2), the same 25 test views.
+
+Each row also reports the held-out PSNR of both models at the end of every stage (the run's
+``HeldOut`` events, ``TrainConfig.holdout_views`` of the test views), hits per ray over the
+schedule, and the seconds spent evaluating and baking.
 
 Usage::
 
@@ -46,13 +51,15 @@ SHARED = Path(os.environ.get("HNERF_SHARED", REPO.parent / "shared")) / "dataset
 SCENES_DIR = REPO / "runs" / "bench-scenes"
 STORE = REPO / "benchmarks" / "real_results.json"  # the latest row of each scene: the table is built from all
 FIGURES = REPO / "benchmarks" / "figures"
-ALL = ["fox", "fern", "kitchen", "kitchen-nodepth", "sceaux", "lego"]
+ALL = ["fox", "fern", "kitchen", "kitchen-nodepth", "sceaux", "lego", "lego200", "lego400"]
 
 
 def scene_source(name: str) -> tuple[str, int, dict]:
     """``(scene dir, downscale, train overrides)``; processes captures on first use."""
     if name == "lego":
         return str(REPO / "samples" / "lego_100"), 1, {}
+    if name in ("lego200", "lego400"):
+        return _need(SHARED / "nerf_synthetic" / "lego"), 4 if name == "lego200" else 2, {}
     if name == "fox":
         return _need(SHARED / "instant_ngp_fox" / "fox"), 4, {}
     if name == "fern":
@@ -98,8 +105,12 @@ def one(name: str, minutes: float, device: str) -> dict:
         run, asset_dir = Path(tmp) / "run", Path(tmp) / "asset"
         res = train(data, run, preset="fast", minutes=minutes, downscale=ds, device=device,
                     overrides=dict(overrides))
+        log = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines() if line.strip()]
+        t0 = time.monotonic()
         ev = evaluate_run(run, device=device)
+        t1 = time.monotonic()
         bake_run(run, asset_dir)
+        t2 = time.monotonic()
         ea = evaluate_asset(asset_dir, device=device)
         # the figure: up to 4 held-out photos above the baked asset's renders
         scene = load_scene(data, "test", ds)
@@ -109,7 +120,14 @@ def one(name: str, minutes: float, device: str) -> dict:
         bottom = torch.cat([render_asset(asset, scene_camera(scene, i))["rgb"].clamp(0, 1) for i in pick], 1)
         write_atomic(FIGURES / f"real_{name}.png", png_bytes(to_uint8(torch.cat([top, bottom], 0))))
     rss_gb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024 ** 2
+    progress = [e for e in log if e["event"] == "progress"]
+    held = [{k: e[k] for k in ("stage", "step", "continuous", "binary", "seconds")} for e in log
+            if e["event"] == "heldout"]
+    hpr = [e["hits_per_ray"] for e in progress]
     return {"scene": name, "minutes": minutes, "steps": res["step"], "train_s": res["elapsed"],
+            "hits_per_ray": sum(hpr) / len(hpr) if hpr else None,
+            "hits_per_ray_stage1": _mean([e["hits_per_ray"] for e in progress if e["stage"] == 1]),
+            "eval_s": t1 - t0, "bake_s": t2 - t1, "held_out": held,
             "kind": res.get("kind"), "space": res.get("space", {}).get("kind"), "grid": res.get("space", {}).get("res"),
             "views": ev.get("views"), "binary": ev["binary"], "continuous": ev["continuous"],
             "baked": ea["baked"], "asset_mb": ea["asset_mb"], "peak_gb": rss_gb}
@@ -122,7 +140,28 @@ PROTOCOL = {
     "kitchen-nodepth": "the same without the depth loss",
     "sceaux": "sceaux castle, 11 photos through `hnerf process`, every 8th held out, 300×225",
     "lego": "lego 100×100, 25 test views",
+    "lego200": "lego 200×200, 25 test views",
+    "lego400": "lego 400×400, 25 test views",
 }
+
+
+def _mean(v: list[float]) -> float | None:
+    return sum(v) / len(v) if v else None
+
+
+def _held_cell(r: dict) -> str:
+    """Held-out PSNR at the stage ends: continuous / binary per stage, then the gap from the
+    continuous model's best to the shipped binary model."""
+    held = r.get("held_out") or []
+    if not held:
+        return "–"
+    parts = []
+    for h in held:
+        c = "–" if h["continuous"] is None else f"{h['continuous']:.2f}"
+        parts.append(f"{h['stage']}: {c} / {h['binary']:.2f}")
+    best = max((h["continuous"] for h in held if h["continuous"] is not None), default=None)
+    gap = "" if best is None else f"; best cont. − final bin. {best - held[-1]['binary']:+.2f}"
+    return ", ".join(parts) + gap
 
 
 def table(rows: list[dict], device: str, skipped: list[str]) -> str:
@@ -130,15 +169,22 @@ def table(rows: list[dict], device: str, skipped: list[str]) -> str:
     lines = [f"`fast` preset, {device} ({os.cpu_count()} cores, {cpu}), held-out views only. "
              "Command: `.venv/bin/python benchmarks/real_bench.py`. Pictures: `benchmarks/figures/real_*.png` "
              "(held-out photos above the baked asset rendered with the viewer's maths).", "",
-             "| scene | protocol | kind → space (grid) | budget | steps | binary PSNR / SSIM / LPIPS | "
-             "baked PSNR | continuous PSNR | depth RMSE | asset | peak mem |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| scene | protocol | kind → space (grid) | budget | steps | hits/ray (stage 1) | "
+             "binary PSNR / SSIM / LPIPS | baked PSNR | continuous PSNR | held-out at stage ends (cont. / bin.) | "
+             "depth RMSE | eval / bake | asset | peak mem |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         b, c, k = r["binary"], r["continuous"], r["baked"]
         depth = f"{b['depth_rmse']:.3f}" if "depth_rmse" in b else "–"
+        hpr = "–" if r.get("hits_per_ray") is None else f"{r['hits_per_ray']:.1f}"
+        if r.get("hits_per_ray_stage1") is not None:
+            hpr += f" ({r['hits_per_ray_stage1']:.1f})"
+        times = "–" if "eval_s" not in r else f"{r['eval_s']:.0f} / {r['bake_s']:.0f} s"
         lines.append(f"| {r['scene']} | {PROTOCOL[r['scene']]} | {r['kind']} → {r['space']} ({r['grid']}³) | "
-                     f"{r['minutes']:g} min | {r['steps']} | {b['psnr']:.2f} / {b['ssim']:.3f} / {b['lpips']:.3f} | "
-                     f"{k['psnr']:.2f} | {c['psnr']:.2f} | {depth} | {r['asset_mb']:.1f} MB | {r['peak_gb']:.2f} GB |")
+                     f"{r['minutes']:g} min | {r['steps']} | {hpr} | "
+                     f"{b['psnr']:.2f} / {b['ssim']:.3f} / {b['lpips']:.3f} | {k['psnr']:.2f} | {c['psnr']:.2f} | "
+                     f"{_held_cell(r)} | {depth} | {times} | {r['asset_mb']:.1f} MB | "
+                     f"{r['peak_gb']:.2f} GB |")
     for s in skipped:
         lines.append(f"\nSkipped: {s}")
     return "\n".join(lines)

@@ -195,23 +195,38 @@ def _tiny() -> TrainConfig:
                        checkpoint_minutes=60)
 
 
+# Real captures (issue "Real captures, round 2"; fox, 1 in 8 of the 50 photos held out, 270x480,
+# 5 minutes, one run each, held-out binary PSNR on 7 views): the seed's settings 17.24 dB;
+# + distortion 0.01 and weight culling 17.76; + training rays stop at transmittance 1e-2 18.47;
+# + hits clearer than 1e-2 dropped, binarisation from mid stage 1 18.84; distortion 0.03 19.07;
+# + the texture encoding (8 levels x 2, 2^16 rows) 20.91 (2405 steps; binary = continuous at
+# every stage end). Lego 100 px, 2 minutes: 27.96 -> 28.16 dB with them (more steps: fewer hits).
+REAL_SCENE_SETTINGS = dict(distortion_weight=0.03, weight_cull=0.005, stop_transmittance=0.01,
+                           min_hit_alpha=0.01, binarize_from=0.5)
+"""Training settings both CPU and GPU presets use (see the measurements above)."""
+
+
 def _fast() -> TrainConfig:
     # 64^3 and 5x5 texels: measured on lego at 100x100 for 5 minutes, 64^3 matches 96^3 in test
     # PSNR (26.4 dB both) with 17 % more steps, and bakes to 43k quads / 11 MB instead of 101k
     # quads / 27 MB (128^3, patch 17: 163k quads / 110 MB). A quad then covers ~1.2 px of a
-    # 100 px view, so 5 texels per side are already finer than the images.
-    return TrainConfig(model=ModelConfig(resolution=64, patch=5), steps=100000, minutes=5.0,
-                       hits_per_step=1 << 17)
+    # 100 px view, so 5 texels per side are already finer than the images. Texture detail comes
+    # from the multi-resolution encoding (its finest level one cell per texel), not the corners.
+    return TrainConfig(model=ModelConfig(resolution=64, patch=5, texture_levels=8, texture_log2_table=16),
+                       steps=100000, minutes=5.0, hits_per_step=1 << 17, **REAL_SCENE_SETTINGS)
 
 
 def _quality() -> TrainConfig:
-    return TrainConfig(model=ModelConfig(resolution=128, feature_dim=16, hidden=64), steps=30000,
-                       hits_per_step=1 << 20, min_rays=4096, max_rays=1 << 16)
+    return TrainConfig(model=ModelConfig(resolution=128, feature_dim=16, hidden=64, texture_levels=16,
+                                         texture_log2_table=19),
+                       steps=30000, hits_per_step=1 << 20, min_rays=4096, max_rays=1 << 16, **REAL_SCENE_SETTINGS)
 
 
 PRESETS = {"tiny": _tiny, "fast": _fast, "quality": _quality}
-"""Named presets: ``tiny`` (tests, seconds; 32³), ``fast`` (minutes on a CPU; 64³, 5×5 texels per
-quad, sized for images of a few hundred pixels), ``quality`` (a GPU; the paper's 128³, 17×17)."""
+"""Named presets: ``tiny`` (tests, seconds; 32³, the seed's single-resolution features),
+``fast`` (minutes on a CPU; 64³, 5×5 texels per quad, sized for images of a few hundred pixels,
+an 8-level texture encoding), ``quality`` (a GPU; the paper's 128³, 17×17, 16 levels). The seed's
+single-resolution grid stays one setting away: ``{"model": {"texture_levels": 0}}``."""
 
 
 def preset(name: str) -> TrainConfig:
