@@ -25,7 +25,11 @@ schedule, and the seconds spent evaluating and baking.
 Usage::
 
     .venv/bin/python benchmarks/real_bench.py [--minutes 10 | --minutes fox=10,kitchen=3] [--scenes fox,fern,...]
-                                              [--quick]
+                                              [--quick] [--peers fox,fern]
+
+``--peers``: nerfstudio's nerfacto on the same scenes, pixels and held-out views, for the same
+budget, in its own environment (benchmarks/peers/ns_env.py builds it: ~8 GB, a few minutes),
+scored with our metric code; rows ``nerfacto`` beside ours.
 """
 
 from __future__ import annotations
@@ -164,6 +168,31 @@ def _held_cell(r: dict) -> str:
     return ", ".join(parts) + gap
 
 
+def peer(name: str, minutes: float, method: str = "nerfacto") -> dict:
+    """A nerfstudio peer on scene ``name`` (benchmarks/peers/ns_scene.py), in this process."""
+    sys.path.insert(0, str(REPO / "benchmarks" / "peers"))
+    import ns_scene
+
+    data, ds, _ = scene_source(name)
+    ns_dir = ns_scene.build(data, ds, SCENES_DIR / f"ns-{name}-{ds}")
+    row = ns_scene.run(method, ns_dir, data, ds, REPO / "runs" / "peers" / "work" / f"{method}-{name}", minutes)
+    return {"scene": name, "system": method, "minutes": minutes, **row}
+
+
+def peer_table(rows: list[dict]) -> str:
+    if not rows:
+        return ""
+    lines = ["", "Peers on the same pixels and held-out views (nerfstudio 1.1.5 in its own venv, 1024 rays per "
+             "step, training iterations timed alone; scored with our metric code):", "",
+             "| scene | system | budget | steps | PSNR / SSIM / LPIPS | render s | peak mem |",
+             "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        rs = "–" if r.get("render_s") is None else f"{r['render_s']:.0f}"
+        lines.append(f"| {r['scene']} | {r['system']} | {r['minutes']:g} min | {r['steps']} | "
+                     f"{r['psnr']:.2f} / {r['ssim']:.3f} / {r['lpips']:.3f} | {rs} | {r['peak_gb']:.2f} GB |")
+    return "\n".join(lines)
+
+
 def table(rows: list[dict], device: str, skipped: list[str]) -> str:
     cpu = platform.processor() or platform.machine()
     lines = [f"`fast` preset, {device} ({os.cpu_count()} cores, {cpu}), held-out views only. "
@@ -197,13 +226,18 @@ def main() -> int:
     ap.add_argument("--scenes", default=",".join(ALL))
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--quick", action="store_true", help="1 minute per scene (a smoke run)")
+    ap.add_argument("--peers", default="", help="scenes to run nerfacto on too (e.g. fox,fern)")
     ap.add_argument("--one", help=argparse.SUPPRESS)
+    ap.add_argument("--one-peer", help=argparse.SUPPRESS)
     ap.add_argument("--no-write", action="store_true", help="print only")
     args = ap.parse_args()
     budgets = dict(kv.split("=") for kv in args.minutes.split(",") if "=" in kv)
     default = 10.0 if budgets else float(args.minutes)
     if args.one:
         print(json.dumps(one(args.one, 1.0 if args.quick else float(args.minutes), args.device)))
+        return 0
+    if args.one_peer:
+        print(json.dumps(peer(args.one_peer, 1.0 if args.quick else float(args.minutes))))
         return 0
     rows, skipped = [], []
     for name in args.scenes.split(","):
@@ -218,14 +252,28 @@ def main() -> int:
             continue
         rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
         print(json.dumps(rows[-1]), f"({time.time() - t0:.0f} s)", flush=True)
+    peers = []
+    for name in [n for n in args.peers.split(",") if n]:
+        minutes = 1.0 if args.quick else float(budgets.get(name, default))
+        out = subprocess.run([sys.executable, __file__, "--one-peer", name, "--minutes", str(minutes)],
+                             capture_output=True, text=True)
+        if out.returncode != 0:
+            tail = out.stderr.strip().splitlines()[-1:] or ["?"]
+            print(out.stderr[-3000:], file=sys.stderr)
+            skipped.append(f"nerfacto on {name}: {tail[0]}")
+            continue
+        peers.append(json.loads(out.stdout.strip().splitlines()[-1]))
+        print(json.dumps(peers[-1]), flush=True)
     if args.no_write:
-        print(table(rows, args.device, skipped))
+        print(table(rows, args.device, skipped) + peer_table(peers))
         return 0
     store = json.loads(STORE.read_text()) if STORE.exists() else {}
     store.update({r["scene"]: r for r in rows})
+    store.update({f"{r['system']}:{r['scene']}": r for r in peers})
     STORE.write_text(json.dumps(store, indent=1) + "\n")
     ordered = [store[k] for k in ALL if k in store]
-    md = table(ordered, args.device, skipped)
+    peer_rows = [v for k, v in store.items() if ":" in k]
+    md = table(ordered, args.device, skipped) + peer_table(peer_rows)
     print(md)
     update_section("real", md, title="Real captures (held-out views)")
     return 0

@@ -28,9 +28,9 @@ class TrainConfig:
     lr_table: float = 0.1
     """Adam learning rate of the feature table (high: a single-resolution table needs large
     feature moves for empty space to become transparent within tens of steps)."""
-    lr_fine: float = 0.01
-    """Adam learning rate of the texture encoding's table (model.texture_levels > 0;
-    Instant-NGP's 1e-2)."""
+    lr_fine: float = 0.03
+    """Adam learning rate of the texture encoding's table (model.texture_levels > 0). Fox, 5
+    minutes: 0.01 (Instant-NGP's) 20.91 dB held out, 0.03 21.01 (and higher at every stage end)."""
     lr_offsets: float = 1e-3
     """Adam learning rate of the vertex offsets (grid units)."""
     lr_mlp: float = 0.02
