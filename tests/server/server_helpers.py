@@ -66,7 +66,7 @@ class Server:
             cmd += ["--token", self.token]
         env = {**os.environ, "OMP_NUM_THREADS": "1"}
         self.proc = subprocess.Popen(cmd, stdout=open(self.log, "a"), stderr=subprocess.STDOUT, env=env)
-        deadline = time.monotonic() + 60
+        deadline = time.monotonic() + 180  # a loaded shared machine at nice 19 imports torch slowly
         while time.monotonic() < deadline:
             if self.token is None and "access token: " in self.log.read_text():
                 self.token = self.log.read_text().split("access token: ")[-1].split()[0]

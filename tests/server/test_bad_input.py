@@ -115,6 +115,36 @@ def test_no_files_unknown_project_and_a_job_with_nothing_uploaded(platform):
         assert c.get(f"/api/projects/{pid}/asset/manifest.json").status_code == 404
 
 
+BAD_SETTINGS = [
+    ({"budget": 0}, "budget"), ({"budget": -1}, "budget"), ({"budget": 1e9}, "budget"), ({"budget": "ten"}, "budget"),
+    ({"budget": "NaN"}, "budget"), ({"minutes": 0}, "minutes"), ({"downscale": 0}, "downscale"),
+    ({"downscale": 2.5}, "downscale"), ({"max_size": 10}, "max_size"), ({"max_features": "many"}, "max_features"),
+    ({"holdout": 1}, "holdout"), ({"holdout": -2}, "holdout"), ({"train_on_all": "maybe"}, "train_on_all"),
+    ({"preset": "huge"}, "preset"), ({"video_size": 1e6}, "video_size"), ({"kind": "everything"}, "kind"),
+]
+
+
+def test_bad_job_settings_are_refused_with_a_message_and_nothing_is_queued(platform):
+    with platform.client() as c:
+        pid = make_project(c)
+        assert c.post(f"/api/projects/{pid}/uploads", files=[("files", ("a.jpg", _jpeg(1), "image/jpeg"))]).status_code == 200
+        for settings, field in BAD_SETTINGS:
+            r = c.post(f"/api/projects/{pid}/jobs", json={"kind": "pipeline", **settings})
+            assert r.status_code == 422, (settings, r.text)
+            detail = r.json()["detail"]
+            assert isinstance(detail, str) and field in detail, (settings, detail)
+        with sqlite3.connect(platform.data_dir / "heritage.db") as db:
+            assert db.execute("SELECT COUNT(*) FROM jobs WHERE project_id = ?", (pid,)).fetchone()[0] == 0
+        # the new endpoints: unknown ids are 404, wrong states 409, bad sizes 422
+        for what in ("pause", "resume"):
+            r = c.post(f"/api/jobs/0123456789abcdef/{what}")
+            assert r.status_code == 404 and "GET /api/projects/{id}/jobs" in r.json()["detail"]
+        r = c.get(f"/api/projects/{pid}/views")
+        assert r.status_code == 404 and "process" in r.json()["detail"]
+        assert c.get(f"/api/projects/{pid}/views/0/photo").status_code == 404
+        assert c.get("/api/jobs/0123456789abcdef/evaluation/0").status_code == 404
+
+
 def test_good_photos_video_and_zip_are_stored_under_ids(platform):
     with platform.client() as c:
         pid = make_project(c)

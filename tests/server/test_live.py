@@ -74,3 +74,35 @@ def test_progress_preview_frame_and_cancel(platform, lego_zip):
         finished = [e for e in events if e.get("type") == "finished"]
         assert finished and finished[-1]["interrupted"] is True
         assert any(e.get("type") == "checkpoint" and e["step"] == finished[-1]["step"] for e in events)
+
+
+def test_pause_then_resume_continues_from_the_checkpoint(platform, lego_zip):
+    with platform.client() as c:
+        pid = lego_scene_project(c, lego_zip, "pause")
+        job = c.post(f"/api/projects/{pid}/jobs", json={"kind": "train", "preset": "tiny", "steps": 400,
+                                                        "downscale": 2}).json()
+        deadline = time.monotonic() + 180
+        while time.monotonic() < deadline:  # let it train a little
+            j = c.get(f"/api/jobs/{job['id']}").json()
+            if j["state"] == "running" and j["progress"].get("step", 0) >= 25:
+                break
+            time.sleep(0.3)
+        r = c.post(f"/api/jobs/{job['id']}/pause")
+        assert r.status_code == 200, r.text
+        paused = wait_job(c, job["id"], states=("paused", "done", "failed"), timeout=60)
+        assert paused["state"] == "paused"
+        assert c.post(f"/api/jobs/{job['id']}/pause").status_code == 409  # already paused
+        step = paused["progress"]["step"]
+        assert 0 < step < 400
+        time.sleep(1.5)
+        assert c.get(f"/api/jobs/{job['id']}").json()["state"] == "paused"  # it stays paused
+        r = c.post(f"/api/jobs/{job['id']}/resume")
+        assert r.status_code == 200 and r.json()["state"] == "queued"
+        assert c.post(f"/api/jobs/{job['id']}/resume").status_code == 409  # queued: nothing to resume
+        done = wait_job(c, job["id"], timeout=240)
+        assert done["state"] == "done", done["error"]
+        assert done["attempts"] == 2 and done["result"]["stages"]["train"]["step"] == 400
+        events = (platform.data_dir / "jobs" / job["id"] / "events.jsonl").read_text().splitlines()
+        started = [json.loads(e) for e in events if '"type": "started"' in e]
+        assert started[-1]["resumed"] is True and started[-1]["step"] >= step - 5  # from the checkpoint
+        assert "NaN" not in "".join(events) and "Infinity" not in "".join(events)

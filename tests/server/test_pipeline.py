@@ -1,5 +1,6 @@
 """API end to end: create a project, upload the statue photos, run a pipeline job (tiny preset),
-download the capture report, the asset, a 2-second MP4 and the export zip, and check each."""
+download the capture report, the asset, a 2-second MP4 and the export zip, and check each; the
+held-out evaluation, the views, and that every stage reported a fraction and an ETA."""
 
 from __future__ import annotations
 
@@ -35,7 +36,8 @@ def test_photos_to_asset_video_and_export(platform, shared_datasets):
         assert job["state"] == "done", job["error"]
         assert job["progress"]["fraction"] == 1.0
         arts = job["artifacts"]
-        assert {"capture_report", "metrics", "asset", "video"} <= set(arts)
+        assert {"capture_report", "metrics", "asset", "video", "evaluation"} <= set(arts)
+        _check_progress_and_evaluation(platform, c, pid, job, len(photos))
 
         report = c.get(arts["capture_report"]).json()
         assert report["ok"] and report["images_registered"] >= 3
@@ -88,3 +90,38 @@ def test_rgbd_zip_is_kept_as_one_capture_and_processed(platform, shared_datasets
         assert job["state"] == "done", job["error"]
         report = c.get(job["artifacts"]["capture_report"]).json()
         assert report["source"] == "rgbd" and report["images_registered"] == 4
+
+
+def _check_progress_and_evaluation(platform, c, pid: str, job: dict, n_photos: int) -> None:
+    """Every stage sent fractions and ETAs (numbers, never NaN); the photos held out (1 in 8) were
+    scored, each beside its render; the scene's views and the asset's views.json match."""
+    lines = (platform.data_dir / "jobs" / job["id"] / "events.jsonl").read_text()
+    assert "NaN" not in lines and "Infinity" not in lines
+    events = [json.loads(x) for x in lines.splitlines()]
+    progress = [e for e in events if e["type"] == "job_progress"]
+    for stage in ("process", "train", "bake", "evaluate", "render"):
+        mine = [e for e in progress if e["stage_name"] == stage]
+        assert any(0 < e["stage_fraction"] <= 1 for e in mine), stage
+        assert any(isinstance(e["stage_eta"], (int, float)) for e in mine), stage
+        assert all(isinstance(e["eta"], (int, float)) or e["eta"] is None for e in mine)
+    overall = [e["fraction"] for e in progress]
+    assert overall[-1] == 1.0 and max(overall) == 1.0
+    plan = job["result"]["plan"]
+    assert {c["name"] for c in plan["choices"]} >= {"budget", "preset", "downscale", "minutes"}
+    assert all(c["why"] for c in plan["choices"])
+    ev = job["result"]["stages"]["evaluate"]
+    held = (n_photos + 7) // 8
+    assert ev["views"] == held and ev["held_out"] is True
+    assert 5 < ev["metrics"]["psnr"] < 60 and 0 <= ev["metrics"]["ssim"] <= 1 and ev["metrics"]["lpips"] >= 0
+    assert ev["verdict"]["label"] in ("good", "fair", "poor", "failed") and ev["verdict"]["text"]
+    for i in range(held):
+        r = c.get(f"/api/jobs/{job['id']}/evaluation/{i}")
+        assert r.status_code == 200 and r.headers["content-type"] == "image/jpeg"
+    assert c.get(f"/api/jobs/{job['id']}/evaluation/{held}").status_code == 404
+    views = c.get(f"/api/projects/{pid}/views").json()
+    assert [v["split"] for v in views["views"]].count("test") == held
+    assert all(v["label"].endswith(".jpg") for v in views["views"])  # the names the user uploaded
+    r = c.get(f"/api/projects/{pid}/views/0/photo?size=64")
+    assert r.status_code == 200 and r.headers["content-type"] == "image/jpeg"
+    asset_views = c.get(f"/api/projects/{pid}/asset/views.json").json()
+    assert asset_views["views"][0]["c2w"] == views["views"][0]["c2w"]

@@ -48,3 +48,72 @@ def test_ratio_rule_is_a_token_bucket():
                 lp.spend(0.3)
                 render += 0.3
         assert abs(render / (train + render) - (1 - r)) < 0.02
+
+
+LEGO = __import__("pathlib").Path(__file__).resolve().parents[2] / "samples" / "lego_100"
+
+
+def _tiny_trainer(downscale: int = 4):
+    from heritage_nerf.data import load_scene
+    from heritage_nerf.training.config import preset
+    from heritage_nerf.training.trainer import Trainer
+
+    return Trainer(load_scene(LEGO, "train", downscale), preset("tiny"), "cpu")
+
+
+def test_a_view_request_renders_that_photos_camera_and_scores_it():
+    import io
+
+    import numpy as np
+    import torch
+    from PIL import Image
+
+    req = parse_request({"preview": {"c2w": C2W, "width": 20, "view": {"split": "train", "index": 3}}})
+    assert req["view"] == {"split": "train", "index": 3}
+    for bad in ({"split": "val", "index": 0}, {"index": -1}, {"index": 1.5}, {"split": "train"}, "0"):
+        with pytest.raises(PreviewError, match="view"):
+            parse_request({"preview": {"c2w": C2W, "view": bad}})
+    trainer = _tiny_trainer()
+    events = []
+    queue = [{"preview": {"c2w": C2W, "width": 20, "view": {"split": "train", "index": 3}}, "ratio": 0.5},
+             {"preview": {"c2w": C2W, "width": 16, "view": {"split": "test", "index": 1}}, "ratio": 0.5},
+             {"preview": {"c2w": C2W, "width": 16, "view": {"split": "test", "index": 999}}, "ratio": 0.5}]
+    lp = LivePreview(lambda: queue.pop(0) if queue else None, lambda ev, frame: events.append((ev, frame)),
+                     scene=LEGO, downscale=4)
+    lp.attach(trainer)
+    for step in range(3):
+        lp.credit = 0.0  # enough credit for each request (the ratio is tested below)
+        lp.tick(step)
+    previews = [(e, f) for e, f in events if e["type"] == "preview"]
+    assert len(previews) == 2
+    ev, frame = previews[0]
+    assert ev["view"] == {"split": "train", "index": 3} and ev["held_out"] is False
+    img = np.asarray(Image.open(io.BytesIO(frame)).convert("RGB"), np.float32) / 255
+    assert img.shape == (20, 20, 3)  # lego at 1/4 is 25 x 25: scaled to the 20 px asked for
+    photo = torch.nn.functional.interpolate(trainer.images[3].permute(2, 0, 1)[None], size=(20, 20),
+                                            mode="area")[0].permute(1, 2, 0).numpy()
+    mse = float(((img - photo) ** 2).mean())
+    assert ev["psnr"] == pytest.approx(-10 * np.log10(mse), abs=0.2)  # 8-bit PNG against float: close
+    assert previews[1][0]["held_out"] is True and previews[1][0]["view"]["split"] == "test"
+    errors = [e for e, _ in events if e["type"] == "error"]
+    assert len(errors) == 1 and "held-out views are 0.." in errors[0]["message"]
+
+
+def test_reported_share_is_measured_over_whole_cycles():
+    import time
+
+    trainer = _tiny_trainer(8)
+    shown = []
+    for ratio in (0.8, 0.5):
+        req = {"preview": {"c2w": C2W, "width": 24, "output": "rgb"}, "ratio": ratio}
+        lp = LivePreview(lambda: req, lambda ev, frame: shown.append((ratio, ev)) if ev["type"] == "preview" else None)
+        lp.attach(trainer)
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 4.0:
+            time.sleep(0.01)  # "training" between two sink calls
+            lp.tick(0)
+        assert lp.frames >= 2
+        total = lp.render_total / (lp.render_total + lp.train_total)
+        assert total <= (1 - ratio) + 0.05
+    for ratio, ev in shown:
+        assert ev["render_share"] <= (1 - ratio) + 0.03 and ev["render_share_total"] <= (1 - ratio) + 0.03

@@ -4,7 +4,9 @@
  *
  * URL options: `asset=URL` (default `asset/`, where `hnerf view` serves it), `ui=0` (no
  * overlays), `output=rgb|depth|plain`, `scale=S` (resolution scale), `up=z|y|x,y,z` (orbit up,
- * default +z), `path=URL` (a camera-path JSON to load).
+ * default +z), `path=URL` (a camera-path JSON to load), `views=URL` (the capture's cameras;
+ * default `views.json` beside the asset, when there is one: the viewer then opens at the first
+ * training camera, with orbit limits for the scene kind and a "views" menu), `views=0` (ignore it).
  */
 
 import './style.css';
@@ -12,8 +14,9 @@ import './style.css';
 import { loadAsset } from './asset';
 import { CameraPath, parseCameraPath, samplePath, type Pose } from './camera-path';
 import { PathPlayer, download, recordPath } from './player';
-import { LoadingOverlay, PathPanel, SettingsPanel, StatsOverlay, showError } from './ui';
+import { LoadingOverlay, PathPanel, SettingsPanel, StatsOverlay, ViewsPanel, showError } from './ui';
 import { Viewer, type CameraSpec, type OutputMode, type ViewerStats } from './viewer';
+import { loadViews, type OrbitLimits, type SceneView } from './views';
 
 export interface HeritageViewerApi {
   ready: Promise<void>;
@@ -34,6 +37,10 @@ export interface HeritageViewerApi {
   samplePath(json: unknown, times: number[]): Pose[];
   record(opts?: { download?: boolean }): Promise<{ bytes: number; mimeType: string; seconds: number }>;
   benchmark(frames?: number): number;
+  /** The capture's cameras (training first); empty without views.json. */
+  views(): SceneView[];
+  goToView(i: number): void;
+  orbitLimits(): OrbitLimits;
   viewer: Viewer;
 }
 
@@ -100,8 +107,12 @@ const api: HeritageViewerApi = {
     return { bytes: r.blob.size, mimeType: r.mimeType, seconds: r.seconds };
   },
   benchmark: (frames) => viewer.benchmark(frames),
+  views: () => viewer.views,
+  goToView: (i) => viewer.goToView(i),
+  orbitLimits: () => viewer.orbitLimits(),
   viewer,
 };
+
 window.heritageViewer = api;
 
 async function boot(): Promise<void> {
@@ -122,6 +133,14 @@ async function boot(): Promise<void> {
   loading?.close();
   try {
     viewer.setAsset(asset);
+    const viewsParam = params.get('views');
+    if (viewsParam !== '0') {
+      try {
+        viewer.setViews(await loadViews(viewsParam ?? `${assetUrl.replace(/\/?$/, '/')}views.json`));
+      } catch (e) {
+        console.warn(`views.json not used: ${(e as Error).message}`);
+      }
+    }
     const output = params.get('output');
     if (output) viewer.setOutput(output as OutputMode);
     const scale = params.get('scale');
@@ -130,6 +149,7 @@ async function boot(): Promise<void> {
       new StatsOverlay(app, viewer);
       new SettingsPanel(app, viewer);
       new PathPanel(app, viewer, player);
+      if (viewer.views.length) new ViewsPanel(app, viewer);
     }
     const pathUrl = params.get('path');
     if (pathUrl) {

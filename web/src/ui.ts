@@ -90,7 +90,44 @@ export class SettingsPanel {
     parent.appendChild(el('div', { class: 'hv-overlay hv-panel hv-settings' },
       el('label', {}, 'Output ', output),
       el('label', {}, 'Resolution ', scale),
-      el('button', { onclick: () => viewer.frameAll(), title: 'frame the whole asset' }, 'Reset view')));
+      el('button', { onclick: () => (viewer.views.length ? viewer.goToView(0) : viewer.frameAll()),
+        title: viewer.views.length ? 'back to the first photo\'s camera' : 'frame the whole asset' }, 'Reset view')));
+  }
+}
+
+/**
+ * The "views" menu: every camera of the capture (training views, then the held-out ones), with
+ * previous / next buttons; choosing one jumps there (Viewer.goToView), where the orbit then pivots.
+ */
+export class ViewsPanel {
+  readonly root: HTMLElement;
+  private readonly select: HTMLSelectElement;
+
+  constructor(parent: HTMLElement, private readonly viewer: Viewer) {
+    this.select = el('select', {
+      class: 'hv-views-select', 'aria-label': 'views of the capture',
+      onchange: () => this.go(Number(this.select.value)),
+    });
+    const views = viewer.views;
+    views.forEach((v, i) => {
+      const what = v.split === 'train' ? 'photo' : 'held-out photo';
+      this.select.appendChild(el('option', { value: i }, `${i + 1}. ${v.label ?? v.name} (${what})`));
+    });
+    this.root = el('div', { class: 'hv-overlay hv-panel hv-views' },
+      el('div', { class: 'hv-title' }, `Views (${views.length})`),
+      el('div', { class: 'hv-row' },
+        el('button', { onclick: () => this.go(this.viewer.currentView - 1), title: 'previous camera', 'aria-label': 'previous view' }, '◀'),
+        this.select,
+        el('button', { onclick: () => this.go(this.viewer.currentView + 1), title: 'next camera', 'aria-label': 'next view' }, '▶')));
+    parent.appendChild(this.root);
+    viewer.onView.push((i) => { this.select.value = String(i); });
+    this.select.value = String(Math.max(0, viewer.currentView));
+  }
+
+  private go(i: number): void {
+    const n = this.viewer.views.length;
+    if (!n) return;
+    this.viewer.goToView(((i % n) + n) % n);
   }
 }
 

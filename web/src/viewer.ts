@@ -17,6 +17,7 @@ import { OrbitControls } from 'three/examples/jsm/controls/OrbitControls.js';
 import type { LoadedAsset } from './asset';
 import type { Pose } from './camera-path';
 import { GBUFFER_FRAG, GBUFFER_VERT, QUAD_VERT, resolveFrag } from './shaders';
+import { orbitLimits, orderedViews, pivotFor, type OrbitLimits, type SceneView, type ViewsJSON } from './views';
 
 export type OutputMode = 'rgb' | 'depth' | 'plain';
 export const OUTPUT_MODES: OutputMode[] = ['rgb', 'depth', 'plain'];
@@ -52,6 +53,14 @@ export class Viewer {
   readonly beforeFrame: Array<(dt: number) => void> = [];
   /** Called after each rendered frame. */
   readonly afterFrame: Array<() => void> = [];
+  /** The capture's cameras (views.json), training views first; empty without one. */
+  views: SceneView[] = [];
+  /** The scene kind and target of the views, when set. */
+  viewsInfo: ViewsJSON | null = null;
+  /** The view last jumped to (-1: none). */
+  currentView = -1;
+  /** Called after goToView with the view's index. */
+  readonly onView: Array<(i: number) => void> = [];
 
   private readonly container: HTMLElement;
   private readonly gScene = new THREE.Scene();
@@ -175,6 +184,58 @@ export class Viewer {
     this.controls.target.copy(this.centre);
     this.camera.lookAt(this.centre);
     this.controls.update();
+  }
+
+  /**
+   * The capture's cameras: keep them for the views menu, open at the first training view and
+   * limit the orbit to fit the scene kind (views.ts). Without views the whole asset is framed.
+   */
+  setViews(views: ViewsJSON | null): void {
+    this.viewsInfo = views;
+    this.views = views ? orderedViews(views) : [];
+    if (this.views.length) this.goToView(0);
+    else {
+      this.setOrbitLimits(null);
+      this.frameAll();
+    }
+  }
+
+  /** Jump to view `i` of `views` exactly (its pose and field of view); the orbit then pivots on
+   *  the point of its axis nearest the scene's target, within the kind's limits. */
+  goToView(i: number): void {
+    const view = this.views[i];
+    if (!view || !this.viewsInfo) throw new Error(`no view ${i}: there are ${this.views.length}`);
+    const m = new THREE.Matrix4().fromArray(view.c2w);
+    const pos = new THREE.Vector3();
+    const q = new THREE.Quaternion();
+    m.decompose(pos, q, new THREE.Vector3());
+    this.camera.position.copy(pos);
+    this.camera.quaternion.copy(q).normalize();
+    this.camera.fov = view.fovY;
+    this.camera.updateProjectionMatrix();
+    this.camera.updateMatrixWorld(true);
+    const pivot = pivotFor(view, this.viewsInfo);
+    this.controls.target.copy(pivot);
+    this.setOrbitLimits(orbitLimits(this.viewsInfo, pivot, this.camera.up));
+    this.currentView = i;
+    for (const f of this.onView) f(i);
+  }
+
+  /** Apply orbit limits (null: none). The camera is not moved: the next drag honours them. */
+  setOrbitLimits(l: OrbitLimits | null): void {
+    const c = this.controls;
+    c.minPolarAngle = l ? l.minPolar : 0;
+    c.maxPolarAngle = l ? l.maxPolar : Math.PI;
+    c.minAzimuthAngle = l ? l.minAzimuth : -Infinity;
+    c.maxAzimuthAngle = l ? l.maxAzimuth : Infinity;
+    c.minDistance = l ? l.minDistance : 0;
+    c.maxDistance = l ? l.maxDistance : Infinity;
+  }
+
+  orbitLimits(): OrbitLimits {
+    const c = this.controls;
+    return { minPolar: c.minPolarAngle, maxPolar: c.maxPolarAngle, minAzimuth: c.minAzimuthAngle,
+      maxAzimuth: c.maxAzimuthAngle, minDistance: c.minDistance, maxDistance: c.maxDistance };
   }
 
   setCamera(spec: CameraSpec): void {

@@ -11,6 +11,8 @@ CAMERA_MODELS = ("OPENCV", "SIMPLE_RADIAL", "RADIAL", "PINHOLE", "SIMPLE_PINHOLE
 KINDS = ("auto", "object", "forward", "room")
 CAMERA_SHARING = ("auto", "single", "per_image")
 DEVICES = ("auto", "cpu", "cuda")
+MIN_FOR_HOLDOUT = 5
+"""Fewest images of a capture before any is held out (below it, every view is needed to train)."""
 
 
 class CaptureError(Exception):
@@ -93,6 +95,15 @@ class CaptureOptions:
     extra: dict = field(default_factory=dict)
     """Free-form provenance copied into ``capture_report.json`` (e.g. a server's job id)."""
 
+    holdout: int = 8
+    """Every ``holdout``-th image (sorted by name, the first included) is held out of training for
+    evaluation, written as the scene's ``test_filenames`` (the rest is ``train_filenames``); 0 =
+    none held out. Captures with fewer than :data:`MIN_FOR_HOLDOUT` images hold none out."""
+
+    train_on_all: bool = False
+    """Train on the held-out images too (``train_filenames`` lists every image): the final model
+    sees every photo, and an evaluation on ``test_filenames`` is no longer on unseen views."""
+
     def threads(self) -> int:
         return self.num_threads if self.num_threads > 0 else (os.cpu_count() or 1)
 
@@ -100,6 +111,8 @@ class CaptureOptions:
         """Raise :class:`CaptureError` for a value outside the documented choices."""
         if self.max_size < 64:
             raise CaptureError(f"--max-size {self.max_size} is too small (use at least 64 px)")
+        if self.holdout < 0 or self.holdout == 1:
+            raise CaptureError(f"holdout {self.holdout}: give 0 (none) or N >= 2 (every N-th image held out)")
         if self.frames is not None and self.frames < 1:
             raise CaptureError(f"--frames {self.frames}: need at least 1 frame")
         if self.matcher is not None and self.matcher not in MATCHERS:

@@ -20,10 +20,10 @@ from heritage_nerf.capture import rgbd, sparse_depth
 from heritage_nerf.capture.geometry import c2w_opencv_to_opengl, w2c_opencv_to_c2w_opengl
 from heritage_nerf.capture.images import load_folder
 from heritage_nerf.capture.normalize import compute_normalization, guess_kind
-from heritage_nerf.capture.options import CaptureError, CaptureOptions
+from heritage_nerf.capture.options import MIN_FOR_HOLDOUT, CaptureError, CaptureOptions
 from heritage_nerf.capture.report import ADVICE_OVERLAP, CaptureReport, check_health
 from heritage_nerf.capture.sfm import SfmImage, run_sfm
-from heritage_nerf.capture.writer import SceneStaging, make_transforms
+from heritage_nerf.capture.writer import SceneStaging, holdout_split, make_transforms
 
 Progress = Callable[[str, int, int], None]
 DEFAULT_VIDEO_FRAMES = 100
@@ -133,7 +133,7 @@ def _sfm_scene(stage: SceneStaging, images: list[SfmImage], report: CaptureRepor
     with report.step("sparse_depth"):  # the depth supervision of a photo capture
         _write_sparse_depth(stage, res, frames, cameras, c2w_n, points_n, report, progress)
     transforms = make_transforms(frames, cameras, kind, aabb, norm.to_json("arbitrary (SfM, no metric scale)"),
-                                 report.source)
+                                 report.source, split=_split(frames, options, report))
     stage.commit(transforms, points_n, res.colors, report)
     return report
 
@@ -182,7 +182,7 @@ def process_rgbd(src_dir: str | Path, out_dir: str | Path, options: CaptureOptio
             for f, m in zip(frames, norm.apply_c2w(c2w)):
                 f["transform_matrix"] = _nested(m)
             transforms = make_transforms(frames, cameras, kind, aabb, norm.to_json("metres"), "rgbd",
-                                         depth_scale=norm.scale)
+                                         depth_scale=norm.scale, split=_split(frames, options, report))
         stage.commit(transforms, norm.apply_points(points), colors, report)
     return report
 
@@ -198,6 +198,18 @@ def _write_sparse_depth(stage: SceneStaging, res, frames: list[dict], cameras: l
         counts.append(len(samples["depth"]))
         _tick(progress, "depth", i + 1, len(frames))
     report.extra["sparse_depth"] = sparse_depth.summary(counts)
+
+
+def _split(frames: list[dict], options: CaptureOptions, report: CaptureReport) -> tuple[list[str], list[str]]:
+    """The train / held-out lists of the scene (recorded in the report's ``extra``)."""
+    every = options.holdout if len(frames) >= MIN_FOR_HOLDOUT else 0
+    train, test = holdout_split([f["file_path"] for f in frames], every, options.train_on_all)
+    report.extra["held_out"] = {"every": every, "images": [Path(p).name for p in test],
+                                "trained_on": bool(options.train_on_all or not test)}
+    if options.holdout and not every:
+        report.advice.append(f"only {len(frames)} images registered: none held out for evaluation "
+                             f"(needs {MIN_FOR_HOLDOUT})")
+    return train, test
 
 
 def _nested(m: np.ndarray) -> list[list[float]]:

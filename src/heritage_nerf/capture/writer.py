@@ -138,8 +138,19 @@ def read_ply(path: Path) -> tuple[np.ndarray, np.ndarray]:
     return np.stack([rec["x"], rec["y"], rec["z"]], 1), np.stack([rec["r"], rec["g"], rec["b"]], 1)
 
 
+def holdout_split(file_paths: list[str], every: int, train_on_all: bool = False) -> tuple[list[str], list[str]]:
+    """``(train, test)`` file paths: sorted by path, index ``i % every == 0`` is held out (the rule
+    the scene loader applies to scenes without lists, written out so it is explicit); ``every``
+    0 holds none out; ``train_on_all`` keeps the held-out paths in ``train`` too."""
+    names = sorted(file_paths)
+    test = [n for i, n in enumerate(names) if every and i % every == 0]
+    train = names if train_on_all else [n for n in names if n not in set(test)]
+    return train, test
+
+
 def make_transforms(frames: list[dict], cameras: list[dict], kind: str, aabb: np.ndarray, normalization: dict,
-                    source: str, depth_scale: float | None = None) -> dict:
+                    source: str, depth_scale: float | None = None, split: tuple[list[str], list[str]] | None = None
+                    ) -> dict:
     """The ``transforms.json`` dict.
 
     ``frames``: ``[{"file_path", "transform_matrix" (4x4 nested list), optional "depth_file_path",
@@ -147,6 +158,8 @@ def make_transforms(frames: list[dict], cameras: list[dict], kind: str, aabb: np
     ``cameras``: intrinsics dict of each frame (same order; see ``geometry.camera_intrinsics``). The
     first frame's camera is written at the top level; when frames differ, each frame also carries
     its own ``fl_x, fl_y, cx, cy, w, h, k1, k2, p1, p2`` (nerfstudio's per-frame intrinsics).
+    ``split``: ``(train, test)`` file paths (:func:`holdout_split`), written as nerfstudio's
+    ``train_filenames`` / ``test_filenames``; None writes no lists (the loader's 1-in-8 rule).
     """
     first = cameras[0]
     out = {"camera_model": first["camera_model"]}
@@ -167,6 +180,8 @@ def make_transforms(frames: list[dict], cameras: list[dict], kind: str, aabb: np
     })
     if depth_scale is not None:
         out["depth_scale"] = float(depth_scale)
+    if split is not None:
+        out["train_filenames"], out["test_filenames"] = list(split[0]), list(split[1])
     out["frames"] = out_frames
     return out
 

@@ -37,6 +37,12 @@ def register(subparsers) -> None:
     p.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto", help="where SIFT runs")
     p.add_argument("--threads", type=int, default=0, help="CPU threads (default: all cores)")
     p.add_argument("--max-features", type=int, default=8192, help="SIFT features per image (default 8192)")
+    p.add_argument("--holdout", type=int, default=8, metavar="N",
+                   help="hold out every N-th image (sorted by name) for evaluation, as the scene's "
+                        "test_filenames (default 8; 0: none)")
+    p.add_argument("--train-on-all", action="store_true",
+                   help="list the held-out images for training too (the final model sees every photo; an "
+                        "evaluation on them is then not on unseen views)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing SCENE_DIR")
     p.add_argument("--keep-database", action="store_true", help="keep COLMAP's database.db in SCENE_DIR/colmap")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
@@ -49,7 +55,7 @@ def options_from_args(args: argparse.Namespace) -> CaptureOptions:
         max_size=args.max_size, frames=args.frames, matcher=args.matcher, camera_model=args.camera_model,
         camera_sharing=args.camera_sharing, kind=args.kind, device=args.device, num_threads=args.threads,
         max_features=args.max_features, overwrite=args.overwrite, keep_database=args.keep_database,
-        verbose=args.verbose,
+        verbose=args.verbose, holdout=args.holdout, train_on_all=args.train_on_all,
     )
 
 

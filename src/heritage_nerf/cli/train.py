@@ -12,8 +12,11 @@ def register(sub) -> None:
                        description="Train the hash-coded feature texture mesh on a scene directory.")
     p.add_argument("--data", required=True, help="scene directory (Blender, transforms.json or LLFF)")
     p.add_argument("--out", required=True, help="run directory to write (config, checkpoint, metrics)")
-    p.add_argument("--preset", default="fast", help="tiny | fast | quality (default: fast)")
-    p.add_argument("--downscale", type=int, default=1, help="downscale images by N at load time")
+    p.add_argument("--preset", default=None,
+                   help="tiny | fast | quality (default: fast on a CPU, quality on a CUDA GPU)")
+    p.add_argument("--downscale", type=int, default=None,
+                   help="downscale images by N at load time (default: chosen from the image size and the "
+                        "preset's texel budget, e.g. 1600 px photos train at 400 px with fast; printed)")
     p.add_argument("--minutes", type=float, help="wall-clock budget of the whole schedule")
     p.add_argument("--steps", type=int, help="optimiser steps of the whole schedule")
     p.add_argument("--device", default="auto", help="auto | cpu | cuda")
@@ -29,15 +32,20 @@ def run(args) -> int:
     from heritage_nerf.cli.progress import ProgressBar
     from heritage_nerf.training import PRESETS, RunError, train
 
-    if not args.resume and args.preset not in PRESETS:
+    if not args.resume and args.preset is not None and args.preset not in PRESETS:
         raise UsageError(f"unknown preset {args.preset!r}; choose one of {', '.join(PRESETS)}")
     if args.minutes is not None and args.minutes <= 0:
         raise UsageError("--minutes must be positive")
     if args.steps is not None and args.steps <= 0:
         raise UsageError("--steps must be positive")
+    if args.downscale is not None and args.downscale < 1:
+        raise UsageError("--downscale must be a whole number >= 1")
+    preset, downscale = args.preset or "fast", args.downscale or 1
+    if not args.resume and (args.preset is None or args.downscale is None):
+        preset, downscale = _auto(args)
     try:
-        result = train(args.data, args.out, preset=args.preset, minutes=args.minutes, steps=args.steps,
-                       downscale=args.downscale, device=args.device, resume=args.resume,
+        result = train(args.data, args.out, preset=preset, minutes=args.minutes, steps=args.steps,
+                       downscale=downscale, device=args.device, resume=args.resume,
                        sink=ProgressBar(), kind=args.kind)
     except RunError as e:
         raise UsageError(str(e))
@@ -50,3 +58,18 @@ def run(args) -> int:
           f"(scene kind {result.get('kind', '?')}, grid space {space.get('kind', '?')}, {space.get('res', '?')}^3)")
     print(f"evaluate with: hnerf eval --run {args.out}")
     return 0
+
+
+def _auto(args) -> tuple[str, int]:
+    """Preset and downscale from the scene and this machine (training/auto.py), said on stderr."""
+    from heritage_nerf.training.auto import Machine, choose_training, peek_scene
+
+    n, w, h = peek_scene(args.data)  # SceneError (exit 2) for a path that is no scene
+    try:
+        machine = Machine.detect(args.device)
+    except RuntimeError as e:
+        raise UsageError(str(e)) from None
+    c = choose_training(w, h, n, machine, preset=args.preset, downscale=args.downscale, minutes=args.minutes)
+    for ch in c.choices[:2]:
+        print(f"{ch.name} {ch.value}: {ch.why}", file=sys.stderr)
+    return c.preset, c.downscale

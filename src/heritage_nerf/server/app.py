@@ -66,7 +66,7 @@ def _reaper(p: Platform, stop: threading.Event) -> None:
 
 def create_app(cfg: ServerConfig) -> FastAPI:
     """The platform's HTTP app for ``cfg`` (creates the data dir and database if needed)."""
-    from heritage_nerf.server import routes_jobs, routes_projects
+    from heritage_nerf.server import routes_jobs, routes_projects, routes_results
 
     cfg.check()
     store = Store(cfg.data_dir, wal=cfg.queue_kind != "redis")
@@ -91,6 +91,8 @@ def create_app(cfg: ServerConfig) -> FastAPI:
     app.state.platform = platform
     app.include_router(routes_projects.router)
     app.include_router(routes_jobs.router)
+    app.include_router(routes_results.router)
+    add_error_handlers(app, cfg)
 
     @app.get("/api/health", tags=["platform"])
     def health():
@@ -125,6 +127,34 @@ def create_app(cfg: ServerConfig) -> FastAPI:
 
     app.add_middleware(Guard, token=cfg.token, max_request_bytes=cfg.limits.max_request_bytes)
     return app
+
+
+def add_error_handlers(app: FastAPI, cfg: ServerConfig) -> None:
+    """Every error a client sees is ``{"detail": "one readable sentence"}`` without server paths:
+    the routes' own messages are scrubbed, and a field that fails validation is named with the
+    rule it broke and the value sent (not pydantic's list of dicts)."""
+    from fastapi.exceptions import RequestValidationError
+    from fastapi.responses import JSONResponse
+    from starlette.exceptions import HTTPException as StarletteHTTPException
+
+    from heritage_nerf.server.scrub import scrub_paths
+
+    @app.exception_handler(StarletteHTTPException)
+    async def http_error(request, exc):
+        detail = exc.detail if isinstance(exc.detail, str) else str(exc.detail)
+        return JSONResponse({"detail": scrub_paths(detail, [cfg.data_dir])}, status_code=exc.status_code,
+                            headers=getattr(exc, "headers", None))
+
+    @app.exception_handler(RequestValidationError)
+    async def invalid(request, exc):
+        parts = []
+        for err in exc.errors():
+            loc = ".".join(str(x) for x in err.get("loc", ())[1:]) or "body"
+            got = err.get("input")
+            shown = "" if isinstance(got, (dict, list)) or got is None else f" (got {str(got)[:40]!r})"
+            parts.append(f"{loc}: {err.get('msg', 'invalid')}{shown}")
+        return JSONResponse({"detail": scrub_paths("; ".join(parts) or "invalid request", [cfg.data_dir])},
+                            status_code=422)
 
 
 def platform_of(request) -> Platform:

@@ -12,7 +12,8 @@ Two transports with one interface, chosen with the queue:
   machines without the latency of tailing files on a network filesystem.
 
 Events are dicts with ``type`` plus fields; the channel adds ``seq`` (1, 2, ... per job) and
-``time``. A frame travels with its ``preview`` event as PNG bytes.
+``time``. A frame travels with its ``preview`` event as PNG bytes. Events are strict JSON: a NaN or
+infinity (a loss before the first step) is written as ``null``.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ import time
 from pathlib import Path
 
 from heritage_nerf.files import write_atomic
+from heritage_nerf.server.scrub import clean
 
 HISTORY = 200
 """Events sent to a client when it connects."""
@@ -64,7 +66,7 @@ class FileChannel:
             event["frame"] = name
             for old in sorted((d / "frames").glob("frame-*.png"))[:-KEEP_FRAMES]:
                 old.unlink(missing_ok=True)
-        line = (json.dumps(event) + "\n").encode()
+        line = (json.dumps(clean(event), allow_nan=False) + "\n").encode()
         fd = os.open(self._events(job_id), os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
         try:
             os.write(fd, line)
@@ -165,7 +167,7 @@ class RedisChannel:
     def publish(self, job_id: str, event: dict, frame: bytes | None = None) -> dict:
         seq = int(self.r.incr(self._key(job_id, "seq")))
         event = {**event, "seq": seq, "time": time.time()}
-        fields = {"e": json.dumps(event)}
+        fields = {"e": json.dumps(clean(event), allow_nan=False)}
         if frame is not None:
             fields["f"] = frame
         key = self._key(job_id, "events")

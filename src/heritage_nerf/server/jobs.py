@@ -2,15 +2,17 @@
 
 A job is idempotent per id. :meth:`JobRunner.run` claims it (skipped when it is not queued: done,
 cancelled, or running under someone's live lease), renews the lease from a thread, and runs its
-stages in order -- ``process`` -> ``train`` -> ``bake`` -> ``render`` for a pipeline, one of them
-otherwise. A finished stage is recorded in the job's ``result``; a re-run after a crash skips it,
+stages in order -- ``process`` -> ``train`` -> ``bake`` -> ``evaluate`` -> ``render`` for a
+pipeline, one of them otherwise -- at the settings of the job's plan (server/plan.py), each
+stage's progress turned into fractions and ETAs by server/progress.py. A finished stage is recorded in the job's ``result``; a re-run after a crash skips it,
 and training continues from its checkpoint (``train(resume=True)``). Outputs go to
 ``DATA/jobs/<job id>/``.
 
-Stopping: the heartbeat thread sees a cancel request (or a lost lease); the worker's signal
-handler sets ``shutdown``. Training stops through its sink (a ``KeyboardInterrupt`` the trainer
+Stopping: the heartbeat thread sees a cancel or pause request (or a lost lease); the worker's
+signal handler sets ``shutdown``. Training stops through its sink (a ``KeyboardInterrupt`` the trainer
 catches: it saves a checkpoint and returns); the other stages stop at their next progress call.
-A cancelled job ends ``cancelled``; one stopped by a worker shutting down goes back to ``queued``.
+A cancelled job ends ``cancelled``, a paused one ``paused`` (resumed, it goes back to the queue
+and continues where it stopped); one stopped by a worker shutting down goes back to ``queued``.
 """
 
 from __future__ import annotations
@@ -26,14 +28,16 @@ from pathlib import Path
 
 from heritage_nerf.server import stages
 from heritage_nerf.server.channel import job_dir
+from heritage_nerf.server.progress import StageClock, finite, job_progress
+from heritage_nerf.server.scrub import scrub_paths
 from heritage_nerf.server.storage import Store, new_id
 
 log = logging.getLogger("heritage_nerf.server")
 
-PIPELINE = ("process", "train", "bake", "render")
-KINDS = ("pipeline", *PIPELINE)
-# Share of a pipeline's progress bar per stage (training dominates the wall time).
-WEIGHTS = {"process": 0.15, "train": 0.65, "bake": 0.1, "render": 0.1}
+PIPELINE = ("process", "train", "bake", "evaluate", "render")
+KINDS = ("pipeline", "process", "train", "bake", "render")
+PROGRESS_SECONDS = 0.5
+"""Least time between two progress writes to the database (and ``job_progress`` events)."""
 
 
 class JobStopped(Exception):
@@ -60,10 +64,16 @@ class JobContext:
         self.result = dict(job["result"] or {})
         self.result.setdefault("stages", {})
         self.device = runner.device if self.params.get("device", "auto") == "auto" else self.params["device"]
+        self.result.setdefault("seconds", {})
         self.cancel = threading.Event()
+        self.pause = threading.Event()
         self.lost = threading.Event()
         self.ended = threading.Event()  # the job's run is over: the heartbeat thread ends
-        self._base, self._weight, self._stage = 0.0, 1.0, ""
+        self.names: list[str] = []  # the job's stages, in order
+        self._stage = ""
+        self.clock: StageClock | None = None
+        self.detail: str | None = None
+        self.step = 0
         self._last_db = 0.0
 
     # -------------------------------------------------- stopping
@@ -72,6 +82,8 @@ class JobContext:
             return "lost"
         if self.cancel.is_set():
             return "cancel"
+        if self.pause.is_set():
+            return "pause"
         if self.runner.shutdown.is_set():
             return "shutdown"
         return None
@@ -87,24 +99,56 @@ class JobContext:
         if not self.lost.is_set():
             self.channel.publish(self.job["id"], event, frame)
 
-    def begin_stage(self, name: str, base: float, weight: float) -> None:
-        self._stage, self._base, self._weight = name, base, weight
-        self.publish({"type": "stage", "stage": name})
-        self.progress(0.0, force=True)
+    def begin_stage(self, name: str, phases: dict[str, float] | None = None) -> None:
+        """Stage ``name`` starts: its clock runs from now, with the plan's estimate of it and the
+        relative weights of its ``phases`` (in order)."""
+        self._stage = name
+        self.clock = StageClock(self.estimates().get(name), phases)
+        self.detail, self.step = None, 0
+        self.publish({"type": "stage", "stage": name, "estimate": finite(self.estimates().get(name))})
+        self.emit(force=True)
 
-    def progress(self, fraction: float, step: int = 0, eta: float | None = None, force: bool = False,
-                 detail: str | None = None) -> None:
-        """Progress within the current stage (``fraction`` 0..1): the job's overall progress is
-        written to the database and sent as a ``job_progress`` event at most twice a second."""
+    def estimates(self) -> dict:
+        """Planned seconds of the job's stages (the plan's, once it is made)."""
+        return dict((self.result.get("plan") or {}).get("estimates") or {})
+
+    def phase(self, name: str, done: int, total: int, step: int | None = None) -> None:
+        """Progress of a phased stage: ``done`` of ``total`` units of phase ``name``."""
+        self.check()
+        self.clock.phase(name, done, total)
+        self.detail = name
+        if step is not None:
+            self.step = int(step)
+        self.emit()
+
+    def training(self, fraction: float, eta: float | None, step: int, detail: str | None = None) -> None:
+        """Progress of training: its own fraction and ETA (the trainer's, by time with a budget)."""
+        self.clock.report(fraction, eta)
+        self.step, self.detail = int(step), detail
+        self.emit()
+
+    def snapshot(self) -> dict:
+        """The job's progress as ``GET /api/jobs/{id}`` and the ``job_progress`` events show it."""
+        current = self._stage if self._stage in self.names else None
+        job = job_progress(self.names, current, self.clock if current else None, self.result["seconds"],
+                           self.estimates())
+        c = self.clock if current else None
+        stage_eta = None if c is None else finite(c.remaining())
+        label = self._stage if self.detail is None else f"{self._stage}: {self.detail}"
+        return {"fraction": job["fraction"], "eta": job["eta"], "stage": label, "stage_name": self._stage,
+                "stage_fraction": 1.0 if c is None else round(c.fraction(), 4),
+                "stage_eta": None if stage_eta is None else round(stage_eta, 1),
+                "detail": self.detail, "step": self.step, "stages": job["stages"]}
+
+    def emit(self, force: bool = False) -> None:
+        """Write the progress to the database and send it as a ``job_progress`` event (at most
+        every :data:`PROGRESS_SECONDS`, unless ``force``)."""
         now = time.monotonic()
-        if force or now - self._last_db > 0.5:
+        if force or now - self._last_db > PROGRESS_SECONDS:
             self._last_db = now
-            overall = self._base + self._weight * max(0.0, min(1.0, fraction))
-            stage = self._stage if detail is None else f"{self._stage}: {detail}"
-            progress = {"fraction": round(overall, 4), "stage": stage, "step": int(step),
-                        "eta": None if eta is None or eta != eta else round(float(eta), 1)}
+            progress = self.snapshot()
             self.store.update_job(self.job["id"], self.lease, progress=progress)
-            self.publish({"type": "job_progress", **progress})  # the whole job's bar, every stage
+            self.publish({"type": "job_progress", **progress})
 
     def artifact(self, name: str, path: Path) -> None:
         rel = os.path.relpath(path, self.data_dir)
@@ -112,7 +156,14 @@ class JobContext:
 
     def stage_done(self, name: str, info: dict) -> None:
         self.result["stages"][name] = info
+        self.result["seconds"][name] = round(self.clock.elapsed(), 2) if self.clock else 0.0
         self.store.update_job(self.job["id"], self.lease, result=self.result)
+
+    def set_plan(self, plan: dict) -> None:
+        """Record (and publish) the job's plan: settings, their reasons, the stage estimates."""
+        self.result["plan"] = plan
+        self.store.update_job(self.job["id"], self.lease, result=self.result)
+        self.publish({"type": "plan", "plan": plan})
 
     def torch_device(self) -> str:
         """``cpu`` or ``cuda`` (for the library calls that take no ``auto``)."""
@@ -158,14 +209,14 @@ class JobRunner:
             self._stages(ctx)
             state = "done"
         except JobStopped as e:
-            state = {"cancel": "cancelled", "shutdown": "queued", "lost": None}[e.reason]
+            state = {"cancel": "cancelled", "pause": "paused", "shutdown": "queued", "lost": None}[e.reason]
         except KeyboardInterrupt:
             state = "queued"
             self.shutdown.set()
         except JobFailed as e:
-            error = str(e)
+            error = scrub_paths(str(e), [self.cfg.data_dir])
         except Exception as e:  # noqa: BLE001  (a library error: its message is the job's error)
-            error = stages.user_message(e)
+            error = stages.user_message(e, self.cfg.data_dir)
             log.error("job %s failed:\n%s", job_id, traceback.format_exc())
         finally:
             ctx.ended.set()
@@ -192,25 +243,26 @@ class JobRunner:
                 return
             if beat["cancel"]:
                 ctx.cancel.set()
+            if beat.get("pause"):
+                ctx.pause.set()
 
     def _stages(self, ctx: JobContext) -> None:
         kind = ctx.job["kind"]
-        names = PIPELINE if kind == "pipeline" else (kind,)
-        total = sum(WEIGHTS[n] for n in names)
-        base = 0.0
+        ctx.names = list(PIPELINE if kind == "pipeline" else (kind,))
         ctx.dir.mkdir(parents=True, exist_ok=True)
-        for name in names:
-            weight = WEIGHTS[name] / total
+        if "plan" not in ctx.result:
+            stages.make_plan(ctx)
+        for name in ctx.names:
             if name in ctx.result["stages"]:
-                base += weight
                 continue  # done before a restart
             ctx.check()
-            ctx.begin_stage(name, base, weight)
+            ctx.begin_stage(name, stages.PHASES.get(name))
             info = getattr(stages, f"run_{name}")(ctx)
             ctx.stage_done(name, info)
-            base += weight
         ctx._stage = "done"
-        ctx.progress(1.0, force=True, step=ctx.result["stages"].get("train", {}).get("step", 0))
+        ctx.detail = None
+        ctx.step = ctx.result["stages"].get("train", {}).get("step", 0)
+        ctx.emit(force=True)
 
 
 def remove_job_dir(data_dir: Path, job_id: str) -> None:

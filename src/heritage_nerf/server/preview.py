@@ -11,7 +11,15 @@ capped at one render, so a long quiet spell cannot buy a burst; over time the sh
 is at most ``1 - r`` and, with requests back to back, close to it. ``r = 1``: no previews until the
 client lowers it. The trainer calls the sink every ``log_every`` steps, so platform jobs log every
 few steps (``LOG_EVERY``) to give previews a fine enough grain. The achieved share, over a
-decaying 20-second window and over the whole run, is in every event.
+decaying 20-second window and over the whole run, is in every event; both are read at the
+moments training has paid for the last render (whole train + render cycles), so the figure shown
+is the share actually kept, not the peak right after a render.
+
+A request may name a **view** of the scene -- ``{"view": {"split": "train" | "test", "index": i}}``
+-- instead of (or beside) a free camera: the preview is then rendered from that photo's exact
+camera (its intrinsics, aspect and distortion, scaled to ``width``) and the ``preview`` event
+carries the PSNR of the render against the photo at that size (``psnr``; ``held_out`` says whether
+the view is one the model never trains on).
 """
 
 from __future__ import annotations
@@ -31,6 +39,7 @@ WINDOW_SECONDS = 20.0
 """Time constant of the exponentially decaying window the reported share is measured over."""
 OUTPUTS = ("rgb", "depth", "opacity")
 MODELS = ("continuous", "binary")
+SPLITS = ("train", "test")
 
 
 class PreviewError(ValueError):
@@ -64,26 +73,41 @@ def parse_request(msg: dict) -> dict:
     ratio = msg.get("ratio", DEFAULT_RATIO)
     if not isinstance(ratio, (int, float)) or not 0.0 < ratio <= 1.0:
         raise PreviewError("ratio: the share of time kept for training, a number in (0, 1] (default 0.8)")
+    view = p.get("view")
+    if view is not None:
+        if not (isinstance(view, dict) and view.get("split", "train") in SPLITS and isinstance(view.get("index"), int)
+                and not isinstance(view.get("index"), bool) and 0 <= view["index"] < 100_000):
+            raise PreviewError('preview.view: give {"split": "train" | "test", "index": a whole number >= 0}')
+        view = {"split": view.get("split", "train"), "index": int(view["index"])}
     m = np.asarray(c2w, np.float64).reshape(4, 4).T  # column-major -> row-major
     return {"c2w": m.tolist(), "fov_y": float(fov), "width": width, "height": height, "output": output,
-            "model": model, "ratio": float(ratio), "id": msg.get("id")}
+            "model": model, "ratio": float(ratio), "id": msg.get("id"), "view": view}
 
 
-def render_preview(trainer, req: dict) -> np.ndarray:
-    """``[H, W, 3]`` uint8 image of the trainer's live model for a parsed request."""
+def request_camera(req: dict):
+    """The free camera of a parsed request (pinhole, centred principal point)."""
     import torch
 
-    from heritage_nerf.models.views import Camera, render_view
+    from heritage_nerf.models.views import Camera
 
     w, h = req["width"], req["height"]
     fy = 0.5 * h / math.tan(math.radians(req["fov_y"]) / 2)
-    cam = Camera(torch.tensor(req["c2w"], dtype=torch.float32), torch.tensor([fy, fy, w / 2, h / 2]), w, h)
+    return Camera(torch.tensor(req["c2w"], dtype=torch.float32), torch.tensor([fy, fy, w / 2, h / 2]), w, h)
+
+
+def render_preview(trainer, req: dict, cam=None) -> tuple[np.ndarray, "torch.Tensor | None"]:  # noqa: F821
+    """``([H, W, 3]`` uint8 image, the float RGB or None) of the trainer's live model for a parsed
+    request, from ``cam`` (default: the request's free camera)."""
+    from heritage_nerf.models.views import render_view
+
+    cam = cam or request_camera(req)
     model = trainer.coarse if getattr(trainer, "coarse", None) is not None else trainer.model
     binary = req["model"] == "binary"
     out = render_view(model, cam, trainer.background, binary=binary, continuous=not binary)
     suffix = "_binary" if binary else ""
     if req["output"] == "rgb":
-        return to_uint8(out["rgb" + suffix].clamp(0, 1))
+        rgb = out["rgb" + suffix].clamp(0, 1)
+        return to_uint8(rgb), rgb
     if req["output"] == "opacity":
         img = out["acc" + suffix].clamp(0, 1)
     else:  # depth: near = bright, normalised over the covered pixels
@@ -91,7 +115,58 @@ def render_preview(trainer, req: dict) -> np.ndarray:
         sel = d[acc > 0.5]
         lo, hi = (float(sel.min()), float(sel.max())) if sel.numel() else (0.0, 1.0)
         img = torch.where(acc > 0.5, 1 - (d - lo) / max(hi - lo, 1e-6), torch.zeros_like(d)).clamp(0, 1)
-    return np.repeat(to_uint8(img)[..., None], 3, axis=2)
+    return np.repeat(to_uint8(img)[..., None], 3, axis=2), None
+
+
+class SceneViews:
+    """The cameras and photos a request's ``view`` names: the training views from the live trainer
+    (at its resolution), the held-out ones loaded from the scene once, on first use."""
+
+    def __init__(self, scene_dir=None, downscale: int = 1):
+        self.scene_dir, self.downscale = scene_dir, int(downscale)
+        self._test = None
+
+    def _held_out(self):
+        if self._test is None:
+            from heritage_nerf.data import SceneError, load_scene
+
+            try:
+                self._test = load_scene(self.scene_dir, "test", self.downscale) if self.scene_dir else False
+            except SceneError:
+                self._test = False
+        return self._test or None
+
+    def camera_and_photo(self, trainer, view: dict, width: int):
+        """``(camera at width px, photo [H, W, 3] at that size)``; PreviewError for no such view."""
+        import torch
+
+        from heritage_nerf.models.views import Camera
+
+        if view["split"] == "train":
+            n = trainer.images.shape[0]
+            i = view["index"]
+            if i >= n:
+                raise PreviewError(f"preview.view: the training views are 0..{n - 1}")
+            h0, w0 = trainer.images.shape[1:3]
+            cam = Camera(trainer.c2w[i].cpu(), trainer.intr[i].cpu(), w0, h0,
+                         None if trainer.dist is None else trainer.dist[i].cpu())
+            photo = trainer.images[i].float().cpu()
+        else:
+            test = self._held_out()
+            n = 0 if test is None else test.num_images
+            i = view["index"]
+            if i >= n:
+                raise PreviewError("preview.view: this scene has no held-out views" if n == 0 else
+                                   f"preview.view: the held-out views are 0..{n - 1}")
+            from heritage_nerf.models.views import scene_camera
+
+            cam = scene_camera(test, i)
+            photo = test.images[i].float()
+            h0, w0 = test.height, test.width
+        cam = cam.scaled(width / w0)
+        small = torch.nn.functional.interpolate(photo.permute(2, 0, 1)[None], size=(cam.height, cam.width),
+                                                mode="area")[0].permute(1, 2, 0)
+        return cam, small
 
 
 class LivePreview:
@@ -102,9 +177,10 @@ class LivePreview:
         publish: ``publish(event, frame_bytes)``.
     """
 
-    def __init__(self, take_request, publish):
+    def __init__(self, take_request, publish, scene=None, downscale: int = 1):
         self.take_request = take_request
         self.publish = publish
+        self.views = SceneViews(scene, downscale)
         self.trainer = None
         self.pending: dict | None = None
         self.ratio = DEFAULT_RATIO
@@ -114,6 +190,7 @@ class LivePreview:
         self.last_render = 0.0  # seconds the last preview took: the estimate of the next one
         self.credit = 0.0  # rendering seconds earned by training (negative: a debt to train off)
         self._last = None
+        self._shown = (0.0, 0.0)  # (window share, whole-run share) at the last paid-up moment
 
     def attach(self, trainer) -> None:
         self.trainer = trainer
@@ -145,9 +222,14 @@ class LivePreview:
         self.last_render = render_seconds
 
     def stats(self) -> dict:
-        tot = self.train_total + self.render_total
-        return {"render_share": round(self.share(), 4), "render_share_total": round(self.render_total / tot, 4)
-                if tot else 0.0, "ratio": self.ratio, "preview_frames": self.frames}
+        """The shares as of the last moment training had paid for every render (whole cycles)."""
+        return {"render_share": round(self._shown[0], 4), "render_share_total": round(self._shown[1], 4),
+                "ratio": self.ratio, "preview_frames": self.frames}
+
+    def _settle(self) -> None:
+        if self.credit >= 0.0:
+            tot = self.train_total + self.render_total
+            self._shown = (self.share(), self.render_total / tot if tot else 0.0)
 
     def tick(self, step: int) -> None:
         """Between two steps: account the training time since the last call, take a new request,
@@ -157,6 +239,7 @@ class LivePreview:
         now = time.monotonic()
         self._add(now - self._last, 0.0)
         self.earn(now - self._last)
+        self._settle()
         raw = self.take_request()
         if raw is not None:
             try:
@@ -167,13 +250,31 @@ class LivePreview:
         if self.may_render():
             req, self.pending = self.pending, None
             t0 = time.monotonic()
-            image = render_preview(self.trainer, req)
+            extra = {}
+            try:
+                cam, photo = (None, None) if req["view"] is None else self.views.camera_and_photo(
+                    self.trainer, req["view"], req["width"])
+            except PreviewError as e:
+                self.publish({"type": "error", "message": str(e)}, None)
+                self._last = time.monotonic()
+                return
+            image, rgb = render_preview(self.trainer, req, cam)
+            if photo is not None:
+                value = None if rgb is None else _psnr(rgb, photo)
+                extra = {"view": req["view"], "held_out": req["view"]["split"] == "test",
+                         "psnr": None if value is None else round(value, 3)}
             frame = png_bytes(image)
             dt = time.monotonic() - t0
             self._add(0.0, dt)
             self.spend(dt)
             self.frames += 1
-            self.publish({"type": "preview", "step": step, "width": req["width"], "height": req["height"],
+            self.publish({"type": "preview", "step": step, "width": int(image.shape[1]), "height": int(image.shape[0]),
                           "output": req["output"], "model": req["model"], "id": req["id"],
-                          "render_seconds": round(dt, 4), **self.stats()}, frame)
+                          "render_seconds": round(dt, 4), **extra, **self.stats()}, frame)
         self._last = time.monotonic()
+
+
+def _psnr(a, b) -> float | None:
+    """PSNR (dB) of two [H, W, 3] images in [0, 1]; None when identical (infinite)."""
+    mse = float(((a.float() - b.float()) ** 2).mean())
+    return None if mse <= 0 else -10.0 * math.log10(mse)

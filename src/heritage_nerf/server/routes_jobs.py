@@ -18,28 +18,44 @@ from heritage_nerf.server.routes_projects import project_or_404
 router = APIRouter(prefix="/api")
 
 # artifacts a client can download, and how (directories such as the scene or the run are internal)
-DOWNLOADS = ("capture_report", "metrics", "video")
+DOWNLOADS = ("capture_report", "metrics", "video", "evaluation")
 
 
 class JobCreate(BaseModel):
-    """A job on a project. ``pipeline`` = process -> train -> bake -> render."""
+    """A job on a project. ``pipeline`` = process -> train -> bake -> evaluate -> render.
+
+    Every setting left out is chosen from the data and the machine (server/plan.py), and the job's
+    ``result.plan`` says what was chosen and why; a setting given here is kept as given.
+    """
 
     kind: Literal["pipeline", "process", "train", "bake", "render"]
-    preset: str = Field("fast", description="training preset: tiny / fast / quality")
-    minutes: float | None = Field(None, gt=0, le=24 * 60, description="training wall-clock budget")
+    budget: float | None = Field(None, ge=1, le=24 * 60, allow_inf_nan=False,
+                                 description="target minutes for the whole job, about (default: from the number "
+                                             "of photos, 10 minutes for 10)")
+    preset: str | None = Field(None, description="training preset: tiny / fast / quality (default: fast on a "
+                                                 "CPU, quality on a GPU)")
+    minutes: float | None = Field(None, gt=0, le=24 * 60, allow_inf_nan=False,
+                                  description="training wall-clock minutes (default: what the budget leaves)")
     steps: int | None = Field(None, gt=0, le=10_000_000)
-    downscale: int = Field(1, ge=1, le=64)
+    downscale: int | None = Field(None, ge=1, le=64, description="training image downscale (default: the "
+                                                                 "preset's texel budget)")
     device: Literal["auto", "cpu", "cuda"] = "auto"
-    max_size: int = Field(1600, ge=32, le=8192, description="capture: longest image side")
-    max_features: int = Field(8192, ge=256, le=65536)
+    max_size: int | None = Field(None, ge=64, le=8192, description="capture: longest image side (default: "
+                                                                   "what fits the budget)")
+    max_features: int | None = Field(None, ge=256, le=65536, description="capture: SIFT features per photo")
     frames: int | None = Field(None, ge=3, le=10000, description="capture: video / RGB-D frames to keep")
+    holdout: int = Field(8, ge=0, le=100, description="capture: hold out every N-th photo for the evaluation "
+                                                      "(0: none; 1 is not allowed)")
+    train_on_all: bool = Field(False, description="train on the held-out photos too (the evaluation is then "
+                                                  "not on unseen views)")
     bake_views: int | None = Field(None, ge=0, le=1024, description="bake: extra views around an object "
                                    "(default: the baker's; fewer bake faster)")
     camera_path: dict | None = Field(None, description="render: a camera path saved by the viewer")
-    video_seconds: float = Field(2.0, gt=0, le=600)
-    video_fps: float = Field(12.0, gt=0, le=120)
+    video_seconds: float = Field(2.0, gt=0, le=600, allow_inf_nan=False)
+    video_fps: float = Field(12.0, gt=0, le=120, allow_inf_nan=False)
     video_size: int = Field(256, ge=16, le=4096)
-    checkpoint_minutes: float | None = Field(None, gt=0, le=1.0, description="at most 1 (the platform's promise)")
+    checkpoint_minutes: float | None = Field(None, gt=0, le=1.0, allow_inf_nan=False,
+                                             description="at most 1 (the platform's promise)")
 
 
 def public_job(pf, job: dict) -> dict:
@@ -102,8 +118,10 @@ def create_job(pid: str, body: JobCreate, request: Request):
 
     project_or_404(request, pid)
     pf = platform_of(request)
-    if body.preset not in PRESETS:
+    if body.preset is not None and body.preset not in PRESETS:
         raise HTTPException(422, f"unknown preset {body.preset!r}: use one of {', '.join(PRESETS)}")
+    if body.holdout == 1:
+        raise HTTPException(422, "holdout 1 would hold out every photo: give 0 (none) or N >= 2 (every N-th)")
     if body.camera_path is not None:
         from heritage_nerf.render.camera_path import CameraPathError, parse_camera_path
 
@@ -136,8 +154,40 @@ def cancel_job(jid: str, request: Request):
     job = job_or_404(request, jid)
     if job["state"] in ("done", "failed", "cancelled"):
         raise HTTPException(409, f"job {jid} is already {job['state']}: nothing to cancel")
+    if job["state"] == "paused":  # nothing runs: cancelled at once
+        pf = platform_of(request)
+        pf.store.resume_job(jid)
+        return public_job(pf, pf.store.request_cancel(jid))
     pf = platform_of(request)
     return public_job(pf, pf.store.request_cancel(jid))
+
+
+@router.post("/jobs/{jid}/pause", tags=["jobs"])
+def pause_job(jid: str, request: Request):
+    """Pause: a queued job at once, a running one within a heartbeat (training saves a checkpoint).
+    ``POST /api/jobs/{id}/resume`` continues it where it stopped."""
+    job = job_or_404(request, jid)
+    if job["state"] not in ("queued", "running"):
+        raise HTTPException(409, f"job {jid} is {job['state']}: only a queued or running job can be paused")
+    pf = platform_of(request)
+    return public_job(pf, pf.store.request_pause(jid))
+
+
+@router.post("/jobs/{jid}/resume", tags=["jobs"])
+def resume_job(jid: str, request: Request):
+    """Resume a paused, cancelled or failed job: back to the queue; its finished stages are kept and
+    training continues from its last checkpoint."""
+    from heritage_nerf.server.storage import RESUMABLE
+
+    job = job_or_404(request, jid)
+    pf = platform_of(request)
+    if job["state"] not in RESUMABLE:
+        raise HTTPException(409, f"job {jid} is {job['state']}: only a {', '.join(RESUMABLE)} job can be resumed")
+    resumed = pf.store.resume_job(jid)
+    if resumed is None:  # its state changed meanwhile
+        raise HTTPException(409, f"job {jid} is {pf.store.job(jid)['state']} now: nothing to resume")
+    pf.queue.enqueue(resumed)
+    return public_job(pf, resumed)
 
 
 @router.get("/artifacts/{aid}", tags=["jobs"])

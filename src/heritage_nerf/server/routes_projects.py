@@ -10,12 +10,14 @@ from __future__ import annotations
 import asyncio
 import shutil
 
-from fastapi import APIRouter, File, HTTPException, Request, UploadFile
+from fastapi import APIRouter, HTTPException, Request
+from python_multipart.exceptions import MultipartParseError
 from fastapi.responses import FileResponse, Response
 from pydantic import BaseModel, Field
 
 from heritage_nerf.server.app import platform_of
 from heritage_nerf.server.channel import job_dir
+from heritage_nerf.server.upload_stream import StreamedFiles
 from heritage_nerf.server.uploads import Staging, UploadError
 
 router = APIRouter(prefix="/api")
@@ -101,32 +103,48 @@ def public_upload(u: dict) -> dict:
     return {"id": u["id"], "kind": u["kind"], "name": u["name"], "bytes": u["bytes"], **u["info"]}
 
 
-@router.post("/projects/{pid}/uploads", tags=["uploads"])
-async def upload(pid: str, request: Request, files: list[UploadFile] | None = File(None)):
+UPLOAD_BODY = {"requestBody": {"required": True, "content": {"multipart/form-data": {"schema": {
+    "type": "object", "required": ["files"],
+    "properties": {"files": {"type": "array", "items": {"type": "string", "format": "binary"}}}}}}}}
+
+
+@router.post("/projects/{pid}/uploads", tags=["uploads"], openapi_extra=UPLOAD_BODY)
+async def upload(pid: str, request: Request):
     """Photos (many), one video, or a zip (of photos or of a posed scene with transforms.json), in
-    the multipart field ``files``. All are checked first; on any refusal nothing is stored."""
+    the multipart field ``files``. Each file is written as it arrives and refused past the per-file
+    limit while streaming; all are checked before any is kept; on any refusal nothing is stored."""
     project_or_404(request, pid)
     pf = platform_of(request)
-    if not files:
-        raise HTTPException(422, "no files in the upload: send them in the multipart field 'files'")
-
-    def work():
-        staging = Staging(pf.cfg.data_dir / "projects" / pid / "uploads", pf.cfg.limits)
-        try:
-            for f in files:
-                f.file.seek(0)
-                staging.add(f.file, f.filename)
-            return staging.commit(pf.store, pid, pf.cfg.data_dir)
-        finally:
-            staging.cleanup()
-
+    staging = Staging(pf.cfg.data_dir / "projects" / pid / "uploads", pf.cfg.limits)
     try:
-        rows = await asyncio.to_thread(work)  # decoding photos and videos blocks: off the event loop
-    except UploadError as e:
-        raise HTTPException(e.status, e.message) from None
+        try:
+            stream = StreamedFiles(request.headers.get("content-type", ""), staging.dir,
+                                   pf.cfg.limits.max_file_bytes, pf.cfg.limits.max_files)
+        except UploadError as e:
+            raise HTTPException(e.status, e.message) from None
+        try:
+            async for chunk in request.stream():
+                stream.write(chunk)  # past a refusal the rest of the body is only read, not kept
+            received = stream.finish()
+        except UploadError as e:
+            raise HTTPException(e.status, e.message) from None
+        except MultipartParseError:
+            raise HTTPException(422, "the multipart body is malformed: send the files as multipart/form-data "
+                                     "in the field 'files'") from None
+        finally:
+            stream.close()
+
+        def work():
+            for path, label, n in received:
+                staging.add_received(path, label, n)
+            return staging.commit(pf.store, pid, pf.cfg.data_dir)
+
+        try:
+            rows = await asyncio.to_thread(work)  # decoding photos and videos blocks: off the event loop
+        except UploadError as e:
+            raise HTTPException(e.status, e.message) from None
     finally:
-        for f in files:
-            await f.close()
+        staging.cleanup()
     return {"files": [public_upload(u) for u in rows]}
 
 

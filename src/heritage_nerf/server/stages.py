@@ -1,9 +1,15 @@
-"""The four job stages, each a call into the library's public API with the job's folders.
+"""The job stages, each a call into the library's public API with the job's folders.
 
 Each ``run_<stage>(ctx)`` reads its input from the stage before it in the same job (a pipeline) or
 from the job's parameters (a lone job: paths the server resolved from the project's artifacts when
 the job was created, relative to the data dir), writes under ``ctx.dir``, registers its artifacts
-and returns what the job's ``result`` records for it.
+and returns what the job's ``result`` records for it. Every stage reports its progress in phases
+(``ctx.phase``) or, training, as the trainer's own fraction and ETA (``ctx.training``).
+
+The settings a stage runs with come from the job's plan (server/plan.py): :func:`make_plan` makes
+it when the job starts (the capture's settings and a first split of the budget), and
+:func:`replan_training` fixes the training's once the capture has measured its time and the
+scene is known.
 """
 
 from __future__ import annotations
@@ -16,19 +22,29 @@ from pathlib import Path
 
 import numpy as np
 
+from heritage_nerf.server import plan as planning
+from heritage_nerf.server.evaluate import run_evaluate  # noqa: F401  (a stage: ``run_evaluate``)
+from heritage_nerf.server.scrub import scrub_paths
+
 SCENE_REPORT = "capture_report.json"
+VIEWS_FILE = "views.json"
+BAKE_PHASES = {"visibility": 0.75, "textures": 0.2, "write": 0.05}
+"""The bake's phases and their shares of its time (the bake reports the first two)."""
+PHASES = {"bake": BAKE_PHASES, "evaluate": {"views": 1.0}, "render": {"frames": 1.0}}
+"""Phases of the stages whose weights do not depend on the plan (the capture's do: see the plan)."""
 
 
-def user_message(e: Exception) -> str:
-    """A library error as the one line (plus advice) a user reads."""
+def user_message(e: Exception, data_dir: Path | None = None) -> str:
+    """A library error as the one line (plus advice) a user reads, without server paths."""
     text = str(e).strip() or type(e).__name__
     known = ("CaptureError", "SceneError", "RunError", "BakeError", "AssetError", "VideoError", "CameraPathError")
-    return text if type(e).__name__ in known else f"{type(e).__name__}: {text}"
+    text = text if type(e).__name__ in known else f"{type(e).__name__}: {text}"
+    return scrub_paths(text, [data_dir] if data_dir else [])
 
 
 def _input(ctx, stage: str, key: str) -> Path:
     done = ctx.result["stages"].get(stage)
-    rel = done[key] if done else ctx.params.get("inputs", {}).get(key)
+    rel = done.get(key) if done else ctx.params.get("inputs", {}).get(key)
     if not rel:
         from heritage_nerf.server.jobs import JobFailed
 
@@ -40,10 +56,127 @@ def _rel(ctx, p: Path) -> str:
     return str(p.relative_to(ctx.data_dir))
 
 
+def _machine(ctx):
+    from heritage_nerf.training.auto import Machine
+
+    return Machine.detect(ctx.torch_device())
+
+
+# ---------------------------------------------------------------------------------- plan
+def make_plan(ctx) -> None:
+    """The job's first plan: budget, capture settings, a split of the budget over the stages."""
+    p, machine = ctx.params, _machine(ctx)
+    plan: dict = {"choices": [], "estimates": {}, "device": machine.device, "cpus": machine.cpus}
+    uploads = [ctx.store.upload(u) for u in p.get("inputs", {}).get("uploads", [])]
+    uploads = [u for u in uploads if u is not None]
+    photos = [(int(u["info"].get("width", 0)), int(u["info"].get("height", 0))) for u in uploads if u["kind"] == "image"]
+    n = len(photos) or sum(int(u["info"].get("images", 0)) for u in uploads if u["kind"] == "scene") or \
+        int(p.get("frames") or 100)
+    if "budget" in p:
+        budget = float(p["budget"])
+        plan["choices"].append(planning.Choice("budget", budget, "as given", True))
+    else:
+        budget, why = planning.default_budget(n)
+        plan["choices"].append(planning.Choice("budget", budget, why))
+    plan["budget_minutes"] = budget
+    if "process" in ctx.names:
+        if photos:
+            capture, est, choices = planning.plan_capture(photos, 60 * budget, machine, max_size=p.get("max_size"),
+                                                          max_features=p.get("max_features"), preset=p.get("preset"))
+            plan["phases"] = {"process": _capture_phases(len(photos), photos, capture, machine)}
+        else:  # a video, RGB-D frames or a posed scene: the capture's own defaults
+            capture = {"max_size": p.get("max_size", 1600), "max_features": p.get("max_features", 8192),
+                       "matcher": None}
+            est, choices = (5.0 if any(u["kind"] == "scene" for u in uploads) else None), []
+        plan["capture"] = capture
+        plan["choices"] += choices
+        plan["estimates"]["process"] = est
+    if "train" in ctx.names:
+        spent = plan["estimates"].get("process") or 0.0
+        t = p.get("minutes") or (None if p.get("steps") else max(
+            planning.MIN_TRAIN_MINUTES, (60 * budget - spent) / 60 / (1 + planning.BAKE_SHARE) * 0.85))
+        plan["estimates"]["train"] = None if t is None else 60.0 * t
+        plan["train_minutes"] = t
+    rest = planning.after_training_seconds(plan["estimates"].get("train") or 0.0, max(1, n // 8), 400, 300,
+                                           _frames(p), int(p.get("video_size", 256)), machine)
+    for name in ("bake", "evaluate", "render"):
+        if name in ctx.names:
+            known = name != "bake" or plan["estimates"].get("train") is not None
+            plan["estimates"][name] = rest[name] if known else None
+    ctx.set_plan(_plan_json(plan))
+
+
+def _capture_phases(n: int, photos, capture: dict, machine) -> dict:
+    """Relative seconds of the capture's phases for the plan (images, features, matching, ...)."""
+    w, h = max(p[0] for p in photos), max(p[1] for p in photos)
+    r, speed = planning.RATES, planning._speed(machine)
+    scale = min(1.0, capture["max_size"] / max(w, h))
+    mpix = w * h * scale * scale / 1e6
+    pairs = n * (n - 1) / 2 if capture["matcher"] == "exhaustive" else n * planning.SEQUENTIAL_PAIRS_PER_IMAGE
+    per_pair = r["match_per_pair"] + r["match_per_pair_per_mfeat2"] * (capture["max_features"] / 1000) ** 2
+    return {"images": n * r["load_per_image"], "writing": 0.1 * n, "features": n * r["features_per_mpix"] * mpix * speed,
+            "matching": pairs * per_pair * speed, "mapping": n * r["mapping_per_image"] * speed, "depth": 0.05 * n}
+
+
+def _frames(p: dict) -> int:
+    return 0 if p.get("camera_path") else int(round(float(p.get("video_seconds", 2.0)) * float(p.get("video_fps", 12))))
+
+
+def _plan_json(plan: dict) -> dict:
+    out = dict(plan)
+    out["choices"] = [c if isinstance(c, dict) else planning.choices_json([c])[0] for c in plan["choices"]]
+    return json.loads(json.dumps(out, default=str))
+
+
+def replan_training(ctx, scene: Path) -> dict:
+    """Training settings for the captured ``scene``: what the budget leaves after the stages so
+    far (their measured seconds), through the training rule (training/auto.py)."""
+    from heritage_nerf.training.auto import peek_scene
+
+    p, plan = ctx.params, dict(ctx.result.get("plan") or {})
+    machine = _machine(ctx)
+    n_all, w, h = peek_scene(scene)
+    n_train, n_test = split_counts(scene, n_all)
+    budget = float(plan.get("budget_minutes") or planning.default_budget(n_all)[0])
+    spent = sum(ctx.result["seconds"].values()) + (ctx.clock.elapsed() if ctx.clock else 0.0)
+    settings, est, choices = planning.plan_training(
+        n_train, n_test, w, h, 60 * budget - spent, machine, frames=_frames(p), video_size=int(p.get("video_size", 256)),
+        preset=p.get("preset"), downscale=p.get("downscale"), minutes=p.get("minutes"), steps=p.get("steps"))
+    names = {c.name for c in choices}
+    plan["choices"] = [c for c in plan.get("choices", []) if c["name"] not in names] + planning.choices_json(choices)
+    plan["training"] = settings
+    plan["train_minutes"] = settings["minutes"]
+    plan["views"] = {"train": n_train, "held_out": n_test}
+    plan["estimates"] = {**plan.get("estimates", {}),
+                         "train": None if settings["minutes"] is None else 60.0 * settings["minutes"],
+                         **{k: v for k, v in est.items() if k in ctx.names}}
+    ctx.set_plan(_plan_json(plan))
+    return settings
+
+
+def scene_labels(store, pid: str) -> dict[str, str]:
+    """``{scene image name: the photo's name as uploaded}`` of the project's latest scene."""
+    art = store.latest_artifact(pid, "scene")
+    job = store.job(art["job_id"]) if art else None
+    return dict(((job or {}).get("result") or {}).get("stages", {}).get("process", {}).get("labels") or {})
+
+
+def split_counts(scene: Path, n_all: int) -> tuple[int, int]:
+    """``(training, held-out)`` image counts of a scene: its lists, else the loader's 1-in-8 rule."""
+    t = scene / "transforms.json"
+    if t.is_file():
+        d = json.loads(t.read_text())
+        if d.get("test_filenames") is not None and d.get("train_filenames") is not None:
+            return len(d["train_filenames"]), len(d["test_filenames"])
+    test = (n_all + 7) // 8
+    return n_all - test, test
+
+
 # ---------------------------------------------------------------------------------- process
 def run_process(ctx) -> dict:
     """Uploads -> posed scene (``scene/``): a posed scene zip is taken as it is, an RGB-D zip goes
-    to :func:`process_rgbd`, one video to :func:`process_video`, photos to :func:`process_images`."""
+    to :func:`process_rgbd`, one video to :func:`process_video`, photos to :func:`process_images`;
+    1 in 8 images is held out for the evaluation unless the job says otherwise."""
     from heritage_nerf.capture import CaptureOptions, process_images, process_rgbd, process_video
     from heritage_nerf.server.jobs import JobFailed
 
@@ -58,14 +191,21 @@ def run_process(ctx) -> dict:
     scenes = [u for u in uploads if u["kind"] == "scene"]
     rgbd = [u for u in uploads if u["kind"] == "rgbd"]
     videos = [u for u in uploads if u["kind"] == "video"]
+    cap = (ctx.result.get("plan") or {}).get("capture") or {}
+    p = ctx.params
+    weights = ((ctx.result.get("plan") or {}).get("phases") or {}).get("process")
+    if weights and ctx.clock is not None and not ctx.clock.phases:
+        ctx.clock.phases, ctx.clock.order = dict(weights), list(weights)
 
     def progress(step: str, done: int, total: int) -> None:
-        ctx.check()
-        ctx.progress(done / max(1, total), detail=step)
+        ctx.phase(step, done, total)
 
-    opts = CaptureOptions(max_size=int(ctx.params.get("max_size", 1600)),
-                          max_features=int(ctx.params.get("max_features", 8192)), frames=ctx.params.get("frames"),
+    opts = CaptureOptions(max_size=int(cap.get("max_size") or p.get("max_size", 1600)),
+                          max_features=int(cap.get("max_features") or p.get("max_features", 8192)),
+                          matcher=cap.get("matcher"), frames=p.get("frames"),
+                          holdout=int(p.get("holdout", 8)), train_on_all=bool(p.get("train_on_all", False)),
                           device="cuda" if ctx.device.startswith("cuda") else "auto")
+    labels: dict[str, str] = {}  # scene image name -> the photo's name as uploaded
     if scenes:  # already posed: copy it (a copy, so the upload stays as it was)
         tmp = ctx.dir / ".scene.tmp"
         shutil.rmtree(tmp, ignore_errors=True)
@@ -73,6 +213,7 @@ def run_process(ctx) -> dict:
         report = {"source": "scene", "images_in": len(list(tmp.rglob("*.png")) + list(tmp.rglob("*.jp*g"))),
                   "ok": True, "advice": []}
         (tmp / SCENE_REPORT).write_text(json.dumps(report, indent=2))
+        ctx.phase("copy", 1, 1)
         tmp.rename(out)
     elif rgbd:
         process_rgbd(ctx.path(rgbd[-1]["path"]), out, opts, progress)
@@ -83,25 +224,29 @@ def run_process(ctx) -> dict:
     else:
         images = work / "images"
         images.mkdir(parents=True)
-        for u in uploads:
-            if u["kind"] == "image":
-                src = ctx.path(u["path"])
-                try:
-                    (images / src.name).hardlink_to(src)
-                except OSError:
-                    shutil.copy2(src, images / src.name)
+        # named in the order of the user's file names (a camera numbers its photos in the order
+        # taken): the held-out 1 in 8 and "the first training photo" follow that order
+        photos = sorted((u for u in uploads if u["kind"] == "image"), key=lambda u: (u["name"], u["id"]))
+        for rank, u in enumerate(photos):
+            src = ctx.path(u["path"])
+            stem = f"{rank:04d}-{u['id']}"
+            labels[stem] = u["name"]
+            try:
+                (images / f"{stem}{src.suffix}").hardlink_to(src)
+            except OSError:
+                shutil.copy2(src, images / f"{stem}{src.suffix}")
         process_images(images, out, opts, progress)
     shutil.rmtree(work, ignore_errors=True)
     if (out / SCENE_REPORT).is_file():
         ctx.artifact("capture_report", out / SCENE_REPORT)
     ctx.artifact("scene", out)
-    return {"scene": _rel(ctx, out)}
+    return {"scene": _rel(ctx, out), "labels": labels}
 
 
 # ---------------------------------------------------------------------------------- train
 def run_train(ctx) -> dict:
-    """Scene -> training run (``run/``), checkpointing every ``cfg.checkpoint_minutes``; resumes
-    from the checkpoint a crashed or stopped attempt left."""
+    """Scene -> training run (``run/``) at the plan's settings, checkpointing every
+    ``cfg.checkpoint_minutes``; resumes from the checkpoint a stopped or crashed attempt left."""
     from heritage_nerf.server.preview import LOG_EVERY, LivePreview
     from heritage_nerf.training import RunError, train
     from heritage_nerf.training import events as ev
@@ -109,26 +254,33 @@ def run_train(ctx) -> dict:
     scene = _input(ctx, "process", "scene")
     run = ctx.dir / "run"
     p = ctx.params
-    live = LivePreview(lambda: ctx.channel.take_preview_request(ctx.job["id"]), ctx.publish)
-    state = {"stop_sent": False, "published": 0.0}
+    resuming = (run / "config.json").exists()
+    settings = (ctx.result.get("plan") or {}).get("training")
+    if settings is None or not resuming:
+        settings = replan_training(ctx, scene)
+    live = LivePreview(lambda: ctx.channel.take_preview_request(ctx.job["id"]), ctx.publish, scene=scene,
+                       downscale=settings["downscale"])
+    state = {"stop_sent": False, "published": 0.0, "stage": ""}
+    stage_names = {0: "carving", 1: "continuous opacity", 2: "continuous + binary", 3: "binary, fine-tuning"}
 
     def sink(e) -> None:
         if isinstance(e, ev.Progress):
             live.tick(e.step)
-            ctx.progress(e.fraction, e.step, e.eta)
+            eta = None if e.eta is None or not math.isfinite(e.eta) else e.eta
+            ctx.training(e.fraction, eta, e.step, stage_names.get(e.stage, str(e.stage)))
             now = time.monotonic()
             if now - state["published"] >= 0.2 or e.fraction >= 1.0:
                 state["published"] = now
                 ctx.publish({"type": "progress", "step": e.step, "total_steps": e.total_steps, "stage": e.stage,
-                             "fraction": e.fraction, "elapsed": e.elapsed,
-                             "eta": None if math.isnan(e.eta) else e.eta, "loss": e.loss, "psnr": e.psnr,
-                             **live.stats()})
+                             "fraction": e.fraction, "elapsed": e.elapsed, "eta": eta, "loss": e.loss,
+                             "psnr": e.psnr, "budget_seconds": None if not settings.get("minutes") else
+                             60.0 * settings["minutes"], **live.stats()})
             if ctx.stop_reason() and not state["stop_sent"]:
                 state["stop_sent"] = True
                 raise KeyboardInterrupt  # the trainer saves a checkpoint and returns
         elif isinstance(e, ev.Started):
             ctx.publish({"type": "started", "step": e.step, "total_steps": e.total_steps, "device": e.device,
-                         "resumed": e.step > 0})
+                         "resumed": e.step > 0, "budget_seconds": e.budget_seconds})
         elif isinstance(e, ev.StageChanged):
             ctx.publish({"type": "train_stage", "stage": e.stage, "step": e.step, "description": e.description})
         elif isinstance(e, ev.CheckpointSaved):
@@ -140,16 +292,16 @@ def run_train(ctx) -> dict:
                  "log_every": LOG_EVERY}
     kw = dict(sink=sink, device=ctx.device, on_trainer=live.attach)
     summary = None
-    if (run / "config.json").exists():
+    if resuming:
         try:
             summary = train(scene, run, resume=True, **kw)
         except RunError:  # a run dir without a checkpoint: the crash came before the first save
             shutil.rmtree(run)
     if summary is None:
-        summary = train(scene, run, preset=p.get("preset", "fast"), minutes=p.get("minutes"),
-                        steps=p.get("steps"), downscale=int(p.get("downscale", 1)), overrides=overrides, **kw)
+        summary = train(scene, run, preset=settings["preset"], minutes=settings["minutes"], steps=p.get("steps"),
+                        downscale=int(settings["downscale"]), overrides=overrides, **kw)
     if summary.get("interrupted"):
-        ctx.check()  # cancel / shutdown: JobStopped
+        ctx.check()  # cancel / pause / shutdown: JobStopped
         from heritage_nerf.server.jobs import JobStopped
 
         raise JobStopped("shutdown")  # stopped from outside (a signal): run it again later
@@ -157,24 +309,35 @@ def run_train(ctx) -> dict:
         ctx.artifact("metrics", run / "metrics.jsonl")
     ctx.artifact("run", run)
     return {"run": _rel(ctx, run), "scene": _rel(ctx, scene), "step": int(summary["step"]),
-            "elapsed": float(summary["elapsed"]), "previews": live.stats()}
+            "elapsed": float(summary["elapsed"]), "previews": live.stats(), "downscale": int(settings["downscale"]),
+            "preset": settings["preset"]}
 
 
 # ---------------------------------------------------------------------------------- bake
 def run_bake(ctx) -> dict:
-    """Run -> browser asset (``asset/``)."""
+    """Run -> browser asset (``asset/``), with the scene's cameras as ``views.json`` beside it
+    (the viewer opens at the first training camera and lists the others)."""
     from heritage_nerf.bake import bake_run
+    from heritage_nerf.capture.views import write_views
+    from heritage_nerf.training import read_run
 
     run = _input(ctx, "train", "run")
     out = ctx.dir / "asset"
 
     def progress(phase: str, done: int, total: int) -> None:
-        ctx.check()
-        ctx.progress(done / max(1, total), detail=phase)
+        ctx.phase(phase, done, total)
 
     views = ctx.params.get("bake_views")
     report = bake_run(run, out, progress=progress, device=ctx.device, force=True,
                       **({} if views is None else {"extra_views": int(views)}))
+    ctx.phase("write", 0, 1)
+    info = read_run(run)
+    labels = scene_labels(ctx.store, ctx.job["project_id"])
+    try:
+        write_views(out, info.data, info.downscale, kind=info.kind, labels=labels)
+    except (OSError, ValueError) as e:  # the asset works without: the viewer frames it instead
+        ctx.publish({"type": "warning", "message": f"no views.json for the viewer: {scrub_paths(str(e))}"})
+    ctx.phase("write", 1, 1)
     ctx.artifact("asset", out)
     return {"asset": _rel(ctx, out), "bytes": int(sum(report.bytes.values())), "pages": report.pages}
 
@@ -187,7 +350,7 @@ def default_path(scene_dir: Path, asset_dir: Path, seconds: float, fps: float, s
     from heritage_nerf.render.camera_path import orbit_path
 
     centre = np.asarray(read_manifest(asset_dir)["cube"]["centre"], np.float64)
-    scene = load_scene(scene_dir, "train", 1)
+    scene = load_scene(scene_dir, "train", 8)  # the cameras only: the smallest images will do
     pos = scene.c2w[:, :3, 3].double().numpy() - centre
     up = np.array([0.0, 0.0, 1.0])
     elevation = float(np.median(pos @ up))
@@ -213,8 +376,7 @@ def run_render(ctx) -> dict:
     out = ctx.dir / "video.mp4"
 
     def progress(done: int, total: int) -> None:
-        ctx.check()
-        ctx.progress(done / max(1, total), step=done)
+        ctx.phase("frames", done, total, step=done)
 
     given = isinstance(path, dict) and path.get("width")
     info = render_path_video(asset, path, out, width=None if given else size, height=None if given else size,

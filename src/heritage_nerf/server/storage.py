@@ -42,10 +42,17 @@ MIGRATIONS: list[str] = [
         body TEXT NOT NULL, created REAL NOT NULL, updated REAL NOT NULL);
     CREATE TABLE workers (id TEXT PRIMARY KEY, info TEXT NOT NULL, seen REAL NOT NULL);
     """,
+    # 2: pause (a running job's worker stops it with a checkpoint; state 'paused' until resumed)
+    """
+    ALTER TABLE jobs ADD COLUMN pause INTEGER NOT NULL DEFAULT 0;
+    """,
 ]
 SCHEMA_VERSION = len(MIGRATIONS)
 
-JOB_STATES = ("queued", "running", "done", "failed", "cancelled")
+JOB_STATES = ("queued", "running", "paused", "done", "failed", "cancelled")
+RESUMABLE = ("paused", "cancelled", "failed")
+"""States a job can be resumed (re-queued) from: its finished stages are kept, training continues
+from its checkpoint."""
 _JSON_COLS = {"meta", "info", "params", "progress", "result", "body"}
 
 
@@ -203,14 +210,15 @@ class Store:
         return self.job(jid) if n else None
 
     def heartbeat(self, jid: str, lease: str) -> dict | None:
-        """Renew the lease; returns ``{"cancel": bool}``, or None when the lease is lost (the job
-        was re-queued or finished elsewhere): the holder must stop without writing more."""
+        """Renew the lease; returns ``{"cancel": bool, "pause": bool}``, or None when the lease is
+        lost (the job was re-queued or finished elsewhere): the holder must stop without writing more."""
         with self.tx() as c:
             n = c.execute("UPDATE jobs SET heartbeat = ? WHERE id = ? AND lease = ? AND state = 'running'",
                           (time.time(), jid, lease)).rowcount
             if not n:
                 return None
-            return {"cancel": bool(c.execute("SELECT cancel FROM jobs WHERE id = ?", (jid,)).fetchone()["cancel"])}
+            row = c.execute("SELECT cancel, pause FROM jobs WHERE id = ?", (jid,)).fetchone()
+            return {"cancel": bool(row["cancel"]), "pause": bool(row["pause"])}
 
     def update_job(self, jid: str, lease: str, **fields) -> bool:
         """Set ``progress`` / ``result`` (dicts) while holding the lease; False if it was lost."""
@@ -221,10 +229,10 @@ class Store:
                              (*vals, jid, lease)).rowcount > 0
 
     def finish_job(self, jid: str, lease: str, state: str, error: str | None = None) -> bool:
-        """End the lease with ``state`` done / failed / cancelled, or back to queued (a worker that
-        shuts down mid-job hands it back)."""
+        """End the lease with ``state`` done / failed / cancelled / paused, or back to queued (a
+        worker that shuts down mid-job hands it back)."""
         assert state in JOB_STATES and state != "running"
-        finished = None if state == "queued" else time.time()
+        finished = None if state in ("queued", "paused") else time.time()
         with self.tx() as c:
             return c.execute("UPDATE jobs SET state = ?, error = ?, lease = NULL, finished = ? "
                              "WHERE id = ? AND lease = ? AND state = 'running'",
@@ -237,6 +245,22 @@ class Store:
                       (time.time(), jid))
             c.execute("UPDATE jobs SET cancel = 1 WHERE id = ? AND state = 'running'", (jid,))
         return self.job(jid)
+
+    def request_pause(self, jid: str) -> dict | None:
+        """A queued job is paused at once; a running one is flagged (its worker stops it, training
+        with a checkpoint)."""
+        with self.tx() as c:
+            c.execute("UPDATE jobs SET state = 'paused' WHERE id = ? AND state = 'queued'", (jid,))
+            c.execute("UPDATE jobs SET pause = 1 WHERE id = ? AND state = 'running'", (jid,))
+        return self.job(jid)
+
+    def resume_job(self, jid: str) -> dict | None:
+        """A paused, cancelled or failed job goes back to the queue (flags cleared); None when it
+        is in no such state. The caller enqueues it."""
+        with self.tx() as c:
+            n = c.execute(f"UPDATE jobs SET state = 'queued', cancel = 0, pause = 0, error = NULL, finished = NULL "
+                          f"WHERE id = ? AND state IN ({','.join('?' * len(RESUMABLE))})", (jid, *RESUMABLE)).rowcount
+        return self.job(jid) if n else None
 
     def requeue_stale(self, lease_seconds: float) -> list[dict]:
         """Running jobs whose heartbeat is older than ``lease_seconds`` go back to queued (their

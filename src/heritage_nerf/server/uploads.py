@@ -167,6 +167,14 @@ class Staging:
         n = save_stream(fileobj, tmp, self.limits, label)
         self.add_file(tmp, label, n)
 
+    def add_received(self, tmp: Path, label: str, n: int) -> None:
+        """A file already written into the staging folder (streamed from the request)."""
+        if n == 0:
+            raise UploadError(422, f"{label} is empty: send the photo, video or zip itself")
+        with open(tmp, "rb+") as f:
+            os.fsync(f.fileno())
+        self.add_file(tmp, label, n)
+
     def add_file(self, tmp: Path, label: str, n: int) -> None:
         if (info := check_image(tmp, self.limits, label)) is not None:
             self._keep(tmp, "image", label, n, info, IMAGE_EXT[info["format"]])

@@ -34,7 +34,8 @@ export function CaptureReport({ url, pid, scene }: { url: string; pid: string; s
               <p>Not placed ({data.unregistered.length}): these photos share too little with the others.</p>
               <ul className="gallery" aria-label="Photos the capture could not place">
                 {data.unregistered.map((name) => (
-                  <li key={name}><img src={thumbnailUrl(pid, name.replace(/\.[^.]*$/, ''), 96)} alt={name} title={name} /></li>
+                  // scene images are named "<rank>-<upload id>.<ext>" (the rank keeps the photos' order)
+                  <li key={name}><img src={thumbnailUrl(pid, name.replace(/\.[^.]*$/, '').replace(/^\d{4}-/, ''), 96)} alt={name} title={name} /></li>
                 ))}
               </ul>
             </>

@@ -27,26 +27,88 @@ export interface Project extends Meta {
   asset?: boolean;
 }
 
+/** One stage of a job as its progress lists it: done (seconds), running (seconds so far, ETA) or
+ *  pending (the plan's estimate). */
+export interface StageRow {
+  name: string;
+  state: 'done' | 'running' | 'pending';
+  seconds?: number;
+  eta?: number | null;
+  estimate?: number | null;
+}
+
 export interface JobProgress {
   fraction?: number;
-  stage?: string;
-  step?: number;
   eta?: number | null;
-  detail?: string;
+  stage?: string;
+  stage_name?: string;
+  stage_fraction?: number;
+  stage_eta?: number | null;
+  detail?: string | null;
+  step?: number;
+  stages?: StageRow[];
 }
+
+/** A setting of the job's plan, with the reason it was chosen (or "as given"). */
+export interface Choice {
+  name: string;
+  value: unknown;
+  why: string;
+  given: boolean;
+}
+
+export interface Plan {
+  budget_minutes?: number;
+  choices?: Choice[];
+  estimates?: Record<string, number | null>;
+  training?: { preset: string; downscale: number; minutes: number; width: number; height: number };
+  views?: { train: number; held_out: number };
+  device?: string;
+  cpus?: number;
+}
+
+export interface Evaluation {
+  views: number;
+  metrics: { psnr: number; ssim: number; lpips: number } | null;
+  held_out: boolean;
+  pairs: Array<{ name: string; file: string; psnr: number; ssim: number; lpips: number }>;
+  verdict: { label: string; text: string; advice: string[] };
+  width?: number;
+  height?: number;
+}
+
+export type JobState = 'queued' | 'running' | 'paused' | 'done' | 'failed' | 'cancelled';
 
 export interface Job {
   id: string;
   project_id: string;
   kind: string;
-  state: 'queued' | 'running' | 'done' | 'failed' | 'cancelled';
+  state: JobState;
   progress: JobProgress;
   error: string | null;
   artifacts: Record<string, string>;
   params: Record<string, unknown>;
+  result?: { plan?: Plan; stages?: Record<string, Record<string, unknown>>; seconds?: Record<string, number> };
   created: number;
   started: number | null;
   finished: number | null;
+}
+
+/** The job's plan and evaluation, from its result. */
+export function planOf(job: Job | null): Plan | null {
+  return (job?.result?.plan as Plan | undefined) ?? null;
+}
+
+export function evaluationOf(job: Job | null): Evaluation | null {
+  return (job?.result?.stages?.evaluate as unknown as Evaluation | undefined) ?? null;
+}
+
+/** GET /api/projects/{id}/views: the capture's cameras (training first, then held out). */
+export interface SceneViews {
+  kind: string;
+  target: [number, number, number];
+  up: [number, number, number];
+  views: Array<{ name: string; label: string; split: 'train' | 'test'; c2w: number[]; fovY: number; width: number; height: number }>;
 }
 
 export interface Annotation {
@@ -241,5 +303,11 @@ export function thumbnailUrl(pid: string, uid: string, size = 160): string {
 export function formatEta(s: number | null | undefined): string {
   if (s == null || !Number.isFinite(s)) return '–';
   if (s < 60) return `${Math.round(s)} s`;
-  return `${Math.floor(s / 60)} min ${Math.round(s % 60)} s`;
+  const m = Math.floor(s / 60);
+  const r = Math.round(s % 60);
+  return r === 60 ? `${m + 1} min 0 s` : `${m} min ${r} s`;
 }
+
+export const STAGE_LABELS: Record<string, string> = {
+  process: 'capture', train: 'training', bake: 'bake', evaluate: 'evaluation', render: 'video',
+};

@@ -58,3 +58,12 @@ export function orbitFromCameras(cams: number[][], base: Orbit = DEFAULT_ORBIT):
   const az = Math.atan2(pos[0][1], pos[0][0]);
   return { ...base, distance: d, elevation: (el * 180) / Math.PI, azimuth: (az * 180) / Math.PI, target: [0, 0, 0] };
 }
+
+/** The orbit around `target` whose eye is `eye` (to turn a capture camera into an orbit). */
+export function orbitFromEye(eye: V3, target: V3, fovY: number): Orbit {
+  const d = sub(eye, target);
+  const dist = Math.hypot(d[0], d[1], d[2]) || 1;
+  const el = Math.asin(Math.max(-1, Math.min(1, d[2] / dist)));
+  return { azimuth: (Math.atan2(d[1], d[0]) * 180) / Math.PI, elevation: Math.max(-85, Math.min(85, (el * 180) / Math.PI)),
+    distance: dist, target: [target[0], target[1], target[2]], fovY };
+}

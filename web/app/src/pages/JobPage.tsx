@@ -1,46 +1,51 @@
 /**
- * The live job page (the paper's visual training module): stage, step, ETA, loss and PSNR
- * curves from the job's WebSocket, the preview streamed from the worker (drag to orbit), its
- * controls, the train : render ratio with the achieved share, cancel; then bake and video
- * progress, and the way on to the viewer. A lost connection reconnects by itself.
+ * The live job page: one bar for the job and one for its stage, each with fraction and ETA; the
+ * stages with their times; the plan (what was chosen from the photos and the machine, and why);
+ * loss and PSNR curves from the job's WebSocket; the preview at the capture's cameras beside their
+ * photos; pause / resume / cancel; the capture report; at the end how good the result is (held-out
+ * metrics, verdict, photos beside renders). When a job the page watched finishes, the viewer opens.
  */
 
 import { useEffect, useRef, useState } from 'react';
 
-import { api, formatEta, JobSocket, type Job, type SceneSummary, type SocketStatus } from '../api';
-import { Chart } from '../Chart';
-import { Bar, ErrorBox, StateBadge } from '../components';
+import { api, evaluationOf, JobSocket, planOf, type Job, type SceneSummary, type SceneViews, type SocketStatus } from '../api';
 import { CaptureReport } from '../CaptureReport';
+import { Chart } from '../Chart';
+import { ErrorBox, StateBadge } from '../components';
+import { JobProgressPanel, PlanPanel, type TrainLive } from '../JobProgress';
 import { PreviewPanel, type PreviewControls } from '../PreviewPanel';
+import { Results } from '../Results';
+import { go } from '../router';
 
-interface Live {
-  step: number;
-  totalSteps: number;
-  eta: number | null;
-  trainStage: string;
+interface Live extends TrainLive {
   renderShare: number | null;
   renderShareTotal: number | null;
 }
 
 const ADVICE: Record<string, string> = {
   process: 'The photos could not be posed. Take more photos with more overlap (each part of the object in three or more), then upload them to a new project.',
-  train: 'Training stopped with an error. Start the processing again; if it fails again, try the "tiny" preset or a larger downscale.',
-  bake: 'Baking failed. Start the processing again with fewer bake views.',
+  train: 'Training stopped with an error. Resume the job; if it fails again, start the processing again with the "tiny" preset or a larger downscale.',
+  bake: 'Baking failed. Resume the job, or start the processing again with fewer bake views.',
+  evaluate: 'The evaluation failed; the model itself is ready: open the viewer.',
   render: 'The video could not be rendered. Open the viewer and render a video from there.',
 };
+const OPEN_VIEWER_SECONDS = 4;
 
 export function JobPage({ jid }: { jid: string }) {
   const [job, setJob] = useState<Job | null>(null);
   const [error, setError] = useState<string | null>(null);
   const [status, setStatus] = useState<SocketStatus>('connecting');
-  const [live, setLive] = useState<Live>({ step: 0, totalSteps: 0, eta: null, trainStage: '', renderShare: null, renderShareTotal: null });
+  const [live, setLive] = useState<Live>({ step: 0, totalSteps: 0, elapsed: null, budget: null, trainStage: '', renderShare: null, renderShareTotal: null });
   const [version, setVersion] = useState(0);
   const curves = useRef({ ls: [] as number[], loss: [] as number[], ps: [] as number[], psnr: [] as number[] });
   const sock = useRef<JobSocket | null>(null);
   const [frame, setFrame] = useState<{ url: string; ev: Record<string, unknown> | null; n: number } | null>(null);
   const controls = useRef<PreviewControls | null>(null);
-  const [cancelMsg, setCancelMsg] = useState<string | null>(null);
+  const [notice, setNotice] = useState<string | null>(null);
+  const [opening, setOpening] = useState<number | null>(null); // seconds until the viewer opens
+  const sawActive = useRef(false);
 
+  const reload = () => api<Job>(`/api/jobs/${jid}`).then(setJob).catch(() => {});
   useEffect(() => {
     const s = new JobSocket(jid);
     sock.current = s;
@@ -50,18 +55,26 @@ export function JobPage({ jid }: { jid: string }) {
     s.onEvent = (ev) => {
       const t = ev.type;
       if (t === 'job') {
-        setJob(ev as unknown as Job);
+        const j = ev as unknown as Job;
+        // only a job that was queued or running when the page opened (not history replayed) opens the viewer
+        if (j.state === 'running' || j.state === 'queued') sawActive.current = true;
+        setJob(j);
       } else if (t === 'state') {
         setJob((j) => (j ? { ...j, state: ev.state as Job['state'], error: (ev.error as string) ?? j.error } : j));
-        if (ev.state === 'done' || ev.state === 'failed' || ev.state === 'cancelled') {
-          void api<Job>(`/api/jobs/${jid}`).then(setJob).catch(() => {});
-        }
+        if (ev.state !== 'running') void reload();
       } else if (t === 'job_progress') {
-        setJob((j) => (j ? { ...j, progress: { fraction: ev.fraction as number, stage: ev.stage as string, step: ev.step as number, eta: ev.eta as number } } : j));
+        const { type: _t, seq: _s, time: _time, ...progress } = ev;
+        setJob((j) => (j ? { ...j, progress: progress as Job['progress'] } : j));
+      } else if (t === 'plan') {
+        setJob((j) => (j ? { ...j, result: { ...(j.result ?? {}), plan: ev.plan as never } } : j));
+      } else if (t === 'stage') {
+        void reload(); // the stage before it finished: its result (and artifacts) are in the job now
       } else if (t === 'error' && typeof ev.message === 'string') {
         setError(ev.message);
       } else if (t === 'train_stage') {
         setLive((l) => ({ ...l, trainStage: String(ev.description ?? ev.stage ?? '') }));
+      } else if (t === 'started') {
+        setLive((l) => ({ ...l, budget: typeof ev.budget_seconds === 'number' ? ev.budget_seconds : l.budget }));
       } else if (t === 'progress' || t === 'preview') {
         const c = curves.current;
         if (t === 'progress' && typeof ev.step === 'number') {
@@ -70,10 +83,11 @@ export function JobPage({ jid }: { jid: string }) {
           setVersion((v) => v + 1);
         }
         setLive((l) => ({
+          ...l,
           step: typeof ev.step === 'number' ? ev.step : l.step,
           totalSteps: typeof ev.total_steps === 'number' ? ev.total_steps : l.totalSteps,
-          eta: t === 'progress' ? (ev.eta as number | null) : l.eta,
-          trainStage: l.trainStage,
+          elapsed: typeof ev.elapsed === 'number' ? ev.elapsed : l.elapsed,
+          budget: typeof ev.budget_seconds === 'number' ? ev.budget_seconds : l.budget,
           renderShare: typeof ev.render_share === 'number' ? ev.render_share : l.renderShare,
           renderShareTotal: typeof ev.render_share_total === 'number' ? ev.render_share_total : l.renderShareTotal,
         }));
@@ -91,30 +105,46 @@ export function JobPage({ jid }: { jid: string }) {
     s.connect();
     (window as unknown as { hnerfJobSocket: JobSocket }).hnerfJobSocket = s;
     return () => s.close();
-  }, [jid]);
+  }, [jid]); // eslint-disable-line react-hooks/exhaustive-deps
 
-  // the processed scene (sparse points, cameras): for the report's point view and the first preview camera
+  // the processed scene: sparse points and cameras (the report's point view), and its views (the preview's cameras)
   const [scene, setScene] = useState<SceneSummary | null>(null);
+  const [views, setViews] = useState<SceneViews | null>(null);
   const [tries, setTries] = useState(0);
   const pidOf = job?.project_id;
-  const stageNow = job?.progress?.stage ?? 'process'; // "process: features", "train", ...
-  const captured = Boolean(job?.artifacts.capture_report) || !stageNow.startsWith('process');
+  const captured = Boolean(job?.artifacts.capture_report) || Boolean(job?.result?.stages?.process);
   useEffect(() => {
-    if (!pidOf || !captured || scene || tries > 5) return;
+    if (!pidOf || !captured || (scene && views) || tries > 5) return;
     let alive = true;
     let t: number | undefined;
-    api<SceneSummary>(`/api/projects/${pidOf}/scene`)
-      .then((s) => { if (alive) setScene(s); })
+    Promise.all([api<SceneSummary>(`/api/projects/${pidOf}/scene`), api<SceneViews>(`/api/projects/${pidOf}/views`)])
+      .then(([s, v]) => { if (alive) { setScene(s); setViews(v); } })
       .catch(() => { if (alive) t = window.setTimeout(() => setTries((n) => n + 1), 3000); });
     return () => { alive = false; window.clearTimeout(t); };
-  }, [pidOf, captured, scene, tries]);
+  }, [pidOf, captured, scene, views, tries]);
 
-  const cancel = async () => {
+  // a job this page watched has finished with a model: open the viewer (after a short notice)
+  useEffect(() => {
+    if (!job || job.state !== 'done' || !sawActive.current || !job.artifacts.asset) return;
+    setOpening(OPEN_VIEWER_SECONDS);
+    const t = window.setInterval(() => setOpening((s) => (s === null ? null : s - 1)), 1000);
+    return () => window.clearInterval(t);
+  }, [job?.state, job?.artifacts.asset]); // eslint-disable-line react-hooks/exhaustive-deps
+  useEffect(() => {
+    if (opening !== null && opening <= 0 && job) go(`/projects/${job.project_id}/viewer`);
+  }, [opening, job]);
+
+  const act = async (what: 'cancel' | 'pause' | 'resume') => {
     try {
-      setJob(await api<Job>(`/api/jobs/${jid}/cancel`, { method: 'POST' }));
-      setCancelMsg('Cancelling: training saves a checkpoint and stops within a few seconds.');
+      setJob(await api<Job>(`/api/jobs/${jid}/${what}`, { method: 'POST' }));
+      if (what === 'resume') sawActive.current = true;
+      setNotice({
+        cancel: 'Cancelling: training saves a checkpoint and stops within a few seconds.',
+        pause: 'Pausing: training saves a checkpoint and stops within a few seconds; Resume continues from it.',
+        resume: 'Resumed: the job is queued and continues where it stopped.',
+      }[what]);
     } catch (e) {
-      setCancelMsg((e as Error).message);
+      setNotice((e as Error).message);
     }
   };
 
@@ -130,7 +160,9 @@ export function JobPage({ jid }: { jid: string }) {
   const c = curves.current;
   const p = job.progress ?? {};
   const active = job.state === 'queued' || job.state === 'running';
-  const stage = p.stage ?? job.kind;
+  const resumable = job.state === 'paused' || job.state === 'cancelled' || job.state === 'failed';
+  const evaluation = evaluationOf(job);
+  const failedStage = (p.stage_name ?? p.stage ?? job.kind).split(':')[0];
   return (
     <section className="job-page">
       <div className="row spread">
@@ -140,36 +172,37 @@ export function JobPage({ jid }: { jid: string }) {
           <span className={`conn conn-${status}`} role="status" aria-live="polite">
             {status === 'open' ? 'live' : status === 'reconnecting' ? 'connection lost: reconnecting…' : status}
           </span>
-          {active ? <button className="danger" onClick={() => void cancel()}>Cancel job</button> : null}
+          {active ? <button onClick={() => void act('pause')}>Pause</button> : null}
+          {resumable ? <button className="primary" onClick={() => void act('resume')}>Resume</button> : null}
+          {active || job.state === 'paused' ? <button className="danger" onClick={() => void act('cancel')}>Cancel job</button> : null}
         </div>
       </div>
-      {cancelMsg ? <p role="status">{cancelMsg}</p> : null}
-      <div className="status-line" aria-live="polite">
-        <span>Stage: <strong data-testid="stage">{stage}</strong>{live.trainStage && stage === 'train' ? ` (${live.trainStage})` : ''}</span>
-        <span>Step: <strong data-testid="step">{live.step}</strong>{live.totalSteps ? ` / ${live.totalSteps}` : ''}</span>
-        <span>ETA: <strong>{formatEta(stage === 'train' ? live.eta : p.eta)}</strong></span>
-        <span>{p.detail ?? ''}</span>
-      </div>
-      <Bar fraction={p.fraction ?? 0} label="overall progress" />
+      {notice ? <p role="status">{notice}</p> : null}
+      <JobProgressPanel job={job} live={live} />
       {job.state === 'failed' ? (
         <ErrorBox message={`The job failed${p.stage ? ` during ${p.stage}` : ''}: ${job.error ?? 'no reason given'}`}
-                  advice={ADVICE[(p.stage ?? job.kind).split(':')[0]] ?? 'Start the job again from the project page.'} />
+                  advice={ADVICE[failedStage] ?? 'Resume the job, or start it again from the project page.'} />
       ) : null}
-      {job.state === 'cancelled' ? <p className="notice">The job was cancelled. Start it again from the <a href={`#/projects/${job.project_id}/upload`}>upload page</a>.</p> : null}
+      {job.state === 'paused' ? <p className="notice" role="status">Paused{p.step ? ` at training step ${p.step}` : ''}: its checkpoint is saved. Resume continues from there.</p> : null}
+      {job.state === 'cancelled' ? <p className="notice">The job was cancelled. Resume it, or start again from the <a href={`#/projects/${job.project_id}/upload`}>upload page</a>.</p> : null}
       {job.state === 'done' ? (
         <div className="notice done" role="status">
           Done. {job.artifacts.asset ? <a className="button primary" href={`#/projects/${job.project_id}/viewer`}>Open the viewer</a> : null}
           {job.artifacts.video ? <> <a className="button" href={job.artifacts.video} download>Download the video (MP4)</a></> : null}
+          {opening !== null && opening > 0 ? <> <span data-testid="opening">Opening the viewer in {opening} s…</span>{' '}
+            <button onClick={() => setOpening(null)}>Stay here</button></> : null}
         </div>
       ) : null}
       <ErrorBox message={error} />
+      <Results evaluation={evaluation} jobId={job.id} />
+      <PlanPanel plan={planOf(job)} />
       {active || c.ls.length > 0 || frame !== null ? <div className="live">
         <div className="curves">
           <Chart title="Loss" xs={c.ls} ys={c.loss} version={version} color="#f96" />
-          <Chart title="PSNR" xs={c.ps} ys={c.psnr} version={version} color="#6cf" unit="dB" />
+          <Chart title="Training PSNR (on the photos it trains on)" xs={c.ps} ys={c.psnr} version={version} color="#6cf" unit="dB" />
         </div>
-        <PreviewPanel ref={controls} socket={sock} frame={frame} active={active}
-                      renderShare={live.renderShare} renderShareTotal={live.renderShareTotal} scene={scene} />
+        <PreviewPanel ref={controls} socket={sock} frame={frame} active={active} pid={job.project_id}
+                      renderShare={live.renderShare} renderShareTotal={live.renderShareTotal} scene={scene} views={views} />
       </div> : null}
       {job.artifacts.capture_report ? <CaptureReport url={job.artifacts.capture_report} pid={job.project_id} scene={scene} /> : null}
     </section>

@@ -1,6 +1,9 @@
-/** One project: its metadata (editable), what it holds, its jobs, and where to go next. */
+/** One project: its metadata (editable), what it holds, its jobs, and where to go next. While a job
+ *  runs the list follows it, and when that job finishes with a model the viewer opens. */
 
-import { api, META_FIELDS, type Job, type Meta, type Project } from '../api';
+import { useEffect, useRef } from 'react';
+
+import { api, formatEta, META_FIELDS, type Job, type Meta, type Project } from '../api';
 import { Bar, ErrorBox, MetaForm, StateBadge, useAsync, when } from '../components';
 import { go } from '../router';
 
@@ -8,6 +11,20 @@ export function ProjectPage({ pid }: { pid: string }) {
   const project = useAsync(() => api<Project>(`/api/projects/${pid}`), [pid]);
   const jobs = useAsync(() => api<Job[]>(`/api/projects/${pid}/jobs`), [pid]);
   const p = project.data;
+  // follow the running jobs; one that ends done (with a model) while watched opens the viewer
+  const watched = useRef(new Set<string>());
+  useEffect(() => {
+    const running = (jobs.data ?? []).filter((j) => j.state === 'running' || j.state === 'queued');
+    running.forEach((j) => watched.current.add(j.id));
+    const finished = (jobs.data ?? []).find((j) => watched.current.has(j.id) && j.state === 'done' && j.artifacts.asset);
+    if (finished) {
+      go(`/projects/${pid}/viewer`);
+      return;
+    }
+    if (!running.length) return;
+    const t = window.setTimeout(() => { jobs.reload(); project.reload(); }, 2000);
+    return () => window.clearTimeout(t);
+  }, [jobs.data]); // eslint-disable-line react-hooks/exhaustive-deps
   if (project.error) {
     return (
       <section>
@@ -48,7 +65,8 @@ export function ProjectPage({ pid }: { pid: string }) {
               <tr key={j.id}>
                 <td>{j.kind}</td>
                 <td><StateBadge state={j.state} /></td>
-                <td><Bar fraction={j.progress.fraction ?? 0} label={`${j.kind} job progress`} /> {j.progress.stage ?? ''}</td>
+                <td><Bar fraction={j.progress.fraction ?? 0} label={`${j.kind} job progress`} /> {j.progress.stage ?? ''}
+                  {j.state === 'running' && j.progress.eta != null ? <span className="muted small"> · {formatEta(j.progress.eta)} left</span> : null}</td>
                 <td>{when(j.started ?? j.created)}</td>
                 <td><a href={`#/jobs/${j.id}`}>Open {j.kind} job</a></td>
               </tr>

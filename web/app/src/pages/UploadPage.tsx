@@ -117,25 +117,50 @@ function summarise(files: UploadRow[]): string {
   return Object.entries(by).map(([k, n]) => `${n} ${k}${n === 1 ? '' : 's'}`).join(', ');
 }
 
-const FIELDS: Array<{ name: string; label: string; initial: string; hint: string; min?: number; max?: number }> = [
-  { name: 'minutes', label: 'Training minutes', initial: '', hint: 'wall-clock budget (empty: the preset\'s)', min: 0.1 },
-  { name: 'steps', label: 'Training steps', initial: '', hint: 'empty: the preset\'s', min: 1 },
-  { name: 'downscale', label: 'Downscale', initial: '1', hint: 'train on images this many times smaller', min: 1, max: 64 },
-  { name: 'max_size', label: 'Max image size (px)', initial: '1600', hint: 'longest side kept by the capture', min: 32, max: 8192 },
-  { name: 'max_features', label: 'Max features', initial: '8192', hint: 'SfM features per image', min: 256, max: 65536 },
+interface Field { name: string; label: string; initial: string; hint: string; min?: number; max?: number }
+
+/** The form's fields. Empty means "chosen from the photos and this machine" (the job page says what
+ *  was chosen and why); only the time budget is the one most users touch. */
+const MAIN: Field[] = [
+  { name: 'budget', label: 'Time budget (minutes)', initial: '', hint: 'about how long the whole job may take (empty: from the number of photos, about 10 minutes for 10)', min: 1, max: 1440 },
+];
+const ADVANCED: Field[] = [
+  { name: 'minutes', label: 'Training minutes', initial: '', hint: 'empty: what the budget leaves', min: 0.1, max: 1440 },
+  { name: 'steps', label: 'Training steps', initial: '', hint: 'empty: the budget decides', min: 1 },
+  { name: 'downscale', label: 'Training downscale', initial: '', hint: 'empty: from the image size and the preset', min: 1, max: 64 },
+  { name: 'max_size', label: 'Capture image size (px)', initial: '', hint: 'longest side for the camera poses (empty: what fits the budget)', min: 64, max: 8192 },
+  { name: 'max_features', label: 'Features per photo', initial: '', hint: 'SfM features (empty: what fits the budget)', min: 256, max: 65536 },
+  { name: 'holdout', label: 'Hold out every N-th photo', initial: '8', hint: 'photos kept out of training to check the model (0: none)', min: 0, max: 100 },
   { name: 'frames', label: 'Video frames', initial: '', hint: 'frames kept from a video (empty: automatic)', min: 3, max: 10000 },
   { name: 'bake_views', label: 'Bake views', initial: '', hint: 'extra views for the bake (fewer bake faster)', min: 0, max: 1024 },
   { name: 'video_size', label: 'Video size (px)', initial: '256', hint: 'the orbit video made at the end', min: 16, max: 4096 },
 ];
+const FIELDS = [...MAIN, ...ADVANCED];
+
+function NumberField({ f, value, onChange }: { f: Field; value: string; onChange: (v: string) => void }) {
+  return (
+    <div className="field">
+      <label><span>{f.label}</span>
+        <input name={f.name} type="number" min={f.min} max={f.max} step="any" value={value}
+               placeholder={f.initial === '' ? 'auto' : undefined} aria-describedby={`hint-${f.name}`}
+               onChange={(e) => onChange(e.target.value)} />
+      </label>
+      <small id={`hint-${f.name}`} className="muted">{f.hint}</small>
+    </div>
+  );
+}
 
 function ProcessForm({ pid, disabled }: { pid: string; disabled: boolean }) {
-  const [preset, setPreset] = useState('fast');
+  const [preset, setPreset] = useState('');
+  const [trainOnAll, setTrainOnAll] = useState(false);
   const [values, setValues] = useState<Record<string, string>>(Object.fromEntries(FIELDS.map((f) => [f.name, f.initial])));
   const [error, setError] = useState<string | null>(null);
   const submit = async (e: FormEvent) => {
     e.preventDefault();
     setError(null);
-    const body: Record<string, unknown> = { kind: 'pipeline', preset };
+    const body: Record<string, unknown> = { kind: 'pipeline' };
+    if (preset) body.preset = preset;
+    if (trainOnAll) body.train_on_all = true;
     for (const f of FIELDS) if (values[f.name] !== '') body[f.name] = Number(values[f.name]);
     try {
       const job = await api<Job>(`/api/projects/${pid}/jobs`, { method: 'POST', json: body });
@@ -144,29 +169,32 @@ function ProcessForm({ pid, disabled }: { pid: string; disabled: boolean }) {
       setError((err as Error).message);
     }
   };
+  const set = (name: string) => (v: string) => setValues({ ...values, [name]: v });
   return (
     <form className="process" onSubmit={submit} aria-labelledby="process-title">
       <h2 id="process-title">Process</h2>
-      <p className="muted">Capture (camera poses) → training → bake → an orbit video, as one job.</p>
+      <p className="muted">Capture (camera poses) → training → bake → a check on held-out photos → an orbit video,
+        as one job. Everything left empty is chosen from the photos and this machine; the job page says what and why.</p>
       <div className="grid">
-        <label><span>Preset</span>
-          <select name="preset" value={preset} onChange={(e) => setPreset(e.target.value)}>
-            <option value="tiny">tiny (a quick look)</option>
-            <option value="fast">fast</option>
-            <option value="quality">quality</option>
-          </select>
-        </label>
-        {FIELDS.map((f) => (
-          <div key={f.name} className="field">
-            <label><span>{f.label}</span>
-              <input name={f.name} type="number" min={f.min} max={f.max} step="any" value={values[f.name]}
-                     placeholder={f.initial === '' ? 'auto' : undefined} aria-describedby={`hint-${f.name}`}
-                     onChange={(e) => setValues({ ...values, [f.name]: e.target.value })} />
-            </label>
-            <small id={`hint-${f.name}`} className="muted">{f.hint}</small>
-          </div>
-        ))}
+        {MAIN.map((f) => <NumberField key={f.name} f={f} value={values[f.name]} onChange={set(f.name)} />)}
       </div>
+      <details className="advanced">
+        <summary>Advanced settings</summary>
+        <div className="grid">
+          <label><span>Preset</span>
+            <select name="preset" value={preset} onChange={(e) => setPreset(e.target.value)}>
+              <option value="">auto (fast on a CPU, quality on a GPU)</option>
+              <option value="tiny">tiny (a quick look)</option>
+              <option value="fast">fast</option>
+              <option value="quality">quality</option>
+            </select>
+          </label>
+          {ADVANCED.map((f) => <NumberField key={f.name} f={f} value={values[f.name]} onChange={set(f.name)} />)}
+          <label className="inline"><input type="checkbox" name="train_on_all" checked={trainOnAll}
+                                           onChange={(e) => setTrainOnAll(e.target.checked)} />
+            Train the final model on every photo (the check is then not on unseen views)</label>
+        </div>
+      </details>
       <button type="submit" className="primary" disabled={disabled}>Process</button>
       {disabled ? <span className="muted"> (upload files first, and wait for them to finish)</span> : null}
       <ErrorBox message={error} />

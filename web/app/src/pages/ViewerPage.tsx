@@ -2,6 +2,9 @@
  * The viewer page: the project's baked asset in the embedded viewer core (web/src/viewer.ts, as
  * is) with its camera-path editor, the annotations (click on the model to place a hotspot at the
  * 3D point under the cursor, read from the G-buffer's distance), "Render video" and "Export".
+ * It opens at the first photo's camera (the asset's views.json), with a "views" menu of the
+ * capture's cameras and orbit limits that fit the scene kind, beside how good the model is (the
+ * latest job's held-out evaluation).
  * Empty states: no WebGL 2, no asset yet (a job still baking: the page waits for it), a broken asset.
  */
 
@@ -10,11 +13,13 @@ import * as THREE from 'three';
 
 import { loadAsset } from '../../../src/asset';
 import { PathPlayer } from '../../../src/player';
-import { PathPanel } from '../../../src/ui';
+import { PathPanel, ViewsPanel } from '../../../src/ui';
 import { Viewer } from '../../../src/viewer';
-import { api, type Job, type Project } from '../api';
+import { loadViews } from '../../../src/views';
+import { api, evaluationOf, type Job, type Project } from '../api';
 import { Annotations } from '../Annotations';
 import { Bar, ErrorBox } from '../components';
+import { Results } from '../Results';
 import { VideoPanel } from '../VideoPanel';
 
 type Phase =
@@ -60,6 +65,7 @@ export function ViewerPage({ pid }: { pid: string }) {
   const [phase, setPhase] = useState<Phase>({ kind: 'checking' });
   const [project, setProject] = useState<Project | null>(null);
   const [embedded, setEmbedded] = useState<Embedded | null>(null);
+  const [evaluated, setEvaluated] = useState<Job | null>(null);
 
   useEffect(() => {
     let alive = true;
@@ -81,8 +87,9 @@ export function ViewerPage({ pid }: { pid: string }) {
       }
       if (!alive) return;
       setProject(p);
+      const jobs = await api<Job[]>(`/api/projects/${pid}/jobs`).catch(() => [] as Job[]);
+      if (alive) setEvaluated([...jobs].reverse().find((j) => evaluationOf(j) !== null) ?? null);
       if (!p.asset) {
-        const jobs = await api<Job[]>(`/api/projects/${pid}/jobs`).catch(() => [] as Job[]);
         const busy = jobs.filter((j) => j.state === 'running' || j.state === 'queued').pop() ?? null;
         setPhase({ kind: 'baking', job: busy });
         if (busy && alive) timer = window.setTimeout(() => void open(), 3000);
@@ -96,9 +103,16 @@ export function ViewerPage({ pid }: { pid: string }) {
         if (!alive || !box.current) return;
         viewer = new Viewer(box.current, { up: [0, 0, 1] });
         viewer.setAsset(asset);
+        try { // the capture's cameras: open at the first photo's, orbit within the kind's limits
+          viewer.setViews(await loadViews(`/api/projects/${pid}/asset/views.json`));
+        } catch (e) {
+          console.warn(`views.json not used: ${(e as Error).message}`);
+        }
+        if (!alive || !box.current) return;
         viewer.controls.listenToKeyEvents(box.current); // arrow keys pan when the view has the focus
         const player = new PathPlayer(viewer);
         new PathPanel(box.current, viewer, player);
+        if (viewer.views.length) new ViewsPanel(box.current, viewer);
         ro = new ResizeObserver(() => viewer?.resize());
         ro.observe(box.current);
         viewer.start();
@@ -153,6 +167,7 @@ export function ViewerPage({ pid }: { pid: string }) {
              role="application" data-ready={phase.kind === 'ready' ? '1' : '0'} />
         {embedded ? (
           <aside className="side">
+            {evaluated ? <Results evaluation={evaluationOf(evaluated)} jobId={evaluated.id} compact /> : null}
             <Annotations pid={pid} embedded={embedded} box={box} />
             <VideoPanel pid={pid} player={embedded.player} />
           </aside>
