@@ -36,17 +36,25 @@ CAPTURE_LADDER = ((1600, 8192), (1600, 4096), (1200, 4096), (1200, 2048), (1000,
 """(SfM image size, features per image), best first."""
 RATES = {
     "load_per_image": 0.6,  # decode, EXIF-rotate and resize one photo, s
-    "features_per_mpix": 2.6,  # SIFT extraction, s per megapixel
-    "match_per_pair": 0.12,  # matching + geometric verification, s per pair at 2048 features ...
-    "match_per_pair_per_mfeat2": 0.008,  # ... plus this per (1000 features)² per pair
-    "mapping_per_image": 1.2,  # incremental mapping and bundle adjustment, s per image
+    "features_per_mpix": 3.0,  # SIFT extraction, s per megapixel
+    "match_per_pair": 0.15,  # matching + verification of an overlapping pair, s, plus ...
+    "match_per_pair_per_mfeat2": 0.008,  # ... this per (1000 features)² per pair
+    "match_bad_pair": 1.0,  # a pair that does not overlap: RANSAC runs to its trial limit, s
+    "mapping_per_image": 2.0,  # incremental mapping and bundle adjustment, s per image
     "eval_per_mpix": 25.0,  # reference render + metrics of held-out views, s per megapixel
     "video_per_frame": 0.5,  # reference render + encode of one 256 px video frame, s
     "fixed": 15.0,  # start-up, writing, loading the scene and the model between stages, s
 }
-"""Rates of the stages on the project's 2-core CPU (divided by cores / 2 elsewhere)."""
+"""Rates of the stages on the project's 2-core CPU (divided by cores / 2 elsewhere), from
+``hnerf process`` runs on the shared castle (11 photos) and fox (12 and 50 photos) captures: a
+pair of neighbouring photos verifies in a fraction of a second, while a pair that shares nothing
+costs about a second (RANSAC's trial limit), which is what makes exhaustive matching of many
+photos slow (fox, 50 photos at 1000 px: 1,225 pairs took 6x the feature extraction)."""
 SEQUENTIAL_PAIRS_PER_IMAGE = 14
-"""Pairs per image of the sequential matcher (10 neighbours, powers of two, the loop closure)."""
+"""Overlapping pairs per image: the sequential matcher's (10 neighbours, powers of two, the loop
+closure); in an exhaustive match of a walk-around capture, about as many pairs overlap."""
+SEQUENTIAL_FROM = 20
+"""Captures of more photos than this may be matched sequentially when exhaustive does not fit."""
 
 
 def default_budget(n_photos: int) -> tuple[float, str]:
@@ -69,18 +77,37 @@ def capture_seconds(n: int, width: int, height: int, size: int, features: int, m
     """Estimated seconds of ``process_images`` on ``n`` photos of ``width × height``."""
     scale = min(1.0, size / max(width, height))
     mpix = width * height * scale * scale / 1e6
-    pairs = n * (n - 1) / 2 if matcher == "exhaustive" else min(n * (n - 1) / 2, n * SEQUENTIAL_PAIRS_PER_IMAGE)
+    pairs = n * (n - 1) / 2
+    good = min(pairs, n * SEQUENTIAL_PAIRS_PER_IMAGE)
+    bad = pairs - good if matcher == "exhaustive" else 0.0
     r = RATES
     per_pair = r["match_per_pair"] + r["match_per_pair_per_mfeat2"] * (features / 1000) ** 2
-    cpu = n * r["features_per_mpix"] * mpix + pairs * per_pair + n * r["mapping_per_image"]
+    cpu = n * r["features_per_mpix"] * mpix + good * per_pair + bad * r["match_bad_pair"] + n * r["mapping_per_image"]
     return n * r["load_per_image"] + cpu * _speed(machine)
+
+
+def capture_phases(n: int, width: int, height: int, size: int, features: int, matcher: str,
+                   machine: Machine) -> dict:
+    """Estimated seconds of the capture's phases (the order ``process_images`` runs them)."""
+    scale = min(1.0, size / max(width, height))
+    mpix = width * height * scale * scale / 1e6
+    pairs = n * (n - 1) / 2
+    good = min(pairs, n * SEQUENTIAL_PAIRS_PER_IMAGE)
+    bad = pairs - good if matcher == "exhaustive" else 0.0
+    r, speed = RATES, _speed(machine)
+    per_pair = r["match_per_pair"] + r["match_per_pair_per_mfeat2"] * (features / 1000) ** 2
+    return {"images": n * r["load_per_image"], "writing": 0.1 * n, "features": n * r["features_per_mpix"] * mpix * speed,
+            "matching": (good * per_pair + bad * r["match_bad_pair"]) * speed,
+            "mapping": n * r["mapping_per_image"] * speed, "depth": 0.05 * n}
 
 
 def plan_capture(photos: list[tuple[int, int]], budget_s: float, machine: Machine, *,
                  max_size: int | None = None, max_features: int | None = None,
                  preset: str | None = None) -> tuple[dict, float, list[Choice]]:
     """``({"max_size", "max_features", "matcher"}, estimated seconds, choices)`` for photos of the
-    given sizes; ``max_size`` / ``max_features`` given by the user are kept."""
+    given sizes; ``max_size`` / ``max_features`` given by the user are kept. The first of the
+    ladder's rungs that fits the capture's share with exhaustive matching, else (more than
+    :data:`SEQUENTIAL_FROM` photos) with sequential matching, else the cheapest."""
     n = max(1, len(photos))
     w = max((p[0] for p in photos), default=1600)
     h = max((p[1] for p in photos), default=1200)
@@ -94,31 +121,29 @@ def plan_capture(photos: list[tuple[int, int]], budget_s: float, machine: Machin
     if max_features is not None:
         ladder = [(s, max_features) for s, _ in ladder]
     ladder = list(dict.fromkeys(ladder))
-    pick, matcher = ladder[-1], "exhaustive"
-    for rung in ladder:
-        if capture_seconds(n, w, h, rung[0], rung[1], "exhaustive", machine) <= allowed:
-            pick = rung
-            break
-    else:
-        if capture_seconds(n, w, h, pick[0], pick[1], "exhaustive", machine) > allowed:
-            matcher = "sequential"
-    size, feats = pick
-    est = capture_seconds(n, w, h, size, feats, matcher, machine)
+    options = [(rung, "exhaustive") for rung in ladder]
+    if n > SEQUENTIAL_FROM:
+        options += [(rung, "sequential") for rung in ladder]
+    cost = {o: capture_seconds(n, w, h, o[0][0], o[0][1], o[1], machine) for o in options}
+    fits = [o for o in options if cost[o] <= allowed]
+    (size, feats), matcher = fits[0] if fits else min(options, key=lambda o: cost[o])
+    est = cost[((size, feats), matcher)]
     choices = []
     used = min(size, side)
     if max_size is not None:
         choices.append(Choice("max_size", max_size, "as given", True))
     else:
-        choices.append(Choice("max_size", size, f"structure from motion on the photos at {used} px (of {side}): "
+        choices.append(Choice("max_size", size, f"camera poses from the photos at {used} px (of {side}): "
                               f"estimated {est:.0f} s for the capture, within {CAPTURE_SHARE:.0%} of the budget"
-                              if est <= allowed else f"the smallest SfM size ({used} px) for {n} photos"))
+                              if fits else f"the cheapest capture settings ({used} px) for {n} photos: estimated "
+                              f"{est:.0f} s, more than {CAPTURE_SHARE:.0%} of the budget"))
     choices.append(Choice("max_features", feats, "as given", True) if max_features is not None else
                    Choice("max_features", feats, f"{feats} SIFT features per photo keep the matching of "
                           f"{n} photos within the capture's share"))
     choices.append(Choice("matcher", matcher, "every pair of photos is matched (robust for photos in any order)"
                           if matcher == "exhaustive" else
                           f"{n} photos are too many to match every pair in the budget: each is matched with its "
-                          "neighbours in file order (as a camera names them) and the first with the last"))
+                          "10 neighbours in file order (as a camera names them) and the first with the last"))
     return {"max_size": size, "max_features": feats, "matcher": matcher}, est, choices
 
 

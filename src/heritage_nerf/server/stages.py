@@ -107,15 +107,9 @@ def make_plan(ctx) -> None:
 
 
 def _capture_phases(n: int, photos, capture: dict, machine) -> dict:
-    """Relative seconds of the capture's phases for the plan (images, features, matching, ...)."""
+    """Planned seconds of the capture's phases (images, features, matching, mapping, ...)."""
     w, h = max(p[0] for p in photos), max(p[1] for p in photos)
-    r, speed = planning.RATES, planning._speed(machine)
-    scale = min(1.0, capture["max_size"] / max(w, h))
-    mpix = w * h * scale * scale / 1e6
-    pairs = n * (n - 1) / 2 if capture["matcher"] == "exhaustive" else n * planning.SEQUENTIAL_PAIRS_PER_IMAGE
-    per_pair = r["match_per_pair"] + r["match_per_pair_per_mfeat2"] * (capture["max_features"] / 1000) ** 2
-    return {"images": n * r["load_per_image"], "writing": 0.1 * n, "features": n * r["features_per_mpix"] * mpix * speed,
-            "matching": pairs * per_pair * speed, "mapping": n * r["mapping_per_image"] * speed, "depth": 0.05 * n}
+    return planning.capture_phases(n, w, h, capture["max_size"], capture["max_features"], capture["matcher"], machine)
 
 
 def _frames(p: dict) -> int:
