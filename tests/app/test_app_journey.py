@@ -64,6 +64,7 @@ def test_the_whole_journey(browser, worker_server, shots, shared_datasets, tmp_p
     page.set_input_files("#file-picker", [str(p) for p in photos])
     page.locator(f'[data-uploaded="{len(photos)}"]').wait_for(timeout=120_000)
     assert page.locator("li.upload-done").count() == len(photos)
+    page.locator("details.advanced summary").click()  # the settings past the time budget
     for name, value in {"downscale": "2", "bake_views": "0", "max_size": "320", "max_features": "2048",
                         "video_size": "64", "steps": "1500", "minutes": "1.5"}.items():
         page.locator(f'input[name="{name}"]').fill(value)
@@ -99,8 +100,11 @@ def test_the_whole_journey(browser, worker_server, shots, shared_datasets, tmp_p
     other.screenshot(path=shots / "viewer-baking.png")
     other.close()
 
-    # the pipeline goes on: bake and the orbit video; then the viewer
+    # the pipeline goes on: bake, the held-out check and the orbit video; then the viewer (which the
+    # page would open by itself: stay, to see the job's end)
     page.get_by_role("link", name="Open the viewer").wait_for(timeout=600_000)
+    page.get_by_role("button", name="Stay here").click()
+    page.get_by_test_id("held-out-metrics").wait_for()
     with srv.client() as c:
         job = c.get(f"/api/jobs/{jid}").json()
         assert job["state"] == "done", job["error"]

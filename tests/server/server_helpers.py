@@ -45,8 +45,11 @@ class Server:
     """One ``hnerf serve`` subprocess on a free port."""
 
     def __init__(self, data_dir: Path, workers: int = 1, queue: str = "", token: str | None = None,
-                 host: str = "127.0.0.1", extra: list[str] | None = None):
+                 host: str = "127.0.0.1", extra: list[str] | None = None, defaults: bool = False):
+        """``defaults``: run as a user would (``hnerf serve`` with torch's threads, the default
+        heartbeat, lease and checkpoint interval) instead of the quick test settings."""
         self.data_dir, self.workers, self.queue, self.token, self.host = data_dir, workers, queue, token, host
+        self.defaults = defaults
         self.extra = extra or []
         self.proc = None
         self.log = data_dir.parent / f"serve-{data_dir.name}.log"
@@ -58,13 +61,14 @@ class Server:
     def start(self) -> "Server":
         self.port = free_port()
         cmd = [sys.executable, "-m", "heritage_nerf.cli.main", "serve", "--data-dir", str(self.data_dir),
-               "--host", self.host, "--port", str(self.port), "--workers", str(self.workers), "--threads", "1",
-               "--heartbeat", "0.5", "--lease", "3", "--checkpoint-minutes", "0.04", *self.extra]
+               "--host", self.host, "--port", str(self.port), "--workers", str(self.workers), *self.extra]
+        if not self.defaults:
+            cmd += ["--threads", "1", "--heartbeat", "0.5", "--lease", "3", "--checkpoint-minutes", "0.04"]
         if self.queue:
             cmd += ["--queue", self.queue]
         if self.token:
             cmd += ["--token", self.token]
-        env = {**os.environ, "OMP_NUM_THREADS": "1"}
+        env = dict(os.environ) if self.defaults else {**os.environ, "OMP_NUM_THREADS": "1"}
         self.proc = subprocess.Popen(cmd, stdout=open(self.log, "a"), stderr=subprocess.STDOUT, env=env)
         deadline = time.monotonic() + 180  # a loaded shared machine at nice 19 imports torch slowly
         while time.monotonic() < deadline:

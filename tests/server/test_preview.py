@@ -108,12 +108,18 @@ def test_reported_share_is_measured_over_whole_cycles():
         req = {"preview": {"c2w": C2W, "width": 24, "output": "rgb"}, "ratio": ratio}
         lp = LivePreview(lambda: req, lambda ev, frame: shown.append((ratio, ev)) if ev["type"] == "preview" else None)
         lp.attach(trainer)
+        lp.tick(0)  # the first render runs at once (and is slow: first use); training then pays for it
+        assert lp.frames == 1 and lp.credit < 0
+        while lp.credit < 0:
+            time.sleep(0.01)
+            lp.tick(0)
+        lp.train_total = lp.render_total = 0.0  # from here on, back-to-back requests
         t0 = time.monotonic()
         while time.monotonic() - t0 < 4.0:
             time.sleep(0.01)  # "training" between two sink calls
             lp.tick(0)
-        assert lp.frames >= 2
+        assert lp.frames >= 3
         total = lp.render_total / (lp.render_total + lp.train_total)
-        assert total <= (1 - ratio) + 0.05
+        assert total <= (1 - ratio) + 0.03 and total >= (1 - ratio) * 0.5  # held to 1 - r, and close to it
     for ratio, ev in shown:
         assert ev["render_share"] <= (1 - ratio) + 0.03 and ev["render_share_total"] <= (1 - ratio) + 0.03

@@ -54,6 +54,7 @@ def run(args) -> int:
     finally:
         for bar in bars.values():
             bar.close()
+    _write_views(args, rep.out)
     c = rep.counts
     for note in rep.notes:
         print(f"note: {note}", file=sys.stderr)
@@ -65,3 +66,16 @@ def run(args) -> int:
     print(f"total {rep.total_mb:.2f} MB in {rep.seconds:.1f} s "
           f"({', '.join(f'{k} {v:.1f} s' for k, v in rep.timings.items())})")
     return 0
+
+
+def _write_views(args, out) -> None:
+    """The scene's cameras beside the asset (views.json): the viewer opens at the first photo's."""
+    from heritage_nerf.capture.views import write_views
+    from heritage_nerf.data import SceneError
+    from heritage_nerf.training import read_run
+
+    try:
+        info = read_run(args.run)
+        write_views(out, args.data or info.data, info.downscale, kind=info.kind)
+    except (SceneError, OSError, ValueError) as e:
+        print(f"note: no views.json (the viewer frames the whole asset instead): {e}", file=sys.stderr)

@@ -281,5 +281,15 @@ def export(pid: str, request: Request):
     notes = [{k: v for k, v in public_annotation(a).items() if k not in ("created", "updated")}
              for a in platform_of(request).store.annotations(pid)]
     data = web_bundle_zip(d, meta, notes)
+    if (d / "views.json").is_file():  # the capture's cameras: the exported viewer opens where the photos were taken
+        import io
+        import zipfile
+
+        buf = io.BytesIO(data)
+        with zipfile.ZipFile(buf, "a") as z:
+            info = zipfile.ZipInfo("asset/views.json", (1980, 1, 1, 0, 0, 0))
+            info.compress_type, info.external_attr = zipfile.ZIP_DEFLATED, 0o644 << 16
+            z.writestr(info, (d / "views.json").read_bytes())
+        data = buf.getvalue()
     return Response(data, media_type="application/zip",
                     headers={"Content-Disposition": f'attachment; filename="heritage-{pid}.zip"'})
