@@ -83,6 +83,7 @@ class Server:
             if self.proc.poll() is not None:
                 raise RuntimeError(f"hnerf serve exited: {self.log.read_text()[-3000:]}")
             time.sleep(0.3)
+        self.stop()  # never leave a half-started server (and its workers) behind on a shared machine
         raise RuntimeError(f"hnerf serve did not come up: {self.log.read_text()[-3000:]}")
 
     def client(self) -> httpx.Client:

@@ -39,8 +39,10 @@ def test_photos_to_asset_video_and_export(platform, shared_datasets):
         assert {"capture_report", "metrics", "asset", "video", "evaluation"} <= set(arts)
         _check_progress_and_evaluation(platform, c, pid, job, len(photos))
 
-        report = c.get(arts["capture_report"]).json()
+        r = c.get(arts["capture_report"])
+        report = r.json()
         assert report["ok"] and report["images_registered"] >= 3
+        assert str(platform.data_dir) not in r.text and "/tmp/" not in r.text  # no server paths
 
         manifest = c.get(arts["asset"]).json()
         assert manifest["format"] == "heritage-nerf-asset"

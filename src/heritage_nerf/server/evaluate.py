@@ -25,6 +25,8 @@ VERDICTS = (
 """(least PSNR, least SSIM, label, sentence), best first."""
 STRIP_HEIGHT = 240
 """Height of each saved photo / render pair (px)."""
+MAX_VIEWS = 16
+"""Most held-out views scored (evenly spread over them): a posed scene may hold out many."""
 
 
 def verdict(metrics: dict | None, report: dict | None, train: dict | None, held_out: bool) -> dict:
@@ -83,7 +85,7 @@ def run_evaluate(ctx) -> dict:
     from heritage_nerf.models.views import scene_camera
     from heritage_nerf.render.asset import load_asset
     from heritage_nerf.render.reference import render_asset
-    from heritage_nerf.server.stages import SCENE_REPORT, _input, _rel
+    from heritage_nerf.server.stages import SCENE_REPORT, _input, _rel, scene_labels
 
     asset_dir = _input(ctx, "bake", "asset")
     scene_dir = _input(ctx, "train", "scene")
@@ -107,18 +109,20 @@ def run_evaluate(ctx) -> dict:
         ctx.artifact("evaluation", out / "evaluation.json")
         return result
     asset = load_asset(asset_dir, ctx.torch_device())
+    labels = scene_labels(ctx.store, ctx.job["project_id"])
     rows, pairs = [], []
-    n = test.num_images
+    picks = sorted(set(np.linspace(0, test.num_images - 1, min(MAX_VIEWS, test.num_images)).round().astype(int)))
+    n = len(picks)
     ctx.phase("views", 0, n)
-    for i in range(n):
+    for k, i in enumerate(picks):
         rgb = render_asset(asset, scene_camera(test, i))["rgb"].clamp(0, 1)
         gt = test.images[i]
         m = image_metrics(rgb, gt)
-        rows.append({"name": test.names[i], **{k: round(float(v), 4) for k, v in m.items()}})
-        path = out / f"view_{i}.jpg"
+        rows.append({"name": labels.get(test.names[i], test.names[i]), **{key: round(float(v), 4) for key, v in m.items()}})
+        path = out / f"view_{k}.jpg"
         _pair_jpeg(to_uint8(gt), to_uint8(rgb), path)
-        pairs.append({"name": test.names[i], "file": path.name, **rows[-1]})
-        ctx.phase("views", i + 1, n)
+        pairs.append({**rows[-1], "file": path.name})
+        ctx.phase("views", k + 1, n)
     mean = {k: round(float(np.mean([r[k] for r in rows])), 4) for k in ("psnr", "ssim", "lpips")}
     result = {"views": n, "metrics": mean, "per_view": rows, "held_out": held_out, "pairs": pairs,
               "width": int(test.width), "height": int(test.height), "downscale": downscale,

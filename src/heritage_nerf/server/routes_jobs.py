@@ -197,6 +197,13 @@ def artifact(aid: str, request: Request):
     path = None if a is None else pf.cfg.data_dir / a["path"]
     if a is None or a["name"] not in DOWNLOADS or not path.is_file():
         raise HTTPException(404, f"no downloadable artifact {aid!r}: GET /api/jobs/{{id}} lists a job's artifacts")
+    if path.suffix == ".json":  # reports name the files they read: no server paths to a client
+        from fastapi.responses import JSONResponse
+
+        from heritage_nerf.server.scrub import scrub_json
+
+        body = scrub_json(json.loads(path.read_text()), [pf.cfg.data_dir])
+        return JSONResponse(body, headers={"Content-Disposition": f'attachment; filename="{a["name"]}.json"'})
     return FileResponse(path, filename=f"{a['name']}{path.suffix}")
 
 

@@ -37,3 +37,14 @@ def clean(value):
     if isinstance(value, (list, tuple)):
         return [clean(v) for v in value]
     return value
+
+
+def scrub_json(value, roots: list | None = None):
+    """:func:`clean` and :func:`scrub_paths` over every string of a JSON value."""
+    if isinstance(value, str):
+        return scrub_paths(value, roots)
+    if isinstance(value, dict):
+        return {k: scrub_json(v, roots) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [scrub_json(v, roots) for v in value]
+    return clean(value)
