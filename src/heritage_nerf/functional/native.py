@@ -24,7 +24,7 @@ from pathlib import Path
 
 import torch
 
-_SRCS = [Path(__file__).with_name("csrc") / name for name in ("trace.c", "rows.c", "trilerp.c", "hits.c")]
+_SRCS = [Path(__file__).with_name("csrc") / name for name in ("trace.c", "rows.c", "trilerp.c", "hits.c", "multires.c")]
 _HEADERS = [Path(__file__).with_name("csrc") / "field.h"]  # part of the cache key, not compiled alone
 _lock = threading.Lock()
 _lib: ctypes.CDLL | None = None
@@ -84,7 +84,7 @@ def _load() -> ctypes.CDLL | None:
         p = ctypes.c_void_p
         lib.hnerf_trace.restype = ctypes.c_int
         lib.hnerf_trace.argtypes = [ctypes.c_int, p, p, p, p, ctypes.c_int, p, ctypes.c_float, p, p,
-                                    ctypes.c_int, ctypes.c_int, p, p, p, p, p, p, ctypes.c_int]
+                                    ctypes.c_int, ctypes.c_int, p, p, p, p, p, p, ctypes.c_int, p]
         lib.hnerf_gather_rows.restype = ctypes.c_int64
         lib.hnerf_gather_rows.argtypes = [ctypes.c_int64, ctypes.c_int, p, ctypes.c_int64, p, p]
         lib.hnerf_scatter_add_rows.restype = None
@@ -106,6 +106,10 @@ def _load() -> ctypes.CDLL | None:
         lib.hnerf_pack_hits.argtypes = [i64, i64, p, p, p, p, p, p, p, p]
         lib.hnerf_corner_cells.restype = i64
         lib.hnerf_corner_cells.argtypes = [i64, i32, p, i32, p]
+        lib.hnerf_multires_fwd.restype = None
+        lib.hnerf_multires_fwd.argtypes = [i64, i32, i32, p, p, p, p, p, p, p]
+        lib.hnerf_multires_bwd.restype = None
+        lib.hnerf_multires_bwd.argtypes = [i64, i32, i32, p, p, p, p, p, p, p, p]
         lib.hnerf_trilerp_bwd.restype = None
         lib.hnerf_trilerp_bwd.argtypes = [i64, i32, p, i64, i32, i32, p, p, p, p, p, p]
         _lib = lib
@@ -155,7 +159,8 @@ def _stop_struct(rule, res: int):
 
 def trace(origins: torch.Tensor, dirs: torch.Tensor, t_near: torch.Tensor, t_far: torch.Tensor,
           offsets: torch.Tensor, limit: float, occupancy: torch.Tensor, res: int, cap: int,
-          macro: torch.Tensor | None = None, block: int = 0, stop=None, group_start: torch.Tensor | None = None):
+          macro: torch.Tensor | None = None, block: int = 0, stop=None, group_start: torch.Tensor | None = None,
+          quad_mask: torch.Tensor | None = None):
     """Find every ray / quad-triangle intersection in occupied cells, in depth order.
 
     Args:
@@ -173,6 +178,7 @@ def trace(origins: torch.Tensor, dirs: torch.Tensor, t_near: torch.Tensor, t_far
             hit after which it is settled (early ray termination; see that module).
         group_start: with ``stop``, ``[G + 1]`` int32: segments ``group_start[g] ..
             group_start[g+1] - 1`` are the consecutive parts of one ray (None: one ray each).
+        quad_mask: optional ``[3 res**3]`` bool by quad id: quads marked False are never hit.
 
     Returns:
         ``(qt [R, K] int32, cell [R, K] int32, t [R, K] float32, count [R] int32, overflowed)``
@@ -196,11 +202,14 @@ def trace(origins: torch.Tensor, dirs: torch.Tensor, t_near: torch.Tensor, t_far
     mac = None if macro is None or block <= 0 else macro.detach().to(torch.uint8).contiguous()
     st, alive = (None, None) if stop is None else _stop_struct(stop, res)
     gs = None if stop is None or group_start is None else group_start.to(torch.int32).contiguous()
+    qm = None if quad_mask is None or quad_mask.numel() == 0 else quad_mask.detach().to(torch.uint8).contiguous()
+    if qm is not None and qm.shape[0] != 3 * res ** 3:
+        raise ValueError(f"quad_mask has {qm.shape[0]} entries, expected 3 * {res}^3")
     over = lib.hnerf_trace(R, _ptr(o), _ptr(d), _ptr(tn), _ptr(tf), res, _ptr(v), limit, _ptr(occ),
                            None if mac is None else _ptr(mac), block if mac is not None else 0, cap,
                            _ptr(qt), _ptr(cell), _ptr(t), _ptr(count),
                            None if st is None else ctypes.addressof(st), None if gs is None else _ptr(gs),
-                           0 if gs is None else gs.shape[0] - 1)
+                           0 if gs is None else gs.shape[0] - 1, None if qm is None else _ptr(qm))
     del alive
     k = int(count.max()) if R else 0
     return qt[:, :k], cell[:, :k], t[:, :k], count, int(over)
@@ -337,6 +346,45 @@ def trilerp_backward(table, cell, frac, res: int, hashed: bool, gout, gtable=Non
                           _ptr(touched) if touched is not None else None,
                           _ptr(gfrac) if gfrac is not None else None)
     return gfrac
+
+
+def _levels_arrays(lv):
+    """The per-level arrays csrc/multires.c reads (res, off, size, direct), cached on the layout."""
+    key = ("_native", lv)
+    got = _LEVELS_CACHE.get(key)
+    if got is None:
+        L = len(lv.res)
+        got = (torch.tensor(lv.res, dtype=torch.int32), torch.tensor(lv.off, dtype=torch.int64),
+               torch.tensor(lv.size, dtype=torch.int64),
+               torch.tensor([int(lv.direct(i)) for i in range(L)], dtype=torch.int32))
+        _LEVELS_CACHE[key] = got
+    return got
+
+
+_LEVELS_CACHE: dict = {}
+
+
+def multires_forward(table: torch.Tensor, points: torch.Tensor, lv) -> torch.Tensor:
+    """``[M, L F]`` multi-resolution encoding of ``points [M, 3]`` (csrc/multires.c)."""
+    lib = _load()
+    if table.shape[0] != lv.rows or table.shape[1] != lv.features:
+        raise ValueError(f"table {tuple(table.shape)} does not match the levels ({lv.rows}, {lv.features})")
+    res, off, size, direct = _levels_arrays(lv)
+    M, L = points.shape[0], len(lv.res)
+    out = torch.empty(M, L * lv.features, dtype=torch.float32)
+    lib.hnerf_multires_fwd(M, L, lv.features, _ptr(table), _ptr(res), _ptr(off), _ptr(size), _ptr(direct),
+                           _ptr(points), _ptr(out))
+    return out
+
+
+def multires_backward(points: torch.Tensor, lv, gout: torch.Tensor, gtable: torch.Tensor,
+                      touched: torch.Tensor) -> None:
+    """``gtable[rows] += w * gout`` for :func:`multires_forward`, marking ``touched`` rows."""
+    lib = _load()
+    res, off, size, direct = _levels_arrays(lv)
+    g = gout.detach().to(torch.float32).contiguous()
+    lib.hnerf_multires_bwd(points.shape[0], len(lv.res), lv.features, _ptr(res), _ptr(off), _ptr(size),
+                           _ptr(direct), _ptr(points), _ptr(g), _ptr(gtable), _ptr(touched))
 
 
 def _main(argv: list[str]) -> int:

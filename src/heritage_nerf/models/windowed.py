@@ -21,11 +21,15 @@ from heritage_nerf.functional import native
 @torch.no_grad()
 def render_windowed(model, origins: torch.Tensor, dirs: torch.Tensor, background, *, continuous: bool,
                     binary: bool, supersample: int = 1, quantize: bool = False, near: float = 0.0,
-                    colour_eps: float = 1e-4, stop_T: float = 1e-5, window: int = 8,
-                    terminate: bool = False) -> dict:
+                    colour_eps: float = 1e-4, stop_T: float | None = None, window: int = 8,
+                    terminate: bool = False, min_alpha: float = 0.0) -> dict:
     """The outputs of ``model.render`` (same arguments, one of ``continuous`` / ``binary``).
     ``terminate``: the trace itself already stops rays at ``stop_T`` / their first opaque hit
-    (FeatureMesh.stop_rule), so the hits behind are never searched."""
+    (FeatureMesh.stop_rule), so the hits behind are never searched. ``stop_T`` defaults to a
+    tenth of ``colour_eps``; ``min_alpha``: the continuous model's hits clearer than this are
+    dropped (as training saw them with ``TrainConfig.min_hit_alpha``)."""
+    if stop_T is None:
+        stop_T = 0.1 * colour_eps
     if continuous and binary:
         raise ValueError("render the continuous and the binary model separately")
     dev, R = origins.device, origins.shape[0]
@@ -36,7 +40,12 @@ def render_windowed(model, origins: torch.Tensor, dirs: torch.Tensor, background
     # Only where the compiled tracer stops the walk: elsewhere (CUDA) the rule would trim a full
     # trace after evaluating every hit once more, work the windows below already avoid.
     native_trace = origins.device.type == "cpu" and native.available()
-    rule = model.stop_rule(continuous, binary, quantize, stop_T) if terminate and native_trace else None
+    # The binary image needs only each ray's first hit above 0.5: the tracer reports no clearer
+    # hit (a margin below 0.5 for float differences between its opacity and torch's). A foggy
+    # model in training (held-out checks, previews) would otherwise have every ray walk and
+    # shade the whole grid, looking for an opaque hit it may never find.
+    min_alpha = 0.5 - 1e-3 if binary else min_alpha
+    rule = model.stop_rule(continuous, binary, quantize, stop_T, min_alpha) if terminate and native_trace else None
     h = model.trace_rays(origins, dirs, occ, near, rule)
     K = h.K
     if rule is not None:  # the trace has already cut every ray where it settles: one window
@@ -51,7 +60,6 @@ def render_windowed(model, origins: torch.Tensor, dirs: torch.Tensor, background
     first_f = torch.zeros(R, 8, device=dev)
     first_t = torch.zeros(R, device=dev)
     found = torch.zeros(R, dtype=torch.bool, device=dev)
-    texture_mlp = model.snap_texture_mlp if snap else None
     colour_mlp = model.snap_colour_mlp if snap else model.colour_mlp
     evaluated = 0
     k0 = 0
@@ -62,7 +70,7 @@ def render_windowed(model, origins: torch.Tensor, dirs: torch.Tensor, background
             ri, col = rk[:, 0], rk[:, 1]
             j = idx[ri, col + k0]
             qt_h, cell_h, seg_h = h.qt[j], h.cell[j], h.seg[j]
-            t_h, feat, alpha = model.hit_fields(qt_h, cell_h, seg_h, h.segments, origins, dirs, quantize, snap)
+            t_h, feat, alpha, pos = model.hit_fields(qt_h, cell_h, seg_h, h.segments, origins, dirs, quantize, snap)
             evaluated += int(j.shape[0])
             W = k1 - k0
             if continuous:
@@ -72,7 +80,7 @@ def render_windowed(model, origins: torch.Tensor, dirs: torch.Tensor, background
                 T_h = (T[:, None] * excl)[ri, col]
                 w_h = T_h * alpha
                 shade = (T_h > colour_eps).nonzero()[:, 0]
-                f = model.texture_at(feat[shade], quantize, texture_mlp)
+                f = model.texture_at(feat[shade], quantize, snap, pos[shade])
                 c = colour_mlp.rgb(f, dirs[ri[shade]])
                 rgb.index_add_(0, ri[shade], w_h[shade, None] * c)
                 depth.index_add_(0, ri, w_h * t_h)
@@ -84,7 +92,7 @@ def render_windowed(model, origins: torch.Tensor, dirs: torch.Tensor, background
                 best = best.scatter_reduce(0, ri[opaque], col[opaque], reduce="amin")
                 win = (opaque & (col == best[ri])).nonzero()[:, 0]
                 r_w = ri[win]
-                first_f[r_w] = model.texture_at(feat[win], quantize)
+                first_f[r_w] = model.texture_at(feat[win], quantize, pos=pos[win])
                 first_t[r_w] = t_h[win]
                 found[r_w] = True
                 open_ &= ~found
