@@ -143,3 +143,11 @@ def test_job_progress_adds_the_stages_to_come():
 def test_finite_never_gives_nan():
     assert finite(float("nan")) is None and finite(float("inf")) is None and finite("x") is None
     assert finite(2) == 2.0 and not math.isnan(finite(0.0))
+
+
+def test_a_lone_training_job_keeps_the_presets_minutes_unless_given_a_budget():
+    s, est, choices = plan.plan_training(9, 2, 1600, 1202, 600.0, CPU2, frames=24, video_size=256, later=(),
+                                         budgeted=False)
+    assert s["minutes"] == 5.0 and est == {} and "preset's own" in choices[2].why
+    s, est, _ = plan.plan_training(9, 2, 1600, 1202, 600.0, CPU2, frames=24, video_size=256, later=())
+    assert 9.0 <= s["minutes"] <= 10.0 and est == {}  # the whole budget, no later stages to leave time for

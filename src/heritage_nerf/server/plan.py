@@ -159,24 +159,33 @@ def after_training_seconds(train_s: float, n_test: int, width: int, height: int,
 
 def plan_training(n_train: int, n_test: int, width: int, height: int, remaining_s: float, machine: Machine, *,
                   frames: int, video_size: int, preset: str | None = None, downscale: int | None = None,
-                  minutes: float | None = None, steps: int | None = None) -> tuple[dict, dict, list[Choice]]:
+                  minutes: float | None = None, steps: int | None = None,
+                  later: tuple[str, ...] = ("bake", "evaluate", "render"),
+                  budgeted: bool = True) -> tuple[dict, dict, list[Choice]]:
     """``(training settings, estimates of the later stages, choices)`` for the captured scene
     (``n_train`` / ``n_test`` images of ``width × height``) and the seconds the budget has left.
+    ``later``: the stages of the same job after training (their time comes out of the budget too).
     A given ``steps`` without ``minutes`` lets the step count alone decide (no time budget); the
-    training estimate is then unknown (None) until the trainer measures its rate."""
+    training estimate is then unknown (None) until the trainer measures its rate. ``budgeted``
+    False (a lone training job given no budget): the preset's own minutes."""
     # the later stages depend on the training size: choose it first, then split the time
     first = choose_training(width, height, n_train, machine, preset=preset, downscale=downscale, minutes=1.0)
-    later = after_training_seconds(0.0, n_test, first.width, first.height, frames, video_size, machine)
-    fixed = later["evaluate"] + later["render"]
+    rest = after_training_seconds(0.0, n_test, first.width, first.height, frames, video_size, machine)
+    fixed = sum(rest[k] for k in ("evaluate", "render") if k in later)
+    bake = BAKE_SHARE if "bake" in later else 0.0
     if minutes is not None:
         t_min, why = float(minutes), None
     elif steps is not None:
         t_min, why = None, f"the {steps} steps you gave decide the length (no time budget)"
+    elif not budgeted:
+        t_min, why = first_preset_minutes(first.preset), f"the {first.preset} preset's own budget (give a budget to change it)"
     else:
-        t = (remaining_s - fixed - RATES["fixed"]) / (1.0 + BAKE_SHARE)
+        t = (remaining_s - fixed - RATES["fixed"]) / (1.0 + bake)
         t_min = max(MIN_TRAIN_MINUTES, math.floor(t / 6.0) / 10.0)
-        why = (f"what the budget leaves: {remaining_s / 60:.1f} min after the capture, less about "
-               f"{BAKE_SHARE:.0%} of the training for the bake and {fixed / 60:.1f} min for the evaluation and video")
+        why = (f"what the budget leaves: {remaining_s / 60:.1f} min after the stages before, less about "
+               f"{bake:.0%} of the training for the bake and {fixed / 60:.1f} min for the evaluation and video")
+        if not later:
+            why = f"the budget, {remaining_s / 60:.1f} min, less loading the scene"
         if t / 60.0 < MIN_TRAIN_MINUTES:
             why = (f"the budget is spent ({remaining_s / 60:.1f} min left after the capture): training gets the "
                    f"minimum of {MIN_TRAIN_MINUTES:.0f} minute; give a larger budget for a better model")
@@ -186,9 +195,16 @@ def plan_training(n_train: int, n_test: int, width: int, height: int, remaining_
     est = after_training_seconds(train_s or 0.0, n_test, first.width, first.height, frames, video_size, machine)
     if train_s is None:
         est["bake"] = None
+    est = {k: v for k, v in est.items() if k in later}
     settings = {"preset": first.preset, "downscale": first.downscale, "minutes": t_min,
                 "width": first.width, "height": first.height}
     return settings, est, choices
+
+
+def first_preset_minutes(preset: str) -> float | None:
+    from heritage_nerf.training.config import preset as get_preset
+
+    return get_preset(preset).minutes
 
 
 def choices_json(choices: list[Choice]) -> list[dict]:

@@ -70,14 +70,15 @@ def make_plan(ctx) -> None:
     uploads = [ctx.store.upload(u) for u in p.get("inputs", {}).get("uploads", [])]
     uploads = [u for u in uploads if u is not None]
     photos = [(int(u["info"].get("width", 0)), int(u["info"].get("height", 0))) for u in uploads if u["kind"] == "image"]
-    n = len(photos) or sum(int(u["info"].get("images", 0)) for u in uploads if u["kind"] == "scene") or \
-        int(p.get("frames") or 100)
+    # photos that need their camera poses found cost time; a posed scene or a lone stage does not
+    n = len(photos) or (int(p.get("frames") or 100) if any(u["kind"] in ("video", "rgbd") for u in uploads) else 0)
     if "budget" in p:
         budget = float(p["budget"])
         plan["choices"].append(planning.Choice("budget", budget, "as given", True))
     else:
         budget, why = planning.default_budget(n)
-        plan["choices"].append(planning.Choice("budget", budget, why))
+        plan["choices"].append(planning.Choice("budget", budget, why if n else
+                                               "about 10 minutes: give a budget to change it"))
     plan["budget_minutes"] = budget
     if "process" in ctx.names:
         if photos:
@@ -93,8 +94,10 @@ def make_plan(ctx) -> None:
         plan["estimates"]["process"] = est
     if "train" in ctx.names:
         spent = plan["estimates"].get("process") or 0.0
+        own = planning.first_preset_minutes(p.get("preset") or ("quality" if machine.device == "cuda" else "fast"))
         t = p.get("minutes") or (None if p.get("steps") else max(
-            planning.MIN_TRAIN_MINUTES, (60 * budget - spent) / 60 / (1 + planning.BAKE_SHARE) * 0.85))
+            planning.MIN_TRAIN_MINUTES, (60 * budget - spent) / 60 / (1 + planning.BAKE_SHARE) * 0.85)
+            if "process" in ctx.names or "budget" in p else own)
         plan["estimates"]["train"] = None if t is None else 60.0 * t
         plan["train_minutes"] = t
     rest = planning.after_training_seconds(plan["estimates"].get("train") or 0.0, max(1, n // 8), 400, 300,
@@ -135,7 +138,9 @@ def replan_training(ctx, scene: Path) -> dict:
     spent = sum(ctx.result["seconds"].values()) + (ctx.clock.elapsed() if ctx.clock else 0.0)
     settings, est, choices = planning.plan_training(
         n_train, n_test, w, h, 60 * budget - spent, machine, frames=_frames(p), video_size=int(p.get("video_size", 256)),
-        preset=p.get("preset"), downscale=p.get("downscale"), minutes=p.get("minutes"), steps=p.get("steps"))
+        preset=p.get("preset"), downscale=p.get("downscale"), minutes=p.get("minutes"), steps=p.get("steps"),
+        later=tuple(n for n in ctx.names if n in ("bake", "evaluate", "render")),
+        budgeted="process" in ctx.names or "budget" in p)
     names = {c.name for c in choices}
     plan["choices"] = [c for c in plan.get("choices", []) if c["name"] not in names] + planning.choices_json(choices)
     plan["training"] = settings
@@ -277,6 +282,9 @@ def run_train(ctx) -> dict:
                          "resumed": e.step > 0, "budget_seconds": e.budget_seconds})
         elif isinstance(e, ev.StageChanged):
             ctx.publish({"type": "train_stage", "stage": e.stage, "step": e.step, "description": e.description})
+        elif type(e).__name__ == "HeldOut":  # held-out PSNR at a training stage's end (views never trained on)
+            ctx.publish({"type": "held_out", "step": e.step, "stage": e.stage, "continuous": e.continuous,
+                         "binary": e.binary, "views": e.views, "seconds": e.seconds})
         elif isinstance(e, ev.CheckpointSaved):
             ctx.publish({"type": "checkpoint", "step": e.step})
         elif isinstance(e, ev.Finished):

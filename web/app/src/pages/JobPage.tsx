@@ -22,6 +22,15 @@ interface Live extends TrainLive {
   renderShareTotal: number | null;
 }
 
+/** The trainer's held-out check at the end of a training stage (``held_out`` event). */
+interface HeldOutCheck {
+  step: number;
+  stage: number;
+  continuous: number | null;
+  binary: number | null;
+  views: number;
+}
+
 const ADVICE: Record<string, string> = {
   process: 'The photos could not be posed. Take more photos with more overlap (each part of the object in three or more), then upload them to a new project.',
   train: 'Training stopped with an error. Resume the job; if it fails again, start the processing again with the "tiny" preset or a larger downscale.',
@@ -42,6 +51,7 @@ export function JobPage({ jid }: { jid: string }) {
   const [frame, setFrame] = useState<{ url: string; ev: Record<string, unknown> | null; n: number } | null>(null);
   const controls = useRef<PreviewControls | null>(null);
   const [notice, setNotice] = useState<string | null>(null);
+  const [heldOut, setHeldOut] = useState<HeldOutCheck | null>(null);
   const [opening, setOpening] = useState<number | null>(null); // seconds until the viewer opens
   const sawActive = useRef(false);
 
@@ -71,6 +81,8 @@ export function JobPage({ jid }: { jid: string }) {
         void reload(); // the stage before it finished: its result (and artifacts) are in the job now
       } else if (t === 'error' && typeof ev.message === 'string') {
         setError(ev.message);
+      } else if (t === 'held_out') {
+        setHeldOut(ev as unknown as HeldOutCheck);
       } else if (t === 'train_stage') {
         setLive((l) => ({ ...l, trainStage: String(ev.description ?? ev.stage ?? '') }));
       } else if (t === 'started') {
@@ -194,6 +206,13 @@ export function JobPage({ jid }: { jid: string }) {
         </div>
       ) : null}
       <ErrorBox message={error} />
+      {heldOut && !evaluation ? (
+        <p className="notice small" data-testid="held-out-now">
+          Held-out PSNR at step {heldOut.step} (the end of training stage {heldOut.stage}), on {heldOut.views} photo{heldOut.views === 1 ? '' : 's'} the
+          model never trains on: <strong>{heldOut.binary == null ? '–' : `${heldOut.binary.toFixed(2)} dB`}</strong> for the
+          model that ships{heldOut.continuous == null ? '' : ` (${heldOut.continuous.toFixed(2)} dB before binarisation)`}.
+        </p>
+      ) : null}
       <Results evaluation={evaluation} jobId={job.id} />
       <PlanPanel plan={planOf(job)} />
       {active || c.ls.length > 0 || frame !== null ? <div className="live">
