@@ -102,12 +102,15 @@ def test_counts_are_consistent(tiny_run, tiny_asset):
 
     asset, _ = tiny_asset
     c = _manifest(asset)["counts"]
-    assert 0 < c["kept"] <= c["hit"] <= c["candidates"]
+    assert 0 < c["kept"] <= c["first_opaque"] <= c["hit"] <= c["candidates"]
+    assert c["kept"] == c["first_opaque"] - c["pruned_unseen"] - c["pruned_small"]
+    assert c["extra_only"] >= c["pruned_unseen"] and c["components"] >= 1 and c["min_component"] == 8
     model, *_ = load_model(tiny_run, "cpu")
     assert c["candidates"] == int(candidate_mask(search_grid(model), model.res).sum())
     P = _manifest(asset)["patch"]
     assert c["kept"] <= c["occupied_texels"] <= c["kept"] * P * P
-    assert c["views"] == 100 + 32 and c["extra_views"] == 32 and c["rays"] == c["views"] * 50 * 50 * 4
+    assert c["views"] == 100 + 32 and c["extra_views"] == 32 and c["rays_full"] == c["views"] * 50 * 50 * 4
+    assert 0 < c["rays"] <= c["rays_full"] and 1 <= c["stride"]["min"] <= c["stride"]["max"]
 
 
 def test_reference_render_matches_the_binary_model(tiny_run, tiny_asset):
@@ -130,6 +133,25 @@ def test_reference_render_matches_the_binary_model(tiny_run, tiny_asset):
         assert float(want["acc_binary"].mean()) > 0.05  # the model shows something
         assert psnr(got["rgb"], want["rgb_binary"]) >= 35.0
         assert (got["acc"] - want["acc_binary"]).abs().mean() < 0.01
+
+
+def test_progress_and_the_full_resolution_reference(tiny_run, tiny_asset, tmp_path):
+    """Every phase reports growing fractions that end at 1, in the order visibility, textures,
+    write; the lattice bake keeps a subset of what tracing every sub-pixel keeps, and nearly all."""
+    asset, report = tiny_asset
+    calls = []
+    torch.set_num_threads(1)
+    full = bake_run(tiny_run, tmp_path / "full", extra_views=32, device="cpu", full_visibility=True,
+                    progress=lambda p, d, n: calls.append((p, d, n)))
+    phases = [p for i, (p, _, _) in enumerate(calls) if i == 0 or calls[i - 1][0] != p]
+    assert phases == ["visibility", "textures", "write"]
+    for ph in phases:
+        fr = [d / n for p, d, n in calls if p == ph]
+        assert fr == sorted(fr) and fr[-1] == 1.0 and all(0 <= f <= 1 for f in fr)
+    cf, cl = full.counts, report.counts
+    assert cf["rays"] == cf["rays_full"] == cl["rays_full"] and cf["stride"]["max"] == 1
+    # the lattice's rays are sub-pixels of the same cameras: it finds no quad the full trace misses
+    assert cl["first_opaque"] <= cf["first_opaque"] and cl["kept"] >= 0.97 * cf["kept"]
 
 
 def test_run_without_checkpoint_is_refused_and_leaves_nothing(tiny_run, tmp_path):

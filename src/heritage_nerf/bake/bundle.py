@@ -25,6 +25,7 @@ from heritage_nerf.bake import atlas
 from heritage_nerf.bake import manifest as mf
 from heritage_nerf.bake.mlp import mlp_bytes, mlp_layout
 from heritage_nerf.bake.obj import obj_bytes
+from heritage_nerf.bake.prune import MIN_COMPONENT
 from heritage_nerf.bake.textures import bake_patches, pack_features, rgba_png
 from heritage_nerf.bake.visibility import find_visible, sphere_cameras
 from heritage_nerf.files import write_atomic
@@ -43,13 +44,20 @@ class BakeReport:
 
     out: Path
     counts: dict
-    """``candidates``, ``hit``, ``kept`` quads, ``occupied_texels``, ``views``, ``rays``."""
+    """``manifest.counts`` (docs/asset-format.md): ``candidates``, ``hit``, ``first_opaque``,
+    ``extra_only``, ``pruned_unseen`` / ``pruned_small`` (quads each pruning rule removed, and
+    ``*_components``), ``kept`` quads, ``occupied_texels``, ``views``, ``rays``, ``rays_full``,
+    ``stride``..."""
     pages: int
     bytes: dict
     """``{file name: size}`` of every file, the manifest included."""
     seconds: float
     timings: dict = field(default_factory=dict)
+    """Seconds of each phase: ``visibility``, ``textures``, ``encode``, ``write``."""
     notes: list[str] = field(default_factory=list)
+    visibility: dict = field(default_factory=dict)
+    """Seconds inside the visibility phase (``pilot``, ``trace``, ``prune``) and ``strides``,
+    the lattice stride of each camera."""
 
     @property
     def total_mb(self) -> float:
@@ -58,7 +66,8 @@ class BakeReport:
 
 def bake_run(run_dir, out_dir, patch: int | None = None, page: int = 4096, progress=None, *,
              data=None, extra_views: int | None = None, device: str = "auto",
-             force: bool = False) -> BakeReport:
+             force: bool = False, min_component: int = MIN_COMPONENT,
+             full_visibility: bool = False) -> BakeReport:
     """Bake the run in ``run_dir`` into the asset directory ``out_dir``.
 
     Args:
@@ -67,12 +76,17 @@ def bake_run(run_dir, out_dir, patch: int | None = None, page: int = 4096, progr
         patch: texels per quad side (default: the run's ``model.patch``, which the last training
             stage was quantised for -- another value no longer matches the trained model exactly).
         page: largest atlas page side, texels.
-        progress: optional ``progress(phase, done, total)`` with phase ``visibility`` / ``textures``.
+        progress: optional ``progress(phase, done, total)``, phases in order ``visibility``
+            (rays traced of the total), ``textures`` (quads) and ``write`` (files encoded and
+            written; encoding a page's PNGs is most of it), several times a second.
         data: scene directory for the training cameras (default: the run's).
         extra_views: cameras on a sphere around object scenes (default 128; 0 = none; other
             scene kinds never get them).
         device: ``auto`` / ``cpu`` / ``cuda``.
         force: replace an existing non-empty ``out_dir``.
+        min_component: smallest connected piece of quads kept (bake/prune; 0 = keep all).
+        full_visibility: trace every sub-pixel of every camera instead of the per-view lattice
+            (bake/sampling), the slow reference.
     Raises: :class:`BakeError` (and ``SceneError`` for an unreadable scene); nothing is left behind.
     """
     from heritage_nerf.data import load_scene
@@ -103,11 +117,13 @@ def bake_run(run_dir, out_dir, patch: int | None = None, page: int = 4096, progr
         t0 = time.monotonic()
         cams = [scene_camera(scene, i) for i in range(scene.num_images)]
         n_extra = (DEFAULT_EXTRA_VIEWS if extra_views is None else extra_views) if model.space.bounded else 0
+        extra_cams = []
         if n_extra:
             centre = model.centre.cpu()
             radius = statistics.median(float((c.c2w[:3, 3] - centre).norm()) for c in cams)
-            cams += sphere_cameras(centre, radius, cams[0], n_extra)
-        vis = find_visible(model, cams, cfg.supersample,
+            extra_cams = sphere_cameras(centre, radius, cams[0], n_extra)
+        vis = find_visible(model, cams, cfg.supersample, extra=extra_cams, min_component=min_component,
+                           full=full_visibility,
                            progress=(lambda d, n: progress("visibility", d, n)) if progress else None)
         timings["visibility"] = time.monotonic() - t0
         if vis.kept.numel() == 0:
@@ -122,13 +138,23 @@ def bake_run(run_dir, out_dir, patch: int | None = None, page: int = 4096, progr
         corners = corners.cpu().double().numpy()
         timings["textures"] = time.monotonic() - t0
         t0 = time.monotonic()
-        files, pages = encode_pages(corners, occ, feats, patch, page)
+        n_pages = len(atlas.plan_pages(len(corners), patch, page))
+        # write progress: 3 files encoded per page, then every file written
+        n_write = 3 * n_pages + 3 * n_pages + 2
+        wprog = (lambda d: progress("write", d, n_write)) if progress else None
+        files, pages = encode_pages(corners, occ, feats, patch, page, progress=wprog)
         files[mf.MLP_FILE] = mlp_bytes(model.colour_mlp, len(pages))
         timings["encode"] = time.monotonic() - t0
         bg = scene.background if scene.background is not None else extra["background"]
-        counts = {"candidates": vis.candidates, "hit": vis.hit, "kept": int(kept.shape[0]),
+        pr = vis.pruned
+        counts = {"candidates": vis.candidates, "hit": vis.hit, "first_opaque": vis.first_opaque,
+                  "extra_only": vis.extra_only, "pruned_unseen": pr.unseen_quads,
+                  "pruned_unseen_components": pr.unseen_components, "pruned_small": pr.small_quads,
+                  "pruned_small_components": pr.small_components, "min_component": int(min_component),
+                  "components": pr.components, "kept": int(kept.shape[0]),
                   "triangles": 2 * int(kept.shape[0]), "occupied_texels": int(occ.sum()),
-                  "views": vis.views, "extra_views": n_extra, "rays": vis.rays, "overflow_rays": vis.overflow}
+                  "views": vis.views, "extra_views": n_extra, "rays": vis.rays, "rays_full": vis.rays_full,
+                  "stride": _spread(vis.strides), "overflow_rays": vis.overflow}
         source = {"run": str(Path(run_dir).resolve()), "step": int(meta.get("step", 0)),
                   "stage": meta.get("stage"), "finished": meta.get("finished"), "preset": info.preset,
                   "data": str(Path(data).resolve()) if data else info.data, "downscale": info.downscale,
@@ -142,34 +168,45 @@ def bake_run(run_dir, out_dir, patch: int | None = None, page: int = 4096, progr
                                 sizes={k: len(v) for k, v in files.items()})
         files[mf.MANIFEST] = json.dumps(man, indent=2).encode()
         t0 = time.monotonic()
-        _write_files(tmp, files)
+        _write_files(tmp, files, (lambda d: wprog(3 * n_pages + d)) if wprog else None)
         _move_into_place(tmp, out, force)
         timings["write"] = time.monotonic() - t0
     except BaseException:
         _cleanup(tmp, made)
         raise
     return BakeReport(out, counts, len(pages), {k: len(v) for k, v in files.items()},
-                      time.monotonic() - t_start, timings, notes)
+                      time.monotonic() - t_start, timings, notes, {**vis.seconds, "strides": vis.strides})
 
 
-def encode_pages(corners, occ: torch.Tensor, feats: torch.Tensor, patch: int, page: int):
+def encode_pages(corners, occ: torch.Tensor, feats: torch.Tensor, patch: int, page: int, progress=None):
     """OBJ and feature PNG bytes of every atlas page.
 
     Args: ``corners [Q, 4, 3]`` world corners V00, V10, V11, V01 of the kept quads (array),
-        ``occ [Q, P, P]`` bool and ``feats [Q, P, P, 8]`` uint8 texel values (bake/textures).
+        ``occ [Q, P, P]`` bool and ``feats [Q, P, P, 8]`` uint8 texel values (bake/textures);
+        ``progress``: optional ``progress(files_encoded)``.
     Returns: ``(files {name: bytes}, pages [manifest page entries])``.
     """
     files, pages = {}, []
+    tick = progress or (lambda d: None)
     for pg in atlas.plan_pages(len(corners), patch, page):
         names = mf.page_files(pg.index)
         sl = slice(pg.first, pg.first + pg.count)
         f0, f1 = pack_features(occ[sl], feats[sl])
         files[names["obj"]] = obj_bytes(corners[sl], atlas.corner_uvs(pg),
                                         [f"heritage-nerf asset page {pg.index}: {pg.count} quads"])
+        tick(3 * pg.index + 1)
         files[names["feat0"]] = rgba_png(atlas.page_image(pg, f0))
+        tick(3 * pg.index + 2)
         files[names["feat1"]] = rgba_png(atlas.page_image(pg, f1))
+        tick(3 * pg.index + 3)
         pages.append({**names, "quads": pg.count, "width": pg.width, "height": pg.height})
     return files, pages
+
+
+def _spread(values: list[int]) -> dict:
+    """``{"min", "median", "max"}`` of a non-empty list (the per-camera lattice strides)."""
+    v = sorted(values) or [0]
+    return {"min": v[0], "median": v[len(v) // 2], "max": v[-1]}
 
 
 def write_asset(out_dir, files: dict[str, bytes], force: bool = False) -> Path:
@@ -187,12 +224,14 @@ def write_asset(out_dir, files: dict[str, bytes], force: bool = False) -> Path:
     return out
 
 
-def _write_files(tmp: Path, files: dict[str, bytes]) -> None:
+def _write_files(tmp: Path, files: dict[str, bytes], progress=None) -> None:
     mask = _umask()
-    for name, blob in files.items():
+    for i, (name, blob) in enumerate(files.items()):
         if "/" in name or name.startswith("."):
             raise BakeError(f"bad asset file name {name!r}")
         os.chmod(write_atomic(tmp / name, blob), 0o644 & ~mask)
+        if progress:
+            progress(i + 1)
     os.chmod(tmp, 0o755 & ~mask)  # mkdtemp and write_atomic make private files: an asset is served
     _fsync_dir(tmp)
 

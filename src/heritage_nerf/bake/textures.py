@@ -54,11 +54,36 @@ def texel_points(model, quad_ids: torch.Tensor, s: torch.Tensor, t: torch.Tensor
     Returns: ``(cell [M, 3] int64, frac [M, 3])`` -- the inputs of ``model.features``.
     """
     n = model.res
-    if corners is None:
+    if corners is None:  # (quad_ids may be None when corners are given)
         corners = quad_corners(model, quad_ids)
     x = quads.quad_point(corners, s, t)
     cijk = x.floor().long().clamp(0, n - 1)
     return cijk, (x - cijk).clamp(0, 1)
+
+
+def patch_points(model, quad_ids: torch.Tensor, patch: int):
+    """Cell and in-cell position of all ``P x P`` texel centres of quads ``quad_ids [Q]``:
+    :func:`texel_points` at :func:`texel_coords`, with each quad's corners looked up once.
+    Returns ``(cell [Q*P*P, 3] int64, frac [Q*P*P, 3])``, quad-major, texels row-major."""
+    pp = patch * patch
+    s0, t0 = texel_coords(patch, quad_ids.device)
+    Q = quad_ids.shape[0]
+    corners = quad_corners(model, quad_ids).repeat_interleave(pp, 0)
+    return texel_points(model, None, s0.repeat(Q), t0.repeat(Q), corners)
+
+
+@torch.no_grad()
+def patch_opaque(model, quad_ids: torch.Tensor, patch: int, threshold: float = 0.5,
+                 chunk: int = 1 << 17) -> torch.Tensor:
+    """``[Q]`` bool: quads ``quad_ids [Q]`` with a texel whose opacity (``model.alpha_at``, what
+    baking stores) exceeds ``threshold`` -- the quads a binary ray can stop at."""
+    pp = patch * patch
+    out = torch.zeros(quad_ids.shape[0], dtype=torch.bool, device=quad_ids.device)
+    step = max(1, chunk // pp)
+    for a in range(0, quad_ids.shape[0], step):
+        cell, frac = patch_points(model, quad_ids[a:a + step], patch)
+        out[a:a + step] = (model.alpha_at(cell, frac) > threshold).reshape(-1, pp).any(1)
+    return out
 
 
 @torch.no_grad()
@@ -87,17 +112,12 @@ def bake_patches(model, quad_ids: torch.Tensor, patch: int, chunk: int = 1 << 18
     """
     dev = model.table.device
     Q, pp = quad_ids.shape[0], patch * patch
-    s0, t0 = texel_coords(patch, dev)
     occ = torch.zeros(Q, pp, dtype=torch.bool)
     feats = torch.zeros(Q, pp, 8, dtype=torch.uint8)
     step = max(1, chunk // pp)
     ids = quad_ids.to(dev)
     for a in range(0, Q, step):
-        q = ids[a:a + step]
-        qq = q.repeat_interleave(pp)
-        s = s0.repeat(q.shape[0])
-        t = t0.repeat(q.shape[0])
-        cell, frac = texel_points(model, qq, s, t)
+        cell, frac = patch_points(model, ids[a:a + step], patch)
         o, f = texel_values(model, cell, frac)
         occ[a:a + step] = o.reshape(-1, pp).cpu()
         feats[a:a + step] = f.reshape(-1, pp, 8).cpu()

@@ -1,30 +1,47 @@
-"""Which quads the asset keeps: the first opaque hit of some ray from the baking cameras.
+"""Which quads the asset keeps: the first opaque surface of some training sub-pixel, in pieces
+big enough to be surface.
 
-The binary model renders a ray with its first opaque hit (binary opacity at the hit's nearest
-texel, as ``FeatureMesh.render(binary=True, quantize=True)``), so a quad that is never the first
-opaque hit of any ray is never seen and is dropped. Rays: every sub-pixel of every training
-camera (the viewer's supersampling), plus, for object scenes, cameras on a sphere around the
-object (the back of an object must not be cut away where the training views are sparse).
+The binary model renders a (sub-)pixel with its first opaque hit (binary opacity at the hit's
+nearest texel, as ``FeatureMesh.render(binary=True, quantize=True)``), so a quad that is never
+the first opaque hit of a ray is never seen and is dropped. The rays are training sub-pixels on a
+lattice as fine as the quads in each view need (bake/sampling), plus, for bounded objects, a
+bounded number of cameras on a sphere around the object (the back of an object must not be cut
+away where the training views are sparse). Each ray is traced in the model's search grid (the
+trainer's ``occupancy_binary``) with early ray termination: the compiled tracer stops at the
+first hit it finds opaque, so a ray costs the hits in front of the surface, not the ~100 a
+contracted grid holds behind it. The first-opaque quads are then pruned (bake/prune): pieces that
+only the extra cameras see, and pieces of fewer than ``min_component`` quads.
 
-Counts reported (all in quads):
+Counts reported (all in quads unless said otherwise):
 
 - ``candidates``: valid quads of the grid with at least one of their four cells in the model's
   search grid (``occupancy_binary`` once opacity is frozen, else ``occupancy``) -- every quad a
   ray could hit;
-- ``hit``: candidates hit by at least one baking ray (opaque or not);
-- ``kept``: quads that are the first opaque hit of at least one baking ray.
+- ``hit``: candidates a baking ray reported: hits with opacity above 0.499 (the tracer's
+  margin), up to the ray's first opaque hit;
+- ``first_opaque``: quads that are the first opaque hit of a baking ray, of which
+  ``extra_only`` only of extra-camera rays;
+- ``pruned_unseen`` / ``pruned_small`` (and ``*_components``): what each pruning rule removed;
+- ``kept``: what stays, ``first_opaque - pruned_unseen - pruned_small``.
 """
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
+import time
+from dataclasses import dataclass, field
 
 import torch
 
-from heritage_nerf.bake.textures import quad_corners, snap, texel_points
+from heritage_nerf.bake import sampling
+from heritage_nerf.bake.prune import MIN_COMPONENT, Pruned, prune
+from heritage_nerf.bake.sampling import look_at, sphere_cameras  # noqa: F401  (public here too)
+from heritage_nerf.bake.textures import patch_opaque
 from heritage_nerf.functional import quads
-from heritage_nerf.models.views import Camera, camera_ray_batch
+from heritage_nerf.models.views import Camera
+
+MARGIN_ALPHA = 0.5 - 1e-3
+"""The tracer reports no hit clearer than this (a margin below the binary threshold 0.5, against
+float differences between its opacity and torch's, as ``stop_rule``'s 0.5 + 1e-3 above)."""
 
 
 @dataclass
@@ -32,15 +49,28 @@ class Visibility:
     """Result of :func:`find_visible`."""
 
     kept: torch.Tensor
-    """``[Q]`` int64 sorted ids of the kept quads."""
+    """``[Q]`` int64 sorted ids of the kept quads (after pruning)."""
     candidates: int
     hit: int
+    first_opaque: int
+    """Quads that are the first opaque hit of some ray, before pruning."""
+    extra_only: int
+    """Of those, quads only extra-camera rays saw."""
+    pruned: Pruned
     views: int
-    """Cameras traced."""
+    """Cameras traced (extra ones included)."""
     rays: int
-    """Rays traced (sub-pixels included)."""
+    """Rays traced (pilot lattices included)."""
+    rays_full: int
+    """Rays of every sub-pixel of every camera (what a full-resolution bake traces)."""
     overflow: int
     """Rays whose hits were cut at the model's ``max_hits``."""
+    strides: list[int] = field(default_factory=list)
+    """Lattice stride (sub-pixels) of each camera."""
+    seconds: dict = field(default_factory=dict)
+    """``pilot`` (with the opaque grid), ``trace``, ``prune`` seconds; ``opaque_grid`` whether
+    the lattices were traced in :func:`opaque_grid` (then also ``opaque_quads``,
+    ``opaque_cells``, ``opaque_grid_s``)."""
 
 
 def search_grid(model) -> torch.Tensor:
@@ -73,117 +103,186 @@ def candidate_mask(occupancy: torch.Tensor, res: int) -> torch.Tensor:
     return out.reshape(-1)
 
 
-def look_at(eye: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-    """``[4, 4]`` camera-to-world (OpenGL axes: the camera looks along -z) at ``eye`` facing
-    ``target``; the up hint is +z, or +y when looking along z."""
-    z = eye - target
-    z = z / z.norm()
-    up = torch.tensor([0.0, 0.0, 1.0]) if abs(float(z[2])) < 0.99 else torch.tensor([0.0, 1.0, 0.0])
-    x = torch.linalg.cross(up, z)
-    x = x / x.norm()
-    y = torch.linalg.cross(z, x)
-    c2w = torch.eye(4)
-    c2w[:3, 0], c2w[:3, 1], c2w[:3, 2], c2w[:3, 3] = x, y, z, eye
-    return c2w
+@torch.no_grad()
+def opaque_grid(model, patch: int, chunk: int = 1 << 17) -> tuple[torch.Tensor, int]:
+    """The search grid cut to what a binary ray can stop at: ``(grid [N^3] bool, quads)``.
 
+    A binary ray stops at a quad only where the texel it reads is opaque, so a candidate quad
+    none of whose ``P x P`` texels is opaque (bake/textures.patch_opaque, with the margin
+    :data:`MARGIN_ALPHA` below 0.5) never ends one, and a cell in which no other quad can
+    either is dead weight for the walk. The grid kept is the search grid's cells that are one
+    of the four cells of such an *opaque-capable* quad; ``quads`` counts those quads.
 
-def sphere_cameras(centre: torch.Tensor, radius: float, template: Camera, n: int) -> list[Camera]:
-    """``n`` cameras on a Fibonacci sphere of ``radius`` around ``centre``, looking at it, with
-    the intrinsics and size of ``template``."""
-    cams = []
-    golden = math.pi * (3.0 - math.sqrt(5.0))
-    centre = torch.as_tensor(centre, dtype=torch.float32).cpu()
-    for i in range(n):
-        z = 1.0 - 2.0 * (i + 0.5) / n
-        r = math.sqrt(max(0.0, 1.0 - z * z))
-        d = torch.tensor([r * math.cos(golden * i), r * math.sin(golden * i), z])
-        cams.append(Camera(look_at(centre + radius * d, centre), template.intrinsics.float().cpu(),
-                           template.width, template.height))
-    return cams
+    Exact: a quad lies inside its four cells (functional/quads clamps the offsets), so a hit on
+    an opaque-capable quad is found in a cell of this grid whenever the full search grid finds
+    it, and every first opaque hit is on such a quad. The walk now skips the transparent rest
+    (in a real scene's contracted shell, most of what a ray crosses before its surface).
+    """
+    occ = search_grid(model)
+    cand = candidate_mask(occ, model.res).nonzero()[:, 0]
+    capable = cand[patch_opaque(model, cand, patch, MARGIN_ALPHA, chunk)]
+    grid = torch.zeros_like(occ)
+    grid[quads.quad_corner_cells(capable, model.res).reshape(-1)] = True
+    return grid & occ, int(capable.shape[0])
 
 
 @torch.no_grad()
-def first_opaque(model, origins: torch.Tensor, dirs: torch.Tensor, window: int = 4,
-                 macro: torch.Tensor | None = None):
+def first_opaque(model, origins: torch.Tensor, dirs: torch.Tensor, terminate: bool = True,
+                 occupancy: torch.Tensor | None = None):
     """First opaque hit of world rays ``origins, dirs [R, 3]`` (unit ``dirs``) on the binary model.
 
-    Hits are examined in depth order in growing windows (``window``, then twice as many, ...),
-    and only for rays still without an opaque hit: most rays stop at their first few hits.
-    ``macro``: unused (the model caches its search grid's block occupancy itself).
+    ``terminate``: the fast path. The trace uses the binary model's stop rule
+    (``model.stop_rule``): the compiled tracer ends a ray after the first hit whose opacity
+    exceeds ``0.5 + 1e-3`` and, with ``min_alpha = 0.5 - 1e-3``, does not even report the clearer
+    hits in front of it, so only a hit or two per ray reach torch. False traces and reports every
+    hit, the reference. Either way the hits reported are evaluated with
+    ``model.hit_fields(quantize=True)``, what the binary model shows, and the first with opacity
+    above 0.5 wins. Both agree: the tracer's opacity and torch's differ by float rounding only,
+    far less than the margins, so the true first opaque hit is always reported and is never
+    behind the tracer's stop.
 
-    Returns: ``(first [R] int64 quad id or -1, hit [M] int64 quad ids of every hit (repeats),
-    overflow)``.
+    ``occupancy``: the cells to search (default :func:`search_grid`).
+
+    Returns: ``(first [R] int64 quad id or -1, hit [M] int64 quad ids of the hits reported
+    (repeats), overflow)``.
     """
     dev = origins.device
-    h = model.trace_rays(origins, dirs, search_grid(model))
-    R, K = origins.shape[0], h.K
-    # per-ray layout [R, K] of hit codes and of the segment each hit was found on
-    valid = torch.zeros(R * K, dtype=torch.bool, device=dev).index_fill_(0, h.lin, True).reshape(R, K)
-    qt = torch.zeros(R * K, dtype=torch.long, device=dev).index_copy_(0, h.lin, h.qt).reshape(R, K)
-    sg = torch.zeros(R * K, dtype=torch.long, device=dev).index_copy_(0, h.lin, h.seg).reshape(R, K)
-    og, dg = h.segments.og, h.segments.dg
+    R = origins.shape[0]
+    rule = model.stop_rule(continuous=False, binary=True, quantize=True, min_alpha=MARGIN_ALPHA) if terminate else None
+    occ = search_grid(model) if occupancy is None else occupancy
+    h = model.trace_rays(origins, dirs, occ, stop=rule)
     first = torch.full((R,), -1, dtype=torch.long, device=dev)
-    hit = h.qt // 2
-    open_ = torch.ones(R, dtype=torch.bool, device=dev)
-    k0 = 0
-    while k0 < K:
-        k1 = min(K, k0 + window)
-        rk = (valid[:, k0:k1] & open_[:, None]).nonzero()
-        if rk.numel():
-            ri, pos = rk[:, 0], rk[:, 1] + k0
-            qt_h, s_h = qt[ri, pos], sg[ri, pos]
-            opaque = _opaque(model, og.index_select(0, s_h), dg.index_select(0, s_h), qt_h)
-            best = torch.full((R,), K, dtype=torch.long, device=dev)
-            best = best.scatter_reduce(0, ri[opaque], pos[opaque], reduce="amin")
-            win = (opaque & (pos == best[ri])).nonzero()[:, 0]
-            first[ri[win]] = qt_h[win] // 2
-            open_ &= best == K
-        k0, window = k1, 2 * window
-        if not bool((valid[:, k0:] & open_[:, None]).any()):
-            break
-    return first, hit, h.overflow
+    if h.qt.numel() == 0:
+        return first, h.qt // 2, h.overflow
+    _, _, alpha = model.hit_fields(h.qt, h.cell, h.seg, h.segments, origins, dirs, True, False)
+    opaque = alpha > 0.5
+    pos = h.lin - h.ray * h.K  # depth rank of each hit in its ray
+    best = torch.full((R,), h.K, dtype=torch.long, device=dev)
+    best = best.scatter_reduce(0, h.ray[opaque], pos[opaque], reduce="amin")
+    win = (opaque & (pos == best.index_select(0, h.ray))).nonzero()[:, 0]
+    first[h.ray[win]] = h.qt[win] // 2
+    return first, h.qt // 2, h.overflow
 
 
-def _opaque(model, og: torch.Tensor, dg: torch.Tensor, qt_h: torch.Tensor) -> torch.Tensor:
-    """``[M]`` bool: binary opacity at the nearest texel of hits ``qt_h`` of grid rays ``og, dg``."""
-    q = qt_h // 2
-    corners = quad_corners(model, q)
-    tri1 = (qt_h % 2).bool()[:, None]
-    p1 = torch.where(tri1, corners[:, 2], corners[:, 1])  # T0 = (V00, V10, V11), T1 = (V00, V11, V01)
-    p2 = torch.where(tri1, corners[:, 3], corners[:, 2])
-    _, b1, b2 = quads.ray_triangle(og, dg, corners[:, 0], p1, p2)
-    s, t = snap(*quads.quad_st(qt_h % 2, b1, b2), model.cfg.patch)
-    cell, frac = texel_points(model, q, s, t, corners)
-    return model.alpha_at(cell, frac) > 0.5  # what render() computes (the frozen table once frozen)
+class _Tracer:
+    """Traces rays in chunks into the kept / hit masks and counts them."""
+
+    def __init__(self, model, chunk: int, progress, total: int):
+        n3 = 3 * model.res ** 3
+        dev = model.table.device
+        self.model, self.chunk, self.progress, self.total = model, chunk, progress, total
+        self.grid = search_grid(model)
+        self.kept_train = torch.zeros(n3, dtype=torch.bool, device=dev)
+        self.kept_extra = torch.zeros_like(self.kept_train)
+        self.hit = torch.zeros_like(self.kept_train)
+        self.rays = self.overflow = 0
+
+    def run(self, origins: torch.Tensor, dirs: torch.Tensor, extra: bool) -> torch.Tensor:
+        """Trace ``[R, 3]`` rays; returns their first opaque quads ``[R]`` (-1: none)."""
+        out = []
+        kept = self.kept_extra if extra else self.kept_train
+        for a in range(0, origins.shape[0], self.chunk):
+            first, h, over = first_opaque(self.model, origins[a:a + self.chunk], dirs[a:a + self.chunk],
+                                          occupancy=self.grid)
+            kept[first[first >= 0]] = True
+            self.hit[h] = True
+            self.overflow += int(over)
+            self.rays += first.shape[0]
+            out.append(first)
+            if self.progress:
+                self.progress(min(self.rays, self.total), self.total)
+        return torch.cat(out) if out else torch.zeros(0, dtype=torch.long)
+
+
+OPAQUE_GRID_SHARE = 0.3
+"""Auto mode builds :func:`opaque_grid` when its estimated cost is below this share of the
+estimated cost of the rays still to trace (it saved 45 % of the trace on a real scene)."""
+
+
+def _worth_opaque_grid(model, cand: int, pilot_cpu: float, pilot_rays: int, main_rays: int) -> bool:
+    """Time :func:`opaque_grid`'s texel test on a sample of quads and compare (CPU seconds)."""
+    if main_rays == 0 or pilot_rays == 0 or cand == 0:
+        return False
+    occ = search_grid(model)
+    ids = candidate_mask(occ, model.res).nonzero()[:, 0]
+    sample = ids[torch.linspace(0, ids.shape[0] - 1, min(2048, ids.shape[0])).long()]
+    c0 = time.process_time()
+    patch_opaque(model, sample, model.cfg.patch, MARGIN_ALPHA)
+    per_quad = (time.process_time() - c0) / sample.shape[0]
+    return per_quad * ids.shape[0] < OPAQUE_GRID_SHARE * pilot_cpu / pilot_rays * main_rays
 
 
 @torch.no_grad()
-def find_visible(model, cameras: list[Camera], supersample: int = 2, chunk: int = 1 << 15,
-                 progress=None) -> Visibility:
-    """Trace every sub-pixel ray of ``cameras`` and collect the first-opaque quads.
+def find_visible(model, cameras: list[Camera], supersample: int = 2, *, extra: list[Camera] | None = None,
+                 min_component: int = MIN_COMPONENT, full: bool = False, opaque: bool | None = None,
+                 chunk: int = 1 << 15, progress=None) -> Visibility:
+    """Trace the training ``cameras`` (and ``extra`` ones) and keep the first-opaque quads.
 
     Args:
         model: the trained FeatureMesh (its device is used).
-        cameras: baking cameras.
-        supersample: sub-samples per pixel side (the viewer's).
+        cameras: training cameras; ``extra``: more cameras (around a bounded object), whose
+            quads stay only when they extend a piece some training ray sees (bake/prune).
+        supersample: sub-samples per pixel side (the viewer's); the rays are these sub-pixels.
+        min_component: smallest piece kept, in quads (bake/prune; 0: no size rule).
+        full: trace every sub-pixel of every camera in the search grid (stride 1, no pilot,
+            no :func:`opaque_grid`), the reference.
+        opaque: trace the lattices after the pilots in :func:`opaque_grid` (True), in the search
+            grid (False), or whichever the pilots' timing says is cheaper (None). Same result.
         chunk: rays traced at once (memory: the trace holds ``[chunk, hits per ray]``).
-        progress: optional ``progress(done_views, total_views)``.
+        progress: optional ``progress(done_rays, total_rays)``, after every chunk. The total is
+            an upper bound (every pilot ray plus every sub-pixel) until the pilots have set each
+            camera's stride, then exact: the fraction only grows.
     """
     dev = model.table.device
-    n = model.res
-    kept = torch.zeros(3 * n ** 3, dtype=torch.bool, device=dev)
-    hit = torch.zeros_like(kept)
-    rays = overflow = 0
-    macro = quads.macro_occupancy(search_grid(model), n, quads.macro_block(n))
-    for i, cam in enumerate(cameras):
-        o, d = camera_ray_batch(cam, dev, supersample)
-        for a in range(0, o.shape[0], chunk):
-            first, h, over = first_opaque(model, o[a:a + chunk], d[a:a + chunk], macro=macro)
-            kept[first[first >= 0]] = True
-            hit[h] = True
-            overflow += int(over)
-        rays += o.shape[0]
+    extra = list(extra or [])
+    cams = list(cameras) + extra
+    is_extra = [False] * len(cameras) + [True] * len(extra)
+    n_all = [sampling.lattice_size(c, supersample, 1) for c in cams]
+    cand = int(candidate_mask(search_grid(model), model.res).sum())
+    t0 = time.monotonic()
+    info = {"opaque_grid": False}
+    if full:
+        strides = [1] * len(cams)
+        pilots = [None] * len(cams)
+        tracer = _Tracer(model, chunk, progress, sum(n_all))
+    else:
+        pilots = [sampling.pilot_stride(c, supersample) for c in cams]
+        n_pilot = sum(sampling.lattice_size(c, supersample, k) for c, k in zip(cams, pilots))
+        tracer = _Tracer(model, chunk, progress, n_pilot + sum(n_all))
+        strides = []
+        c0 = time.process_time()
+        for c, k, x in zip(cams, pilots, is_extra):
+            o, d = sampling.lattice_rays(c, supersample, k, dev)
+            first = tracer.run(o, d, x)
+            hits = first[first >= 0]
+            areas = sampling.projected_area(sampling.quad_world_corners(model, hits), c) if hits.numel() else first[:0]
+            strides.append(sampling.choose_stride(areas.float(), supersample, k))
+        pilot_cpu = time.process_time() - c0
+        # exact total from here on: the main lattices of the cameras whose stride is below their pilot's
+        main = sum(sampling.lattice_size(c, supersample, s, k) for c, s, k in zip(cams, strides, pilots) if s < k)
+        tracer.total = tracer.rays + main
         if progress:
-            progress(i + 1, len(cameras))
-    cand = candidate_mask(search_grid(model), n)
-    return Visibility(kept.nonzero()[:, 0].cpu(), int(cand.sum()), int(hit.sum()), len(cameras), rays, overflow)
+            progress(tracer.rays, tracer.total)
+        if opaque is None:
+            opaque = _worth_opaque_grid(model, cand, pilot_cpu, tracer.rays, main)
+        if opaque and main:
+            t_grid = time.monotonic()
+            tracer.grid, info["opaque_quads"] = opaque_grid(model, model.cfg.patch)
+            info.update(opaque_grid=True, opaque_cells=int(tracer.grid.sum()),
+                        opaque_grid_s=time.monotonic() - t_grid)
+    t1 = time.monotonic()
+    for c, s, k, x in zip(cams, strides, pilots, is_extra):
+        if k is not None and s >= k:
+            continue  # the pilot lattice was as fine as this view needs
+        o, d = sampling.lattice_rays(c, supersample, s, dev, skip=k)  # the pilot's rays are done
+        tracer.run(o, d, x)
+    t2 = time.monotonic()
+    any_kept = tracer.kept_train | tracer.kept_extra
+    ids = any_kept.nonzero()[:, 0]
+    pr = prune(ids, tracer.kept_train.index_select(0, ids), model.res, min_component)
+    kept = ids[pr.keep]
+    t3 = time.monotonic()
+    return Visibility(kept.cpu(), cand, int(tracer.hit.sum()), int(ids.shape[0]),
+                      int((tracer.kept_extra & ~tracer.kept_train).sum()), pr, len(cams), tracer.rays,
+                      sum(n_all), tracer.overflow, strides,
+                      {"pilot": t1 - t0, "trace": t2 - t1, "prune": t3 - t2, **info})

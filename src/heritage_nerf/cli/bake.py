@@ -19,6 +19,8 @@ def register(sub) -> None:
     p.add_argument("--data", help="scene directory for the training cameras (default: the run's)")
     p.add_argument("--extra-views", type=int,
                    help="cameras on a sphere around object scenes, for their back (default 128; 0 = none)")
+    p.add_argument("--min-component", type=int, default=None,
+                   help="smallest connected piece of quads kept (default 8; 0 = keep every piece)")
     p.add_argument("--device", default="auto", help="auto | cpu | cuda")
     p.add_argument("--force", action="store_true", help="replace an existing non-empty --out")
     p.set_defaults(func=run)
@@ -36,19 +38,22 @@ def run(args) -> int:
         raise UsageError("--page must be at least 2")
     if args.extra_views is not None and args.extra_views < 0:
         raise UsageError("--extra-views must be 0 or more")
+    if args.min_component is not None and args.min_component < 0:
+        raise UsageError("--min-component must be 0 or more")
     bars: dict = {}
 
     def progress(phase, done, total):
         bar = bars.get(phase)
         if bar is None:
-            unit = "view" if phase == "visibility" else "quad"
+            unit = {"visibility": "ray", "textures": "quad"}.get(phase, "file")
             bar = bars[phase] = tqdm(total=total, desc=phase, unit=unit, file=sys.stderr, leave=False,
                                      disable=None)
         bar.update(done - bar.n)
 
     try:
         rep = bake_run(args.run, args.out, patch=args.patch, page=args.page, progress=progress,
-                       data=args.data, extra_views=args.extra_views, device=args.device, force=args.force)
+                       data=args.data, extra_views=args.extra_views, device=args.device, force=args.force,
+                       **({} if args.min_component is None else {"min_component": args.min_component}))
     except (BakeError, RunError) as e:
         raise UsageError(str(e))
     finally:
@@ -58,8 +63,11 @@ def run(args) -> int:
     for note in rep.notes:
         print(f"note: {note}", file=sys.stderr)
     print(f"baked {args.run} -> {rep.out}")
-    print(f"quads: {c['candidates']} candidates, {c['hit']} hit, {c['kept']} kept "
-          f"({c['views']} views incl. {c['extra_views']} extra, {c['rays']} rays)")
+    print(f"quads: {c['candidates']} candidates, {c['hit']} hit, {c['first_opaque']} first opaque, "
+          f"{c['kept']} kept ({c['pruned_unseen']} only in extra views' pieces, {c['pruned_small']} in "
+          f"{c['pruned_small_components']} pieces under {c['min_component']} quads pruned)")
+    print(f"rays: {c['rays']} of {c['rays_full']} sub-pixels ({c['views']} views incl. {c['extra_views']} extra; "
+          f"lattice stride {c['stride']['min']}-{c['stride']['max']}, median {c['stride']['median']})")
     sizes = ", ".join(f"{k} {v / 1e6:.2f}" for k, v in rep.bytes.items())
     print(f"pages: {rep.pages}; files (MB): {sizes}")
     print(f"total {rep.total_mb:.2f} MB in {rep.seconds:.1f} s "
