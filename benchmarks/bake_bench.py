@@ -12,6 +12,19 @@ Usage::
 
 Without ``--run`` a fresh ``fast`` run of ``--minutes`` is trained in a temporary directory. The
 asset is kept in ``--asset-out`` (default ``runs/bench-asset``) for the viewer benchmark.
+
+Bake speed (issues 19 and 20: bake time before / after on trained runs, section ``bake-speed``)::
+
+    .venv/bin/python benchmarks/bake_bench.py measure --scene fox --run RUN --label after --out fox-after.json
+    .venv/bin/python benchmarks/bake_bench.py measure --scene fox --run RUN --label before \
+        --src /path/to/worktree-of-the-old-commit/src --out fox-before.json
+    .venv/bin/python benchmarks/bake_bench.py speed fox-before.json fox-after.json ...
+
+``measure`` bakes ``RUN`` with the ``heritage_nerf`` found in ``--src`` (default this checkout's),
+times every phase (wall and CPU seconds), scores the asset on the held-out split
+(``hnerf eval --asset``) and the run's binary model (``hnerf eval --run``, cached in
+``RUN/bench_eval.json``) and writes one JSON file; ``speed`` turns such files into the table.
+Measure before and after on the same run, interleaved, so that both see the same machine.
 """
 
 from __future__ import annotations
@@ -84,6 +97,10 @@ def table(r: dict, device: str) -> str:
 
 
 def main() -> int:
+    if len(sys.argv) > 1 and sys.argv[1] in ("measure", "speed"):
+        from bake_speed import main as speed_main
+
+        return speed_main(sys.argv[1:])
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--run", help="an existing run to bake (default: train a fresh one)")
     ap.add_argument("--minutes", type=float, default=5.0, help="training budget of the fresh run (default 5)")

@@ -199,10 +199,13 @@ def test_cli_bake_eval_and_render(tiny_run, tiny_asset, tmp_path, capsys):
     (out / "old").write_text("x")
     torch.set_num_threads(1)
     assert main(["bake", "--run", str(tiny_run), "--out", str(out), "--extra-views", "0", "--force",
-                 "--device", "cpu"]) == 0
+                 "--min-component", "0", "--device", "cpu"]) == 0
     text = capsys.readouterr().out
-    assert "kept" in text and "MB" in text and not (out / "old").exists()
-    assert _manifest(out)["counts"]["extra_views"] == 0
+    assert "kept" in text and "MB" in text and "rays" in text and not (out / "old").exists()
+    c = _manifest(out)["counts"]
+    assert c["extra_views"] == 0 and c["min_component"] == 0 and c["pruned_small"] == 0 == c["pruned_unseen"]
+    assert main(["bake", "--run", str(tiny_run), "--out", str(tmp_path / "b"), "--min-component", "-1"]) == 2
+    assert "--min-component" in capsys.readouterr().err
 
     asset, _ = tiny_asset
     args = argparse.Namespace(asset=str(asset), data=None, split="test", downscale=None, json=True, device="cpu")

@@ -56,8 +56,11 @@ class BakeReport:
     """Seconds of each phase: ``visibility``, ``textures``, ``encode``, ``write``."""
     notes: list[str] = field(default_factory=list)
     visibility: dict = field(default_factory=dict)
-    """Seconds inside the visibility phase (``pilot``, ``trace``, ``prune``) and ``strides``,
-    the lattice stride of each camera."""
+    """Seconds inside the visibility phase (``pilot``, ``trace``, ``prune``; bake/visibility) and
+    ``strides``, the lattice stride of each camera."""
+    cpu: dict = field(default_factory=dict)
+    """CPU seconds of each phase (this process, all threads), the keys of ``timings``: on a
+    machine shared with other work, the measure of the bake's own cost."""
 
     @property
     def total_mb(self) -> float:
@@ -113,8 +116,8 @@ def bake_run(run_dir, out_dir, patch: int | None = None, page: int = 4096, progr
     tmp, made = _make_temp(out)
     try:
         scene = load_scene(data or info.data, "train", info.downscale)
-        timings = {}
-        t0 = time.monotonic()
+        timings, cpu = {}, {}
+        t0, c0 = time.monotonic(), time.process_time()
         cams = [scene_camera(scene, i) for i in range(scene.num_images)]
         n_extra = (DEFAULT_EXTRA_VIEWS if extra_views is None else extra_views) if model.space.bounded else 0
         extra_cams = []
@@ -125,26 +128,26 @@ def bake_run(run_dir, out_dir, patch: int | None = None, page: int = 4096, progr
         vis = find_visible(model, cams, cfg.supersample, extra=extra_cams, min_component=min_component,
                            full=full_visibility,
                            progress=(lambda d, n: progress("visibility", d, n)) if progress else None)
-        timings["visibility"] = time.monotonic() - t0
+        timings["visibility"], cpu["visibility"] = time.monotonic() - t0, time.process_time() - c0
         if vis.kept.numel() == 0:
             raise BakeError(f"nothing to bake: no ray from the {vis.views} baking cameras hits an opaque "
                             f"quad of {run_dir} (is the run trained?)")
-        t0 = time.monotonic()
+        t0, c0 = time.monotonic(), time.process_time()
         occ, feats = bake_patches(model, vis.kept, patch,
                                   progress=(lambda d, n: progress("textures", d, n)) if progress else None)
         kept = vis.kept.to(model.table.device)
         with torch.no_grad():
             corners = model.to_world(model.vertices_of(quads.quad_corner_cells(kept, model.res)))
         corners = corners.cpu().double().numpy()
-        timings["textures"] = time.monotonic() - t0
-        t0 = time.monotonic()
+        timings["textures"], cpu["textures"] = time.monotonic() - t0, time.process_time() - c0
+        t0, c0 = time.monotonic(), time.process_time()
         n_pages = len(atlas.plan_pages(len(corners), patch, page))
         # write progress: 3 files encoded per page, then every file written
         n_write = 3 * n_pages + 3 * n_pages + 2
         wprog = (lambda d: progress("write", d, n_write)) if progress else None
         files, pages = encode_pages(corners, occ, feats, patch, page, progress=wprog)
         files[mf.MLP_FILE] = mlp_bytes(model.colour_mlp, len(pages))
-        timings["encode"] = time.monotonic() - t0
+        timings["encode"], cpu["encode"] = time.monotonic() - t0, time.process_time() - c0
         bg = scene.background if scene.background is not None else extra["background"]
         pr = vis.pruned
         counts = {"candidates": vis.candidates, "hit": vis.hit, "first_opaque": vis.first_opaque,
@@ -167,15 +170,15 @@ def bake_run(run_dir, out_dir, patch: int | None = None, page: int = 4096, progr
                                 space=model.space.to_dict(),
                                 sizes={k: len(v) for k, v in files.items()})
         files[mf.MANIFEST] = json.dumps(man, indent=2).encode()
-        t0 = time.monotonic()
+        t0, c0 = time.monotonic(), time.process_time()
         _write_files(tmp, files, (lambda d: wprog(3 * n_pages + d)) if wprog else None)
         _move_into_place(tmp, out, force)
-        timings["write"] = time.monotonic() - t0
+        timings["write"], cpu["write"] = time.monotonic() - t0, time.process_time() - c0
     except BaseException:
         _cleanup(tmp, made)
         raise
     return BakeReport(out, counts, len(pages), {k: len(v) for k, v in files.items()},
-                      time.monotonic() - t_start, timings, notes, {**vis.seconds, "strides": vis.strides})
+                      time.monotonic() - t_start, timings, notes, {**vis.seconds, "strides": vis.strides}, cpu)
 
 
 def encode_pages(corners, occ: torch.Tensor, feats: torch.Tensor, patch: int, page: int, progress=None):
