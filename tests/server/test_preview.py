@@ -106,14 +106,19 @@ def test_reported_share_is_measured_over_whole_cycles():
     shown = []
     for ratio in (0.8, 0.5):
         req = {"preview": {"c2w": C2W, "width": 24, "output": "rgb"}, "ratio": ratio}
-        lp = LivePreview(lambda: req, lambda ev, frame: shown.append((ratio, ev)) if ev["type"] == "preview" else None)
+        feed = {"once": req}  # one request first: training must then pay off its debt
+        lp = LivePreview(lambda: feed.get("always") or feed.pop("once", None),
+                         lambda ev, frame: shown.append((ratio, ev)) if ev["type"] == "preview" else None)
         lp.attach(trainer)
         lp.tick(0)  # the first render runs at once (and is slow: first use); training then pays for it
         assert lp.frames == 1 and lp.credit < 0
         while lp.credit < 0:
             time.sleep(0.01)
             lp.tick(0)
-        lp.train_total = lp.render_total = 0.0  # from here on, back-to-back requests
+        assert lp.frames == 1  # nothing asked for meanwhile
+        feed["always"] = req
+        # from here on, back-to-back requests; credit earned before the reset is dropped with it
+        lp.train_total = lp.render_total = lp.credit = 0.0
         t0 = time.monotonic()
         while time.monotonic() - t0 < 4.0:
             time.sleep(0.01)  # "training" between two sink calls
