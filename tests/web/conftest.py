@@ -1,4 +1,5 @@
-"""Fixtures of the viewer tests: a hand-made asset directory (no training) for the server tests."""
+"""Fixtures of the viewer tests: a hand-made asset directory (no training) for the server tests, and
+one headless Chromium for every browser test (Playwright's sync API allows one instance per thread)."""
 
 from __future__ import annotations
 
@@ -37,3 +38,17 @@ def make_quad_asset(root, P: int = 3):
 @pytest.fixture
 def quad_asset(tmp_path):
     return make_quad_asset(tmp_path / "quad")
+
+
+@pytest.fixture(scope="session")
+def browser():
+    """A headless Chromium (software WebGL) for the whole session."""
+    from playwright.sync_api import sync_playwright
+
+    from heritage_nerf.viewer.browser import launch
+
+    pw = sync_playwright().start()
+    b = launch(pw)
+    yield b
+    b.close()
+    pw.stop()

@@ -75,19 +75,6 @@ def server(lego_asset):
         yield s
 
 
-@pytest.fixture(scope="session")
-def browser():
-    from playwright.sync_api import sync_playwright
-
-    from heritage_nerf.viewer.browser import launch
-
-    pw = sync_playwright().start()
-    b = launch(pw)
-    yield b
-    b.close()
-    pw.stop()
-
-
 def open_page(browser, url: str, size: int = SIZE, wait: bool = True):
     page = browser.new_page(viewport={"width": size, "height": size}, device_scale_factor=1)
     errors: list[str] = []

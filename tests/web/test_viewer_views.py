@@ -13,6 +13,7 @@ import math
 
 import numpy as np
 import pytest
+
 from heritage_nerf.viewer.browser import unavailable
 
 _WHY = unavailable()
@@ -36,19 +37,6 @@ def views_json(kind: str, eyes, held_out=()) -> dict:
               for i, e in enumerate(held_out)]
     return {"format": "heritage-nerf-views", "version": 1, "kind": kind, "up": [0, 0, 1], "target": [0, 0, 0],
             "views": views}
-
-
-@pytest.fixture(scope="module")
-def browser():
-    from playwright.sync_api import sync_playwright
-
-    from heritage_nerf.viewer.browser import launch
-
-    pw = sync_playwright().start()
-    b = launch(pw)
-    yield b
-    b.close()
-    pw.stop()
 
 
 def open_viewer(browser, asset_dir, query: str = ""):
@@ -94,7 +82,7 @@ def test_a_forward_facing_capture_cannot_be_orbited_to_its_back(browser, quad_as
     asset = quad_asset
     eyes = [(x, -3.0, 0.2 + 0.1 * i) for i, x in enumerate((-0.4, -0.2, 0.0, 0.2, 0.4))]
     (asset / "views.json").write_text(json.dumps(views_json("forward", eyes)))
-    page, errors, ctx = open_viewer(browser, asset)
+    page, errors, ctx = open_viewer(browser, asset, "?ui=0")  # no menu over the small canvas: drag the scene
     try:
         lim = page.evaluate("window.heritageViewer.orbitLimits()")
         spread = lim["maxAzimuth"] - lim["minAzimuth"]
@@ -107,6 +95,7 @@ def test_a_forward_facing_capture_cannot_be_orbited_to_its_back(browser, quad_as
         for k in range(1, 21):  # a drag of two widths: far more than the limits allow
             page.mouse.move(box["x"] + 80 + 16 * k, box["y"] + 60)
         page.mouse.up()
+        page.wait_for_timeout(300)  # the camera follows the controls on the next frames
         after = page.evaluate("window.heritageViewer.getCamera()")["c2w"]
         assert not np.allclose(before, after)  # it moved ...
         eye = np.asarray(after[12:15])
