@@ -17,6 +17,8 @@ def test_paths_are_cut_to_what_a_client_may_know(tmp_path):
     assert "jobs/1f2e/scene: no training images" in out and "site.py failed" in out and "a.jpg" in out
     assert "'relative/path.png'" in out and "12:30" in out and "3/4" in out
     assert scrub_paths("a plain sentence: fine.") == "a plain sentence: fine."
+    advice = "create one with POST /api/projects, then GET /api/projects/{id}/jobs"
+    assert scrub_paths(advice, [data]) == advice  # the API's routes are advice, not server paths
 
 
 def test_events_and_reports_are_strict_json():

@@ -13,8 +13,9 @@ import numbers
 import re
 from pathlib import Path
 
-# an absolute POSIX path (two components or more) or a Windows drive path
-_ABS = re.compile(r"(?<![\w.:/-])(?:/(?:[^\s'\"/:,;()\[\]{}<>]+/)+|[A-Za-z]:\\(?:[^\s'\"\\:,;()]+\\)+)")
+# an absolute POSIX path (two components or more) or a Windows drive path; the API's own routes
+# (``POST /api/projects``), which messages name as advice, are not server paths
+_ABS = re.compile(r"(?<![\w.:/-])(?!/api/)(?:/(?:[^\s'\"/:,;()\[\]{}<>]+/)+|[A-Za-z]:\\(?:[^\s'\"\\:,;()]+\\)+)")
 
 
 def scrub_paths(text: str, roots: list | None = None) -> str:
