@@ -127,7 +127,8 @@ BAD_SETTINGS = [
 def test_bad_job_settings_are_refused_with_a_message_and_nothing_is_queued(platform):
     with platform.client() as c:
         pid = make_project(c)
-        assert c.post(f"/api/projects/{pid}/uploads", files=[("files", ("a.jpg", _jpeg(1), "image/jpeg"))]).status_code == 200
+        one = [("files", ("a.jpg", _jpeg(1), "image/jpeg"))]
+        assert c.post(f"/api/projects/{pid}/uploads", files=one).status_code == 200
         for settings, field in BAD_SETTINGS:
             r = c.post(f"/api/projects/{pid}/jobs", json={"kind": "pipeline", **settings})
             assert r.status_code == 422, (settings, r.text)

@@ -128,3 +128,16 @@ def test_reported_share_is_measured_over_whole_cycles():
         assert total <= (1 - ratio) + 0.03 and total >= (1 - ratio) * 0.5  # held to 1 - r, and close to it
     for ratio, ev in shown:
         assert ev["render_share"] <= (1 - ratio) + 0.03 and ev["render_share_total"] <= (1 - ratio) + 0.03
+
+
+def test_depth_and_opacity_previews_render_as_grey_images():
+    import numpy as np
+
+    from heritage_nerf.server.preview import render_preview
+
+    trainer = _tiny_trainer(8)
+    for output in ("depth", "opacity"):
+        req = parse_request({"preview": {"c2w": C2W, "width": 16, "output": output, "model": "binary"}})
+        img, rgb = render_preview(trainer, req)
+        assert rgb is None and img.shape == (16, 16, 3) and img.dtype == np.uint8
+        assert (img[..., 0] == img[..., 1]).all() and (img[..., 1] == img[..., 2]).all()  # one channel, grey

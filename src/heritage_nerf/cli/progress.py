@@ -31,6 +31,10 @@ class ProgressBar:
                                      f"psnr {event.psnr:.2f} left {eta}", refresh=True)
         elif isinstance(event, ev.StageChanged) and self.bar is not None:
             self.bar.write(f"stage {event.stage} at step {event.step}: {event.description}")
+        elif isinstance(event, ev.HeldOut) and self.bar is not None:
+            cont = "" if event.continuous is None else f"continuous {event.continuous:.2f} dB, "
+            self.bar.write(f"held out after stage {event.stage} (step {event.step}, {event.views} views): "
+                           f"{cont}binary {event.binary:.2f} dB ({event.seconds:.0f} s, not training time)")
         elif isinstance(event, ev.Finished) and self.bar is not None:
             if not event.interrupted:
                 self.bar.n = 100

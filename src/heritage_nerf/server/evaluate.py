@@ -90,7 +90,8 @@ def run_evaluate(ctx) -> dict:
     asset_dir = _input(ctx, "bake", "asset")
     scene_dir = _input(ctx, "train", "scene")
     train = ctx.result["stages"].get("train", {})
-    downscale = int(train.get("downscale") or ((ctx.result.get("plan") or {}).get("training") or {}).get("downscale", 1))
+    planned = ((ctx.result.get("plan") or {}).get("training") or {}).get("downscale", 1)
+    downscale = int(train.get("downscale") or planned)
     out = ctx.dir / "evaluation"
     out.mkdir(parents=True, exist_ok=True)
     report = None
@@ -118,7 +119,8 @@ def run_evaluate(ctx) -> dict:
         rgb = render_asset(asset, scene_camera(test, i))["rgb"].clamp(0, 1)
         gt = test.images[i]
         m = image_metrics(rgb, gt)
-        rows.append({"name": labels.get(test.names[i], test.names[i]), **{key: round(float(v), 4) for key, v in m.items()}})
+        rows.append({"name": labels.get(test.names[i], test.names[i]),
+                     **{key: round(float(v), 4) for key, v in m.items()}})
         path = out / f"view_{k}.jpg"
         _pair_jpeg(to_uint8(gt), to_uint8(rgb), path)
         pairs.append({**rows[-1], "file": path.name})

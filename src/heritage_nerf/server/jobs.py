@@ -4,9 +4,9 @@ A job is idempotent per id. :meth:`JobRunner.run` claims it (skipped when it is 
 cancelled, or running under someone's live lease), renews the lease from a thread, and runs its
 stages in order -- ``process`` -> ``train`` -> ``bake`` -> ``evaluate`` -> ``render`` for a
 pipeline, one of them otherwise -- at the settings of the job's plan (server/plan.py), each
-stage's progress turned into fractions and ETAs by server/progress.py. A finished stage is recorded in the job's ``result``; a re-run after a crash skips it,
-and training continues from its checkpoint (``train(resume=True)``). Outputs go to
-``DATA/jobs/<job id>/``.
+stage's progress turned into fractions and ETAs by server/progress.py. A finished stage is
+recorded in the job's ``result``; a re-run after a crash skips it, and training continues from
+its checkpoint (``train(resume=True)``). Outputs go to ``DATA/jobs/<job id>/``.
 
 Stopping: the heartbeat thread sees a cancel or pause request (or a lost lease); the worker's
 signal handler sets ``shutdown``. Training stops through its sink (a ``KeyboardInterrupt`` the trainer

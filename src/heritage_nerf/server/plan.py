@@ -96,7 +96,8 @@ def capture_phases(n: int, width: int, height: int, size: int, features: int, ma
     bad = pairs - good if matcher == "exhaustive" else 0.0
     r, speed = RATES, _speed(machine)
     per_pair = r["match_per_pair"] + r["match_per_pair_per_mfeat2"] * (features / 1000) ** 2
-    return {"images": n * r["load_per_image"], "writing": 0.1 * n, "features": n * r["features_per_mpix"] * mpix * speed,
+    return {"images": n * r["load_per_image"], "writing": 0.1 * n,
+            "features": n * r["features_per_mpix"] * mpix * speed,
             "matching": (good * per_pair + bad * r["match_bad_pair"]) * speed,
             "mapping": n * r["mapping_per_image"] * speed, "depth": 0.05 * n}
 
@@ -178,7 +179,8 @@ def plan_training(n_train: int, n_test: int, width: int, height: int, remaining_
     elif steps is not None:
         t_min, why = None, f"the {steps} steps you gave decide the length (no time budget)"
     elif not budgeted:
-        t_min, why = first_preset_minutes(first.preset), f"the {first.preset} preset's own budget (give a budget to change it)"
+        t_min = first_preset_minutes(first.preset)
+        why = f"the {first.preset} preset's own budget (give a budget to change it)"
     else:
         t = (remaining_s - fixed - RATES["fixed"]) / (1.0 + bake)
         t_min = max(MIN_TRAIN_MINUTES, math.floor(t / 6.0) / 10.0)

@@ -98,6 +98,8 @@ def request_camera(req: dict):
 def render_preview(trainer, req: dict, cam=None) -> tuple[np.ndarray, "torch.Tensor | None"]:  # noqa: F821
     """``([H, W, 3]`` uint8 image, the float RGB or None) of the trainer's live model for a parsed
     request, from ``cam`` (default: the request's free camera)."""
+    import torch
+
     from heritage_nerf.models.views import render_view
 
     cam = cam or request_camera(req)

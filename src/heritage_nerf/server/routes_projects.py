@@ -11,9 +11,9 @@ import asyncio
 import shutil
 
 from fastapi import APIRouter, HTTPException, Request
-from python_multipart.exceptions import MultipartParseError
 from fastapi.responses import FileResponse, Response
 from pydantic import BaseModel, Field
+from python_multipart.exceptions import MultipartParseError
 
 from heritage_nerf.server.app import platform_of
 from heritage_nerf.server.channel import job_dir

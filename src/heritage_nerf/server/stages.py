@@ -69,7 +69,8 @@ def make_plan(ctx) -> None:
     plan: dict = {"choices": [], "estimates": {}, "device": machine.device, "cpus": machine.cpus}
     uploads = [ctx.store.upload(u) for u in p.get("inputs", {}).get("uploads", [])]
     uploads = [u for u in uploads if u is not None]
-    photos = [(int(u["info"].get("width", 0)), int(u["info"].get("height", 0))) for u in uploads if u["kind"] == "image"]
+    photos = [(int(u["info"].get("width", 0)), int(u["info"].get("height", 0)))
+              for u in uploads if u["kind"] == "image"]
     # photos that need their camera poses found cost time; a posed scene or a lone stage does not
     n = len(photos) or (int(p.get("frames") or 100) if any(u["kind"] in ("video", "rgbd") for u in uploads) else 0)
     if "budget" in p:
@@ -137,7 +138,8 @@ def replan_training(ctx, scene: Path) -> dict:
     budget = float(plan.get("budget_minutes") or planning.default_budget(n_all)[0])
     spent = sum(ctx.result["seconds"].values()) + (ctx.clock.elapsed() if ctx.clock else 0.0)
     settings, est, choices = planning.plan_training(
-        n_train, n_test, w, h, 60 * budget - spent, machine, frames=_frames(p), video_size=int(p.get("video_size", 256)),
+        n_train, n_test, w, h, 60 * budget - spent, machine, frames=_frames(p),
+        video_size=int(p.get("video_size", 256)),
         preset=p.get("preset"), downscale=p.get("downscale"), minutes=p.get("minutes"), steps=p.get("steps"),
         later=tuple(n for n in ctx.names if n in ("bake", "evaluate", "render")),
         budgeted="process" in ctx.names or "budget" in p)

@@ -183,7 +183,8 @@ def peek_scene(path: str | Path) -> tuple[int, int, int]:
     fmt = detect_format(path)
     root = path.parent if path.is_file() else path
     if fmt in ("transforms", "blender"):
-        jpath = path if path.is_file() else root / ("transforms.json" if fmt == "transforms" else "transforms_train.json")
+        name = "transforms.json" if fmt == "transforms" else "transforms_train.json"
+        jpath = path if path.is_file() else root / name
         try:
             data = json.loads(jpath.read_text())
         except (OSError, ValueError) as e:
