@@ -25,7 +25,7 @@ schedule, and the seconds spent evaluating and baking.
 Usage::
 
     .venv/bin/python benchmarks/real_bench.py [--minutes 10 | --minutes fox=10,kitchen=3] [--scenes fox,fern,...]
-                                              [--quick] [--peers fox,fern]
+                                              [--quick] [--peers fox,fern] [--keep DIR]
 
 ``--peers``: nerfstudio's nerfacto on the same scenes, pixels and held-out views, for the same
 budget, in its own environment (benchmarks/peers/ns_env.py builds it: ~8 GB, a few minutes),
@@ -105,8 +105,14 @@ def one(name: str, minutes: float, device: str) -> dict:
     from heritage_nerf.training import train
 
     data, ds, overrides = scene_source(name)
+    keep = os.environ.get("HNERF_BENCH_KEEP")  # a folder to keep each scene's run and asset in
     with tempfile.TemporaryDirectory() as tmp:
-        run, asset_dir = Path(tmp) / "run", Path(tmp) / "asset"
+        base = Path(keep) / name if keep else Path(tmp)
+        if keep:
+            import shutil
+
+            shutil.rmtree(base, ignore_errors=True)
+        run, asset_dir = base / "run", base / "asset"
         res = train(data, run, preset="fast", minutes=minutes, downscale=ds, device=device,
                     overrides=dict(overrides))
         log = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines() if line.strip()]
@@ -230,7 +236,10 @@ def main() -> int:
     ap.add_argument("--one", help=argparse.SUPPRESS)
     ap.add_argument("--one-peer", help=argparse.SUPPRESS)
     ap.add_argument("--no-write", action="store_true", help="print only")
+    ap.add_argument("--keep", help="keep each scene's run and asset in KEEP/<scene> (default: a temporary folder)")
     args = ap.parse_args()
+    if args.keep:
+        os.environ["HNERF_BENCH_KEEP"] = str(Path(args.keep).resolve())  # read by the --one children
     budgets = dict(kv.split("=") for kv in args.minutes.split(",") if "=" in kv)
     default = 10.0 if budgets else float(args.minutes)
     if args.one:

@@ -154,3 +154,36 @@ def test_extra_views_only_extend_pieces_training_views_see():
     kept_by_extra = both.first_opaque - both.pruned.unseen_quads - alone.first_opaque
     assert both.kept.numel() == alone.kept.numel() + kept_by_extra
     assert both.kept.numel() + both.pruned.unseen_quads == both.first_opaque
+
+
+def test_no_kept_quad_stands_in_front_of_what_the_model_shows_a_training_camera():
+    from heritage_nerf.models.space import ContractedSpace
+
+    torch.manual_seed(3)
+    space = ContractedSpace([0.0, 0.0, 0.0], 1.0, 6, 2, 4.0)
+    m = FeatureMesh(ModelConfig(resolution=6, feature_dim=4, hidden=8, patch=3), space=space)
+    with torch.no_grad():
+        m.offsets.uniform_(-0.45, 0.45)
+        m.table.normal_(0, 2.0)
+        m.opacity_mlp.layers[-1].bias.fill_(0.0)  # about half the space opaque
+    m.requires_grad_(False)
+    m.occupancy_binary = torch.ones(m.res ** 3, dtype=torch.bool)
+    # cameras in the shell looking at the box: each one's shell stretch before the box is
+    # never traced by the model, and the other cameras see it beyond the box
+    cams = [_cam(24, 30.0, (2.5 * math.cos(a), 2.5 * math.sin(a), 0.3)) for a in (0.0, 2.1, 4.2)]
+    vis = find_visible(m, cams, 1, min_component=0, full=True)
+    assert vis.occluding > 0  # the situation arises
+    assert vis.kept.numel() + vis.occluding + vis.pruned.unseen_quads == vis.first_opaque
+    kept = torch.zeros(3 * m.res ** 3, dtype=torch.bool)
+    kept[vis.kept] = True
+    whole = space.whole_rays()
+    for cam in cams:
+        o, d = sampling.lattice_rays(cam, 1, 1)
+        own, _, _ = first_opaque(m, o, d)
+        m.space = whole
+        try:
+            seen, _, _ = first_opaque(m, o, d)
+        finally:
+            m.space = space
+        front = (seen >= 0) & (seen != own)
+        assert front.any() and not kept[seen[front]].any()  # what stood in front is gone

@@ -77,6 +77,25 @@ def test_contracted_segments_are_contiguous_and_start_at_the_box():
     assert dist.item() > 6.0  # behind the box
 
 
+def test_whole_rays_trace_the_shell_before_the_box_too():
+    sp = ContractedSpace([0.0, 0.0, 0.0], 1.0, inner=16, shell=4, far=16.0)
+    whole = sp.whole_rays()
+    assert whole.chords_before == 4 and whole.chords == sp.chords and whole.res == sp.res
+    assert whole.whole_rays() is whole  # already whole
+    box = BoxSpace([0.0, 0.0, 0.0], 1.0, 16)
+    assert box.whole_rays() is box
+    o = torch.tensor([[5.0, 0.2, 0.1]])
+    d = torch.tensor([[-1.0, 0.0, 0.0]])
+    seg = whole.segments(o, d)
+    live = (seg.tf > seg.tn).nonzero()[:, 0]
+    first = seg.og[live[0]] + seg.tn[live[0]] * seg.dg[live[0]]
+    # the camera (x = 5, inside the far box) is where the whole ray starts; the model's own
+    # segments start at the box face (u_x = shell + inner, the test above)
+    assert sp.to_world(first[None])[0, 0].item() == pytest.approx(5.0, abs=1e-3)
+    own = sp.segments(o, d)
+    assert (seg.tf > seg.tn).sum() > (own.tf > own.tn).sum()
+
+
 def test_ndc_hand_values_and_straight_lines():
     sp = NDCSpace(torch.eye(4), (400.0, 400.0), (500.0, 400.0), near=1.0, far=51.0, res=10, extent=1.0)
     # on the optical axis at depth near -> z = -1 (u_z = 0); depth far -> the grid's far edge

@@ -151,7 +151,7 @@ def bake_run(run_dir, out_dir, patch: int | None = None, page: int = 4096, progr
         bg = scene.background if scene.background is not None else extra["background"]
         pr = vis.pruned
         counts = {"candidates": vis.candidates, "hit": vis.hit, "first_opaque": vis.first_opaque,
-                  "extra_only": vis.extra_only, "pruned_unseen": pr.unseen_quads,
+                  "extra_only": vis.extra_only, "pruned_occluding": vis.occluding, "pruned_unseen": pr.unseen_quads,
                   "pruned_unseen_components": pr.unseen_components, "pruned_small": pr.small_quads,
                   "pruned_small_components": pr.small_components, "min_component": int(min_component),
                   "components": pr.components, "kept": int(kept.shape[0]),

@@ -71,6 +71,9 @@ class Visibility:
     """``pilot`` (with the opaque grid), ``trace``, ``prune`` seconds; ``opaque_grid`` whether
     the lattices were traced in :func:`opaque_grid` (then also ``opaque_quads``,
     ``opaque_cells``, ``opaque_grid_s``)."""
+    occluding: int = 0
+    """First-opaque quads removed because they stand in front of what the model shows a
+    training camera (:func:`_occluders`)."""
 
 
 def search_grid(model) -> torch.Tensor:
@@ -194,6 +197,43 @@ class _Tracer:
         return torch.cat(out) if out else torch.zeros(0, dtype=torch.long)
 
 
+def _occluders(model, tracer: "_Tracer", cameras: list[Camera], strides: list[int], supersample: int,
+               chunk: int) -> torch.Tensor:
+    """``[3 N^3]`` bool: quads a training camera would see *in front of* the model's surface.
+
+    A mesh is seen along whole rays, but a scene space may leave part of each ray out of
+    training: the contracted space does not trace the shell between a camera and the object box
+    (docs/scene-spaces.md). A shell quad there is never seen, hence never trained, from that
+    camera, yet it can be the first opaque hit of another camera for which it lies beyond the
+    box. Kept, it stands as a floater in front of the first camera's view (the fox: 98 % of the
+    pixels where asset and model disagreed). Each training camera's lattice is traced again with
+    :meth:`SceneSpace.whole_rays`; a quad that is a ray's first opaque hit there but not in the
+    model's own trace stands in front of what the model shows, and is removed. A space that
+    already traces whole rays costs nothing here.
+    """
+    n3 = 3 * model.res ** 3
+    out = torch.zeros(n3, dtype=torch.bool, device=model.table.device)
+    own, whole = model.space, model.space.whole_rays()
+    if whole is own:
+        return out
+    dev = model.table.device
+    for cam, stride in zip(cameras, strides):
+        o, d = sampling.lattice_rays(cam, supersample, stride, dev)
+        for a in range(0, o.shape[0], chunk):
+            oa, da = o[a:a + chunk], d[a:a + chunk]
+            f_own, _, _ = first_opaque(model, oa, da, occupancy=tracer.grid)
+            model.space = whole
+            try:
+                f_whole, _, _ = first_opaque(model, oa, da, occupancy=tracer.grid)
+            finally:
+                model.space = own
+            front = (f_whole >= 0) & (f_whole != f_own)
+            # any such ray removes the quad: a vote against the rays that see it first (fox:
+            # 15.5 dB baked) keeps more floaters than it saves holes (17.3 dB)
+            out[f_whole[front]] = True
+    return out
+
+
 OPAQUE_GRID_SHARE = 0.3
 """Auto mode builds :func:`opaque_grid` when its estimated cost is below this share of the
 estimated cost of the rays still to trace (it saved 45 % of the trace on a real scene)."""
@@ -277,12 +317,19 @@ def find_visible(model, cameras: list[Camera], supersample: int = 2, *, extra: l
         o, d = sampling.lattice_rays(c, supersample, s, dev, skip=k)  # the pilot's rays are done
         tracer.run(o, d, x)
     t2 = time.monotonic()
+    train_strides = [s if k is None else min(s, k) for s, k in zip(strides[:len(cameras)], pilots[:len(cameras)])]
+    occluding = _occluders(model, tracer, list(cameras), train_strides, supersample, chunk)
+    n_occluding = int((occluding & (tracer.kept_train | tracer.kept_extra)).sum())
+    tracer.kept_train &= ~occluding
+    tracer.kept_extra &= ~occluding
+    t_occ = time.monotonic()
     any_kept = tracer.kept_train | tracer.kept_extra
     ids = any_kept.nonzero()[:, 0]
     pr = prune(ids, tracer.kept_train.index_select(0, ids), model.res, min_component)
     kept = ids[pr.keep]
     t3 = time.monotonic()
-    return Visibility(kept.cpu(), cand, int(tracer.hit.sum()), int(ids.shape[0]),
+    return Visibility(kept.cpu(), cand, int(tracer.hit.sum()), int(ids.shape[0]) + n_occluding,
                       int((tracer.kept_extra & ~tracer.kept_train).sum()), pr, len(cams), tracer.rays,
                       sum(n_all), tracer.overflow, strides,
-                      {"pilot": t1 - t0, "trace": t2 - t1, "prune": t3 - t2, **info})
+                      {"pilot": t1 - t0, "trace": t2 - t1, "occluders": t_occ - t2, "prune": t3 - t_occ, **info},
+                      n_occluding)

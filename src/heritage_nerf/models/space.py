@@ -100,6 +100,12 @@ class SceneSpace:
         finer grid: grid coordinates scale by ``new.res / self.res``)."""
         raise NotImplementedError
 
+    def whole_rays(self) -> "SceneSpace":
+        """The same space tracing every part of each ray a viewer's ray meets (the baker's
+        check of what a mesh shows in front of the model's surface); itself where the space
+        already does."""
+        return self
+
     def to(self, device) -> "SceneSpace":
         return self
 
@@ -297,6 +303,14 @@ class ContractedSpace(SceneSpace):
     def with_resolution(self, n):
         shell = max(1, round(n * self.shell / self.inner))
         return ContractedSpace(self.centre, self.half, n, shell, self.far, max(4, shell), self.chords_before)
+
+    def whole_rays(self):
+        """Chords through the shell between the camera and the box as well (training skips that
+        stretch: see docs/scene-spaces.md); one per shell cell."""
+        if self.chords_before >= self.shell:
+            return self
+        return ContractedSpace(self.centre, self.half, self.inner, self.shell, self.far, self.chords,
+                               max(self.shell, 4))
 
     def to_dict(self):
         return {"kind": self.kind, "centre": self.centre.tolist(), "half": self.half, "inner": self.inner,
