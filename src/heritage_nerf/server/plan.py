@@ -74,16 +74,10 @@ def _speed(machine: Machine) -> float:
 
 def capture_seconds(n: int, width: int, height: int, size: int, features: int, matcher: str,
                     machine: Machine) -> float:
-    """Estimated seconds of ``process_images`` on ``n`` photos of ``width × height``."""
-    scale = min(1.0, size / max(width, height))
-    mpix = width * height * scale * scale / 1e6
-    pairs = n * (n - 1) / 2
-    good = min(pairs, n * SEQUENTIAL_PAIRS_PER_IMAGE)
-    bad = pairs - good if matcher == "exhaustive" else 0.0
-    r = RATES
-    per_pair = r["match_per_pair"] + r["match_per_pair_per_mfeat2"] * (features / 1000) ** 2
-    cpu = n * r["features_per_mpix"] * mpix + good * per_pair + bad * r["match_bad_pair"] + n * r["mapping_per_image"]
-    return n * r["load_per_image"] + cpu * _speed(machine)
+    """Estimated seconds of ``process_images`` on ``n`` photos of ``width × height``: the
+    measured phases of :func:`capture_phases` (writing and depth, a fixed small cost, left out)."""
+    ph = capture_phases(n, width, height, size, features, matcher, machine)
+    return ph["images"] + ph["features"] + ph["matching"] + ph["mapping"]
 
 
 def capture_phases(n: int, width: int, height: int, size: int, features: int, matcher: str,
