@@ -167,7 +167,7 @@ def bake_run(run_dir, out_dir, patch: int | None = None, page: int = 4096, progr
                                 centre=model.centre.tolist(), half=float(model.half_size), patch=patch,
                                 mlp=mlp_layout(model.colour_mlp), background=torch.as_tensor(bg).tolist(),
                                 supersample=cfg.supersample, counts=counts, source=source,
-                                space=model.space.to_dict(),
+                                space=model.space.to_dict(), scale=_scene_scale(data or info.data),
                                 sizes={k: len(v) for k, v in files.items()})
         files[mf.MANIFEST] = json.dumps(man, indent=2).encode()
         t0, c0 = time.monotonic(), time.process_time()
@@ -179,6 +179,16 @@ def bake_run(run_dir, out_dir, patch: int | None = None, page: int = 4096, progr
         raise
     return BakeReport(out, counts, len(pages), {k: len(v) for k, v in files.items()},
                       time.monotonic() - t_start, timings, notes, {**vis.seconds, "strides": vis.strides}, cpu)
+
+
+def _scene_scale(scene_dir) -> dict:
+    """The scene's metric scale for the manifest (measure/scale; unscaled when it has none)."""
+    from heritage_nerf.measure.scale import UNSCALED, ScaleError, read_scale
+
+    try:
+        return read_scale(scene_dir).to_json()
+    except (ScaleError, OSError, ValueError):
+        return UNSCALED.to_json()
 
 
 def encode_pages(corners, occ: torch.Tensor, feats: torch.Tensor, patch: int, page: int, progress=None):

@@ -36,7 +36,8 @@ def page_files(i: int) -> dict:
 
 def build_manifest(*, pages: list[dict], grid: int, scene_box, centre, half: float, patch: int,
                    mlp: dict, background, supersample: int, counts: dict, source: dict,
-                   sizes: dict, space: dict | None = None) -> dict:
+                   sizes: dict, space: dict | None = None, scale: dict | None = None,
+                   evidence: dict | None = None) -> dict:
     """Assemble the manifest (see docs/asset-format.md for each key).
 
     ``pages``: ``[{"obj", "feat0", "feat1", "quads", "width", "height"}]``; ``sizes``:
@@ -60,6 +61,10 @@ def build_manifest(*, pages: list[dict], grid: int, scene_box, centre, half: flo
         "counts": counts,
         "source": source,
         **({"space": space} if space is not None else {}),
+        # metres per unit and how it was set (measure/scale.py); "none" when unscaled
+        "scale": scale if scale is not None else {"metres_per_unit": None, "method": "none", "residual": None,
+                                                  "note": "no scale set: lengths are in scene units"},
+        **({"evidence": evidence} if evidence is not None else {}),
         "bytes": dict(sizes),
         "total_mb": round(sum(sizes.values()) / 1e6, 3),
     }
