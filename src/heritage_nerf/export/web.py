@@ -302,3 +302,23 @@ ol {{ list-style: none; padding: 0; margin: 0; }}
 </body>
 </html>
 """
+
+
+# ----------------------------------------------------------------------------- measurements (issue 21)
+MEASUREMENTS = "measurements.json"
+"""The saved measurements in an export: ``[{kind, points, plane, label, value, unit, text, created}]``
+(points in scene units, ``value`` in scene units or degrees, ``text`` the readout with the scale)."""
+
+
+def with_measurements(zip_bytes: bytes, measurements: list[dict]) -> bytes:
+    """``zip_bytes`` (a :func:`web_bundle_zip`) with ``measurements.json`` added at the top level."""
+    for i, m in enumerate(measurements):
+        if not isinstance(m, dict) or not isinstance(m.get("points"), list):
+            raise ExportError(f"measurement {i} must be an object with points")
+        m["points"] = [_finite(p, 3, f"measurement {i} point {j}") for j, p in enumerate(m["points"])]
+    buf = io.BytesIO(zip_bytes)
+    with zipfile.ZipFile(buf, "a") as z:
+        info = zipfile.ZipInfo(MEASUREMENTS, _ZIP_TIME)
+        info.compress_type, info.external_attr = zipfile.ZIP_DEFLATED, 0o644 << 16
+        z.writestr(info, _json_bytes(measurements, "measurements"))
+    return buf.getvalue()

@@ -92,6 +92,8 @@ def create_app(cfg: ServerConfig) -> FastAPI:
     app.include_router(routes_projects.router)
     app.include_router(routes_jobs.router)
     app.include_router(routes_results.router)
+    from heritage_nerf.server import routes_measure  # issue 21 (its own line: route modules merge cleanly)
+    app.include_router(routes_measure.router)
     add_error_handlers(app, cfg)
 
     @app.get("/api/health", tags=["platform"])

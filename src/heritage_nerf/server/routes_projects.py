@@ -291,5 +291,9 @@ def export(pid: str, request: Request):
             info.compress_type, info.external_attr = zipfile.ZIP_DEFLATED, 0o644 << 16
             z.writestr(info, (d / "views.json").read_bytes())
         data = buf.getvalue()
+    from heritage_nerf.export.web import with_measurements  # issue 21: the saved measurements
+    from heritage_nerf.server.routes_measure import export_measurements, project_scale
+
+    data = with_measurements(data, export_measurements(platform_of(request).store, pid, project_scale(request, pid)))
     return Response(data, media_type="application/zip",
                     headers={"Content-Disposition": f'attachment; filename="heritage-{pid}.zip"'})

@@ -329,3 +329,38 @@ class Store:
     def delete_annotation(self, aid: str) -> bool:
         with self.tx() as c:
             return c.execute("DELETE FROM annotations WHERE id = ?", (aid,)).rowcount > 0
+
+    # ------------------------------------------------------------------ measurements (issue 21)
+    # Their own table, made on first use (CREATE TABLE IF NOT EXISTS) rather than by a numbered
+    # migration: several features land in parallel, and a table that is only ever added needs no
+    # ordering against theirs. Deleting a project deletes its measurements (ON DELETE CASCADE).
+    _MEASUREMENTS = ("CREATE TABLE IF NOT EXISTS measurements (id TEXT PRIMARY KEY, project_id TEXT NOT NULL "
+                     "REFERENCES projects(id) ON DELETE CASCADE, body TEXT NOT NULL, created REAL NOT NULL)")
+
+    def _measurements_ready(self) -> None:
+        if not getattr(self, "_measurements_made", False):
+            with self.tx() as c:
+                c.execute(self._MEASUREMENTS)
+            self._measurements_made = True
+
+    def add_measurement(self, pid: str, body: dict) -> dict:
+        """Store one measurement (``body``: kind, points, plane, label, value) of project ``pid``."""
+        self._measurements_ready()
+        mid = new_id()
+        with self.tx() as c:
+            c.execute("INSERT INTO measurements VALUES (?, ?, ?, ?)", (mid, pid, json.dumps(body), time.time()))
+        return self.measurement(mid)
+
+    def measurement(self, mid: str) -> dict | None:
+        self._measurements_ready()
+        return self._one("SELECT * FROM measurements WHERE id = ?", (mid,))
+
+    def measurements(self, pid: str) -> list[dict]:
+        """The project's measurements, oldest first."""
+        self._measurements_ready()
+        return self._all("SELECT * FROM measurements WHERE project_id = ? ORDER BY created", (pid,))
+
+    def delete_measurement(self, mid: str) -> bool:
+        self._measurements_ready()
+        with self.tx() as c:
+            return c.execute("DELETE FROM measurements WHERE id = ?", (mid,)).rowcount > 0

@@ -1,0 +1,256 @@
+"""Routes: measurements saved with a project, and the project's metric scale (issue 21).
+
+Measurements are what the viewer's measuring tool picks on the model (docs/viewer.md, "Measuring"):
+points in the asset's world space (scene units), a kind, a label. The server recomputes the value
+from the points with the same maths as web/src/measure.ts, so a stored value always matches its
+points. The scale (heritage_nerf.measure.scale) is set from two picked points or two photos'
+camera centres and a distance in metres; it is written into the project's scene
+(``transforms.json``) and into every baked asset of the project (``manifest.json``), never into
+the model. Bad input is refused with a 4xx message before anything is written.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from typing import Any, Literal
+
+import numpy as np
+from fastapi import APIRouter, HTTPException, Request
+from pydantic import BaseModel, Field
+
+from heritage_nerf.measure.scale import (
+    UNSCALED,
+    Scale,
+    ScaleError,
+    format_length,
+    read_scale,
+    scale_from_cameras,
+    scale_from_points,
+    sensor_scale,
+    write_scale,
+)
+from heritage_nerf.server.app import platform_of
+from heritage_nerf.server.routes_projects import project_or_404
+
+router = APIRouter(prefix="/api")
+
+KINDS = ("distance", "polyline", "height", "angle")
+MAX_POINTS = 1000
+# two picks nearer than this (scene units; a scene spans about 2) are one point picked twice
+MIN_SEPARATION = 1e-6
+
+
+class Plane(BaseModel):
+    """A ground plane: a point on it and its normal (scene units; the normal need not be unit)."""
+
+    point: list[Any] = Field(..., description="[x, y, z]")
+    normal: list[Any] = Field(..., description="[x, y, z]")
+
+
+class Measurement(BaseModel):
+    """A measurement as the viewer's tool makes it. ``points`` (scene units): distance 2; polyline
+    2 or more; height the ground (1 point, with ``plane.normal`` or +z as up, or 3 points) then the
+    measured point; angle 3 (the vertex in the middle). ``value`` is recomputed by the server."""
+
+    kind: Literal["distance", "polyline", "height", "angle"]
+    points: list[Any] = Field(..., max_length=MAX_POINTS)
+    plane: Plane | None = None
+    label: str = Field("", max_length=500)
+    value: float | None = Field(None, description="ignored: the server computes it from the points")
+
+
+def _point(v, where: str) -> np.ndarray:
+    ok = isinstance(v, (list, tuple)) and len(v) == 3 and all(
+        isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)
+    if not ok or not all(math.isfinite(float(x)) for x in v):
+        raise HTTPException(422, f"{where} must be three finite numbers [x, y, z] in scene units (got "
+                                 f"{json.dumps(v)[:60]}); a click on empty sky gives no point: pick on the model")
+    return np.asarray(v, np.float64)
+
+
+def _unit(v: np.ndarray, err: str) -> np.ndarray:
+    n = float(np.linalg.norm(v))
+    if n < 1e-12:
+        raise HTTPException(422, err)
+    return v / n
+
+
+def measure(kind: str, pts: list[np.ndarray], plane: dict | None) -> tuple[float, dict | None]:
+    """``(value, plane used)`` of a measurement: a length in scene units (distance, polyline,
+    height: signed, positive on the side the normal points to) or an angle in degrees. The same
+    maths as web/src/measure.ts; raises HTTPException(422) for a wrong count or coincident points."""
+    need = {"distance": "exactly 2", "polyline": "2 or more", "height": "2 (ground point + point, up from "
+            "plane.normal or +z) or 4 (3 ground points + point)", "angle": "exactly 3 (the vertex second)"}[kind]
+    n = len(pts)
+    if not ((kind == "distance" and n == 2) or (kind == "polyline" and n >= 2) or (kind == "height" and n in (2, 4))
+            or (kind == "angle" and n == 3)):
+        raise HTTPException(422, f"a {kind} measurement needs {need} points, got {n}")
+    same = "two consecutive points are the same point: pick points some distance apart"
+    if kind in ("distance", "polyline"):
+        segs = [float(np.linalg.norm(b - a)) for a, b in zip(pts, pts[1:])]
+        if min(segs) < MIN_SEPARATION:
+            raise HTTPException(422, same)
+        return float(sum(segs)), None
+    if kind == "angle":
+        a = _unit(pts[0] - pts[1], same)
+        b = _unit(pts[2] - pts[1], same)
+        return math.degrees(math.acos(max(-1.0, min(1.0, float(a @ b))))), None
+    target = pts[-1]
+    if n == 4:  # three ground points define the plane; the normal is turned to the side of +z
+        normal = _unit(np.cross(pts[1] - pts[0], pts[2] - pts[0]),
+                       "the three ground points are on one line: pick three points that span the ground")
+        if normal[2] < 0:
+            normal = -normal
+        origin = pts[0]
+    else:
+        origin = pts[0]
+        up = (plane or {}).get("normal", [0.0, 0.0, 1.0])
+        normal = _unit(_point(up, "plane.normal"), "plane.normal is the zero vector: give the ground's up direction")
+    return float((target - origin) @ normal), {"point": origin.tolist(), "normal": normal.tolist()}
+
+
+def project_scale(request: Request, pid: str) -> Scale:
+    """The scale of the project's latest asset (else its scene; else unscaled)."""
+    pf = platform_of(request)
+    for name in ("asset", "scene"):
+        art = pf.store.latest_artifact(pid, name)
+        if art is not None:
+            try:
+                return read_scale(pf.cfg.data_dir / art["path"])
+            except (ScaleError, OSError, ValueError):
+                continue
+    return UNSCALED
+
+
+def public_measurement(m: dict, scale: Scale) -> dict:
+    b = m["body"]
+    text = f"{b['value']:.1f}°" if b["kind"] == "angle" else format_length(b["value"], scale)
+    return {"id": m["id"], **b, "unit": "degrees" if b["kind"] == "angle" else "units", "text": text,
+            "created": m["created"]}
+
+
+@router.post("/projects/{pid}/measurements", tags=["measurements"])
+def add_measurement(pid: str, body: Measurement, request: Request):
+    """Save a measurement; the answer has the value the server computed and its readout."""
+    project_or_404(request, pid)
+    pts = [_point(p, f"point {i + 1}") for i, p in enumerate(body.points)]
+    plane = body.plane.model_dump() if body.plane else None
+    value, used = measure(body.kind, pts, plane)
+    stored = {"kind": body.kind, "points": [p.tolist() for p in pts], "plane": used, "label": body.label,
+              "value": value}
+    m = platform_of(request).store.add_measurement(pid, stored)
+    return public_measurement(m, project_scale(request, pid))
+
+
+@router.get("/projects/{pid}/measurements", tags=["measurements"])
+def list_measurements(pid: str, request: Request):
+    project_or_404(request, pid)
+    scale = project_scale(request, pid)
+    return [public_measurement(m, scale) for m in platform_of(request).store.measurements(pid)]
+
+
+@router.delete("/projects/{pid}/measurements/{mid}", tags=["measurements"])
+def delete_measurement(pid: str, mid: str, request: Request):
+    project_or_404(request, pid)
+    store = platform_of(request).store
+    m = store.measurement(mid)
+    if m is None or m["project_id"] != pid:
+        raise HTTPException(404, f"no measurement {mid!r} in project {pid!r}: list them with "
+                                 f"GET /api/projects/{pid}/measurements")
+    store.delete_measurement(mid)
+    return {"deleted": mid}
+
+
+def export_measurements(store, pid: str, scale: Scale) -> list[dict]:
+    """The project's measurements as the export zip's ``measurements.json`` lists them."""
+    return [{k: v for k, v in public_measurement(m, scale).items() if k != "id"} for m in store.measurements(pid)]
+
+
+# ------------------------------------------------------------------------------ scale
+class ScaleRequest(BaseModel):
+    """A known length: two points picked on the model (scene units) or two photos (their file
+    names, as uploaded or as in the scene), and the true distance between them in metres."""
+
+    points: list[Any] | None = Field(None, description="[[x, y, z], [x, y, z]]")
+    cameras: list[str] | None = Field(None, description="[photo a, photo b]")
+    distance_m: float = Field(..., description="metres")
+
+
+def _targets(request: Request, pid: str) -> tuple[list, object]:
+    """``(asset dirs, scene dir or None)`` the scale is written to; 409 without an asset."""
+    pf = platform_of(request)
+    assets = [pf.cfg.data_dir / a["path"] for a in pf.store.artifacts(project=pid, name="asset")]
+    assets = [d for d in assets if (d / "manifest.json").is_file()]
+    if not assets:
+        raise HTTPException(409, "this project has no baked asset yet: a scale is set on the model, so run a "
+                                 "pipeline (or bake) job first")
+    scene = pf.store.latest_artifact(pid, "scene")
+    sd = pf.cfg.data_dir / scene["path"] if scene else None
+    return assets, sd if sd is not None and (sd / "transforms.json").is_file() else None
+
+
+def _write(assets: list, scene, scale: Scale) -> None:
+    if scene is not None:
+        write_scale(scene, scale)
+    for d in assets:
+        write_scale(d, scale)
+
+
+def _photo_name(request: Request, pid: str, name: str) -> str:
+    """A photo's name as uploaded -> its name in the scene (the names the capture gave them)."""
+    from heritage_nerf.server.stages import scene_labels
+
+    back = {label: scene for scene, label in scene_labels(platform_of(request).store, pid).items()}
+    return back.get(name, name)
+
+
+@router.get("/projects/{pid}/scale", tags=["scale"])
+def get_scale(pid: str, request: Request):
+    """The project's scale: ``metres_per_unit`` (null when unscaled), ``method``, ``residual``
+    (relative), ``note``."""
+    project_or_404(request, pid)
+    return project_scale(request, pid).to_json()
+
+
+@router.post("/projects/{pid}/scale", tags=["scale"])
+def set_scale(pid: str, body: ScaleRequest, request: Request):
+    """Set (or re-set) the scale from a known length; written into the scene and the asset(s)."""
+    project_or_404(request, pid)
+    if (body.points is None) == (body.cameras is None):
+        raise HTTPException(422, 'give either "points": [[x, y, z], [x, y, z]] (picked on the model) or '
+                                 '"cameras": [photo a, photo b], with "distance_m"')
+    if not (math.isfinite(body.distance_m) and body.distance_m > 0):
+        raise HTTPException(422, f"distance_m must be a positive number of metres, got {body.distance_m}")
+    assets, scene = _targets(request, pid)
+    try:
+        if body.points is not None:
+            if len(body.points) != 2:
+                raise HTTPException(422, f"give exactly two points, got {len(body.points)}")
+            a, b = (_point(p, f"point {i + 1}") for i, p in enumerate(body.points))
+            scale = scale_from_points(a, b, body.distance_m)
+        else:
+            if len(body.cameras) != 2:
+                raise HTTPException(422, f"give exactly two photos, got {len(body.cameras)}")
+            if scene is None:
+                raise HTTPException(409, "this project has no processed scene, so no camera positions: pick two "
+                                         "points on the model instead")
+            transforms = json.loads((scene / "transforms.json").read_text())
+            names = [_photo_name(request, pid, n) for n in body.cameras]
+            scale = scale_from_cameras(transforms, names[0], names[1], body.distance_m)
+    except ScaleError as e:
+        raise HTTPException(422, str(e)) from None
+    _write(assets, scene, scale)
+    return scale.to_json()
+
+
+@router.delete("/projects/{pid}/scale", tags=["scale"])
+def remove_scale(pid: str, request: Request):
+    """Forget a set scale: back to what the capture gives (the depth sensor's metres for an RGB-D
+    capture, else unscaled)."""
+    project_or_404(request, pid)
+    assets, scene = _targets(request, pid)
+    base = sensor_scale(json.loads((scene / "transforms.json").read_text())) if scene is not None else None
+    scale = base or UNSCALED
+    _write(assets, scene, scale)
+    return scale.to_json()
