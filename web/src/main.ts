@@ -17,6 +17,11 @@ import { PathPlayer, download, recordPath } from './player';
 import { LoadingOverlay, PathPanel, SettingsPanel, StatsOverlay, ViewsPanel, showError } from './ui';
 import { Viewer, type CameraSpec, type OutputMode, type ViewerStats } from './viewer';
 import { loadViews, type OrbitLimits, type SceneView } from './views';
+import { MeasureTool } from './measure';
+import { EvidenceOverlay, EvidencePanel } from './overlay';
+import { pickSurface, type Picked } from './pick';
+import { SectionPanel, orthoView, setLight, setSection, type OrthoView, type SectionSpec } from './section';
+import { scaleOf, type ScaleInfo } from './units';
 
 export interface HeritageViewerApi {
   ready: Promise<void>;
@@ -42,6 +47,19 @@ export interface HeritageViewerApi {
   goToView(i: number): void;
   orbitLimits(): OrbitLimits;
   viewer: Viewer;
+  /** The surface point under CSS pixel (x, y) of the canvas (pick.ts), or null over empty sky. */
+  pick(x: number, y: number): Picked | null;
+  /** The asset's scale (manifest "scale"; unscaled without one). */
+  scale(): ScaleInfo;
+  /** The measuring tool (null before the asset is open). */
+  measure: MeasureTool | null;
+  setSection(spec: SectionSpec): void;
+  orthoView(view: OrthoView): void;
+  setLight(azimuthDeg: number, elevationDeg: number): void;
+  /** The evidence overlay (null before the asset is open). */
+  evidence: EvidenceOverlay | null;
+  /** Show or hide the inspection panels (measure, section and views, evidence). */
+  showTools(on: boolean): void;
 }
 
 declare global {
@@ -111,6 +129,14 @@ const api: HeritageViewerApi = {
   goToView: (i) => viewer.goToView(i),
   orbitLimits: () => viewer.orbitLimits(),
   viewer,
+  pick: (x, y) => pickSurface(viewer, x, y),
+  scale: () => scaleOf(viewer.asset?.manifest ?? {}),
+  measure: null,
+  setSection: (spec) => setSection(viewer, spec),
+  orthoView: (v) => orthoView(viewer, v),
+  setLight: (a, e) => { setLight(viewer, a, e); },
+  evidence: null,
+  showTools: () => {},
 };
 
 window.heritageViewer = api;
@@ -150,6 +176,23 @@ async function boot(): Promise<void> {
       new SettingsPanel(app, viewer);
       new PathPanel(app, viewer, player);
       if (viewer.views.length) new ViewsPanel(app, viewer);
+    }
+    // inspection tools (issue 21): the section, light, views and evidence work through the API
+    // with ui=0 too; the panels (shown from the settings panel's "Inspect" button, hidden at
+    // first so they cover nothing) and the measuring tool only with the overlays
+    const metric = api.scale();
+    api.evidence = new EvidenceOverlay(viewer);
+    if (showUi) {
+      api.measure = new MeasureTool(app, viewer, metric);
+      const tools = [api.measure.root, new SectionPanel(app, viewer, metric).root, new EvidencePanel(app, viewer, api.evidence, metric).root];
+      api.showTools = (on) => tools.forEach((t) => t.classList.toggle('hv-hidden', !on));
+      api.showTools(false);
+      const inspect = document.createElement('button');
+      inspect.className = 'hv-inspect';
+      inspect.textContent = 'Inspect';
+      inspect.title = 'measure, section, orthographic views, surface shading, evidence map';
+      inspect.addEventListener('click', () => api.showTools(tools[0].classList.contains('hv-hidden')));
+      app.querySelector('.hv-settings')?.appendChild(inspect);
     }
     const pathUrl = params.get('path');
     if (pathUrl) {

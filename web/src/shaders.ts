@@ -103,6 +103,21 @@ void main() {
   gl_Position = projectionMatrix * viewMatrix * w;
 }`;
 
+/**
+ * The section plane (section.ts): `clipMode` 0 off, 1 hide the side the normal points to
+ * (dot(n, P) > offset), 2 a slab (keep offset - thickness <= dot(n, P) <= offset). Shared by the
+ * G-buffer and the evidence pass, so picking, shading and the overlay all see the same cut.
+ */
+export const CLIP_GLSL = /* glsl */ `
+uniform int clipMode;
+uniform vec4 clipPlane;
+uniform float clipSlab;
+bool clipped(vec3 p) {
+  if (clipMode == 0) return false;
+  float s = dot(clipPlane.xyz, p) - clipPlane.w;
+  return s > 0.0 || (clipMode == 2 && s < -clipSlab);
+}`;
+
 export const GBUFFER_FRAG = /* glsl */ `
 precision highp float;
 precision highp int;
@@ -115,7 +130,9 @@ in vec3 vWorld;
 layout(location = 0) out vec4 g0;
 layout(location = 1) out vec4 g1;
 layout(location = 2) out vec4 g2;
+${CLIP_GLSL}
 void main() {
+  if (clipped(vWorld)) discard;
   vec2 xy = clamp(floor(vec2(vUv.x, 1.0 - vUv.y) * pageSize), vec2(0.0), pageSize - 1.0);
   ivec2 texel = ivec2(xy);
   vec4 a = texelFetch(feat0, texel, 0);
@@ -132,7 +149,11 @@ precision highp float;
 in vec3 position;
 void main() { gl_Position = vec4(position.xy, 0.0, 1.0); }`;
 
-/** Pass 2; `supersample` is compiled in. Modes: 0 rgb, 1 depth (grey = 1 - normalised distance). */
+/**
+ * Pass 2; `supersample` is compiled in. Modes: 0 rgb, 1 depth (grey = 1 - normalised distance),
+ * 2 surface (grey Lambert shading of normals from the G-buffer's positions, light `light`).
+ * `evidence` 1 tints by the evidence pass's texel `ev` (overlay.ts): red below 2 views, yellow 2-4.
+ */
 export function resolveFrag(layers: MlpLayer[], supersample: number): string {
   return /* glsl */ `
 precision highp float;
@@ -140,12 +161,51 @@ precision highp int;
 uniform sampler2D g0;
 uniform sampler2D g1;
 uniform sampler2D g2;
+uniform sampler2D ev;
 uniform vec3 background;
 uniform int mode;
+uniform int evidence;
+uniform vec3 light;
 uniform vec2 depthRange;
 out vec4 colour;
 const int S = ${supersample};
 ${mlpGlsl(layers)}
+// mean position (relative to the eye) of the covered sub-samples of output pixel p
+bool posAt(ivec2 p, out vec3 pos) {
+  pos = vec3(0.0);
+  float n = 0.0;
+  for (int j = 0; j < S; j++) {
+    for (int i = 0; i < S; i++) {
+      ivec2 q = p * S + ivec2(i, j);
+      if (texelFetch(g0, q, 0).r > 0.0) {
+        vec4 d = texelFetch(g2, q, 0);
+        pos += d.xyz * d.w;
+        n += 1.0;
+      }
+    }
+  }
+  pos /= max(n, 1.0);
+  return n > 0.0;
+}
+// one-sided difference along +-step: the side whose neighbour is nearer (no normals across edges)
+vec3 tangent(ivec2 p, ivec2 step, vec3 c) {
+  vec3 a; vec3 b;
+  bool ha = posAt(p + step, a);
+  bool hb = posAt(p - step, b);
+  if (ha && hb) return length(a - c) < length(c - b) ? a - c : c - b;
+  if (ha) return a - c;
+  if (hb) return c - b;
+  return vec3(0.0);
+}
+vec3 tint(vec3 rgb) {
+  if (evidence == 0) return rgb;
+  vec4 e = texelFetch(ev, ivec2(gl_FragCoord.xy), 0);
+  if (e.a < 0.5) return rgb;
+  float views = floor(e.r * 255.0 + 0.5);
+  if (views < 2.0) return mix(rgb, vec3(1.0, 0.0, 0.0), 0.6);
+  if (views <= 4.0) return mix(rgb, vec3(1.0, 1.0, 0.0), 0.6);
+  return rgb;
+}
 void main() {
   ivec2 base = ivec2(gl_FragCoord.xy) * S;
   vec4 f0 = vec4(0.0);
@@ -174,7 +234,18 @@ void main() {
     return;
   }
   vec3 rgb = vec3(0.0);
-  if (n > 0.0) rgb = mlp(f0 / n, f1 / n, vec4(normalize(dir), 0.0));
-  colour = vec4(cov * rgb + (1.0 - cov) * background, 1.0);
+  if (mode == 2 && n > 0.0) {
+    ivec2 p = ivec2(gl_FragCoord.xy);
+    vec3 c;
+    posAt(p, c);
+    vec3 nrm = cross(tangent(p, ivec2(1, 0), c), tangent(p, ivec2(0, 1), c));
+    float len = length(nrm);
+    nrm = len > 0.0 ? nrm / len : -normalize(dir);
+    if (dot(nrm, c) > 0.0) nrm = -nrm; // face the viewer
+    rgb = vec3(0.12 + 0.88 * max(dot(nrm, light), 0.0));
+  } else if (n > 0.0) {
+    rgb = mlp(f0 / n, f1 / n, vec4(normalize(dir), 0.0));
+  }
+  colour = vec4(tint(cov * rgb + (1.0 - cov) * background), 1.0);
 }`;
 }

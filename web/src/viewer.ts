@@ -19,8 +19,9 @@ import type { Pose } from './camera-path';
 import { GBUFFER_FRAG, GBUFFER_VERT, QUAD_VERT, resolveFrag } from './shaders';
 import { orbitLimits, orderedViews, pivotFor, type OrbitLimits, type SceneView, type ViewsJSON } from './views';
 
-export type OutputMode = 'rgb' | 'depth' | 'plain';
-export const OUTPUT_MODES: OutputMode[] = ['rgb', 'depth', 'plain'];
+export type OutputMode = 'rgb' | 'depth' | 'plain' | 'surface';
+/** `surface`: grey shading of normals from the depth buffer under a movable light (section.ts). */
+export const OUTPUT_MODES: OutputMode[] = ['rgb', 'depth', 'plain', 'surface'];
 
 /** A camera as the test API gives it: column-major camera-to-world (OpenGL axes), vertical fov. */
 export interface CameraSpec {
@@ -61,6 +62,20 @@ export class Viewer {
   currentView = -1;
   /** Called after goToView with the view's index. */
   readonly onView: Array<(i: number) => void> = [];
+  /** Called after the G-buffer pass, before the resolve (the evidence overlay draws its pass here). */
+  readonly beforeResolve: Array<(r: THREE.WebGLRenderer) => void> = [];
+  /** The section plane's uniforms, shared by every page material (section.ts sets them). */
+  readonly clipUniforms = {
+    clipMode: { value: 0 }, clipPlane: { value: new THREE.Vector4(0, 0, 1, 0) }, clipSlab: { value: 0 },
+  };
+  /** The resolve's extra uniforms: the light of `surface` mode (a unit world direction towards
+   *  it) and the evidence overlay (`evidence` 1: tint by the texture `ev`, overlay.ts). */
+  readonly shadeUniforms = {
+    light: { value: new THREE.Vector3(0.3, -0.3, 0.9).normalize() },
+    evidence: { value: 0 }, ev: { value: null as THREE.Texture | null },
+  };
+  /** One mesh per page of the asset (its geometry and G-buffer material). */
+  readonly pageMeshes: THREE.Mesh[] = [];
 
   private readonly container: HTMLElement;
   private readonly gScene = new THREE.Scene();
@@ -125,11 +140,14 @@ export class Viewer {
           feat0: { value: t0 }, feat1: { value: t1 },
           pageSize: { value: new THREE.Vector2(page.info.width, page.info.height) },
           eye: { value: new THREE.Vector3() },
+          ...this.clipUniforms,
         },
         side: THREE.DoubleSide, depthFunc: THREE.LessDepth, blending: THREE.NoBlending,
       });
       this.pageMaterials.push(mat);
-      this.gScene.add(new THREE.Mesh(geo, mat));
+      const mesh = new THREE.Mesh(geo, mat);
+      this.pageMeshes.push(mesh);
+      this.gScene.add(mesh);
       // the benchmark ceiling: the same triangles as a plain textured mesh, one pass, no MLP
       const plainTex = t0.clone();
       plainTex.repeat.set(1, -1);
@@ -146,6 +164,7 @@ export class Viewer {
         g0: { value: null }, g1: { value: null }, g2: { value: null },
         background: { value: new THREE.Vector3(man.background[0], man.background[1], man.background[2]) },
         mode: { value: 0 }, depthRange: { value: new THREE.Vector2(0, 1) },
+        ...this.shadeUniforms,
       },
       depthTest: false, depthWrite: false, blending: THREE.NoBlending,
     });
@@ -346,17 +365,28 @@ export class Viewer {
       r.clear(true, true, false);
       r.render(this.gScene, this.camera);
       this.lastTriangles = r.info.render.triangles;
+      for (const f of this.beforeResolve) f(r);
       const u = this.resolve.uniforms;
       u.g0.value = this.gbuffer.textures[0];
       u.g1.value = this.gbuffer.textures[1];
       u.g2.value = this.gbuffer.textures[2];
-      u.mode.value = this.output === 'depth' ? 1 : 0;
+      u.mode.value = this.output === 'depth' ? 1 : this.output === 'surface' ? 2 : 0;
       u.depthRange.value.set(depthRange[0], depthRange[1]);
       r.setRenderTarget(null);
       r.render(this.quadScene, this.quadCamera);
     }
     this.lastCalls = r.info.render.calls;
     for (const f of this.afterFrame) f();
+  }
+
+  /** The G-buffer render target (texture 2: unit view direction + distance), for picking. */
+  gbufferTarget(): THREE.WebGLRenderTarget | null {
+    return this.gbuffer;
+  }
+
+  /** The asset's bounding sphere: [centre, radius] (world units). */
+  bounds(): [THREE.Vector3, number] {
+    return [this.centre.clone(), this.radius];
   }
 
   /** Depth-mode normalisation [near, far] of the current camera (distance units). */

@@ -1,0 +1,258 @@
+"""The viewer's inspection tools in real Chromium (software WebGL) on a hand-made asset: three
+quads side by side on z = 0 and a fourth above the middle one at z = 0.5.
+
+- measuring: two clicks -> the readout, checked against the distance of the picked points, and
+  the picked points against a Python replica of the pick maths (docs/viewer.md, "Picking");
+  a click on empty sky says so and adds nothing;
+- the section plane hides what is in front (pixels), and a cut-away part cannot be picked;
+- surface shading follows the light;
+- the evidence overlay tints each quad as its evidence texel says (pixels), the hover readout;
+  without an evidence map the control is disabled with the reason;
+- the near-orthographic top view and its scale bar.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from heritage_nerf.viewer.browser import unavailable
+
+_WHY = unavailable()
+pytestmark = pytest.mark.skipif(_WHY is not None, reason=f"browser tests need Chromium + playwright: {_WHY}")
+
+W, H = 900, 600
+P = 3
+LOW, TOP_F = 100, 200  # feature bytes of the ground quads and of the raised one
+VIEWS = [1, 3, 9, 0]  # evidence: views of each quad (red, yellow, none, red)
+PXU = [40, 100, 400, 7]  # best px per unit of each quad
+EYE, FOV = (0.0, 0.0, 3.0), 60.0
+
+
+def grey(b: int) -> float:
+    """The asset's MLP (identity + sigmoid) on feature byte b: the rendered grey in 0..1."""
+    return 1.0 / (1.0 + math.exp(-b / 255.0))
+
+
+def make_strip_asset(root, scale=None, evidence=True):
+    """Four quads: three on z = 0 (x in [-1.5, -0.5], [-0.5, 0.5], [0.5, 1.5], y in [-0.5, 0.5])
+    and one at z = 0.5 over the middle one (x in [-0.1, 0.4]); optional scale and evidence map (the manifest's
+    ``evidence``: one RGBA8 texel per patch, R views, G,B px/unit x 4, A 255)."""
+    from heritage_nerf.bake import atlas
+    from heritage_nerf.bake import manifest as mf
+    from heritage_nerf.bake.bundle import write_asset
+    from heritage_nerf.bake.obj import obj_bytes
+    from heritage_nerf.bake.textures import rgba_png
+
+    quads = [[[x0, -0.5, z], [x1, -0.5, z], [x1, 0.5, z], [x0, 0.5, z]]
+             for x0, x1, z in ((-1.5, -0.5, 0.0), (-0.5, 0.5, 0.0), (0.5, 1.5, 0.0), (-0.1, 0.4, 0.5))]
+    pg = atlas.plan_pages(len(quads), P, 64)[0]
+    f0 = np.full((len(quads), P, P, 4), LOW, np.uint8)
+    f0[3] = TOP_F
+    f1 = np.full((len(quads), P, P, 4), 50, np.uint8)
+    mlp = {"0_weights": np.eye(11, 3).tolist(), "0_bias": [0.0, 0.0, 0.0], "obj_num": 1}
+    pages = [{**mf.page_files(0), "quads": len(quads), "width": pg.width, "height": pg.height}]
+    files = {"shape0.obj": obj_bytes(np.array(quads), atlas.corner_uvs(pg)),
+             "shape0.pngfeat0.png": rgba_png(atlas.page_image(pg, f0)),
+             "shape0.pngfeat1.png": rgba_png(atlas.page_image(pg, f1)),
+             "mlp.json": json.dumps(mlp).encode()}
+    man = mf.build_manifest(pages=pages, grid=1, scene_box=[[-2, -2, -2], [2, 2, 2]], centre=[0, 0, 0],
+                            half=2.0, patch=P, mlp={"file": "mlp.json", "layers": [11, 3]},
+                            background=[1.0, 1.0, 1.0], supersample=2, counts={"kept": 4, "triangles": 8},
+                            source={}, sizes={k: len(v) for k, v in files.items()},
+                            scale=scale)
+    if evidence:
+        ev = np.zeros((pg.rows, pg.cols, 4), np.uint8)  # cols x rows = (W/P) x (H/P), row 0 at the top
+        for j, (v, pxu) in enumerate(zip(VIEWS, PXU)):
+            q = pxu * 4
+            ev[j // pg.cols, j % pg.cols] = [v, q >> 8, q & 255, 255]
+        files["shape0.evidence.png"] = rgba_png(ev)
+        man["evidence"] = {"pages": ["shape0.evidence.png"], "views_channel": "r", "px_per_unit": "(g*256+b)/4",
+                           "train_views": 12, "downscale": 1}
+    files["manifest.json"] = json.dumps(man).encode()
+    return write_asset(root, files)
+
+
+def look_down(eye):
+    """Column-major c2w looking down -z from ``eye``, image up +y."""
+    m = np.eye(4)
+    m[:3, 3] = eye
+    return m.T.reshape(-1).tolist()
+
+
+def to_pixel(x: float, y: float) -> tuple[int, int]:
+    """CSS pixel of world point (x, y, 0) from the top camera (for choosing where to click)."""
+    t = math.tan(math.radians(FOV / 2)) * EYE[2]
+    return round(W / 2 + x / (t * W / H) * W / 2), round(H / 2 - y / t * H / 2)
+
+
+def replica_pick(px: int, py: int, z: float = 0.0) -> np.ndarray:
+    """docs/viewer.md's pick maths in Python: CSS pixel -> G-buffer sub-sample -> its centre's
+    ray -> the surface (here the plane at height z)."""
+    gw, gh = 2 * W, 2 * H  # devicePixelRatio 1, resolution scale 1, supersample 2
+    gx, gy = min(gw - 1, math.floor(px / W * gw)), min(gh - 1, math.floor((1 - py / H) * gh))
+    nx, ny = 2 * (gx + 0.5) / gw - 1, 2 * (gy + 0.5) / gh - 1
+    t = math.tan(math.radians(FOV / 2))
+    d = np.array([nx * t * gw / gh, ny * t, -1.0])  # camera axes = world axes for look_down
+    eye = np.array(EYE)
+    return eye + d * (z - eye[2]) / d[2]
+
+
+READ = """(pts) => { const v = heritageViewer.viewer; v.renderFrame(); const gl = v.renderer.getContext();
+  const h = gl.drawingBufferHeight, px = new Uint8Array(4);
+  return pts.map(([x, y]) => {
+    gl.readPixels(x, h - 1 - y, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, px);
+    return [px[0], px[1], px[2]];
+  }); }"""
+
+
+def pixels(page, pts) -> np.ndarray:
+    """RGB of the drawing buffer at CSS pixels ``pts`` (read in the frame's own task)."""
+    return np.array(page.evaluate(READ, [list(p) for p in pts]), float)
+
+
+@pytest.fixture(scope="module")
+def strip(tmp_path_factory):
+    return make_strip_asset(tmp_path_factory.mktemp("strip") / "asset",
+                            scale={"metres_per_unit": 0.5, "method": "length", "residual": 0.01, "note": "test"})
+
+
+@pytest.fixture
+def viewer_page(browser, strip):
+    from heritage_nerf.viewer import serve
+
+    with serve(strip, "127.0.0.1", 0) as s:
+        page = browser.new_page(viewport={"width": W, "height": H}, device_scale_factor=1)
+        errors: list[str] = []
+        page.on("pageerror", lambda e: errors.append(str(e)))
+        page.goto(s.url)
+        page.evaluate("window.heritageViewer.ready")
+        page.evaluate("([c, f]) => heritageViewer.setCamera({c2w: c, fovY: f})", [look_down(EYE), FOV])
+        page.get_by_role("button", name="Inspect").click()
+        yield page
+        assert not errors, errors
+        page.close()
+
+
+def test_two_clicks_give_the_distance_of_the_picked_points(viewer_page):
+    page = viewer_page
+    page.get_by_role("button", name="Measure", exact=True).click()
+    a, b = to_pixel(-0.8, -0.3), to_pixel(0.9, 0.2)
+    page.mouse.click(*a)
+    page.mouse.click(*b)
+    res = page.evaluate("heritageViewer.measure.result")
+    pa, pb = np.array(res["points"][0]), np.array(res["points"][1])
+    # the picked points are the replica's, on the ground quads (z = 0; b is beside the raised quad)
+    assert np.allclose(pa, replica_pick(*a), atol=2e-4) and np.allclose(pb, replica_pick(*b), atol=2e-4)
+    d = float(np.linalg.norm(pb - pa))
+    assert res["kind"] == "distance" and res["value"] == pytest.approx(d, rel=1e-6)
+    m = d * 0.5  # metres (scale 0.5 m per unit, residual 1 %)
+    want = f"{m * 100:.2f} cm ± {m * 100 * 0.01:.2f} cm" if m < 1 else f"{m:.3f} m ± {m * 0.01:.3f} m"
+    assert page.locator(".hv-measure-readout").inner_text() == f"distance: {want}"
+    # a click on the white background beyond the strip: the message, no point
+    page.mouse.click(*to_pixel(0.0, 0.9))
+    assert "empty sky" in page.locator(".hv-measure-status").inner_text()
+    assert page.evaluate("heritageViewer.measure.points.length") == 0
+    assert page.evaluate("([x, y]) => heritageViewer.pick(x, y)", list(to_pixel(0.0, 0.9))) is None
+    # the raised quad is picked at its own height: the first opaque surface
+    top = page.evaluate("([x, y]) => heritageViewer.pick(x, y)", list(to_pixel(0.0, 0.0)))
+    assert top["point"][2] == pytest.approx(0.5, abs=1e-4)
+    # angle and height kinds through the panel
+    page.locator(".hv-measure-kind").select_option("angle")
+    for x, y in ((1.0, 0.0), (-1.0, 0.0), (-1.0, 0.3)):
+        page.mouse.click(*to_pixel(x, y))
+    assert page.evaluate("heritageViewer.measure.result.value") == pytest.approx(90.0, abs=0.2)
+    page.locator(".hv-measure-kind").select_option("height")
+    page.mouse.click(*to_pixel(-1.0, 0.0))  # ground point, up +z
+    page.mouse.click(*to_pixel(0.0, 0.0))  # the raised quad
+    r = page.evaluate("heritageViewer.measure.result")
+    assert r["value"] == pytest.approx(0.5, abs=1e-4) and r["plane"]["normal"] == [0, 0, 1]
+
+
+def test_section_plane_hides_what_is_in_front_and_cannot_be_picked(viewer_page):
+    page = viewer_page
+    mid, left, right = to_pixel(0.0, 0.0), to_pixel(-1.0, 0.0), to_pixel(1.0, 0.0)
+    lo, hi = 255 * grey(LOW), 255 * grey(TOP_F)
+    before = pixels(page, [mid, left, right])
+    assert np.allclose(before, [[hi] * 3, [lo] * 3, [lo] * 3], atol=2)
+    # a plane at z = 0.25, normal +z (towards the camera): the raised quad in front is hidden
+    page.evaluate("heritageViewer.setSection({mode: 'plane', normal: [0, 0, 1], offset: 0.25, thickness: 0})")
+    assert np.allclose(pixels(page, [mid, left]), [[lo] * 3, [lo] * 3], atol=2)
+    assert page.evaluate("([x, y]) => heritageViewer.pick(x, y).point[2]", list(mid)) == pytest.approx(0, abs=1e-4)
+    # the panel: normal x at offset 0 hides x > 0 (background white there), and it cannot be picked
+    page.locator(".hv-section-mode").select_option("plane")
+    page.locator(".hv-section-axis").select_option("x")
+    px = pixels(page, [left, right])
+    assert np.allclose(px, [[lo] * 3, [255] * 3], atol=2)
+    assert page.evaluate("([x, y]) => heritageViewer.pick(x, y)", list(right)) is None
+    # a thin slab: -1.4 <= x <= -0.6 is kept, the rest on either side is hidden
+    page.evaluate("heritageViewer.setSection({mode: 'slab', normal: [1, 0, 0], offset: -0.6, thickness: 0.8})")
+    px = pixels(page, [left, to_pixel(-1.45, 0.0), right])
+    assert np.allclose(px, [[lo] * 3, [255] * 3, [255] * 3], atol=2)
+    page.evaluate("heritageViewer.setSection({mode: 'off', normal: [0, 0, 1], offset: 0, thickness: 0})")
+    assert np.allclose(pixels(page, [mid]), [[hi] * 3], atol=2)
+
+
+def test_surface_shading_follows_the_light_and_the_top_view_has_a_scale_bar(viewer_page):
+    page = viewer_page
+    page.locator(".hv-surface").check()
+    page.evaluate("heritageViewer.setLight(0, 90)")  # straight above: n.L = 1
+    assert np.allclose(pixels(page, [to_pixel(-1.0, 0.1)]), [[255] * 3], atol=2)
+    page.evaluate("heritageViewer.setLight(0, 30)")  # 30 degrees up: 0.12 + 0.88 sin 30
+    assert np.allclose(pixels(page, [to_pixel(-1.0, 0.1)]), [[255 * (0.12 + 0.88 * 0.5)] * 3], atol=3)
+    page.locator(".hv-surface").uncheck()
+    page.locator(".hv-ortho-top").click()
+    assert page.evaluate("heritageViewer.getCamera().fovY") == pytest.approx(0.5)
+    page.evaluate("heritageViewer.renderFrame()")
+    label = page.locator(".hv-scalebar span").inner_text()
+    width = page.evaluate("document.querySelector('.hv-scalebar-bar').getBoundingClientRect().width")
+    # the bar's length in world units from the camera: H px span 2 d tan(fov/2) units at the centre
+    cam = page.evaluate("heritageViewer.getCamera()")
+    d = cam["c2w"][14]
+    ppu = H / (2 * d * math.tan(math.radians(0.25)))
+    value, unit = label.split()
+    metres = float(value) * {"mm": 1e-3, "cm": 1e-2, "m": 1.0}[unit]
+    assert width == pytest.approx(metres / 0.5 * ppu, rel=0.02) and 60 < width < 200
+
+
+def test_evidence_overlay_draws_the_colours_of_its_texels(viewer_page):
+    page = viewer_page
+    pts = [to_pixel(-1.0, 0.3), to_pixel(-0.3, 0.2), to_pixel(1.0, 0.0), to_pixel(0.0, 0.0)]  # q0, q1 beside q3, q2, q3
+    lo, hi = grey(LOW), grey(TOP_F)
+    page.locator(".hv-evidence-toggle").check()
+    page.wait_for_function("heritageViewer.evidence.on")
+    red = lambda g: [255 * (0.4 * g + 0.6), 255 * 0.4 * g, 255 * 0.4 * g]  # noqa: E731
+    yellow = lambda g: [255 * (0.4 * g + 0.6), 255 * (0.4 * g + 0.6), 255 * 0.4 * g]  # noqa: E731
+    want = [red(lo), yellow(lo), [255 * lo] * 3, red(hi)]  # views 1, 3, 9, 0
+    assert np.allclose(pixels(page, pts), want, atol=2), pixels(page, pts)
+    # hover: the texel's views and px/cm (px/unit 100 at 0.5 m per unit: 200 px/m = 2 px/cm)
+    page.mouse.move(*pts[1])
+    page.wait_for_function("document.querySelector('.hv-evidence-readout').textContent.includes('views')")
+    assert page.locator(".hv-evidence-readout").inner_text() == "3 views · 2.00 px/cm"
+    page.locator(".hv-evidence-toggle").uncheck()
+    page.wait_for_function("!heritageViewer.evidence.on")
+    assert np.allclose(pixels(page, pts[:1]), [[255 * lo] * 3], atol=2)
+
+
+def test_without_an_evidence_map_the_control_says_why(browser, tmp_path):
+    from heritage_nerf.viewer import serve
+
+    asset = make_strip_asset(tmp_path / "plain", evidence=False)
+    with serve(asset, "127.0.0.1", 0) as s:
+        page = browser.new_page(viewport={"width": W, "height": H}, device_scale_factor=1)
+        page.goto(s.url)
+        page.evaluate("window.heritageViewer.ready")
+        page.get_by_role("button", name="Inspect").click()
+        box = page.locator(".hv-evidence-toggle")
+        assert box.is_disabled()
+        assert "re-bake" in page.locator(".hv-evidence label").get_attribute("title")
+        # unscaled: the readout says so
+        page.evaluate("([c, f]) => heritageViewer.setCamera({c2w: c, fovY: f})", [look_down(EYE), FOV])
+        page.get_by_role("button", name="Measure", exact=True).click()
+        page.mouse.click(*to_pixel(-1.0, 0.0))
+        page.mouse.click(*to_pixel(1.0, 0.0))
+        assert page.locator(".hv-measure-readout").inner_text().endswith("units (unscaled)")
+        page.close()
