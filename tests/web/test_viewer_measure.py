@@ -13,80 +13,16 @@ quads side by side on z = 0 and a fourth above the middle one at z = 0.5.
 
 from __future__ import annotations
 
-import json
 import math
 
 import numpy as np
 import pytest
+from strip_asset import EYE, FOV, LOW, TOP_F, H, W, grey, look_down, make_strip_asset, to_pixel
 
 from heritage_nerf.viewer.browser import unavailable
 
 _WHY = unavailable()
 pytestmark = pytest.mark.skipif(_WHY is not None, reason=f"browser tests need Chromium + playwright: {_WHY}")
-
-W, H = 900, 600
-P = 3
-LOW, TOP_F = 100, 200  # feature bytes of the ground quads and of the raised one
-VIEWS = [1, 3, 9, 0]  # evidence: views of each quad (red, yellow, none, red)
-PXU = [40, 100, 400, 7]  # best px per unit of each quad
-EYE, FOV = (0.0, 0.0, 3.0), 60.0
-
-
-def grey(b: int) -> float:
-    """The asset's MLP (identity + sigmoid) on feature byte b: the rendered grey in 0..1."""
-    return 1.0 / (1.0 + math.exp(-b / 255.0))
-
-
-def make_strip_asset(root, scale=None, evidence=True):
-    """Four quads: three on z = 0 (x in [-1.5, -0.5], [-0.5, 0.5], [0.5, 1.5], y in [-0.5, 0.5])
-    and one at z = 0.5 over the middle one (x in [-0.1, 0.4]); optional scale and evidence map (the manifest's
-    ``evidence``: one RGBA8 texel per patch, R views, G,B px/unit x 4, A 255)."""
-    from heritage_nerf.bake import atlas
-    from heritage_nerf.bake import manifest as mf
-    from heritage_nerf.bake.bundle import write_asset
-    from heritage_nerf.bake.obj import obj_bytes
-    from heritage_nerf.bake.textures import rgba_png
-
-    quads = [[[x0, -0.5, z], [x1, -0.5, z], [x1, 0.5, z], [x0, 0.5, z]]
-             for x0, x1, z in ((-1.5, -0.5, 0.0), (-0.5, 0.5, 0.0), (0.5, 1.5, 0.0), (-0.1, 0.4, 0.5))]
-    pg = atlas.plan_pages(len(quads), P, 64)[0]
-    f0 = np.full((len(quads), P, P, 4), LOW, np.uint8)
-    f0[3] = TOP_F
-    f1 = np.full((len(quads), P, P, 4), 50, np.uint8)
-    mlp = {"0_weights": np.eye(11, 3).tolist(), "0_bias": [0.0, 0.0, 0.0], "obj_num": 1}
-    pages = [{**mf.page_files(0), "quads": len(quads), "width": pg.width, "height": pg.height}]
-    files = {"shape0.obj": obj_bytes(np.array(quads), atlas.corner_uvs(pg)),
-             "shape0.pngfeat0.png": rgba_png(atlas.page_image(pg, f0)),
-             "shape0.pngfeat1.png": rgba_png(atlas.page_image(pg, f1)),
-             "mlp.json": json.dumps(mlp).encode()}
-    man = mf.build_manifest(pages=pages, grid=1, scene_box=[[-2, -2, -2], [2, 2, 2]], centre=[0, 0, 0],
-                            half=2.0, patch=P, mlp={"file": "mlp.json", "layers": [11, 3]},
-                            background=[1.0, 1.0, 1.0], supersample=2, counts={"kept": 4, "triangles": 8},
-                            source={}, sizes={k: len(v) for k, v in files.items()},
-                            scale=scale)
-    if evidence:
-        ev = np.zeros((pg.rows, pg.cols, 4), np.uint8)  # cols x rows = (W/P) x (H/P), row 0 at the top
-        for j, (v, pxu) in enumerate(zip(VIEWS, PXU)):
-            q = pxu * 4
-            ev[j // pg.cols, j % pg.cols] = [v, q >> 8, q & 255, 255]
-        files["shape0.evidence.png"] = rgba_png(ev)
-        man["evidence"] = {"pages": ["shape0.evidence.png"], "views_channel": "r", "px_per_unit": "(g*256+b)/4",
-                           "train_views": 12, "downscale": 1}
-    files["manifest.json"] = json.dumps(man).encode()
-    return write_asset(root, files)
-
-
-def look_down(eye):
-    """Column-major c2w looking down -z from ``eye``, image up +y."""
-    m = np.eye(4)
-    m[:3, 3] = eye
-    return m.T.reshape(-1).tolist()
-
-
-def to_pixel(x: float, y: float) -> tuple[int, int]:
-    """CSS pixel of world point (x, y, 0) from the top camera (for choosing where to click)."""
-    t = math.tan(math.radians(FOV / 2)) * EYE[2]
-    return round(W / 2 + x / (t * W / H) * W / 2), round(H / 2 - y / t * H / 2)
 
 
 def replica_pick(px: int, py: int, z: float = 0.0) -> np.ndarray:

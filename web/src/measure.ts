@@ -61,7 +61,9 @@ export class MeasureTool {
   private readonly groundSel: HTMLSelectElement;
   private down: { x: number; y: number } | null = null;
 
-  constructor(parent: HTMLElement, private readonly viewer: Viewer, public scale: ScaleInfo) {
+  /** `parent`: the viewer's box (the drawing layer goes there); `panelParent`: where the panel
+   *  goes (default the same, as an overlay; the web app puts it in its side bar). */
+  constructor(parent: HTMLElement, private readonly viewer: Viewer, public scale: ScaleInfo, panelParent: HTMLElement = parent) {
     this.svg = document.createElementNS(SVG, 'svg');
     this.svg.setAttribute('class', 'hv-measure-layer');
     parent.appendChild(this.svg);
@@ -83,7 +85,7 @@ export class MeasureTool {
       el('div', { class: 'hv-title' }, 'Measure'),
       el('div', { class: 'hv-row' }, this.toggle, kindSel), this.groundSel,
       el('div', { class: 'hv-row' }, this.finish, clear), this.readout, this.status);
-    parent.appendChild(this.root);
+    panelParent.appendChild(this.root);
     viewer.canvas.addEventListener('pointerdown', (e) => { this.down = { x: e.clientX, y: e.clientY }; });
     viewer.canvas.addEventListener('pointerup', (e) => this.onUp(e));
     viewer.afterFrame.push(() => this.draw());

@@ -102,7 +102,8 @@ export class SectionPanel {
   private readonly bar: HTMLElement;
   private saved: { fov: number; up: THREE.Vector3; limits: OrbitLimits } | null = null;
 
-  constructor(parent: HTMLElement, private readonly viewer: Viewer, public scale: ScaleInfo) {
+  /** `parent`: the viewer's box (the scale bar goes there); `panelParent`: where the panel goes. */
+  constructor(parent: HTMLElement, private readonly viewer: Viewer, public scale: ScaleInfo, panelParent: HTMLElement = parent) {
     const [centre, radius] = viewer.bounds();
     const mode = el('select', { 'aria-label': 'section', class: 'hv-section-mode' },
       el('option', { value: 'off' }, 'no section'), el('option', { value: 'plane' }, 'section plane'),
@@ -145,7 +146,7 @@ export class SectionPanel {
       el('label', { class: 'hv-row' }, 'slab ', thick), views,
       el('label', { class: 'hv-row' }, surface, ' surface shading (raking light)'),
       el('label', { class: 'hv-row' }, 'light ↻ ', az), el('label', { class: 'hv-row' }, 'light ↑ ', elev));
-    parent.appendChild(this.root);
+    panelParent.appendChild(this.root);
     viewer.afterFrame.push(() => this.drawBar());
   }
 

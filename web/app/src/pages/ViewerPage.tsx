@@ -9,15 +9,19 @@
  */
 
 import { useEffect, useRef, useState } from 'react';
-import * as THREE from 'three';
 
 import { loadAsset } from '../../../src/asset';
+import type { MeasureTool } from '../../../src/measure';
+import { pickSurface } from '../../../src/pick';
+import { scaleOf, UNSCALED, type ScaleInfo } from '../../../src/units';
 import { PathPlayer } from '../../../src/player';
 import { PathPanel, ViewsPanel } from '../../../src/ui';
 import { Viewer } from '../../../src/viewer';
 import { loadViews } from '../../../src/views';
 import { api, evaluationOf, type Job, type Project } from '../api';
 import { Annotations } from '../Annotations';
+import { Inspect } from '../Inspect';
+import { Measurements } from '../Measurements';
 import { Bar, ErrorBox } from '../components';
 import { Results } from '../Results';
 import { VideoPanel } from '../VideoPanel';
@@ -39,25 +43,13 @@ export interface Embedded {
 
 declare global {
   interface Window {
-    hnerfApp?: { viewer?: Embedded; ready?: boolean };
+    hnerfApp?: { viewer?: Embedded; ready?: boolean; measure?: MeasureTool };
   }
 }
 
+/** The annotations' pick: the viewer core's one picking function (web/src/pick.ts). */
 function makePick(viewer: Viewer) {
-  return (x: number, y: number): [number, number, number] | null => {
-    const gb = (viewer as unknown as { gbuffer: THREE.WebGLRenderTarget | null }).gbuffer;
-    if (!gb) return null;
-    viewer.renderFrame();
-    const rect = viewer.canvas.getBoundingClientRect();
-    const gx = Math.min(gb.width - 1, Math.floor((x / rect.width) * gb.width));
-    const gy = Math.min(gb.height - 1, Math.floor((1 - y / rect.height) * gb.height));
-    const px = new Float32Array(4);
-    viewer.renderer.readRenderTargetPixels(gb, gx, gy, 1, 1, px, undefined, 2);
-    const dist = px[3];
-    if (!(dist > 0) || !Number.isFinite(dist)) return null;
-    const eye = viewer.camera.position;
-    return [eye.x + px[0] * dist, eye.y + px[1] * dist, eye.z + px[2] * dist];
-  };
+  return (x: number, y: number): [number, number, number] | null => pickSurface(viewer, x, y)?.point ?? null;
 }
 
 export function ViewerPage({ pid }: { pid: string }) {
@@ -66,6 +58,7 @@ export function ViewerPage({ pid }: { pid: string }) {
   const [project, setProject] = useState<Project | null>(null);
   const [embedded, setEmbedded] = useState<Embedded | null>(null);
   const [evaluated, setEvaluated] = useState<Job | null>(null);
+  const [scale, setScale] = useState<ScaleInfo>(UNSCALED);
 
   useEffect(() => {
     let alive = true;
@@ -103,6 +96,7 @@ export function ViewerPage({ pid }: { pid: string }) {
         if (!alive || !box.current) return;
         viewer = new Viewer(box.current, { up: [0, 0, 1] });
         viewer.setAsset(asset);
+        setScale(scaleOf(asset.manifest));
         try { // the capture's cameras: open at the first photo's, orbit within the kind's limits
           viewer.setViews(await loadViews(`/api/projects/${pid}/asset/views.json`));
         } catch (e) {
@@ -169,6 +163,8 @@ export function ViewerPage({ pid }: { pid: string }) {
           <aside className="side">
             {evaluated ? <Results evaluation={evaluationOf(evaluated)} jobId={evaluated.id} compact /> : null}
             <Annotations pid={pid} embedded={embedded} box={box} />
+            <Measurements pid={pid} embedded={embedded} box={box} scale={scale} onScale={setScale} />
+            <Inspect embedded={embedded} box={box} scale={scale} />
             <VideoPanel pid={pid} player={embedded.player} />
           </aside>
         ) : null}
