@@ -40,17 +40,20 @@ def _scene(root: Path, metric: bool = False) -> Path:
     return root
 
 
-@pytest.fixture
-def client(tmp_path):
+@pytest.fixture(scope="module")
+def client(tmp_path_factory):
+    """One app for the module (each test makes its own projects): starting one per test would
+    cost more than the tests."""
     from fastapi.testclient import TestClient
 
     from heritage_nerf.server.app import create_app
     from heritage_nerf.server.config import ServerConfig
 
-    app = create_app(ServerConfig(data_dir=tmp_path / "data"))
+    data = tmp_path_factory.mktemp("measure") / "data"
+    app = create_app(ServerConfig(data_dir=data))
     with TestClient(app) as c:
         c.store = app.state.platform.store
-        c.data = tmp_path / "data"
+        c.data = data
         yield c
 
 

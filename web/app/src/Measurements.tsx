@@ -96,12 +96,15 @@ export function Measurements({ pid, embedded, box, scale, onScale }: {
           ))}
         </ol>
       )}
-      <ScaleForm pid={pid} embedded={embedded} scale={scale} onScale={(s) => { onScale(s); void reload(); }} />
+      <ScaleForm pid={pid} embedded={embedded} scale={scale} onScale={(s) => { onScale(s); void reload(); }}
+                 onPick={() => tool.current?.setActive(false)} />
     </section>
   );
 }
 
-function ScaleForm({ pid, embedded, scale, onScale }: { pid: string; embedded: Embedded; scale: ScaleInfo; onScale: (s: ScaleInfo) => void }) {
+function ScaleForm({ pid, embedded, scale, onScale, onPick }: {
+  pid: string; embedded: Embedded; scale: ScaleInfo; onScale: (s: ScaleInfo) => void; onPick: () => void;
+}) {
   const [how, setHow] = useState<'points' | 'cameras'>('points');
   const [points, setPoints] = useState<Vec3[]>([]);
   const picked = useRef<Vec3[]>([]);
@@ -163,7 +166,7 @@ function ScaleForm({ pid, embedded, scale, onScale }: { pid: string; embedded: E
       </div>
       {how === 'points' ? (
         <div className="row">
-          <button type="button" aria-pressed={picking} onClick={() => { picked.current = []; setPoints([]); setPicking(true); setHint('Click the first point.'); }}>Pick two points</button>
+          <button type="button" aria-pressed={picking} onClick={() => { onPick(); picked.current = []; setPoints([]); setPicking(true); setHint('Click the first point.'); }}>Pick two points</button>
           <span className="muted small">{points.length}/2 picked</span>
         </div>
       ) : (
