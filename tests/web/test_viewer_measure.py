@@ -106,6 +106,21 @@ def test_two_clicks_give_the_distance_of_the_picked_points(viewer_page):
     page.mouse.click(*to_pixel(0.0, 0.0))  # the raised quad
     r = page.evaluate("heritageViewer.measure.result")
     assert r["value"] == pytest.approx(0.5, abs=1e-4) and r["plane"]["normal"] == [0, 0, 1]
+    page.locator(".hv-measure-ground").select_option("three")  # the plane through three ground points
+    for x, y in ((-0.9, -0.3), (0.8, -0.3), (-0.9, 0.3), (0.1, 0.0)):  # (clear of the panels on the left)
+        page.mouse.click(*to_pixel(x, y))
+    r = page.evaluate("heritageViewer.measure.result")
+    assert r["value"] == pytest.approx(0.5, abs=1e-4) and r["plane"]["normal"][2] == pytest.approx(1, abs=1e-4)
+    page.locator(".hv-measure-kind").select_option("polyline")
+    pts = [(-0.9, -0.3), (-0.9, 0.3), (0.9, 0.3)]
+    for x, y in pts:
+        page.mouse.click(*to_pixel(x, y))
+    picked = np.array(page.evaluate("heritageViewer.measure.points"))
+    page.get_by_role("button", name="Finish line").click()
+    r = page.evaluate("heritageViewer.measure.result")
+    assert r["kind"] == "polyline" and len(r["points"]) == 3
+    assert r["value"] == pytest.approx(np.linalg.norm(np.diff(picked, axis=0), axis=1).sum(), rel=1e-6)
+    assert r["value"] == pytest.approx(0.6 + 1.8, abs=0.01)
 
 
 def test_section_plane_hides_what_is_in_front_and_cannot_be_picked(viewer_page):

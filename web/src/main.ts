@@ -183,8 +183,11 @@ async function boot(): Promise<void> {
     const metric = api.scale();
     api.evidence = new EvidenceOverlay(viewer);
     if (showUi) {
-      api.measure = new MeasureTool(app, viewer, metric);
-      const tools = [api.measure.root, new SectionPanel(app, viewer, metric).root, new EvidencePanel(app, viewer, api.evidence, metric).root];
+      const left = document.createElement('div'); // measure above evidence, however tall each grows
+      left.className = 'hv-tools-left';
+      app.appendChild(left);
+      api.measure = new MeasureTool(app, viewer, metric, left);
+      const tools = [api.measure.root, new SectionPanel(app, viewer, metric).root, new EvidencePanel(left, viewer, api.evidence, metric).root];
       api.showTools = (on) => tools.forEach((t) => t.classList.toggle('hv-hidden', !on));
       api.showTools(false);
       const inspect = document.createElement('button');
