@@ -94,7 +94,10 @@ export class MeasureTool {
 
   setScale(scale: ScaleInfo): void {
     this.scale = scale;
-    if (this.result) this.result.text = this.text(this.result.kind, this.result.value);
+    if (this.result) {
+      this.result.text = this.text(this.result.kind, this.result.value);
+      this.readout.textContent = `${this.result.kind}: ${this.result.text}`;
+    }
   }
 
   setActive(on: boolean): void {
