@@ -73,7 +73,7 @@ def viewer_page(browser, strip):
         page.close()
 
 
-def test_two_clicks_give_the_distance_of_the_picked_points(viewer_page):
+def test_two_clicks_give_the_distance_of_the_picked_points(viewer_page, strip):
     page = viewer_page
     page.get_by_role("button", name="Measure", exact=True).click()
     a, b = to_pixel(-0.8, -0.3), to_pixel(0.9, 0.2)
@@ -96,6 +96,18 @@ def test_two_clicks_give_the_distance_of_the_picked_points(viewer_page):
     # the raised quad is picked at its own height: the first opaque surface
     top = page.evaluate("([x, y]) => heritageViewer.pick(x, y)", list(to_pixel(0.0, 0.0)))
     assert top["point"][2] == pytest.approx(0.5, abs=1e-4)
+    # heritage_nerf.viewer.pick (the Python replica, ray-cast on the asset) picks the same points
+    from heritage_nerf.render import load_asset
+    from heritage_nerf.viewer.pick import pick_point
+
+    asset = load_asset(strip)
+    cam = page.evaluate("heritageViewer.getCamera()")
+    for q in (a, b, to_pixel(0.0, 0.0), to_pixel(0.35, -0.45), (451.5, 300.25), to_pixel(0.0, 0.9)):
+        web = page.evaluate("([x, y]) => heritageViewer.pick(x, y)", list(q))
+        py = pick_point(asset, cam["c2w"], cam["fovY"], (W, H), *q)
+        assert (web is None) == (py is None), q
+        if py is not None:
+            assert np.allclose(web["point"], py, atol=1e-4), (q, web, py)  # 1e-4: 3 % of a sub-sample
     # angle and height kinds through the panel
     page.locator(".hv-measure-kind").select_option("angle")
     for x, y in ((1.0, 0.0), (-1.0, 0.0), (-1.0, 0.3)):
