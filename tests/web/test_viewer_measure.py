@@ -198,6 +198,16 @@ def test_evidence_overlay_draws_the_colours_of_its_texels(viewer_page):
     page.locator(".hv-evidence-toggle").uncheck()
     page.wait_for_function("!heritageViewer.evidence.on")
     assert np.allclose(pixels(page, pts[:1]), [[255 * lo] * 3], atol=2)
+    # the weakly seen regions: the raised quad (0 views) and the left one (1 view), a camera to each
+    page.get_by_role("button", name="Weakly seen regions").click()
+    page.wait_for_selector(".hv-weak-list li >> nth=1")
+    regions = page.evaluate("heritageViewer.evidence.weakRegions()")
+    assert [(r["quads"], r["meanViews"]) for r in regions] == [(1, 0), (1, 1)]
+    assert np.allclose(regions[0]["centre"], [0.15, 0, 0.5], atol=1e-6)
+    assert np.allclose(regions[1]["centre"], [-1, 0, 0], atol=1e-6)
+    page.get_by_role("button", name="Fly to weak region 2").click()
+    hit = page.evaluate(f"heritageViewer.pick({W / 2}, {H / 2})")
+    assert np.allclose(hit["point"], [-1, 0, 0], atol=0.01)  # it is in the middle of the view
 
 
 def test_without_an_evidence_map_the_control_says_why(browser, tmp_path):

@@ -22,6 +22,16 @@ export interface EvidenceInfo {
   downscale?: number;
 }
 
+/** A part of the model few training photos saw: where, how big, and a camera to look at it from. */
+export interface WeakRegion {
+  centre: [number, number, number];
+  /** Quads in it with fewer than 2 views. */
+  quads: number;
+  meanViews: number;
+  /** The capture's view (viewer.views index) that looks most straight at it, or -1 without views. */
+  view: number;
+}
+
 export interface EvidenceTexel {
   views: number;
   /** Best pixels per scene unit (the (G*256+B)/4 of the texel). */
@@ -62,6 +72,7 @@ export class EvidenceOverlay {
   private readonly scene = new THREE.Scene();
   private target: THREE.WebGLRenderTarget | null = null;
   private loaded: Promise<void> | null = null;
+  private readonly bitmaps: ImageBitmap[] = [];
 
   constructor(private readonly viewer: Viewer) {
     const asset = viewer.asset;
@@ -94,6 +105,7 @@ export class EvidenceOverlay {
       if (bmp.width !== cols || bmp.height !== rows) {
         throw new Error(`${name} is ${bmp.width}x${bmp.height}; page ${i} needs ${cols}x${rows} (one texel per patch)`);
       }
+      this.bitmaps[i] = bmp;
       const tex = new THREE.Texture(bmp as unknown as HTMLImageElement);
       Object.assign(tex, { flipY: false, premultiplyAlpha: false, colorSpace: THREE.NoColorSpace, generateMipmaps: false,
         magFilter: THREE.NearestFilter, minFilter: THREE.NearestFilter, needsUpdate: true });
@@ -107,6 +119,81 @@ export class EvidenceOverlay {
       });
       this.scene.add(new THREE.Mesh(mesh.geometry, mat));
     }));
+  }
+
+  /**
+   * The weakly seen regions: used quads with fewer than 2 views, grouped in cells of a quarter of
+   * the asset's radius, the `max` largest first (then the fewest views), each with the view of the
+   * capture whose axis points most nearly at it.
+   */
+  async weakRegions(max = 5): Promise<WeakRegion[]> {
+    if (!this.info) throw new Error(NO_EVIDENCE);
+    await (this.loaded ??= this.load());
+    const v = this.viewer;
+    const [, radius] = v.bounds();
+    const cell = radius / 4;
+    const cells = new Map<string, { sum: THREE.Vector3; n: number; views: number }>();
+    v.asset!.pages.forEach((page, i) => {
+      const bmp = this.bitmaps[i];
+      const c = document.createElement('canvas');
+      c.width = bmp.width;
+      c.height = bmp.height;
+      const g = c.getContext('2d', { willReadFrequently: true })!;
+      g.drawImage(bmp, 0, 0);
+      const px = g.getImageData(0, 0, bmp.width, bmp.height).data;
+      const corner = (t: number, k: number) => (page.index ? page.index[3 * t + k] : 3 * t + k);
+      for (let j = 0; j < page.info.quads; j++) {
+        const o = 4 * ((Math.floor(j / bmp.width) * bmp.width) + (j % bmp.width)); // texel (j mod cols, j div cols)
+        if (px[o + 3] < 128 || px[o] >= 2) continue;
+        const centre = new THREE.Vector3();
+        for (const t of [2 * j, 2 * j + 1]) {
+          for (let k = 0; k < 3; k++) centre.add(new THREE.Vector3().fromArray(page.positions, 3 * corner(t, k)));
+        }
+        centre.divideScalar(6);
+        const key = [centre.x, centre.y, centre.z].map((x) => Math.floor(x / cell)).join(',');
+        const e = cells.get(key) ?? { sum: new THREE.Vector3(), n: 0, views: 0 };
+        e.sum.add(centre);
+        e.n += 1;
+        e.views += px[o];
+        cells.set(key, e);
+      }
+    });
+    const regions = [...cells.values()].map((e) => {
+      const centre = e.sum.divideScalar(e.n);
+      return { centre: centre.toArray() as [number, number, number], quads: e.n, meanViews: e.views / e.n, view: this.bestView(centre) };
+    });
+    regions.sort((a, b) => b.quads - a.quads || a.meanViews - b.meanViews);
+    return regions.slice(0, max);
+  }
+
+  private bestView(p: THREE.Vector3): number {
+    let best = -1;
+    let cos = -Infinity;
+    this.viewer.views.forEach((view, i) => {
+      const m = new THREE.Matrix4().fromArray(view.c2w);
+      const eye = new THREE.Vector3().setFromMatrixPosition(m);
+      const fwd = new THREE.Vector3(-m.elements[8], -m.elements[9], -m.elements[10]).normalize();
+      const c = fwd.dot(p.clone().sub(eye).normalize());
+      if (c > cos) { cos = c; best = i; }
+    });
+    return best;
+  }
+
+  /** Look at a weak region: from its view (the orbit then pivots on it), else from where the
+   *  camera is, at half the asset's radius. */
+  flyTo(r: WeakRegion): void {
+    const v = this.viewer;
+    const centre = new THREE.Vector3(...r.centre);
+    if (r.view >= 0) v.goToView(r.view);
+    else {
+      const [, radius] = v.bounds();
+      const dir = v.camera.position.clone().sub(centre).normalize();
+      v.camera.position.copy(centre).addScaledVector(dir, radius);
+      v.camera.lookAt(centre);
+    }
+    v.controls.target.copy(centre);
+    v.camera.lookAt(centre);
+    v.camera.updateMatrixWorld(true);
   }
 
   /** Draw the evidence pass (before the resolve) when the overlay is on. */
@@ -168,7 +255,27 @@ export class EvidencePanel {
       + ' <span class="hv-sw"></span> 5 or more';
     this.root = document.createElement('div');
     this.root.className = 'hv-overlay hv-panel hv-evidence';
-    this.root.append(label, legend, this.readout);
+    const list = document.createElement('ol');
+    list.className = 'hv-weak-list';
+    const find = document.createElement('button');
+    find.className = 'hv-weak-find';
+    find.textContent = 'Weakly seen regions';
+    find.disabled = !overlay.available;
+    find.addEventListener('click', () => {
+      overlay.weakRegions().then((regions) => {
+        list.replaceChildren(...regions.map((r, i) => {
+          const li = document.createElement('li');
+          const go = document.createElement('button');
+          go.textContent = 'Fly to';
+          go.setAttribute('aria-label', `Fly to weak region ${i + 1}`);
+          go.addEventListener('click', () => overlay.flyTo(r));
+          li.append(`${r.quads} quad${r.quads === 1 ? '' : 's'}, ${r.meanViews.toFixed(1)} views `, go);
+          return li;
+        }));
+        if (!regions.length) list.replaceChildren(Object.assign(document.createElement('li'), { textContent: 'none: every part was seen by 2 photos or more' }));
+      }).catch((e) => { this.readout.textContent = (e as Error).message; });
+    });
+    this.root.append(label, legend, this.readout, find, list);
     if (!overlay.available) this.readout.textContent = NO_EVIDENCE;
     parent.appendChild(this.root);
     box.addEventListener('change', () => {
