@@ -188,7 +188,11 @@ async function boot(): Promise<void> {
       app.appendChild(left);
       api.measure = new MeasureTool(app, viewer, metric, left);
       const tools = [api.measure.root, new SectionPanel(app, viewer, metric).root, new EvidencePanel(left, viewer, api.evidence, metric).root];
-      api.showTools = (on) => tools.forEach((t) => t.classList.toggle('hv-hidden', !on));
+      // the inspection panels take the camera-path editor's place while shown (small windows)
+      api.showTools = (on) => {
+        tools.forEach((t) => t.classList.toggle('hv-hidden', !on));
+        app.querySelector('.hv-path')?.classList.toggle('hv-hidden', on);
+      };
       api.showTools(false);
       const inspect = document.createElement('button');
       inspect.className = 'hv-inspect';

@@ -144,7 +144,7 @@ export class EvidenceOverlay {
       const corner = (t: number, k: number) => (page.index ? page.index[3 * t + k] : 3 * t + k);
       for (let j = 0; j < page.info.quads; j++) {
         const o = 4 * ((Math.floor(j / bmp.width) * bmp.width) + (j % bmp.width)); // texel (j mod cols, j div cols)
-        if (px[o + 3] < 128 || px[o] >= 2) continue;
+        if (px[o + 3] === 0 || px[o] >= 2) continue;
         const centre = new THREE.Vector3();
         for (const t of [2 * j, 2 * j + 1]) {
           for (let k = 0; k < 3; k++) centre.add(new THREE.Vector3().fromArray(page.positions, 3 * corner(t, k)));
@@ -220,7 +220,7 @@ export class EvidenceOverlay {
     const px = new Uint8Array(4);
     this.viewer.renderer.readRenderTargetPixels(t, Math.min(t.width - 1, Math.floor((x / rect.width) * t.width)),
       Math.min(t.height - 1, Math.floor((1 - y / rect.height) * t.height)), 1, 1, px);
-    if (px[3] < 128) return null;
+    if (px[3] === 0) return null; // A > 0: a used slot
     return { views: px[0], pxPerUnit: (px[1] * 256 + px[2]) / 4 };
   }
 }

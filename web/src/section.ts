@@ -136,6 +136,8 @@ export class SectionPanel {
     az.addEventListener('input', light);
     elev.addEventListener('input', light);
     light();
+    const smooth = el('input', { type: 'range', min: '1', max: '8', step: '1', value: '2', 'aria-label': 'normal smoothing', class: 'hv-normal-step' });
+    smooth.addEventListener('input', () => { viewer.shadeUniforms.normalStep.value = Number(smooth.value); });
     const surface = el('input', { type: 'checkbox', class: 'hv-surface', 'aria-label': 'surface shading' }) as HTMLInputElement;
     surface.addEventListener('change', () => viewer.setOutput(surface.checked ? 'surface' : 'rgb'));
     this.bar = el('div', { class: 'hv-overlay hv-scalebar hv-hidden' }, el('div', { class: 'hv-scalebar-bar' }), el('span', {}, ''));
@@ -145,7 +147,8 @@ export class SectionPanel {
       el('div', { class: 'hv-row' }, mode, axis), el('label', { class: 'hv-row' }, 'offset ', offset),
       el('label', { class: 'hv-row' }, 'slab ', thick), views,
       el('label', { class: 'hv-row' }, surface, ' surface shading (raking light)'),
-      el('label', { class: 'hv-row' }, 'light ↻ ', az), el('label', { class: 'hv-row' }, 'light ↑ ', elev));
+      el('label', { class: 'hv-row' }, 'light ↻ ', az), el('label', { class: 'hv-row' }, 'light ↑ ', elev),
+      el('label', { class: 'hv-row', title: 'pixels between the depth samples of a normal: more smooths the facets of the quads' }, 'smooth ', smooth));
     panelParent.appendChild(this.root);
     viewer.afterFrame.push(() => this.drawBar());
   }

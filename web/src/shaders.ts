@@ -151,7 +151,8 @@ void main() { gl_Position = vec4(position.xy, 0.0, 1.0); }`;
 
 /**
  * Pass 2; `supersample` is compiled in. Modes: 0 rgb, 1 depth (grey = 1 - normalised distance),
- * 2 surface (grey Lambert shading of normals from the G-buffer's positions, light `light`).
+ * 2 surface (grey Lambert shading of normals from the G-buffer's positions `normalStep` pixels
+ * apart, light `light`).
  * `evidence` 1 tints by the evidence pass's texel `ev` (overlay.ts): red below 2 views, yellow 2-4.
  */
 export function resolveFrag(layers: MlpLayer[], supersample: number): string {
@@ -166,6 +167,7 @@ uniform vec3 background;
 uniform int mode;
 uniform int evidence;
 uniform vec3 light;
+uniform int normalStep;
 uniform vec2 depthRange;
 out vec4 colour;
 const int S = ${supersample};
@@ -200,7 +202,7 @@ vec3 tangent(ivec2 p, ivec2 step, vec3 c) {
 vec3 tint(vec3 rgb) {
   if (evidence == 0) return rgb;
   vec4 e = texelFetch(ev, ivec2(gl_FragCoord.xy), 0);
-  if (e.a < 0.5) return rgb;
+  if (e.a <= 0.0) return rgb; // A > 0: a used slot
   float views = floor(e.r * 255.0 + 0.5);
   if (views < 2.0) return mix(rgb, vec3(1.0, 0.0, 0.0), 0.6);
   if (views <= 4.0) return mix(rgb, vec3(1.0, 1.0, 0.0), 0.6);
@@ -238,7 +240,8 @@ void main() {
     ivec2 p = ivec2(gl_FragCoord.xy);
     vec3 c;
     posAt(p, c);
-    vec3 nrm = cross(tangent(p, ivec2(1, 0), c), tangent(p, ivec2(0, 1), c));
+    // differences over normalStep pixels: 1 shows every facet of the quads, more smooths them out
+    vec3 nrm = cross(tangent(p, ivec2(normalStep, 0), c), tangent(p, ivec2(0, normalStep), c));
     float len = length(nrm);
     nrm = len > 0.0 ? nrm / len : -normalize(dir);
     if (dot(nrm, c) > 0.0) nrm = -nrm; // face the viewer

@@ -72,6 +72,7 @@ export class Viewer {
    *  it) and the evidence overlay (`evidence` 1: tint by the texture `ev`, overlay.ts). */
   readonly shadeUniforms = {
     light: { value: new THREE.Vector3(0.3, -0.3, 0.9).normalize() },
+    normalStep: { value: 2 },
     evidence: { value: 0 }, ev: { value: null as THREE.Texture | null },
   };
   /** One mesh per page of the asset (its geometry and G-buffer material). */
