@@ -79,6 +79,8 @@ def test_measure_save_reload_export_delete_and_sky(browser, app_server, project)
     # it survives a reload and is in the export
     page.reload()
     page.wait_for_selector(".measure-item")
+    page.get_by_role("button", name="Show measurement crack").click()  # drawn again, its readout back
+    assert page.evaluate("window.hnerfApp.measure.result.points") == saved[0]["points"]
     item = page.locator(".measure-item .measure-text").inner_text()
     assert item == f"crack: distance {precision4(d)} units (unscaled)"
     z = zipfile.ZipFile(io.BytesIO(c.get(f"/api/projects/{pid}/export").content))

@@ -154,6 +154,14 @@ export class MeasureTool {
     }
   }
 
+  /** Draw a (saved) measurement on the model and show its readout. */
+  show(m: { kind: MeasureKind; points: Vec3[]; plane: Plane | null; value: number }): void {
+    this.points = [];
+    if (m.kind === 'height') this.ground = m.points.length === 4 ? 'three' : 'up';
+    this.result = { ...m, text: this.text(m.kind, m.value) };
+    this.readout.textContent = `${m.kind}: ${this.result.text}`;
+  }
+
   finishPolyline(): void {
     if (this.kind !== 'polyline' || this.points.length < 2) {
       this.say('A line needs two points or more: click on the model.');

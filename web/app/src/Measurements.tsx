@@ -91,6 +91,7 @@ export function Measurements({ pid, embedded, box, scale, onScale }: {
           {saved.map((m) => (
             <li key={m.id} className="measure-item">
               <span className="measure-text">{m.label ? `${m.label}: ` : ''}{m.kind} {readout(m, scale)}</span>{' '}
+              <button onClick={() => tool.current?.show(m)} aria-label={`Show measurement ${m.label || m.kind}`}>Show</button>{' '}
               <button className="danger" onClick={() => void remove(m)} aria-label={`Delete measurement ${m.label || m.kind}`}>Delete</button>
             </li>
           ))}
