@@ -64,7 +64,8 @@ def test_files_parse_back_with_the_stated_counts(tiny_asset):
     man = _manifest(asset)
     assert man["format"] == "heritage-nerf-asset" and man["version"] == 1
     assert sorted(p.name for p in asset.iterdir()) == sorted(
-        ["manifest.json", "mlp.json"] + [p[k] for p in man["pages"] for k in ("obj", "feat0", "feat1")])
+        ["manifest.json", "mlp.json"] + [p[k] for p in man["pages"] for k in ("obj", "feat0", "feat1")]
+        + man["evidence"]["pages"])
     kept = man["counts"]["kept"]
     assert kept > 0 and sum(p["quads"] for p in man["pages"]) == kept
     occupied = 0
@@ -224,3 +225,32 @@ def test_cli_bake_eval_and_render(tiny_run, tiny_asset, tmp_path, capsys):
     assert len(names) == 10 and "r_0.png" in names and "r_10.png" in names
     with Image.open(frames / "r_0.png") as im:
         assert im.size == (50, 50) and im.mode == "RGB"
+
+
+def test_evidence_map_counts_the_training_views(tiny_asset):
+    """One evidence texel per kept quad; counts within the training views; the sampling of a
+    100-px lego view is about focal / distance pixels per unit (138 px / 4 units ~ 35)."""
+    from PIL import Image
+
+    from heritage_nerf.bake import evidence
+
+    asset, report = tiny_asset
+    man = _manifest(asset)
+    ev = man["evidence"]
+    assert len(ev["pages"]) == len(man["pages"]) and ev["train_views"] > 0
+    seen, ppu, used = [], [], 0
+    for page, name in zip(man["pages"], ev["pages"]):
+        img = np.asarray(Image.open(asset / name))
+        P = man["patch"]
+        assert img.shape == (page["height"] // P, page["width"] // P, 4)
+        n, p, u = evidence.decode(img)
+        used += int(u.sum())
+        seen.append(n[u])
+        ppu.append(p[u])
+    seen, ppu = np.concatenate(seen), np.concatenate(ppu)
+    assert used == man["counts"]["kept"]
+    assert seen.max() <= ev["train_views"]
+    # a kept quad no photo saw is one the extra views added to a piece the photos see
+    assert 0 < (seen >= 1).sum() and (seen == 0).sum() <= man["counts"]["extra_only"]
+    assert (ppu[seen >= 1] > 0).all() and (ppu[seen == 0] == 0).all()
+    assert 10 < np.median(ppu[seen >= 1]) < 120

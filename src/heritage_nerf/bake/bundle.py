@@ -21,7 +21,7 @@ from pathlib import Path
 
 import torch
 
-from heritage_nerf.bake import atlas
+from heritage_nerf.bake import atlas, evidence
 from heritage_nerf.bake import manifest as mf
 from heritage_nerf.bake.mlp import mlp_bytes, mlp_layout
 from heritage_nerf.bake.obj import obj_bytes
@@ -143,9 +143,11 @@ def bake_run(run_dir, out_dir, patch: int | None = None, page: int = 4096, progr
         t0, c0 = time.monotonic(), time.process_time()
         n_pages = len(atlas.plan_pages(len(corners), patch, page))
         # write progress: 3 files encoded per page, then every file written
-        n_write = 3 * n_pages + 3 * n_pages + 2
+        n_write = 3 * n_pages + 4 * n_pages + 2  # then obj, feat0, feat1, evidence per page, mlp, manifest
         wprog = (lambda d: progress("write", d, n_write)) if progress else None
         files, pages = encode_pages(corners, occ, feats, patch, page, progress=wprog)
+        plan = atlas.plan_pages(len(corners), patch, page)
+        files.update(evidence.encode(plan, vis.seen_by.numpy(), vis.px_per_unit.numpy()))
         files[mf.MLP_FILE] = mlp_bytes(model.colour_mlp, len(pages))
         timings["encode"], cpu["encode"] = time.monotonic() - t0, time.process_time() - c0
         bg = scene.background if scene.background is not None else extra["background"]
@@ -168,6 +170,7 @@ def bake_run(run_dir, out_dir, patch: int | None = None, page: int = 4096, progr
                                 mlp=mlp_layout(model.colour_mlp), background=torch.as_tensor(bg).tolist(),
                                 supersample=cfg.supersample, counts=counts, source=source,
                                 space=model.space.to_dict(), scale=_scene_scale(data or info.data),
+                                evidence=evidence.manifest_entry(plan, len(cams), info.downscale),
                                 sizes={k: len(v) for k, v in files.items()})
         files[mf.MANIFEST] = json.dumps(man, indent=2).encode()
         t0, c0 = time.monotonic(), time.process_time()

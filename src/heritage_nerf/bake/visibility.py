@@ -74,6 +74,12 @@ class Visibility:
     occluding: int = 0
     """First-opaque quads removed because they stand in front of what the model shows a
     training camera (:func:`_occluders`)."""
+    seen_by: torch.Tensor | None = None
+    """``[Q]`` int32, aligned with ``kept``: training cameras whose traced rays have the quad as
+    their first opaque hit (the evidence map, bake/evidence)."""
+    px_per_unit: torch.Tensor | None = None
+    """``[Q]`` float32, aligned with ``kept``: the best sampling of the quad over those cameras,
+    image pixels (at the training downscale) per world unit of its side (0: none saw it)."""
 
 
 def search_grid(model) -> torch.Tensor:
@@ -281,6 +287,7 @@ def find_visible(model, cameras: list[Camera], supersample: int = 2, *, extra: l
     cand = int(candidate_mask(search_grid(model), model.res).sum())
     t0 = time.monotonic()
     info = {"opaque_grid": False}
+    seen = [[] for _ in cams]  # per camera: its rays' first opaque quads (the evidence map)
     if full:
         strides = [1] * len(cams)
         pilots = [None] * len(cams)
@@ -291,9 +298,10 @@ def find_visible(model, cameras: list[Camera], supersample: int = 2, *, extra: l
         tracer = _Tracer(model, chunk, progress, n_pilot + sum(n_all))
         strides = []
         c0 = time.process_time()
-        for c, k, x in zip(cams, pilots, is_extra):
+        for i, (c, k, x) in enumerate(zip(cams, pilots, is_extra)):
             o, d = sampling.lattice_rays(c, supersample, k, dev)
             first = tracer.run(o, d, x)
+            seen[i].append(first[first >= 0])
             hits = first[first >= 0]
             areas = sampling.projected_area(sampling.quad_world_corners(model, hits), c) if hits.numel() else first[:0]
             strides.append(sampling.choose_stride(areas.float(), supersample, k))
@@ -311,11 +319,12 @@ def find_visible(model, cameras: list[Camera], supersample: int = 2, *, extra: l
             info.update(opaque_grid=True, opaque_cells=int(tracer.grid.sum()),
                         opaque_grid_s=time.monotonic() - t_grid)
     t1 = time.monotonic()
-    for c, s, k, x in zip(cams, strides, pilots, is_extra):
+    for i, (c, s, k, x) in enumerate(zip(cams, strides, pilots, is_extra)):
         if k is not None and s >= k:
             continue  # the pilot lattice was as fine as this view needs
         o, d = sampling.lattice_rays(c, supersample, s, dev, skip=k)  # the pilot's rays are done
-        tracer.run(o, d, x)
+        first = tracer.run(o, d, x)
+        seen[i].append(first[first >= 0])
     t2 = time.monotonic()
     train_strides = [s if k is None else min(s, k) for s, k in zip(strides[:len(cameras)], pilots[:len(cameras)])]
     occluding = _occluders(model, tracer, list(cameras), train_strides, supersample, chunk)
@@ -327,9 +336,43 @@ def find_visible(model, cameras: list[Camera], supersample: int = 2, *, extra: l
     ids = any_kept.nonzero()[:, 0]
     pr = prune(ids, tracer.kept_train.index_select(0, ids), model.res, min_component)
     kept = ids[pr.keep]
+    seen_by, ppu = evidence(model, kept.to(dev), list(cameras), seen[:len(cameras)])
     t3 = time.monotonic()
     return Visibility(kept.cpu(), cand, int(tracer.hit.sum()), int(ids.shape[0]) + n_occluding,
                       int((tracer.kept_extra & ~tracer.kept_train).sum()), pr, len(cams), tracer.rays,
                       sum(n_all), tracer.overflow, strides,
                       {"pilot": t1 - t0, "trace": t2 - t1, "occluders": t_occ - t2, "prune": t3 - t_occ, **info},
-                      n_occluding)
+                      n_occluding, seen_by.cpu(), ppu.cpu())
+
+
+def evidence(model, kept: torch.Tensor, cameras: list[Camera], seen: list[list[torch.Tensor]]):
+    """How well the training photos saw each kept quad: ``(seen_by [Q] int32, px_per_unit [Q])``.
+
+    ``seen[i]``: first-opaque quad ids of camera ``i``'s traced rays (repeats). A camera counts
+    once per quad it shows as the first opaque surface of one of its rays; its sampling of the
+    quad is ``sqrt(projected area in pixels / world area)``, pixels per world unit, and the best
+    over the cameras is kept (what limits the detail the texture could learn there).
+    """
+    dev = kept.device
+    count = torch.zeros(kept.shape[0], dtype=torch.int32, device=dev)
+    best = torch.zeros(kept.shape[0], dtype=torch.float32, device=dev)
+    if kept.numel() == 0:
+        return count, best
+    corners = sampling.quad_world_corners(model, kept).double()
+    # world area of the planar-ish quadrilateral: half the cross product of its diagonals
+    area = 0.5 * torch.linalg.cross(corners[:, 2] - corners[:, 0], corners[:, 3] - corners[:, 1]).norm(dim=-1)
+    for cam, ids in zip(cameras, seen):
+        if not ids:
+            continue
+        u = torch.unique(torch.cat(ids))
+        pos = torch.searchsorted(kept, u).clamp(max=kept.shape[0] - 1)
+        ok = kept[pos] == u
+        pos = pos[ok]
+        if pos.numel() == 0:
+            continue
+        count[pos] += 1
+        px = sampling.projected_area(corners[pos], cam)
+        ppu = torch.sqrt(px / area[pos].clamp(min=1e-18)).float()
+        ppu = torch.where(torch.isfinite(ppu), ppu, torch.zeros_like(ppu))  # behind the camera: no figure
+        best[pos] = torch.maximum(best[pos], ppu)
+    return count, best
