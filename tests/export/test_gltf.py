@@ -133,3 +133,22 @@ def test_baked_colours_stay_close_to_the_reference(glb, export_asset, record_pro
         scores.append(10 * math.log10(1 / float(((rgb - ref) ** 2).mean())))
     record_property("psnr_diffuse_vs_reference", scores)
     assert min(scores) > 25.0, scores
+
+
+def test_a_scaled_asset_exports_in_metres(glb, export_asset, tmp_path):
+    """With manifest.scale set, glTF positions are metres: every coordinate times metres_per_unit."""
+    from heritage_nerf.measure.scale import Scale, write_scale
+
+    scaled = tmp_path / "scaled"
+    shutil.copytree(export_asset, scaled)
+    write_scale(scaled, Scale(0.25, "length", 0.0, "test"))
+    doc_m = _json_chunk(glb_bytes(scaled))
+    doc_u = _json_chunk(glb.read_bytes())
+    assert doc_u["asset"]["extras"]["export"]["units"] == "scene units (unscaled)"
+    ex = doc_m["asset"]["extras"]["export"]
+    assert ex["units"] == "metres" and ex["scale"]["metres_per_unit"] == 0.25
+    m = np.array(ex["world_to_gltf"])[:3, :3]
+    assert np.allclose(m @ [0, 0, 1], [0, 0.25, 0])
+    for a_m, a_u in zip(doc_m["accessors"][::3], doc_u["accessors"][::3]):  # POSITION accessors
+        assert np.allclose(a_m["min"], np.array(a_u["min"]) * 0.25, atol=1e-5)
+        assert np.allclose(a_m["max"], np.array(a_u["max"]) * 0.25, atol=1e-5)

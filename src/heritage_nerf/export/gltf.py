@@ -4,8 +4,10 @@ colour texture, for Blender, three.js' GLTFLoader and model viewers (docs/export
 - **Geometry**: one primitive per atlas page, 4 vertices and 2 triangles per quad, exactly the
   OBJ's (the same corners, UVs and diagonal). Positions are the world's turned to glTF's +y up
   (:func:`heritage_nerf.export.mobilenerf.up_rotation`; for our z-up scenes ``(x, z, -y)``,
-  which Blender's importer turns back), in world units, neither moved nor scaled;
-  ``asset.extras.export.world_to_gltf`` holds the 4 x 4 (row-major) matrix.
+  which Blender's importer turns back), not moved; in **metres** when the asset has a metric
+  scale (``manifest.scale``, measure/scale: glTF's unit is the metre, so a tool measures true
+  lengths), else in scene units. ``asset.extras.export.world_to_gltf`` holds the 4 x 4
+  (row-major) matrix, scale included, and ``asset.extras.export.scale`` the asset's scale.
 - **Colour**: a view-independent colour per texel, the colour MLP on the texel's 8 features
   *averaged over* :data:`DIRECTIONS` view directions spread evenly over the sphere
   (a Fibonacci lattice). A glTF texture cannot depend on the view; the mean over all directions
@@ -140,6 +142,11 @@ def glb_bytes(asset_dir, metadata: dict | None = None, up=(0.0, 0.0, 1.0),
     except (AssetError, ValueError) as e:
         raise ExportError(f"{asset.root}: {e}") from None
     rot = up_rotation(up)
+    scale = man.get("scale") or {"metres_per_unit": None, "method": "none", "residual": None}
+    mpu = scale.get("metres_per_unit")
+    if mpu is not None and not (isinstance(mpu, (int, float)) and math.isfinite(mpu) and mpu > 0):
+        raise ExportError(f"{asset.root}: manifest scale.metres_per_unit is {mpu!r}; re-set it with hnerf scale")
+    rot = rot * (float(mpu) if mpu is not None else 1.0)  # a similarity: positions in metres when scaled
     dirs = sphere_directions(int(directions))
     buf = _Bin()
     doc = {"accessors": [], "images": [], "textures": [], "materials": [], "samplers": [
@@ -182,6 +189,7 @@ def glb_bytes(asset_dir, metadata: dict | None = None, up=(0.0, 0.0, 1.0),
     asset_info = {"version": "2.0", "generator": f"heritage-nerf {__version__} (hnerf export --format glb)",
                   "extras": {"heritage": meta, "export": {
                       "world_to_gltf": world_to_gltf.tolist(),
+                      "units": "metres" if mpu is not None else "scene units (unscaled)", "scale": scale,
                       "colour": f"mean of the colour MLP over {int(directions)} view directions (Fibonacci sphere)",
                       "quads": sum(int(p["quads"]) for p in man["pages"]),
                       "source_counts": man.get("counts", {}), "background": man.get("background")}}}

@@ -221,6 +221,10 @@ def mobilenerf_files(asset_dir, viewer: str = "synthetic", up=(0.0, 0.0, 1.0)) -
         "viewer_file": spec.file,
         "world_to_export": m.tolist(),
         "scale": scale, "up": [float(x) for x in np.asarray(up, dtype=float)],
+        # the asset's metric scale (measure/scale); export units are world units times "scale"
+        "metric_scale": man.get("scale"),
+        "metres_per_export_unit": (man["scale"]["metres_per_unit"] / scale
+                                   if (man.get("scale") or {}).get("metres_per_unit") else None),
         "conventions": {
             "positions": "p_obj = world_to_export @ [p_world, 1] (row-major 4x4)",
             "feature_alpha": "a = ceil((q + 255) / 2) / 255 on occupied texels; the viewer reads 2a - 1",
