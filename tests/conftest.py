@@ -45,3 +45,25 @@ def one_torch_thread(request):
     torch.set_num_threads(1)
     yield
     torch.set_num_threads(before)
+
+
+@pytest.fixture(scope="session")
+def export_asset(tmp_path_factory) -> Path:
+    """One small baked asset per session: the ``tiny`` preset trained for a few seconds on the
+    bundled lego sample at 50 x 50 px, baked with 5 x 5 texel patches so the files stay small
+    (the export and measuring tests)."""
+    import torch
+
+    from heritage_nerf.bake import bake_run
+    from heritage_nerf.training import train
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        root = tmp_path_factory.mktemp("export")
+        train(REPO / "samples" / "lego_100", root / "run", preset="tiny", steps=150, downscale=2, device="cpu",
+              sink=None, overrides={"max_rays": 1024, "hits_per_step": 8192})
+        bake_run(root / "run", root / "asset", patch=5, extra_views=16, device="cpu")
+    finally:
+        torch.set_num_threads(before)
+    return root / "asset"

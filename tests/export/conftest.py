@@ -1,6 +1,5 @@
-"""Fixtures of the export tests: one small baked asset per session (the ``tiny`` preset trained
-for a few seconds on the bundled lego sample at 50 x 50 px, baked with 5 x 5 texel patches so the
-files stay small), plus sample metadata and annotations."""
+"""Fixtures of the export tests: sample metadata and annotations (the small baked asset,
+``export_asset``, is tests/conftest.py's, shared with the measuring tests)."""
 
 from __future__ import annotations
 
@@ -10,25 +9,6 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[2]
 SAMPLE = REPO / "samples" / "lego_100"
-
-
-@pytest.fixture(scope="session")
-def export_asset(tmp_path_factory) -> Path:
-    import torch
-
-    from heritage_nerf.bake import bake_run
-    from heritage_nerf.training import train
-
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        root = tmp_path_factory.mktemp("export")
-        train(SAMPLE, root / "run", preset="tiny", steps=150, downscale=2, device="cpu", sink=None,
-              overrides={"max_rays": 1024, "hits_per_step": 8192})
-        bake_run(root / "run", root / "asset", patch=5, extra_views=16, device="cpu")
-    finally:
-        torch.set_num_threads(before)
-    return root / "asset"
 
 
 @pytest.fixture(scope="session")
