@@ -69,7 +69,7 @@ def shade(layers, feats: torch.Tensor, covered: torch.Tensor, dirs: torch.Tensor
 
 @torch.no_grad()
 def render_asset(asset: Asset, camera: Camera, supersample: int | None = None,
-                 background: torch.Tensor | None = None, max_pairs: int = 1 << 21) -> dict:
+                 background: torch.Tensor | None = None, max_pairs: int = 1 << 21, quads: bool = False) -> dict:
     """Render ``asset`` from ``camera`` on the asset's device.
 
     Args:
@@ -78,6 +78,8 @@ def render_asset(asset: Asset, camera: Camera, supersample: int | None = None,
         supersample: sub-samples per pixel side (default: the asset's, i.e. the viewer's).
         background: ``[3]`` colour behind the asset (default: the manifest's).
         max_pairs: ray-triangle tests held in memory at once.
+        quads: also return ``"quad" [H, W, s*s]`` int64, the quad (index in page order, as the
+            manifest's pages list them) each sub-sample shows, -1 where none.
     Returns: ``{"rgb" [H, W, 3], "acc" [H, W] coverage, "depth" [H, W] mean distance of the
         covered sub-samples (0 where none)}``, float32 on the CPU.
     """
@@ -101,5 +103,8 @@ def render_asset(asset: Asset, camera: Camera, supersample: int | None = None,
     tz = torch.where(covered, t, torch.zeros_like(t)).reshape(-1, ss).sum(1)
     depth = tz / covered.reshape(-1, ss).sum(1).clamp(min=1)
     h, w = camera.height, camera.width
-    return {"rgb": rgb.reshape(h, w, 3).float().cpu(), "acc": cov.reshape(h, w).float().cpu(),
-            "depth": depth.reshape(h, w).float().cpu()}
+    out = {"rgb": rgb.reshape(h, w, 3).float().cpu(), "acc": cov.reshape(h, w).float().cpu(),
+           "depth": depth.reshape(h, w).float().cpu()}
+    if quads:
+        out["quad"] = torch.where(covered, tri // 2, torch.full_like(tri, -1)).reshape(h, w, ss).cpu()
+    return out
