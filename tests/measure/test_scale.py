@@ -3,6 +3,7 @@
 import json
 import math
 
+import numpy as np
 import pytest
 
 from heritage_nerf.cli.main import main
@@ -120,3 +121,35 @@ def test_cli_sets_and_shows(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "same point" in err and "positive" in err and "--distance" in err
     assert (scene / "transforms.json").read_text() == before  # nothing stored on refusal
+
+
+def test_gps_scale_by_hand():
+    from heritage_nerf.measure.scale import EARTH_RADIUS_M, scale_from_gps
+
+    # four cameras 10 m apart eastward per step (GPS), 2 units apart in the scene: 5 m per unit
+    dlon = math.degrees(10.0 / (EARTH_RADIUS_M * math.cos(math.radians(48.0))))
+    centres = {f"c{i}": np.array([2.0 * i, 0.0, 0.3 * i]) for i in range(4)}  # z (up) ignored without altitude
+    gps = {f"c{i}": (48.0, 2.0 + i * dlon, None) for i in range(4)}
+    s = scale_from_gps(centres, gps)
+    assert s.method == "exif" and s.metres_per_unit == pytest.approx(5.0, rel=1e-3)
+    assert s.residual == pytest.approx(0.0, abs=1e-3)
+    assert scale_from_gps(centres, {"c0": gps["c0"], "c1": gps["c1"]}) is None  # too few photos
+    near = {k: (48.0, 2.0 + i * dlon * 0.01, None) for i, k in enumerate(gps)}  # 10 cm apart: no baseline
+    assert scale_from_gps(centres, near) is None
+
+
+def test_exif_gps_is_read_from_a_jpeg(tmp_path):
+    from PIL import Image
+
+    from heritage_nerf.capture.images import exif_gps
+
+    im = Image.new("RGB", (8, 8))
+    exif = im.getexif()
+    gps = exif.get_ifd(0x8825)
+    gps.update({1: "S", 2: (33.0, 51.0, 36.0), 3: "W", 4: (70.0, 30.0, 0.0), 5: 0, 6: 120.5})
+    im.save(tmp_path / "a.jpg", exif=exif)
+    lat, lon, alt = exif_gps(tmp_path / "a.jpg")
+    assert lat == pytest.approx(-(33 + 51 / 60 + 36 / 3600)) and lon == pytest.approx(-70.5)
+    assert alt == pytest.approx(120.5)
+    Image.new("RGB", (8, 8)).save(tmp_path / "b.jpg")
+    assert exif_gps(tmp_path / "b.jpg") is None

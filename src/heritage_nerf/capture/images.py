@@ -102,6 +102,36 @@ def exif_focal_px(image: Image.Image, width: int, height: int, scale: float) -> 
     return None
 
 
+_GPS_IFD = 0x8825
+
+
+def exif_gps(path: Path) -> tuple[float, float, float | None] | None:
+    """``(latitude, longitude, altitude or None)`` in degrees / metres from a photo's EXIF GPS
+    block, or ``None`` when it has none (or it is unreadable). Only the header is read."""
+    try:
+        with Image.open(path) as im:
+            gps = im.getexif().get_ifd(_GPS_IFD)
+    except Exception:  # noqa: BLE001 - no usable GPS is not an error
+        return None
+    if not gps or 2 not in gps or 4 not in gps:
+        return None
+
+    def degrees(dms, ref, negative):
+        try:
+            d, m, sec = (float(x) for x in dms)
+        except (TypeError, ValueError, ZeroDivisionError):
+            return None
+        v = d + m / 60 + sec / 3600
+        return -v if str(ref).strip("\x00 ").upper() == negative else v
+    lat, lon = degrees(gps[2], gps.get(1, "N"), "S"), degrees(gps[4], gps.get(3, "E"), "W")
+    if lat is None or lon is None or not (-90 <= lat <= 90 and -180 <= lon <= 180) or (lat == 0 and lon == 0):
+        return None
+    alt = _as_float(gps.get(6))
+    if alt is not None and gps.get(5) in (1, b"\x01"):
+        alt = -alt
+    return lat, lon, alt
+
+
 def _as_float(v) -> float | None:
     try:
         return float(v) if v is not None else None

@@ -18,12 +18,13 @@ import numpy as np
 from heritage_nerf.capture import frames as video_frames
 from heritage_nerf.capture import rgbd, sparse_depth
 from heritage_nerf.capture.geometry import c2w_opencv_to_opengl, w2c_opencv_to_c2w_opengl
-from heritage_nerf.capture.images import load_folder
+from heritage_nerf.capture.images import exif_gps, load_folder
 from heritage_nerf.capture.normalize import compute_normalization, guess_kind
 from heritage_nerf.capture.options import MIN_FOR_HOLDOUT, CaptureError, CaptureOptions
 from heritage_nerf.capture.report import ADVICE_OVERLAP, CaptureReport, check_health
 from heritage_nerf.capture.sfm import SfmImage, run_sfm
 from heritage_nerf.capture.writer import SceneStaging, holdout_split, make_transforms
+from heritage_nerf.measure.scale import scale_from_gps
 
 Progress = Callable[[str, int, int], None]
 DEFAULT_VIDEO_FRAMES = 100
@@ -69,7 +70,9 @@ def process_images(src_dir: str | Path, out_dir: str | Path, options: CaptureOpt
         # one camera per device and focal length (a zoom lens at two settings is two cameras)
         sfm_images = [SfmImage(im.name, im.image.width, im.image.height, im.focal_px,
                                im.device + (round(im.focal_px, 1) if im.focal_px else None,)) for im in loaded]
-        return _sfm_scene(stage, sfm_images, report, options, matcher, progress)
+        gps = {im.name: exif_gps(im.source) for im in loaded}
+        return _sfm_scene(stage, sfm_images, report, options, matcher, progress,
+                          gps={k: v for k, v in gps.items() if v})
 
 
 def process_video(video: str | Path, out_dir: str | Path, options: CaptureOptions | None = None,
@@ -107,7 +110,7 @@ def process_video(video: str | Path, out_dir: str | Path, options: CaptureOption
 
 
 def _sfm_scene(stage: SceneStaging, images: list[SfmImage], report: CaptureReport, options: CaptureOptions,
-               matcher: str, progress: Progress | None) -> CaptureReport:
+               matcher: str, progress: Progress | None, gps: dict | None = None) -> CaptureReport:
     report.matcher, report.camera_model, report.images_in = matcher, options.camera_model, len(images)
     res = run_sfm(stage.images_dir, images, stage.colmap_dir, options, matcher, report, progress)
     report.images_registered = len(res.names)
@@ -134,6 +137,13 @@ def _sfm_scene(stage: SceneStaging, images: list[SfmImage], report: CaptureRepor
         _write_sparse_depth(stage, res, frames, cameras, c2w_n, points_n, report, progress)
     transforms = make_transforms(frames, cameras, kind, aabb, norm.to_json("arbitrary (SfM, no metric scale)"),
                                  report.source, split=_split(frames, options, report))
+    # a rough metric scale from the photos' GPS, labelled as such (measure/scale; hnerf scale sets a true one)
+    prior = scale_from_gps({n: m[:3, 3] for n, m in zip(res.names, c2w_n)}, gps or {})
+    if prior is not None:
+        transforms["scale"] = prior.to_json()
+    report.extra["scale"] = (prior.to_json() if prior is not None else
+                             {"method": "none", "photos_with_gps": len(gps or {}),
+                              "note": "unscaled: set a known length with hnerf scale"})
     stage.commit(transforms, points_n, res.colors, report)
     return report
 

@@ -132,6 +132,50 @@ def scale_from_cameras(transforms: dict, image_a: str, image_b: str, distance_m:
                              note=f"{float(distance_m):g} m between the cameras of {ka} and {kb}")
 
 
+EARTH_RADIUS_M = 6371008.8
+"""Mean Earth radius: local east/north metres from latitude / longitude differences."""
+GPS_MIN_BASELINE_M = 5.0
+"""Camera pairs nearer than this (by GPS) say nothing: consumer GPS errs by metres."""
+
+
+def scale_from_gps(centres: dict[str, np.ndarray], gps: dict[str, tuple], up=(0.0, 0.0, 1.0),
+                   min_baseline_m: float = GPS_MIN_BASELINE_M) -> Scale | None:
+    """A rough scale from the photos' GPS positions (EXIF) and their camera centres (scene units).
+
+    GPS positions become local east/north/up metres about their mean; with an altitude on every
+    photo the 3-D distances are compared, else the horizontal ones (the scene's centres projected
+    on the plane normal to ``up``). The scale is the median ratio metres / units over the pairs at
+    least ``min_baseline_m`` apart; ``residual`` is the ratios' robust relative spread (1.4826 MAD
+    / median). ``None`` with fewer than three such pairs.
+    """
+    names = [n for n in centres if gps.get(n)]
+    if len(names) < 3:
+        return None
+    g = np.array([gps[n][:2] for n in names], np.float64)
+    lat0 = np.radians(g[:, 0].mean())
+    east = np.radians(g[:, 1] - g[:, 1].mean()) * EARTH_RADIUS_M * np.cos(lat0)
+    north = np.radians(g[:, 0] - g[:, 0].mean()) * EARTH_RADIUS_M
+    c = np.array([centres[n] for n in names], np.float64)
+    alts = [gps[n][2] if len(gps[n]) > 2 else None for n in names]
+    if all(a is not None for a in alts):
+        m = np.stack([east, north, np.array(alts, np.float64)], 1)
+    else:
+        u = np.asarray(up, np.float64) / np.linalg.norm(up)
+        m = np.stack([east, north], 1)
+        c = c - (c @ u)[:, None] * u  # horizontal part
+    i, j = np.triu_indices(len(names), 1)
+    dm = np.linalg.norm(m[i] - m[j], axis=1)
+    du = np.linalg.norm(c[i] - c[j], axis=1)
+    ok = (dm >= min_baseline_m) & (du > MIN_SEPARATION)
+    if ok.sum() < 3:
+        return None
+    r = dm[ok] / du[ok]
+    s = float(np.median(r))
+    spread = float(1.4826 * np.median(np.abs(r - s)) / s)
+    return Scale(s, "exif", spread, f"rough prior from the GPS of {len(names)} photos (EXIF), "
+                                    f"{int(ok.sum())} pairs at least {min_baseline_m:g} m apart")
+
+
 def sensor_scale(transforms: dict) -> Scale | None:
     """The metric scale of an RGB-D capture (source unit the metre), or ``None``."""
     norm = transforms.get("normalization") or {}
