@@ -9,14 +9,17 @@ Writes the ``measure`` section of ``benchmarks/results.md`` (and ``measure_resul
   split, among pixels on an 8-px grid inside the central 80 % of the image whose sensor depth is
   valid and locally smooth (within 1 % of its 5 x 5 median), the two farthest apart in 3-D.
   Truth: those pixels' sensor depths back-projected with the frame's pose, in metres.
-- **lego-sfm** (a photo capture with known geometry): 50 of lego's training renders through
-  ``hnerf process`` (COLMAP, its own poses and arbitrary scale), the scale set from one distance
-  between two photos' camera centres (``hnerf scale --cameras``), the other camera-centre
-  distances against the truth: the Blender poses times a known factor (``LEGO_M_PER_UNIT``).
+- **photo capture with known geometry**: the kitchen's 100 colour frames alone through
+  ``hnerf process --images`` (COLMAP: its own poses, arbitrary scale), the scale set from one
+  distance between two photos' camera centres (``hnerf scale --cameras``), the other
+  camera-centre distances against the truth: the same frames' metric poses of the RGB-D capture
+  (7-Scenes' tracked poses, in metres). Lego's renders were tried first: COLMAP placed their
+  symmetric views wrongly (median camera error 2.5 units on a 3-unit orbit), so no scale
+  could be checked on them.
 - **fox** evidence: per baked quad, its training-photo count against its held-out squared error
   (Spearman), held-out PSNR per view band, and the weakly seen regions.
 
-    .venv/bin/python benchmarks/measure_bench.py --kitchen-asset DIR --lego-scene DIR --fox-asset DIR
+    .venv/bin/python benchmarks/measure_bench.py --kitchen-asset DIR --photo-scene DIR --fox-asset DIR
     .venv/bin/python benchmarks/measure_bench.py --make [--minutes 10]   # trains and bakes what is missing
 """
 
@@ -40,8 +43,6 @@ from results import update_section  # noqa: E402
 SHARED = REPO.parent / "shared" / "datasets"
 STORE = HERE / "measure_results.json"
 WORK = REPO / "runs" / "measure-bench"
-LEGO_M_PER_UNIT = 0.1
-"""The lego scene "scaled by a known factor": one Blender unit is taken as 10 cm."""
 
 
 # ------------------------------------------------------------------------------------------ kitchen
@@ -109,39 +110,37 @@ def kitchen(asset_dir: Path, scene_dir: Path) -> dict:
             "within_2pct": sum(e <= 2 for e in errs)}
 
 
-# ----------------------------------------------------------------------------------------- lego-sfm
-def lego_sfm(scene_dir: Path) -> dict:
+# ------------------------------------------------------------------------------- photo capture
+def photo_capture(sfm_dir: Path, metric_dir: Path) -> dict:
+    """Camera-centre distances of a COLMAP photo capture, scaled from one length, against the
+    metric poses of the same frames (the RGB-D capture's, in metres)."""
     from heritage_nerf.measure.scale import camera_centres, read_scale
 
-    truth_doc = json.loads((SHARED / "nerf_synthetic" / "lego" / "transforms_train.json").read_text())
-    truth = {Path(f["file_path"]).name: np.asarray(f["transform_matrix"])[:3, 3] for f in truth_doc["frames"]}
-    t = json.loads((scene_dir / "transforms.json").read_text())
-    est = camera_centres(t)
-
-    def key(name):  # r_004.jpg -> r_4
-        return "r_" + str(int(Path(name).stem.split("_")[1]))
-    names = sorted(n for n in est if key(n) in truth)
-    # the reference length: the two registered cameras farthest apart (a long baseline, as on site)
+    metric = json.loads((metric_dir / "transforms.json").read_text())
+    mpu_true = read_scale(metric_dir).metres_per_unit
+    truth = {Path(k).name: v * mpu_true for k, v in camera_centres(metric).items()}
+    est = camera_centres(json.loads((sfm_dir / "transforms.json").read_text()))
+    names = sorted(n for n in est if Path(n).name in truth)
+    t = {n: truth[Path(n).name] for n in names}
     pairs = list(itertools.combinations(names, 2))
-    ref = max(pairs, key=lambda p: np.linalg.norm(truth[key(p[0])] - truth[key(p[1])]))
-    ref_m = float(np.linalg.norm(truth[key(ref[0])] - truth[key(ref[1])])) * LEGO_M_PER_UNIT
-    cmd = [sys.executable, "-m", "heritage_nerf.cli.main", "scale", str(scene_dir), "--cameras",
+    # the reference length: the two registered cameras farthest apart (a long baseline, as on site)
+    ref = max(pairs, key=lambda p: np.linalg.norm(t[p[0]] - t[p[1]]))
+    ref_m = float(np.linalg.norm(t[ref[0]] - t[ref[1]]))
+    cmd = [sys.executable, "-m", "heritage_nerf.cli.main", "scale", str(sfm_dir), "--cameras",
            Path(ref[0]).name, Path(ref[1]).name, "--distance", f"{ref_m:.9f}"]
     subprocess.run(cmd, check=True, capture_output=True)
-    mpu = read_scale(scene_dir).metres_per_unit
+    mpu = read_scale(sfm_dir).metres_per_unit
     errs = []
     for a, b in pairs:
-        if {a, b} == set(ref):
-            continue
-        tm = float(np.linalg.norm(truth[key(a)] - truth[key(b)])) * LEGO_M_PER_UNIT
-        if tm < 0.05 * ref_m:
-            continue  # neighbouring shots: a relative error of a short baseline says little
+        tm = float(np.linalg.norm(t[a] - t[b]))
+        if {a, b} == set(ref) or tm < 0.25 * ref_m:
+            continue  # the reference itself; short baselines (neighbouring frames) say little
         errs.append(100 * abs(float(np.linalg.norm(est[a] - est[b])) * mpu - tm) / tm)
     errs = np.array(errs)
-    return {"scene": str(scene_dir), "registered": len(names), "of": 50, "reference": [Path(x).name for x in ref],
-            "reference_m": ref_m, "pairs": int(errs.size), "median_error_pct": float(np.median(errs)),
-            "p95_error_pct": float(np.percentile(errs, 95)), "max_error_pct": float(errs.max()),
-            "within_1pct": float((errs <= 1).mean())}
+    return {"scene": str(sfm_dir), "registered": len(names), "of": len(truth),
+            "reference": [Path(x).name for x in ref], "reference_m": ref_m, "pairs": int(errs.size),
+            "median_error_pct": float(np.median(errs)), "p95_error_pct": float(np.percentile(errs, 95)),
+            "max_error_pct": float(errs.max()), "within_1pct": float((errs <= 1).mean())}
 
 
 # ---------------------------------------------------------------------------------------------- fox
@@ -170,7 +169,7 @@ def fox(asset_dir: Path, scene_dir: Path, downscale: int = 4) -> dict:
 
 # ------------------------------------------------------------------------------------------- making
 def make(minutes: float) -> dict[str, Path]:
-    """Train + bake the kitchen and fox, process lego, where not already in WORK."""
+    """Train + bake the kitchen and fox, process the kitchen photos, where not already in WORK."""
     sys.path.insert(0, str(REPO / "src"))
     from heritage_nerf.bake import bake_run
     from heritage_nerf.training import train
@@ -188,21 +187,12 @@ def make(minutes: float) -> dict[str, Path]:
             train(data, run, preset="fast", minutes=minutes, downscale=ds, device="cpu")
             bake_run(run, asset, force=True)
         out[name] = asset
-    lego = WORK / "lego-sfm"
-    if not (lego / "transforms.json").is_file():
-        from PIL import Image
-
-        src = WORK / "lego-sfm-photos"
-        src.mkdir(exist_ok=True)
-        for i in range(0, 100, 2):  # 50 renders on white, as photos
-            im = Image.open(SHARED / "nerf_synthetic" / "lego" / "train" / f"r_{i}.png").convert("RGBA")
-            bg = Image.new("RGBA", im.size, (255, 255, 255, 255))
-            bg.alpha_composite(im)
-            bg.convert("RGB").save(src / f"r_{i:03d}.jpg", quality=95)
-        subprocess.run([sys.executable, "-m", "heritage_nerf.cli.main", "process", "--images", str(src), "--out",
-                        str(lego), "--camera-model", "SIMPLE_PINHOLE", "--camera-sharing", "single",
-                        "--kind", "object"], check=True)
-    out["lego"] = lego
+    photos = WORK / "kitchen-photos"
+    if not (photos / "transforms.json").is_file():
+        subprocess.run([sys.executable, "-m", "heritage_nerf.cli.main", "process", "--images",
+                        str(kitchen_scene / "images"), "--out", str(photos), "--matcher", "sequential",
+                        "--camera-sharing", "single", "--kind", "room"], check=True)
+    out["photos"] = photos
     return out
 
 
@@ -223,13 +213,13 @@ def table(r: dict) -> str:
             else:
                 md.append(f"| {row['frame']} | {row['truth_m']:.3f} | no surface under a point | – | – |")
         md += ["", f"Within 2 %: {k['within_2pct']} of {len(k['rows'])}.", ""]
-    lg = r.get("lego")
+    lg = r.get("photos")
     if lg:
-        md += ["### Scale from one length on a photo capture (lego through COLMAP)", "",
+        md += ["### Scale from one length on a photo capture (the kitchen's colour frames through COLMAP)", "",
                f"{lg['registered']} of {lg['of']} photos registered; scale set from the camera centres of "
-               f"{lg['reference'][0]} and {lg['reference'][1]} ({lg['reference_m']:.4f} m, the Blender poses x "
-               f"{LEGO_M_PER_UNIT} m per unit). The other {lg['pairs']} camera-centre distances (baselines of at "
-               "least 5 % of the reference) against the same truth:", "",
+               f"{lg['reference'][0]} and {lg['reference'][1]} ({lg['reference_m']:.3f} m apart by the metric "
+               f"poses, `hnerf scale --cameras`). The other {lg['pairs']} camera-centre distances (baselines of at "
+               "least a quarter of the reference) against the metric poses (7-Scenes' tracked poses):", "",
                "| median error | 95th percentile | max | within 1 % |", "|---|---|---|---|",
                f"| {lg['median_error_pct']:.3f} % | {lg['p95_error_pct']:.3f} % | {lg['max_error_pct']:.3f} % | "
                f"{100 * lg['within_1pct']:.1f} % |", ""]
@@ -253,7 +243,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--kitchen-asset", type=Path)
     ap.add_argument("--kitchen-scene", type=Path, default=REPO / "runs" / "bench-scenes" / "kitchen")
-    ap.add_argument("--lego-scene", type=Path)
+    ap.add_argument("--photo-scene", type=Path, help="the kitchen photos through hnerf process --images")
     ap.add_argument("--fox-asset", type=Path)
     ap.add_argument("--fox-scene", type=Path, default=SHARED / "instant_ngp_fox" / "fox")
     ap.add_argument("--make", action="store_true",
@@ -265,13 +255,13 @@ def main() -> int:
         made = make(args.minutes)
         args.kitchen_asset = args.kitchen_asset or made["kitchen"]
         args.fox_asset = args.fox_asset or made["fox"]
-        args.lego_scene = args.lego_scene or made["lego"]
+        args.photo_scene = args.photo_scene or made["photos"]
     store = json.loads(STORE.read_text()) if STORE.exists() else {}
     t0 = time.time()
     if args.kitchen_asset:
         store["kitchen"] = kitchen(args.kitchen_asset, args.kitchen_scene)
-    if args.lego_scene:
-        store["lego"] = lego_sfm(args.lego_scene)
+    if args.photo_scene:
+        store["photos"] = photo_capture(args.photo_scene, args.kitchen_scene)
     if args.fox_asset:
         store["fox"] = fox(args.fox_asset, args.fox_scene)
     md = table(store)
