@@ -160,7 +160,8 @@ def fox(asset_dir: Path, scene_dir: Path, downscale: int = 4) -> dict:
     rho = spearman(ev.views[shown], mean_err[shown])
     train = load_scene(scene_dir, "train", downscale)
     centres = np.stack([scene_camera(train, i).c2w[:3, 3].double().numpy() for i in range(train.num_images)])
-    regions = weak_regions(ev, centres)
+    cube = asset.manifest["cube"]
+    regions = weak_regions(ev, centres, box=(cube["centre"], cube["half"]))
     return {"asset": str(asset_dir), "heldout_views": test.num_images, "quads": int(len(ev.views)),
             "quads_shown": int(shown.sum()), "spearman_views_vs_error": rho,
             "bands": error_by_views(ev.views, err, cnt),

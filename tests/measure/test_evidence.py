@@ -64,3 +64,10 @@ def test_read_evidence_of_a_baked_asset(export_asset, tmp_path):
     (bare / "manifest.json").write_text(json.dumps(man))
     with pytest.raises(EvidenceError, match="bake it again"):
         read_evidence(load_asset(bare))
+
+
+def test_weak_regions_inside_the_object_box_only():
+    pts = np.array([[0.0, 0, 0]] * 30 + [[5.0, 5, 5]] * 30)
+    ev = QuadEvidence(np.zeros(60, int), np.zeros(60), pts)
+    regions = weak_regions(ev, np.array([[2.0, 0, 0]]), min_quads=10, box=([0, 0, 0], 1.0))
+    assert [r.quads for r in regions] == [30] and regions[0].centre == [0.0, 0.0, 0.0]

@@ -125,15 +125,21 @@ class WeakRegion:
 
 
 def weak_regions(ev: QuadEvidence, train_centres: np.ndarray, max_views: int = 1, cell: float | None = None,
-                 min_quads: int = 20, limit: int = 8) -> list[WeakRegion]:
+                 min_quads: int = 20, limit: int = 8, box: tuple | None = None) -> list[WeakRegion]:
     """Clusters of quads with at most ``max_views`` photos, biggest first.
 
-    Quads are binned on a coarse world grid (``cell``: default 1/16 of the quads' extent) and
-    face-adjacent occupied bins are joined; clusters under ``min_quads`` quads are dropped. The
-    camera for each is placed from the region's centre towards the nearest training camera,
-    at that camera's distance, looking at the centre.
+    ``box``: ``(centre [3], half)``, only quads inside this cube (the manifest's ``cube``: the
+    object, not a contracted scene's background shell, which no second visit will cover).
+    Quads are binned on a coarse world grid (``cell``: default 1/16 of the box side, or of the
+    quads' extent) and face-adjacent occupied bins are joined; clusters under ``min_quads`` quads
+    are dropped. Each region's camera is the nearest training camera's position, looking at the
+    region's centre.
     """
     weak = ev.views <= max_views
+    if box is not None:
+        c0, half = np.asarray(box[0], np.float64), float(box[1])
+        weak &= (np.abs(ev.centres - c0) <= half).all(1)
+        cell = cell or 2 * half / 16
     if not weak.any():
         return []
     pts = ev.centres[weak]
