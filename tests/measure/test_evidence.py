@@ -1,7 +1,11 @@
 """The evidence reader and report maths, by hand and on a real baked asset."""
 
+import io
+from pathlib import Path
+
 import numpy as np
 import pytest
+from PIL import Image
 
 from heritage_nerf.measure.evidence import (
     EvidenceError,
@@ -71,3 +75,23 @@ def test_weak_regions_inside_the_object_box_only():
     ev = QuadEvidence(np.zeros(60, int), np.zeros(60), pts)
     regions = weak_regions(ev, np.array([[2.0, 0, 0]]), min_quads=10, box=([0, 0, 0], 1.0))
     assert [r.quads for r in regions] == [30] and regions[0].centre == [0.0, 0.0, 0.0]
+
+
+def test_evidence_report_of_a_baked_asset(export_asset):
+    from heritage_nerf.data import load_scene
+    from heritage_nerf.measure.report import THUMB_WIDTH, evidence_report
+    from heritage_nerf.models.views import scene_camera
+    from heritage_nerf.render import load_asset
+
+    asset = load_asset(export_asset)
+    scene = load_scene(Path(__file__).resolve().parents[2] / "samples" / "lego_100", "train", 2)
+    cams = [scene_camera(scene, i) for i in range(scene.num_images)]
+    report, files = evidence_report(asset, cams, max_views=3)
+    assert report["quads"] == asset.triangles.shape[0] // 2
+    assert sum(b["quads"] for b in report["bands"]) == report["quads"]
+    assert report["regions"]  # the tiny run leaves the underside to the extra views: seen by no photo
+    for r in report["regions"]:
+        assert r["thumbnail"] in files and files[r["thumbnail"]][:8] == b"\x89PNG\r\n\x1a\n"
+        assert len(r["camera"]["position"]) == 3 and 0 < r["camera"]["fov_y"] < 180
+    for blob in files.values():
+        assert Image.open(io.BytesIO(blob)).size[0] == THUMB_WIDTH
