@@ -42,6 +42,8 @@ from results import update_section  # noqa: E402
 
 SHARED = REPO.parent / "shared" / "datasets"
 STORE = HERE / "measure_results.json"
+SYNTH_M_PER_UNIT = 0.5
+"""The rendered capture "scaled by a known factor": one fox scene unit is taken as 0.5 m."""
 WORK = REPO / "runs" / "measure-bench"
 
 
@@ -118,10 +120,16 @@ def photo_capture(sfm_dir: Path, metric_dir: Path) -> dict:
 
     metric = json.loads((metric_dir / "transforms.json").read_text())
     mpu_true = read_scale(metric_dir).metres_per_unit
-    truth = {Path(k).name: v * mpu_true for k, v in camera_centres(metric).items()}
+    return _compare_centres(sfm_dir, {Path(k).stem: v * mpu_true for k, v in camera_centres(metric).items()})
+
+
+def _compare_centres(sfm_dir: Path, truth: dict) -> dict:
+    """Set the scale of ``sfm_dir`` from its longest true baseline, compare the other distances."""
+    from heritage_nerf.measure.scale import camera_centres, read_scale
+
     est = camera_centres(json.loads((sfm_dir / "transforms.json").read_text()))
-    names = sorted(n for n in est if Path(n).name in truth)
-    t = {n: truth[Path(n).name] for n in names}
+    names = sorted(n for n in est if Path(n).stem in truth)
+    t = {n: truth[Path(n).stem] for n in names}
     pairs = list(itertools.combinations(names, 2))
     # the reference length: the two registered cameras farthest apart (a long baseline, as on site)
     ref = max(pairs, key=lambda p: np.linalg.norm(t[p[0]] - t[p[1]]))
@@ -143,7 +151,36 @@ def photo_capture(sfm_dir: Path, metric_dir: Path) -> dict:
             "max_error_pct": float(errs.max()), "within_1pct": float((errs <= 1).mean())}
 
 
-# ---------------------------------------------------------------------------------------------- fox
+def render_photos(asset_dir: Path, scene_dir: Path, out: Path, downscale: int = 4) -> dict[str, list]:
+    """Render ``asset_dir`` at every training camera of ``scene_dir`` as JPEG "photos" in ``out``;
+    returns ``{file name: camera centre}`` (the exact truth of a capture of them)."""
+    from PIL import Image
+
+    from heritage_nerf.data import load_scene
+    from heritage_nerf.models.views import scene_camera
+    from heritage_nerf.render import load_asset, render_asset
+
+    asset = load_asset(asset_dir)
+    scene = load_scene(scene_dir, "train", downscale)
+    out.mkdir(parents=True, exist_ok=True)
+    truth = {}
+    for i in range(scene.num_images):
+        cam = scene_camera(scene, i)
+        rgb = render_asset(asset, cam)["rgb"].clamp(0, 1).numpy()
+        name = f"render_{i:03d}.jpg"
+        Image.fromarray((rgb * 255 + 0.5).astype(np.uint8)).save(out / name, quality=95)
+        truth[name] = cam.c2w[:3, 3].double().tolist()
+    (out.parent / f"{out.name}-truth.json").write_text(json.dumps(truth))
+    return truth
+
+
+def synthetic_capture(sfm_dir: Path, truth_file: Path, metres_per_unit: float) -> dict:
+    """Like :func:`photo_capture`, the truth being the exact cameras the photos were rendered from,
+    times a known factor (the scene "scaled by a known factor")."""
+    truth = {Path(k).stem: np.asarray(v) * metres_per_unit for k, v in json.loads(truth_file.read_text()).items()}
+    return _compare_centres(sfm_dir, truth)
+
+
 def fox(asset_dir: Path, scene_dir: Path, downscale: int = 4) -> dict:
     from heritage_nerf.data import load_scene
     from heritage_nerf.measure.evidence import error_by_views, heldout_error, read_evidence, spearman, weak_regions
@@ -224,6 +261,17 @@ def table(r: dict) -> str:
                "| median error | 95th percentile | max | within 1 % |", "|---|---|---|---|",
                f"| {lg['median_error_pct']:.3f} % | {lg['p95_error_pct']:.3f} % | {lg['max_error_pct']:.3f} % | "
                f"{100 * lg['within_1pct']:.1f} % |", ""]
+    sy = r.get("synthetic")
+    if sy:
+        md += ["### Scale from one length on a capture of known geometry (renders through COLMAP)", "",
+               f"The fox's baked asset rendered at its {sy['of']} training cameras (JPEG \"photos\"), then "
+               f"`hnerf process --images` (COLMAP, its own poses and scale); {sy['registered']} registered. "
+               f"Truth: the cameras the renders were made from, one scene unit taken as {SYNTH_M_PER_UNIT} m. "
+               f"Scale set from {sy['reference'][0]} – {sy['reference'][1]} ({sy['reference_m']:.3f} m, "
+               f"`hnerf scale --cameras`); the other {sy['pairs']} distances of at least a quarter of it:", "",
+               "| median error | 95th percentile | max | within 1 % |", "|---|---|---|---|",
+               f"| {sy['median_error_pct']:.3f} % | {sy['p95_error_pct']:.3f} % | {sy['max_error_pct']:.3f} % | "
+               f"{100 * sy['within_1pct']:.1f} % |", ""]
     f = r.get("fox")
     if f:
         md += ["### Evidence map against held-out error (fox)", "",
@@ -245,6 +293,10 @@ def main() -> int:
     ap.add_argument("--kitchen-asset", type=Path)
     ap.add_argument("--kitchen-scene", type=Path, default=REPO / "runs" / "bench-scenes" / "kitchen")
     ap.add_argument("--photo-scene", type=Path, help="the kitchen photos through hnerf process --images")
+    ap.add_argument("--render-photos", nargs=2, type=Path, metavar=("ASSET", "OUT"),
+                    help="render ASSET at the fox's training cameras into OUT (then hnerf process OUT)")
+    ap.add_argument("--synthetic-scene", type=Path, help="hnerf process of the rendered photos")
+    ap.add_argument("--synthetic-truth", type=Path, help="the -truth.json written beside them")
     ap.add_argument("--fox-asset", type=Path)
     ap.add_argument("--fox-scene", type=Path, default=SHARED / "instant_ngp_fox" / "fox")
     ap.add_argument("--make", action="store_true",
@@ -261,8 +313,13 @@ def main() -> int:
     t0 = time.time()
     if args.kitchen_asset:
         store["kitchen"] = kitchen(args.kitchen_asset, args.kitchen_scene)
+    if args.render_photos:
+        render_photos(args.render_photos[0], args.fox_scene, args.render_photos[1])
+        return 0
     if args.photo_scene:
         store["photos"] = photo_capture(args.photo_scene, args.kitchen_scene)
+    if args.synthetic_scene:
+        store["synthetic"] = synthetic_capture(args.synthetic_scene, args.synthetic_truth, SYNTH_M_PER_UNIT)
     if args.fox_asset:
         store["fox"] = fox(args.fox_asset, args.fox_scene)
     md = table(store)
