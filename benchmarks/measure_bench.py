@@ -48,8 +48,11 @@ WORK = REPO / "runs" / "measure-bench"
 
 
 # ------------------------------------------------------------------------------------------ kitchen
-def pick_pairs(depth: np.ndarray, grid: int = 8, margin: float = 0.1, smooth: float = 0.01):
-    """Two pixels of a depth map ``[H, W]`` (metres or units; 0 = invalid) by the module's rule."""
+def pick_pairs(depth: np.ndarray, grid: int = 8, margin: float = 0.1, smooth: float = 0.01,
+               band: tuple[float, float] | None = (25.0, 75.0)):
+    """Candidate pixels of a depth map ``[H, W]`` (metres or units; 0 = invalid) by the module's
+    rule: ``(ys, xs)``. ``band``: keep depths between these percentiles of the frame's valid
+    depths (None: all)."""
     from scipy.ndimage import median_filter
 
     h, w = depth.shape
@@ -58,6 +61,9 @@ def pick_pairs(depth: np.ndarray, grid: int = 8, margin: float = 0.1, smooth: fl
     ys, xs = ys.reshape(-1), xs.reshape(-1)
     d = depth[ys, xs]
     ok = (d > 0) & (med[ys, xs] > 0) & (np.abs(d - med[ys, xs]) <= smooth * d)
+    if band is not None:
+        lo, hi = np.percentile(depth[depth > 0], band)
+        ok &= (d >= lo) & (d <= hi)
     return ys[ok], xs[ok]
 
 
@@ -70,7 +76,7 @@ def backproject(cam, xs, ys, z) -> np.ndarray:
     return (cam.c2w.double().numpy() @ p.T).T[:, :3]
 
 
-def kitchen(asset_dir: Path, scene_dir: Path) -> dict:
+def kitchen(asset_dir: Path, scene_dir: Path, band: tuple[float, float] | None = (25.0, 75.0)) -> dict:
     import torch
 
     from heritage_nerf.data import load_scene
@@ -90,7 +96,7 @@ def kitchen(asset_dir: Path, scene_dir: Path) -> dict:
     for i in frames:
         cam = scene_camera(scene, int(i))
         depth = scene.depths[i].numpy()
-        ys, xs = pick_pairs(depth)
+        ys, xs = pick_pairs(depth, band=band)
         pts = backproject(cam, xs, ys, depth[ys, xs])
         dd = np.linalg.norm(pts[:, None] - pts[None], axis=-1)
         a, b = np.unravel_index(np.argmax(dd), dd.shape)
@@ -107,7 +113,7 @@ def kitchen(asset_dir: Path, scene_dir: Path) -> dict:
                                       for k in range(2)]
         rows.append(row)
     errs = [r["error_pct"] for r in rows if "error_pct" in r]
-    return {"asset": str(asset_dir), "metres_per_unit": mpu, "rows": rows,
+    return {"asset": str(asset_dir), "metres_per_unit": mpu, "rows": rows, "band": band,
             "max_error_pct": max(errs) if len(errs) == len(rows) else None,
             "within_2pct": sum(e <= 2 for e in errs)}
 
@@ -219,10 +225,12 @@ def make(minutes: float) -> dict[str, Path]:
         subprocess.run([sys.executable, "-m", "heritage_nerf.cli.main", "process", "--rgbd",
                         str(SHARED / "7scenes_redkitchen_tsdf_fusion" / "data"), "--out", str(kitchen_scene)],
                        check=True)
-    for name, data, ds in (("kitchen", kitchen_scene, 4), ("fox", SHARED / "instant_ngp_fox" / "fox", 4)):
+    # the kitchen with 10x the default depth weight: geometry first, for measuring (2/5 -> see results)
+    for name, data, ds, over in (("kitchen", kitchen_scene, 4, {"depth_weight": 0.2}),
+                                 ("fox", SHARED / "instant_ngp_fox" / "fox", 4, {})):
         run, asset = WORK / name / "run", WORK / name / "asset"
         if not (asset / "manifest.json").is_file():
-            train(data, run, preset="fast", minutes=minutes, downscale=ds, device="cpu")
+            train(data, run, preset="fast", minutes=minutes, downscale=ds, device="cpu", overrides=over)
             bake_run(run, asset, force=True)
         out[name] = asset
     photos = WORK / "kitchen-photos"

@@ -16,6 +16,8 @@ STEPS = [
     [sys.executable, str(HERE / "server_bench.py")],
     # the method's own 10-view RGB-D protocol against NeRF and nerfacto (creates the peers' venv)
     [sys.executable, str(HERE / "paper_tables.py")],
+    # metric lengths (kitchen, a capture of known geometry) and the evidence map against held-out error
+    [sys.executable, str(HERE / "measure_bench.py"), "--make"],
 ]
 
 if __name__ == "__main__":
