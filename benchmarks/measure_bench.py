@@ -239,6 +239,13 @@ def make(minutes: float) -> dict[str, Path]:
                         str(kitchen_scene / "images"), "--out", str(photos), "--matcher", "sequential",
                         "--camera-sharing", "single", "--kind", "room"], check=True)
     out["photos"] = photos
+    renders, synth = WORK / "fox-renders", WORK / "fox-renders-sfm"
+    if not (synth / "transforms.json").is_file():
+        render_photos(out["fox"], SHARED / "instant_ngp_fox" / "fox", renders)
+        subprocess.run([sys.executable, "-m", "heritage_nerf.cli.main", "process", "--images", str(renders),
+                        "--out", str(synth), "--camera-model", "SIMPLE_PINHOLE", "--camera-sharing", "single",
+                        "--overwrite"], check=True)
+    out["synthetic"], out["synthetic_truth"] = synth, WORK / "fox-renders-truth.json"
     return out
 
 
@@ -317,6 +324,8 @@ def main() -> int:
         args.kitchen_asset = args.kitchen_asset or made["kitchen"]
         args.fox_asset = args.fox_asset or made["fox"]
         args.photo_scene = args.photo_scene or made["photos"]
+        args.synthetic_scene = args.synthetic_scene or made["synthetic"]
+        args.synthetic_truth = args.synthetic_truth or made["synthetic_truth"]
     store = json.loads(STORE.read_text()) if STORE.exists() else {}
     t0 = time.time()
     if args.kitchen_asset:
