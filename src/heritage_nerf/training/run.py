@@ -31,6 +31,19 @@ class RunError(ValueError):
     """A run directory cannot be used as asked; the message says what to do."""
 
 
+def machine_info(dev: torch.device) -> dict:
+    """The machine a run trains on, for its paradata (recorded in ``config.json``)."""
+    import os
+    import platform
+
+    info = {"system": platform.platform(), "machine": platform.machine(), "processor": platform.processor() or None,
+            "cpu_count": os.cpu_count(), "torch_threads": torch.get_num_threads(), "device": str(dev),
+            "python": platform.python_version(), "torch": torch.__version__}
+    if dev.type == "cuda":
+        info["gpu"] = torch.cuda.get_device_name(dev)
+    return info
+
+
 def resolve_device(device: str = "auto") -> torch.device:
     """``auto`` -> CUDA when available, else CPU; ``cuda`` without a GPU is an error."""
     if device == "auto":
@@ -135,7 +148,7 @@ def train(data: str | Path, out: str | Path, *, preset: str = "fast", minutes: f
     if not resume:
         record = {"format": RUN_FORMAT, "preset": preset, "created": time.strftime("%Y-%m-%dT%H:%M:%S"),
                   "data": {"path": str(Path(data).resolve()), "downscale": downscale, "kind": kind},
-                  "train": json.loads(cfg.to_json())}
+                  "train": json.loads(cfg.to_json()), "machine": machine_info(dev)}
         write_atomic(out / "config.json", json.dumps(record, indent=2).encode())
     metrics = ev.MetricsFile(out / "metrics.jsonl")
     sinks = ev.MultiSink(metrics, sink)
