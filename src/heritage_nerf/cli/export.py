@@ -8,7 +8,7 @@ from pathlib import Path
 
 from heritage_nerf.cli.main import UsageError
 
-FORMATS = ("mobilenerf", "glb", "web")
+FORMATS = ("mobilenerf", "glb", "web", "archive")
 
 
 def register(sub) -> None:
@@ -16,7 +16,9 @@ def register(sub) -> None:
                        description="Export a baked asset: 'mobilenerf' (a folder for the published "
                                    "MobileNeRF web viewers), 'glb' (glTF 2.0 binary with a baked colour "
                                    "texture) or 'web' (a self-contained static site: viewer, asset, "
-                                   "metadata, annotations; --out ending in .zip writes a zip).")
+                                   "metadata, annotations; --out ending in .zip writes a zip) or 'archive' "
+                                   "(a BagIt archival package: photos, capture, glb, OBJ, asset, paradata, "
+                                   "JSON-LD metadata, annotations, tours; .zip for a zip of it).")
     p.add_argument("asset", metavar="ASSET_DIR", help="directory written by hnerf bake")
     p.add_argument("--format", required=True, choices=FORMATS)
     p.add_argument("--out", required=True, metavar="PATH",
@@ -27,6 +29,10 @@ def register(sub) -> None:
     p.add_argument("--metadata", metavar="FILE.json", help="glb, web: a JSON object (title, creator, ...)")
     p.add_argument("--annotations", metavar="FILE.json",
                    help="web: a JSON list of {title, text, anchor: [x, y, z], camera?}")
+    p.add_argument("--tours", metavar="FILE.json", help="web, archive: a JSON list of guided tours (docs/publish.md)")
+    p.add_argument("--base-url", metavar="URL", help="web, archive: where the export will be published "
+                                                      "(absolute links in the JSON-LD, IIIF and oEmbed files)")
+    p.add_argument("--no-photos", action="store_true", help="archive: list the photos' hashes, do not copy them")
     p.add_argument("--force", action="store_true", help="replace an existing output")
     p.set_defaults(func=run)
 
@@ -58,9 +64,21 @@ def _json_file(path: str | None, what: str, kind: type):
     return data
 
 
+def _write(out: Path, files: dict[str, bytes], force: bool) -> Path:
+    """A tree of files as a folder, or as a zip of it when ``out`` ends in .zip."""
+    from heritage_nerf.export.output import write_file, write_tree
+
+    if out.suffix.lower() == ".zip":
+        from heritage_nerf.publish.export import zip_bytes
+
+        return write_file(out, zip_bytes(files, root=out.stem), force)
+    return write_tree(out, files, force)
+
+
 def run(args) -> int:
     from heritage_nerf.export import ExportError
     from heritage_nerf.export.output import write_file, write_tree
+    from heritage_nerf.publish import PublishError
 
     up = _up(args.up)
     metadata = _json_file(args.metadata, "metadata", dict)
@@ -77,15 +95,24 @@ def run(args) -> int:
             if out.suffix.lower() != ".glb":
                 raise UsageError(f"--out {out}: a glb export is one file; name it *.glb")
             written = write_file(out, glb_bytes(args.asset, metadata, up), args.force)
+        elif args.format == "archive":
+            from heritage_nerf.publish.export import archive_export
+
+            files = archive_export(args.asset, metadata, annotations, _json_file(args.tours, "tours", list),
+                                   copy_photos=not args.no_photos, up=up)
+            written = _write(out, files, args.force)
         else:
             from heritage_nerf.export.web import web_bundle_files, web_bundle_zip
 
             meta = metadata if metadata is not None else {"title": Path(args.asset).resolve().name}
+            tours = _json_file(args.tours, "tours", list)
             if out.suffix.lower() == ".zip":
-                written = write_file(out, web_bundle_zip(args.asset, meta, annotations or [], up=args.up), args.force)
+                written = write_file(out, web_bundle_zip(args.asset, meta, annotations or [], up=args.up,
+                                                          tours=tours, base_url=args.base_url), args.force)
             else:
-                written = write_tree(out, web_bundle_files(args.asset, meta, annotations or [], up=args.up), args.force)
-    except ExportError as e:
+                written = write_tree(out, web_bundle_files(args.asset, meta, annotations or [], up=args.up,
+                                                             tours=tours, base_url=args.base_url), args.force)
+    except (ExportError, PublishError) as e:
         raise UsageError(str(e)) from None
     size = sum(p.stat().st_size for p in written.rglob("*") if p.is_file()) if written.is_dir() \
         else written.stat().st_size

@@ -92,6 +92,8 @@ def create_app(cfg: ServerConfig) -> FastAPI:
     app.include_router(routes_projects.router)
     app.include_router(routes_jobs.router)
     app.include_router(routes_results.router)
+    from heritage_nerf.server.routes_publish import router as publish_router  # issue 22: publishing
+    app.include_router(publish_router)
     add_error_handlers(app, cfg)
 
     @app.get("/api/health", tags=["platform"])

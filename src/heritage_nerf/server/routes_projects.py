@@ -280,7 +280,12 @@ def export(pid: str, request: Request):
     meta = {"id": pid, **p["meta"]}
     notes = [{k: v for k, v in public_annotation(a).items() if k not in ("created", "updated")}
              for a in platform_of(request).store.annotations(pid)]
-    data = web_bundle_zip(d, meta, notes)
+    from heritage_nerf.publish.records import project_meta, project_records  # issue 22: tours, licence
+
+    meta = {**meta, **{k: v for k, v in project_meta(platform_of(request).store, pid).items() if v}}
+    tours = [{k: v for k, v in t.items() if k != "id"}
+             for t in project_records(platform_of(request).store, pid)["tours"]]
+    data = web_bundle_zip(d, meta, notes, tours=tours, base_url=str(request.base_url))
     if (d / "views.json").is_file():  # the capture's cameras: the exported viewer opens where the photos were taken
         import io
         import zipfile

@@ -329,3 +329,60 @@ class Store:
     def delete_annotation(self, aid: str) -> bool:
         with self.tx() as c:
             return c.execute("DELETE FROM annotations WHERE id = ?", (aid,)).rowcount > 0
+
+
+# ---------------------------------------------------------------------------------------------
+# Publishing (issue 22): tours and each project's publication record, in one block so that
+# merges stay simple. Appended as a migration of its own; the methods join Store below.
+MIGRATIONS.append("""
+    CREATE TABLE tours (id TEXT PRIMARY KEY, project_id TEXT NOT NULL REFERENCES projects(id) ON DELETE CASCADE,
+        body TEXT NOT NULL, created REAL NOT NULL, updated REAL NOT NULL);
+    CREATE TABLE publications (project_id TEXT PRIMARY KEY REFERENCES projects(id) ON DELETE CASCADE,
+        body TEXT NOT NULL, updated REAL NOT NULL);
+    """)
+SCHEMA_VERSION = len(MIGRATIONS)
+
+
+def _add_tour(self, pid: str, body: dict) -> dict:
+    tid, now = new_id(), time.time()
+    with self.tx() as c:
+        c.execute("INSERT INTO tours VALUES (?, ?, ?, ?, ?)", (tid, pid, json.dumps(body), now, now))
+    return self.tour(tid)
+
+
+def _tour(self, tid: str) -> dict | None:
+    return self._one("SELECT * FROM tours WHERE id = ?", (tid,))
+
+
+def _tours(self, pid: str) -> list[dict]:
+    return self._all("SELECT * FROM tours WHERE project_id = ? ORDER BY created", (pid,))
+
+
+def _update_tour(self, tid: str, body: dict) -> dict | None:
+    with self.tx() as c:
+        c.execute("UPDATE tours SET body = ?, updated = ? WHERE id = ?", (json.dumps(body), time.time(), tid))
+    return self.tour(tid)
+
+
+def _delete_tour(self, tid: str) -> bool:
+    with self.tx() as c:
+        return c.execute("DELETE FROM tours WHERE id = ?", (tid,)).rowcount > 0
+
+
+def _publication(self, pid: str) -> dict | None:
+    """``{"licence": URI, "identifier", "lang", "published": time | None}`` or None."""
+    row = self._one("SELECT * FROM publications WHERE project_id = ?", (pid,))
+    return row["body"] if row else None
+
+
+def _set_publication(self, pid: str, body: dict) -> dict:
+    with self.tx() as c:
+        c.execute("INSERT INTO publications VALUES (?, ?, ?) ON CONFLICT(project_id) DO UPDATE SET "
+                  "body = excluded.body, updated = excluded.updated", (pid, json.dumps(body), time.time()))
+    return self.publication(pid)
+
+
+for _f, _name in ((_add_tour, "add_tour"), (_tour, "tour"), (_tours, "tours"), (_update_tour, "update_tour"),
+                  (_delete_tour, "delete_tour"), (_publication, "publication"), (_set_publication, "set_publication")):
+    _f.__name__ = _f.__qualname__ = _name
+    setattr(Store, _name, _f)
