@@ -71,7 +71,8 @@ def iiif_manifest(meta: dict, *, pid: str, base: str, glb_url: str, tours: list[
     title = str(meta.get("title") or meta.get("object") or pid)
     scene_id = f"{root}/scene/1"
     painting = [{"id": f"{scene_id}/annotation/model", "type": "Annotation", "motivation": ["painting"],
-                 "body": {"id": glb_url, "type": "Model", "format": "model/gltf-binary"}, "target": scene_id}]
+                 "body": {"id": glb_url, "type": "Model", "format": "model/gltf-binary"},
+                 "target": {"id": scene_id, "type": "Scene"}}]
     for t, tour in enumerate(tours):
         for s, step in enumerate(tour["steps"]):
             pos, (rx, ry, rz) = camera_in_scene(step["camera"], to_scene)
