@@ -31,7 +31,8 @@ def test_jsonld_expands_offline_with_dc_and_edm():
     assert cho["@type"] == [EDM + "ProvidedCHO"]
     assert cho[DC + "title"] == [{"@value": "Lego bulldozer", "@language": "en"}]
     assert cho[DC + "creator"][0]["@value"] == "heritage-nerf tests" and cho[DC + "date"] == [{"@value": "2020"}]
-    assert cho[DCT + "spatial"][0]["@value"] == "Blender studio" and cho[EDM + "hasMet"][0]["@value"] == "NeRF researchers"
+    assert cho[DCT + "spatial"][0]["@value"] == "Blender studio"
+    assert cho[EDM + "hasMet"][0]["@value"] == "NeRF researchers"
     assert cho[DC + "identifier"] == [{"@value": "INV-42"}] and cho[EDM + "type"] == [{"@value": "3D"}]
     agg = nodes["http://museum.example/projects/0123456789abcdef#aggregation"]
     assert agg[EDM + "rights"] == [{"@id": "http://creativecommons.org/licenses/by/4.0/"}]

@@ -17,6 +17,7 @@ import { PathPlayer, download, recordPath } from './player';
 import { LoadingOverlay, PathPanel, SettingsPanel, StatsOverlay, ViewsPanel, showError } from './ui';
 import { Viewer, type CameraSpec, type OutputMode, type ViewerStats } from './viewer';
 import { loadViews, type OrbitLimits, type SceneView } from './views';
+import { TourPanel, TourPlayer, loadTours } from './tour';
 
 export interface HeritageViewerApi {
   ready: Promise<void>;
@@ -42,6 +43,8 @@ export interface HeritageViewerApi {
   goToView(i: number): void;
   orbitLimits(): OrbitLimits;
   viewer: Viewer;
+  /** Guided tours (tour.ts): the player of the tour shown, null before the viewer starts. */
+  tour: TourPlayer | null;
 }
 
 declare global {
@@ -111,6 +114,7 @@ const api: HeritageViewerApi = {
   goToView: (i) => viewer.goToView(i),
   orbitLimits: () => viewer.orbitLimits(),
   viewer,
+  tour: probe ? new TourPlayer(viewer) : null,
 };
 
 window.heritageViewer = api;
@@ -140,6 +144,12 @@ async function boot(): Promise<void> {
       } catch (e) {
         console.warn(`views.json not used: ${(e as Error).message}`);
       }
+    }
+    // guided tours: ?tours=URL or tours.json beside the asset; shown with ui=0 too (docs/publish.md)
+    const tours = await loadTours(params.get('tours') ?? `${assetUrl.replace(/\/?$/, '/')}tours.json`).catch(() => []);
+    if (tours.length && api.tour) {
+      api.tour.setTour(tours[0]);
+      new TourPanel(app, api.tour);
     }
     const output = params.get('output');
     if (output) viewer.setOutput(output as OutputMode);

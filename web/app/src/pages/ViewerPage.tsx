@@ -20,6 +20,7 @@ import { api, evaluationOf, type Job, type Project } from '../api';
 import { Annotations } from '../Annotations';
 import { Bar, ErrorBox } from '../components';
 import { Results } from '../Results';
+import { Tours } from '../Tours';
 import { VideoPanel } from '../VideoPanel';
 
 type Phase =
@@ -170,6 +171,7 @@ export function ViewerPage({ pid }: { pid: string }) {
             {evaluated ? <Results evaluation={evaluationOf(evaluated)} jobId={evaluated.id} compact /> : null}
             <Annotations pid={pid} embedded={embedded} box={box} />
             <VideoPanel pid={pid} player={embedded.player} />
+            <Tours pid={pid} embedded={embedded} box={box} />
           </aside>
         ) : null}
       </div>

@@ -1,0 +1,99 @@
+/**
+ * Guided tours on the viewer page (docs/publish.md): author a tour by saving views as steps (each
+ * the current camera, a title and Markdown text, optional language), save it to the project, and
+ * play it here with the viewer's tour player (web/src/tour.ts: smooth moves, previous / next).
+ * The server checks every tour (a step without a camera, an unknown language: refused, nothing saved).
+ */
+
+import { useEffect, useRef, useState } from 'react';
+
+import { TourPanel, TourPlayer, type Tour, type TourStep } from '../../src/tour';
+import { api } from './api';
+import { ErrorBox } from './components';
+import type { Embedded } from './pages/ViewerPage';
+
+declare global {
+  interface Window {
+    hnerfTour?: TourPlayer;
+  }
+}
+
+export function Tours({ pid, embedded, box }: { pid: string; embedded: Embedded; box: React.RefObject<HTMLDivElement | null> }) {
+  const [tours, setTours] = useState<Tour[]>([]);
+  const [title, setTitle] = useState('');
+  const [lang, setLang] = useState('en');
+  const [steps, setSteps] = useState<TourStep[]>([]);
+  const [stepTitle, setStepTitle] = useState('');
+  const [stepText, setStepText] = useState('');
+  const [error, setError] = useState<string | null>(null);
+  const player = useRef<TourPlayer | null>(null);
+  const panel = useRef<TourPanel | null>(null);
+
+  const reload = () => api<Tour[]>(`/api/projects/${pid}/tours`).then(setTours).catch((e) => setError(e.message));
+  useEffect(() => { void reload(); }, [pid]); // eslint-disable-line react-hooks/exhaustive-deps
+  useEffect(() => {
+    player.current = new TourPlayer(embedded.viewer);
+    window.hnerfTour = player.current;
+    return () => { player.current?.stop(); panel.current?.root.remove(); panel.current = null; };
+  }, [embedded]);
+
+  const addStep = () => {
+    if (!stepTitle.trim()) { setError('Give the step a title.'); return; }
+    setSteps([...steps, { title: stepTitle.trim(), text: stepText, camera: embedded.viewer.getCamera() }]);
+    setStepTitle('');
+    setStepText('');
+    setError(null);
+  };
+  const save = async () => {
+    try {
+      await api(`/api/projects/${pid}/tours`, { method: 'POST', json: { title: title.trim(), lang, steps } });
+      setSteps([]);
+      setTitle('');
+      setError(null);
+      await reload();
+    } catch (e) {
+      setError((e as Error).message);
+    }
+  };
+  const play = (t: Tour) => {
+    const p = player.current;
+    if (!p || !box.current) return;
+    p.setTour(t);
+    if (!panel.current) panel.current = new TourPanel(box.current, p);
+    panel.current.show();
+    void p.play();
+  };
+  const remove = async (t: Tour) => {
+    await api(`/api/projects/${pid}/tours/${t.id}`, { method: 'DELETE' }).catch((e) => setError(e.message));
+    await reload();
+  };
+
+  return (
+    <section className="tours" aria-label="Guided tours">
+      <h2>Guided tours ({tours.length})</h2>
+      {error ? <ErrorBox message={error} /> : null}
+      <ol className="tour-list">
+        {tours.map((t) => (
+          <li key={t.id}>
+            <strong>{t.title}</strong> ({t.steps.length} steps, {t.lang}){' '}
+            <button type="button" className="tour-play" onClick={() => play(t)}>Play</button>{' '}
+            <button type="button" onClick={() => void remove(t)}>Delete</button>
+          </li>
+        ))}
+      </ol>
+      <details>
+        <summary>New tour</summary>
+        <label>Tour title <input className="tour-title" value={title} onChange={(e) => setTitle(e.target.value)} /></label>
+        <label>Language <input className="tour-lang" value={lang} size={6} onChange={(e) => setLang(e.target.value)} /></label>
+        <p>Move the view, then add it as a step:</p>
+        <label>Step title <input className="step-title" value={stepTitle} onChange={(e) => setStepTitle(e.target.value)} /></label>
+        <label>Text (Markdown) <textarea className="step-text" value={stepText} onChange={(e) => setStepText(e.target.value)} /></label>
+        <button type="button" className="step-add" onClick={addStep}>Add this view as step {steps.length + 1}</button>
+        <ol>{steps.map((s, i) => <li key={i}>{s.title}</li>)}</ol>
+        <button type="button" className="tour-save" disabled={!steps.length || !title.trim()} onClick={() => void save()}>
+          Save tour ({steps.length} steps)
+        </button>
+      </details>
+    </section>
+  );
+}
