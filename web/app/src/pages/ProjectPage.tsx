@@ -5,6 +5,7 @@ import { useEffect, useRef } from 'react';
 
 import { api, formatEta, META_FIELDS, type Job, type Meta, type Project } from '../api';
 import { Bar, ErrorBox, MetaForm, StateBadge, useAsync, when } from '../components';
+import { Publish } from '../Publish';
 import { go } from '../router';
 
 export function ProjectPage({ pid }: { pid: string }) {
@@ -79,6 +80,8 @@ export function ProjectPage({ pid }: { pid: string }) {
         await api(`/api/projects/${pid}`, { method: 'PUT', json: meta });
         project.reload();
       }} />
+      <h2>Publish</h2>
+      <Publish pid={pid} />
       <h2>Danger zone</h2>
       <button className="danger" onClick={() => void remove()}>Delete project</button>
     </section>

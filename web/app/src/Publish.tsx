@@ -1,0 +1,55 @@
+/**
+ * Publishing on the project page (docs/publish.md): the licence picker (Creative Commons and
+ * RightsStatements.org, required before publishing), "Publish", and the links it gives (JSON-LD
+ * metadata, IIIF manifest, oEmbed, embeddable viewer, paradata).
+ */
+
+import { useEffect, useState } from 'react';
+
+import { api } from './api';
+import { ErrorBox } from './components';
+
+interface Licence { uri: string; label: string; name: string }
+interface Publication { licence: string | null; identifier: string; lang: string; published: number | null;
+  links?: Record<string, string> }
+
+export function Publish({ pid }: { pid: string }) {
+  const [licences, setLicences] = useState<Licence[]>([]);
+  const [pub, setPub] = useState<Publication | null>(null);
+  const [choice, setChoice] = useState('');
+  const [error, setError] = useState<string | null>(null);
+  useEffect(() => {
+    api<Licence[]>('/api/licences').then(setLicences).catch((e) => setError(e.message));
+    api<Publication>(`/api/projects/${pid}/publication`).then((p) => { setPub(p); setChoice(p.licence ?? ''); })
+      .catch((e) => setError(e.message));
+  }, [pid]);
+  const save = async () => {
+    try {
+      setPub(await api<Publication>(`/api/projects/${pid}/publication`, { method: 'PUT',
+        json: { licence: choice, identifier: pub?.identifier ?? '', lang: pub?.lang ?? 'en' } }));
+      setError(null);
+    } catch (e) { setError((e as Error).message); }
+  };
+  const publish = async () => {
+    try {
+      setPub(await api<Publication>(`/api/projects/${pid}/publish`, { method: 'POST' }));
+      setError(null);
+    } catch (e) { setError((e as Error).message); }
+  };
+  return (
+    <section className="publish" aria-label="Publish">
+      <ErrorBox message={error} />
+      <label>Licence{' '}
+        <select className="licence" value={choice} onChange={(e) => setChoice(e.target.value)}>
+          <option value="">Choose a licence…</option>
+          {licences.map((l) => <option key={l.uri} value={l.uri}>{l.label}: {l.name}</option>)}
+        </select>
+      </label>{' '}
+      <button type="button" disabled={!choice} onClick={() => void save()}>Save licence</button>{' '}
+      <button type="button" className="primary" disabled={!pub?.licence} onClick={() => void publish()}>Publish</button>
+      {pub?.published ? <p className="muted">Published {new Date(pub.published * 1000).toLocaleString()}.</p> : null}
+      {pub?.links ? <ul>{Object.entries(pub.links).map(([k, v]) => <li key={k}><a href={v}>{k}</a></li>)}</ul> : null}
+      <p><a href={`/api/projects/${pid}/paradata.json`}>Paradata (how this model was made)</a></p>
+    </section>
+  );
+}
