@@ -216,7 +216,9 @@ def build_paradata(*, scene_dir=None, run_dir=None, asset_dir=None, inputs: list
         manifest = json.loads((asset_dir / "manifest.json").read_text())
         if isinstance(manifest.get("scale"), dict):
             scale.update({k: manifest["scale"].get(k) for k in NO_SCALE})
-    return {"format": PARADATA_FORMAT, "made": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+    # when the asset was baked (the record describes it as made then; also keeps exports reproducible)
+    made = (manifest.get("source") or {}).get("baked") or time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+    return {"format": PARADATA_FORMAT, "made": made,
             "inputs": [describe_image(Path(p), n) for n, p in inputs],
             "capture": capture_stats(scene_dir),
             "software": software_versions(),
