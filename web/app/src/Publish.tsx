@@ -49,7 +49,7 @@ export function Publish({ pid }: { pid: string }) {
       <button type="button" className="primary" disabled={!pub?.licence} onClick={() => void publish()}>Publish</button>
       {pub?.published ? <p className="muted">Published {new Date(pub.published * 1000).toLocaleString()}.</p> : null}
       {pub?.links ? <ul>{Object.entries(pub.links).map(([k, v]) => <li key={k}><a href={v}>{k}</a></li>)}</ul> : null}
-      <p><a href={`/api/projects/${pid}/paradata.json`}>Paradata (how this model was made)</a></p>
+      <p><a href={`#/projects/${pid}/paradata`}>Paradata: how this model was made</a></p>
     </section>
   );
 }

@@ -25,6 +25,7 @@ export function Tours({ pid, embedded, box }: { pid: string; embedded: Embedded;
   const [steps, setSteps] = useState<TourStep[]>([]);
   const [stepTitle, setStepTitle] = useState('');
   const [stepText, setStepText] = useState('');
+  const [stepImage, setStepImage] = useState('');
   const [error, setError] = useState<string | null>(null);
   const player = useRef<TourPlayer | null>(null);
   const panel = useRef<TourPanel | null>(null);
@@ -39,9 +40,11 @@ export function Tours({ pid, embedded, box }: { pid: string; embedded: Embedded;
 
   const addStep = () => {
     if (!stepTitle.trim()) { setError('Give the step a title.'); return; }
-    setSteps([...steps, { title: stepTitle.trim(), text: stepText, camera: embedded.viewer.getCamera() }]);
+    setSteps([...steps, { title: stepTitle.trim(), text: stepText, camera: embedded.viewer.getCamera(),
+      image: stepImage.trim() || null }]);
     setStepTitle('');
     setStepText('');
+    setStepImage('');
     setError(null);
   };
   const save = async () => {
@@ -88,6 +91,7 @@ export function Tours({ pid, embedded, box }: { pid: string; embedded: Embedded;
         <p>Move the view, then add it as a step:</p>
         <label>Step title <input className="step-title" value={stepTitle} onChange={(e) => setStepTitle(e.target.value)} /></label>
         <label>Text (Markdown) <textarea className="step-text" value={stepText} onChange={(e) => setStepText(e.target.value)} /></label>
+        <label>Image URL (optional) <input className="step-image" value={stepImage} onChange={(e) => setStepImage(e.target.value)} /></label>
         <button type="button" className="step-add" onClick={addStep}>Add this view as step {steps.length + 1}</button>
         <ol>{steps.map((s, i) => <li key={i}>{s.title}</li>)}</ol>
         <button type="button" className="tour-save" disabled={!steps.length || !title.trim()} onClick={() => void save()}>

@@ -14,6 +14,7 @@ import { ProjectPage } from './pages/ProjectPage';
 import { NewProjectPage, ProjectsPage } from './pages/ProjectsPage';
 import { UploadPage } from './pages/UploadPage';
 import { ViewerPage } from './pages/ViewerPage';
+import { ParadataPage } from './pages/ParadataPage';
 import { useRoute, type Route } from './router';
 
 function Page({ route }: { route: Route }) {
@@ -24,6 +25,7 @@ function Page({ route }: { route: Route }) {
     case 'upload': return <UploadPage key={route.pid} pid={route.pid} />;
     case 'job': return <JobPage key={route.jid} jid={route.jid} />;
     case 'viewer': return <ViewerPage key={route.pid} pid={route.pid} />;
+    case 'paradata': return <ParadataPage key={route.pid} pid={route.pid} />;
     default:
       return (
         <section>

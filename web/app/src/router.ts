@@ -9,6 +9,7 @@ export type Route =
   | { page: 'upload'; pid: string }
   | { page: 'job'; jid: string }
   | { page: 'viewer'; pid: string }
+  | { page: 'paradata'; pid: string }
   | { page: 'missing'; path: string };
 
 export function parseRoute(hash: string): Route {
@@ -19,6 +20,7 @@ export function parseRoute(hash: string): Route {
   if (parts[0] === 'projects' && parts.length === 2) return { page: 'project', pid: parts[1] };
   if (parts[0] === 'projects' && parts.length === 3 && parts[2] === 'upload') return { page: 'upload', pid: parts[1] };
   if (parts[0] === 'projects' && parts.length === 3 && parts[2] === 'viewer') return { page: 'viewer', pid: parts[1] };
+  if (parts[0] === 'projects' && parts.length === 3 && parts[2] === 'paradata') return { page: 'paradata', pid: parts[1] };
   if (parts[0] === 'jobs' && parts.length === 2) return { page: 'job', jid: parts[1] };
   return { page: 'missing', path };
 }
