@@ -83,3 +83,14 @@ def test_zip_archive_and_bad_tours(small_run, tmp_path, capsys):
     b.validate()
     assert not any(p.startswith("data/photos/") for p in b.payload_entries())
     assert len(json.loads((tmp_path / "u" / "a" / "data" / "photos.json").read_text())["photos"]) == 135
+
+
+def test_paradata_in_the_glb_and_mobilenerf_exports(small_run, tmp_path):
+    from heritage_nerf.publish.archive import read_glb
+
+    assert main(["export", str(small_run["asset"]), "--format", "glb", "--out", str(tmp_path / "m.glb")]) == 0
+    doc, _ = read_glb((tmp_path / "m.glb").read_bytes())
+    para = doc["asset"]["extras"]["heritage"]["paradata"]
+    assert para["training"]["steps"] == 150 and len(para["inputs"]) == 135
+    assert main(["export", str(small_run["asset"]), "--format", "mobilenerf", "--out", str(tmp_path / "mn")]) == 0
+    assert json.loads((tmp_path / "mn" / "paradata.json").read_text())["software"]["torch"]

@@ -64,6 +64,14 @@ def _json_file(path: str | None, what: str, kind: type):
     return data
 
 
+def _paradata_json(asset: str, up) -> bytes:
+    from heritage_nerf.publish.paradata import paradata_for_asset
+
+    if not (Path(asset) / "manifest.json").is_file():
+        return b"null\n"  # the exporter itself says what is wrong with the asset
+    return (json.dumps(paradata_for_asset(asset, up=up), indent=2, allow_nan=False) + "\n").encode()
+
+
 def _write(out: Path, files: dict[str, bytes], force: bool) -> Path:
     """A tree of files as a folder, or as a zip of it when ``out`` ends in .zip."""
     from heritage_nerf.export.output import write_file, write_tree
@@ -88,13 +96,16 @@ def run(args) -> int:
         if args.format == "mobilenerf":
             from heritage_nerf.export.mobilenerf import mobilenerf_files
 
-            written = write_tree(out, mobilenerf_files(args.asset, args.viewer, up), args.force)
+            files = mobilenerf_files(args.asset, args.viewer, up)
+            files["paradata.json"] = _paradata_json(args.asset, up)  # paradata in every export (docs/publish.md)
+            written = write_tree(out, files, args.force)
         elif args.format == "glb":
             from heritage_nerf.export.gltf import glb_bytes
 
             if out.suffix.lower() != ".glb":
                 raise UsageError(f"--out {out}: a glb export is one file; name it *.glb")
-            written = write_file(out, glb_bytes(args.asset, metadata, up), args.force)
+            meta = {**(metadata or {}), "paradata": json.loads(_paradata_json(args.asset, up))}  # docs/publish.md
+            written = write_file(out, glb_bytes(args.asset, meta, up), args.force)
         elif args.format == "archive":
             from heritage_nerf.publish.export import archive_export
 

@@ -71,13 +71,29 @@ def archive_export(asset_dir, metadata: dict | None, annotations: list | None, t
                          jsonld=jsonld)
 
 
+_GLB_CACHE: dict[tuple, bytes] = {}
+
+
+def _glb(asset_dir, meta: dict, up) -> bytes:
+    """The glb export, remembered for the last asset (by its manifest's time): a web export made
+    twice in one process (the server's, the tests') encodes the texture once."""
+    from heritage_nerf.export.gltf import glb_bytes
+
+    man = Path(asset_dir) / "manifest.json"
+    key = (str(Path(asset_dir).resolve()), man.stat().st_mtime_ns if man.is_file() else 0,
+           json.dumps(meta, sort_keys=True), tuple(up))
+    if key not in _GLB_CACHE:
+        _GLB_CACHE.clear()
+        _GLB_CACHE[key] = glb_bytes(asset_dir, meta, up)
+    return _GLB_CACHE[key]
+
+
 def web_publish_files(asset_dir, metadata: dict, annotations: list[dict], tours: list | None, *,
                       base_url: str | None = None, up=(0.0, 0.0, 1.0),
                       paradata: dict | None = None) -> dict[str, bytes]:
     """What the static web export adds for publishing: ``tours.json`` (also ``asset/tours.json``,
     where the viewer looks), ``paradata.json``, ``metadata.jsonld``, ``model.glb`` with the IIIF
     ``iiif-manifest.json`` that paints it, and ``oembed.json`` (the oEmbed answer for the page)."""
-    from heritage_nerf.export.gltf import glb_bytes
     from heritage_nerf.publish.iiif import iiif_manifest
     from heritage_nerf.publish.metadata import metadata_jsonld
     from heritage_nerf.publish.oembed import oembed_response
@@ -91,7 +107,7 @@ def web_publish_files(asset_dir, metadata: dict, annotations: list[dict], tours:
              "paradata.json": _json(paradata or paradata_for_asset(asset_dir, up=up))}
     files["metadata.jsonld"] = _json(metadata_jsonld(metadata, pid=pid, require_licence=False,
                                                      lang=metadata.get("lang") or "en"))
-    files["model.glb"] = glb_bytes(asset_dir, {k: v for k, v in metadata.items() if isinstance(v, str)}, up)
+    files["model.glb"] = _glb(asset_dir, {k: v for k, v in metadata.items() if isinstance(v, str)}, up)
     man = iiif_manifest(metadata, pid=pid, base=base, glb_url=f"{base}model.glb", tours=tours, annotations=notes,
                         up=up, lang=metadata.get("lang") or "en")
     man["id"] = f"{base}iiif-manifest.json"  # the static file's own address
