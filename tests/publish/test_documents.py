@@ -131,3 +131,14 @@ def test_bad_tours_are_refused(change, message):
     change(t)
     with pytest.raises(PublishError, match=message):
         check_tour(t)
+
+
+def test_free_text_licence_is_kept_as_text_where_a_licence_is_not_required():
+    meta = {**META, "licence": "All rights reserved by the museum"}
+    nodes = expand_offline(metadata_jsonld(meta, pid="0123456789abcdef", require_licence=False), "http://x/")
+    cho = next(n for n in nodes if n["@type"] == [EDM + "ProvidedCHO"])
+    assert cho[DC + "rights"][0]["@value"] == "All rights reserved by the museum"
+    assert not any(EDM + "rights" in n for n in nodes)
+    m = iiif_manifest(meta, pid="0123456789abcdef", base="http://x/", glb_url="http://x/m.glb", tours=[],
+                      annotations=[])
+    assert "rights" not in m and v4_errors(m) == []

@@ -17,7 +17,7 @@ import math
 import numpy as np
 
 from heritage_nerf.publish import PublishError
-from heritage_nerf.publish.licences import licence_uri
+from heritage_nerf.publish.licences import known_licence
 
 CONTEXT = "http://iiif.io/api/presentation/4/context.json"
 
@@ -107,8 +107,9 @@ def iiif_manifest(meta: dict, *, pid: str, base: str, glb_url: str, tours: list[
             if isinstance(meta.get(k), str) and meta[k].strip()]
     if rows:
         out["metadata"] = [{"label": _lng(k, "en"), "value": _lng(v, lang)} for k, v in rows]
-    if meta.get("licence"):
-        out["rights"] = licence_uri(meta["licence"])
+    rights = known_licence(meta.get("licence"))
+    if rights:
+        out["rights"] = rights
     if meta.get("creator"):
         out["requiredStatement"] = {"label": _lng("Attribution", "en"), "value": _lng(str(meta["creator"]), lang)}
     out["items"] = [scene]

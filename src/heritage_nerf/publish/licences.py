@@ -55,6 +55,15 @@ def licence_uri(value: str | None) -> str:
                        + " (or its URI)")
 
 
+def known_licence(value: str | None) -> str | None:
+    """The statement URI of ``value`` when it is one of :data:`LICENCES`, else None (free text,
+    such as an old project's "all rights reserved", is kept as text by the callers)."""
+    try:
+        return licence_uri(value)
+    except PublishError:
+        return None
+
+
 def licence_label(uri: str) -> str:
     """``"CC BY 4.0 (Attribution)"`` for a statement URI of :data:`LICENCES`."""
     short, long = _BY_URI[licence_uri(uri)]

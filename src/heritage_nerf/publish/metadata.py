@@ -17,7 +17,7 @@ from __future__ import annotations
 import json
 
 from heritage_nerf.publish import PublishError
-from heritage_nerf.publish.licences import licence_uri
+from heritage_nerf.publish.licences import known_licence, licence_uri
 
 CONTEXT = {
     "dc": "http://purl.org/dc/elements/1.1/",
@@ -63,7 +63,7 @@ def metadata_jsonld(meta: dict, *, pid: str, base: str = "", lang: str = "en", r
     title = _text(meta, "title") or _text(meta, "object")
     if not title:
         raise PublishError("the project has no title: give it one (the title field) before publishing")
-    rights = licence_uri(meta.get("licence")) if require_licence or meta.get("licence") else None
+    rights = licence_uri(meta.get("licence")) if require_licence else known_licence(meta.get("licence"))
     if base and not base.endswith("/"):
         base += "/"
     page = f"{base}#/projects/{pid}/viewer" if base else "index.html"
@@ -87,6 +87,8 @@ def metadata_jsonld(meta: dict, *, pid: str, base: str = "", lang: str = "en", r
     if rights:
         agg["edm:rights"] = rights
         view["edm:rights"] = {"@id": rights}
+    elif _text(meta, "licence"):  # free text, not a statement Europeana takes: kept as it is
+        cho["dc:rights"] = {"@value": _text(meta, "licence"), "@language": lang}
     return {"@context": CONTEXT, "@graph": [cho, agg, view, service]}
 
 

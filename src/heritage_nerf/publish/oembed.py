@@ -71,6 +71,8 @@ def oembed_response(meta: dict, *, pid: str, base: str, maxwidth: int | None = N
                     'style="border:0" allow="fullscreen" loading="lazy"></iframe>')}
     if isinstance(meta.get("creator"), str) and meta["creator"].strip():
         out["author_name"] = meta["creator"].strip()
-    if meta.get("licence"):
-        out["license_url"] = meta["licence"]
+    from heritage_nerf.publish.licences import known_licence
+
+    if known_licence(meta.get("licence")):
+        out["license_url"] = known_licence(meta.get("licence"))
     return out
