@@ -3,6 +3,8 @@ oEmbed, the embeddable viewer; bad input is a 4xx with a message and changes not
 
 from __future__ import annotations
 
+import json
+
 from conftest import a_tour
 from iiif_schema import v4_errors
 
@@ -80,3 +82,34 @@ def test_oembed_follows_the_spec(platform_app):
     assert page.status_code == 200 and "x-frame-options" not in page.headers
     assert page.headers["content-security-policy"] == "frame-ancestors *"
     assert client.get(f"/embed/{pid}/asset/manifest.json").json()["format"] == "heritage-nerf-asset"
+
+
+def test_uploads_are_the_inputs_and_the_archive_validates(platform_app, tmp_path):
+    import hashlib
+    import io
+    import zipfile
+
+    import bagit
+    from PIL import Image
+
+    client, store, pid = platform_app
+    data = client.app.state.platform.cfg.data_dir
+    (data / "projects" / pid / "uploads").mkdir(parents=True)
+    photo = data / "projects" / pid / "uploads" / "img-1.jpg"
+    exif = Image.Exif()
+    exif[271], exif[272] = "Nikon", "D850"
+    Image.new("RGB", (40, 30), (90, 120, 60)).save(photo, exif=exif)
+    store.add_uploads(pid, [{"id": "u1", "kind": "image", "name": "statue-01.jpg",
+                             "path": f"projects/{pid}/uploads/img-1.jpg", "bytes": photo.stat().st_size, "info": {}}])
+    client.post(f"/api/projects/{pid}/tours", json=a_tour())
+    p = client.get(f"/api/projects/{pid}/paradata.json").json()
+    assert [i["name"] for i in p["inputs"]] == ["statue-01.jpg"]
+    assert p["inputs"][0]["sha256"] == hashlib.sha256(photo.read_bytes()).hexdigest()
+    assert p["inputs"][0]["exif"]["model"] == "D850"
+    r = client.get(f"/api/projects/{pid}/archive.zip")
+    assert r.status_code == 200, r.text
+    zipfile.ZipFile(io.BytesIO(r.content)).extractall(tmp_path)
+    bag = tmp_path / f"heritage-{pid}-archive"
+    bagit.Bag(str(bag)).validate()
+    assert (bag / "data" / "photos" / "statue-01.jpg").read_bytes() == photo.read_bytes()
+    assert json.loads((bag / "data" / "tours.json").read_text())[0]["title"] == "Around the bulldozer"

@@ -106,7 +106,8 @@ def _links(request: Request, pid: str) -> dict:
     b = _base(request)
     return {"metadata": f"{b}api/projects/{pid}/metadata.jsonld", "iiif": f"{b}api/projects/{pid}/iiif/manifest.json",
             "oembed": f"{b}oembed?url={b}%23/projects/{pid}/viewer", "embed": f"{b}embed/{pid}/?ui=0&embed=1",
-            "paradata": f"{b}api/projects/{pid}/paradata.json", "page": f"{b}#/projects/{pid}/viewer"}
+            "paradata": f"{b}api/projects/{pid}/paradata.json", "page": f"{b}#/projects/{pid}/viewer",
+            "archive": f"{b}api/projects/{pid}/archive.zip"}
 
 
 # ------------------------------------------------------------------------------ tours
@@ -261,6 +262,28 @@ def oembed(request: Request, url: str = "", maxwidth: int | None = None, maxheig
                                maxheight=maxheight)
     except OEmbedError as e:
         raise HTTPException(e.status, str(e)) from None
+
+
+@router.get("/api/projects/{pid}/archive.zip", tags=["publish"])
+def archive(pid: str, request: Request, photos: bool = True):
+    """The BagIt archival package of the project (docs/publish.md) as a zip: its uploaded photos
+    (``photos=false``: only their hashes), capture, glb, OBJ, asset, paradata, JSON-LD, records."""
+    from heritage_nerf.publish.export import archive_export, zip_bytes
+
+    meta = _meta(request, pid)
+    d = asset_dir(request, pid)
+    pf = platform_of(request)
+    notes, tours = _checked_records(request, pid)
+    para = project_paradata(request, pid)
+    uploads = [(u["name"], pf.cfg.data_dir / u["path"]) for u in pf.store.uploads(pid)
+               if u["kind"] == "image" and (pf.cfg.data_dir / u["path"]).is_file()]
+    try:
+        files = archive_export(d, meta, notes, tours, copy_photos=photos, paradata=para,
+                               scene_dir=_artifact_dir(request, pid, "scene"), photos=uploads or None)
+    except PublishError as e:
+        raise _err(e, 409) from None
+    return Response(zip_bytes(files, root=f"heritage-{pid}-archive"), media_type="application/zip",
+                    headers={"Content-Disposition": f'attachment; filename="heritage-{pid}-archive.zip"'})
 
 
 # ------------------------------------------------------------------------------ embeddable viewer
