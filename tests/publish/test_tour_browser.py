@@ -74,8 +74,9 @@ def test_author_reload_play_and_export(browser, small_run, tmp_path):
     try:
         store = Store(data)
         pid = store.create_project({"title": "Lego", "licence": ""})["id"]
-        shutil.copytree(small_run["asset"], data / "jobs" / "j1" / "asset")
-        store.add_artifact(pid, "j1", "asset", "jobs/j1/asset")
+        for name, src in (("scene", small_run["scene"]), ("run", small_run["run"]), ("asset", small_run["asset"])):
+            shutil.copytree(src, data / "jobs" / "j1" / name)
+            store.add_artifact(pid, "j1", name, f"jobs/j1/{name}")
         cams = _cameras()
         page = browser.new_page(viewport={"width": 1280, "height": 800})
         page.goto(f"{srv.url}/#/projects/{pid}/viewer")
@@ -97,6 +98,22 @@ def test_author_reload_play_and_export(browser, small_run, tmp_path):
         page.wait_for_function("window.__seen.length === 3 && !window.hnerfTour.playing", timeout=30000)
         _check_visits(page.evaluate("window.__seen"), cams)
         assert "View 3" in page.inner_text(".hv-tour")
+        # the project page: publishing needs a licence from the picker; then the links
+        page.goto(f"{srv.url}/#/projects/{pid}")
+        page.wait_for_selector("select.licence option >> nth=5", state="attached")
+        assert page.is_disabled(".publish button.primary")
+        page.select_option("select.licence", "http://creativecommons.org/licenses/by-sa/4.0/")
+        page.click(".publish >> text=Save licence")
+        page.wait_for_selector(".publish button.primary:not([disabled])")
+        page.click(".publish button.primary")
+        page.wait_for_selector(".publish >> text=metadata")
+        assert store.publication(pid)["published"] > 0
+        # the paradata, readable
+        page.click("text=Paradata: how this model was made")
+        page.wait_for_selector(".paradata-inputs tbody tr")
+        assert page.locator(".paradata-inputs tbody tr").count() == 135
+        text = page.inner_text(".paradata-page")
+        assert "135 of 135 images placed" in text and "torch" in text and "step 150" in text
         page.close()
         # the exported static site plays it with no server but a static one
         z = httpx.get(f"{srv.url}/api/projects/{pid}/export", timeout=120)
