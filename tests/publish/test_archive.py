@@ -94,3 +94,33 @@ def test_paradata_in_the_glb_and_mobilenerf_exports(small_run, tmp_path):
     assert para["training"]["steps"] == 150 and len(para["inputs"]) == 135
     assert main(["export", str(small_run["asset"]), "--format", "mobilenerf", "--out", str(tmp_path / "mn")]) == 0
     assert json.loads((tmp_path / "mn" / "paradata.json").read_text())["software"]["torch"]
+
+
+def test_colmap_text_of_given_poses_reads_back_in_pycolmap(tmp_path):
+    """The COLMAP text model written for a posed scene: pycolmap reads it, and each image's camera
+    centre and viewing direction are those of its transforms.json frame."""
+    import numpy as np
+    import pycolmap
+
+    from heritage_nerf.publish.archive import colmap_text_from_transforms
+
+    scene = REPO / "samples" / "lego_100"
+    for name, blob in colmap_text_from_transforms(scene).items():
+        (tmp_path / name).write_bytes(blob)
+    rec = pycolmap.Reconstruction(str(tmp_path))
+    assert rec.num_images() == 135 and rec.num_cameras() == 135
+    frames = {f["file_path"].lstrip("./") + ".png": np.asarray(f["transform_matrix"])
+              for f in json.loads((scene / "transforms_train.json").read_text())["frames"]}
+    cam = next(iter(rec.cameras.values()))
+    assert cam.width == 100 and abs(cam.focal_length_x - 50 / np.tan(0.6911112070083618 / 2)) < 1e-3
+    checked = 0
+    for img in list(rec.images.values())[::20]:
+        if img.name not in frames:
+            continue
+        checked += 1
+        c2w = frames[img.name]
+        w2c = img.cam_from_world().matrix() if callable(img.cam_from_world) else img.cam_from_world.matrix()
+        centre = -w2c[:3, :3].T @ w2c[:3, 3]
+        assert np.allclose(centre, c2w[:3, 3], atol=1e-5)
+        assert np.allclose(w2c[2, :3], -c2w[:3, 2], atol=1e-5)  # COLMAP +z = OpenGL -z (forward)
+    assert checked >= 4
