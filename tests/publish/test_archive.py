@@ -11,7 +11,7 @@ from pathlib import Path
 
 import bagit
 import pytest
-from conftest import REPO, a_tour
+from publish_helpers import REPO, a_tour
 
 from heritage_nerf.cli.main import main
 

@@ -7,8 +7,8 @@ import math
 
 import numpy as np
 import pytest
-from conftest import META, a_tour
 from iiif_schema import v3_errors, v4_errors
+from publish_helpers import META, a_tour
 
 from heritage_nerf.export.mobilenerf import up_rotation
 from heritage_nerf.export.web import check_annotations

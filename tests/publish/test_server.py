@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import json
 
-from conftest import a_tour
 from iiif_schema import v4_errors
+from publish_helpers import a_tour
 
 from heritage_nerf.publish.metadata import expand_offline
 

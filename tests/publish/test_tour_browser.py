@@ -16,7 +16,7 @@ from pathlib import Path
 import httpx
 import numpy as np
 import pytest
-from conftest import a_tour
+from publish_helpers import a_tour
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "server"))
 
