@@ -124,3 +124,30 @@ def test_colmap_text_of_given_poses_reads_back_in_pycolmap(tmp_path):
         assert np.allclose(centre, c2w[:3, 3], atol=1e-5)
         assert np.allclose(w2c[2, :3], -c2w[:3, 2], atol=1e-5)  # COLMAP +z = OpenGL -z (forward)
     assert checked >= 4
+
+
+def test_web_export_carries_tours_paradata_jsonld_iiif_and_oembed(small_run):
+    from iiif_schema import v4_errors
+
+    from heritage_nerf.export.web import web_bundle_files
+    from heritage_nerf.publish.metadata import expand_offline
+
+    meta = {"id": "0123456789abcdef", "title": "Lego", "licence": "CC BY 4.0", "creator": "tests"}
+    files = web_bundle_files(small_run["asset"], meta, [], tours=[a_tour()], base_url="https://museum.example/lego/")
+    assert json.loads(files["asset/tours.json"]) == json.loads(files["tours.json"])
+    assert json.loads(files["tours.json"])[0]["steps"][1]["title"] == "Step 2"
+    man = json.loads(files["iiif-manifest.json"])
+    assert v4_errors(man) == [] and man["id"] == "https://museum.example/lego/iiif-manifest.json"
+    assert man["items"][0]["items"][0]["items"][0]["body"]["id"] == "https://museum.example/lego/model.glb"
+    assert files["model.glb"][:4] == b"glTF"
+    o = json.loads(files["oembed.json"])
+    assert o["type"] == "rich" and o["version"] == "1.0" and "viewer/index.html?ui=0&amp;embed=1" in o["html"]
+    assert b'type="application/json+oembed" href="oembed.json"' in files["index.html"]
+    assert expand_offline(json.loads(files["metadata.jsonld"]), "https://museum.example/lego/")
+    assert json.loads(files["paradata.json"])["training"]["steps"] == 150
+    from heritage_nerf.export import ExportError
+
+    bad = a_tour()
+    del bad["steps"][0]["camera"]
+    with pytest.raises(ExportError, match="camera"):
+        web_bundle_files(small_run["asset"], meta, [], tours=[bad])
