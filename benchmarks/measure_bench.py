@@ -318,6 +318,7 @@ def main() -> int:
                     help="train / bake / process what is missing (in runs/measure-bench)")
     ap.add_argument("--minutes", type=float, default=10.0)
     ap.add_argument("--no-write", action="store_true")
+    ap.add_argument("--note", default="", help="a sentence on how the runs were made, put above the tables")
     args = ap.parse_args()
     if args.make:
         made = make(args.minutes)
@@ -339,7 +340,9 @@ def main() -> int:
         store["synthetic"] = synthetic_capture(args.synthetic_scene, args.synthetic_truth, SYNTH_M_PER_UNIT)
     if args.fox_asset:
         store["fox"] = fox(args.fox_asset, args.fox_scene)
-    md = table(store)
+    if args.note:
+        store["note"] = args.note
+    md = (store.get("note", "") + "\n\n" if store.get("note") else "") + table(store)
     print(md)
     print(f"({time.time() - t0:.0f} s)", file=sys.stderr)
     if not args.no_write:
