@@ -22,6 +22,7 @@ import { EvidenceOverlay, EvidencePanel } from './overlay';
 import { pickSurface, type Picked } from './pick';
 import { SectionPanel, orthoView, setLight, setSection, type OrthoView, type SectionSpec } from './section';
 import { scaleOf, type ScaleInfo } from './units';
+import { TourPanel, TourPlayer, loadTours } from './tour';
 
 export interface HeritageViewerApi {
   ready: Promise<void>;
@@ -60,6 +61,8 @@ export interface HeritageViewerApi {
   evidence: EvidenceOverlay | null;
   /** Show or hide the inspection panels (measure, section and views, evidence). */
   showTools(on: boolean): void;
+  /** Guided tours (tour.ts): the player of the tour shown, null before the viewer starts. */
+  tour: TourPlayer | null;
 }
 
 declare global {
@@ -137,6 +140,7 @@ const api: HeritageViewerApi = {
   setLight: (a, e) => { setLight(viewer, a, e); },
   evidence: null,
   showTools: () => {},
+  tour: probe ? new TourPlayer(viewer) : null,
 };
 
 window.heritageViewer = api;
@@ -166,6 +170,12 @@ async function boot(): Promise<void> {
       } catch (e) {
         console.warn(`views.json not used: ${(e as Error).message}`);
       }
+    }
+    // guided tours: ?tours=URL or tours.json beside the asset; shown with ui=0 too (docs/publish.md)
+    const tours = await loadTours(params.get('tours') ?? `${assetUrl.replace(/\/?$/, '/')}tours.json`).catch(() => []);
+    if (tours.length && api.tour) {
+      api.tour.setTour(tours[0]);
+      new TourPanel(app, api.tour);
     }
     const output = params.get('output');
     if (output) viewer.setOutput(output as OutputMode);

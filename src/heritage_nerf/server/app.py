@@ -94,6 +94,8 @@ def create_app(cfg: ServerConfig) -> FastAPI:
     app.include_router(routes_results.router)
     from heritage_nerf.server import routes_measure  # issue 21 (its own line: route modules merge cleanly)
     app.include_router(routes_measure.router)
+    from heritage_nerf.server.routes_publish import router as publish_router  # issue 22: publishing
+    app.include_router(publish_router)
     add_error_handlers(app, cfg)
 
     @app.get("/api/health", tags=["platform"])

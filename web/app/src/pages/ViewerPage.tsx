@@ -24,6 +24,7 @@ import { Inspect } from '../Inspect';
 import { Measurements } from '../Measurements';
 import { Bar, ErrorBox } from '../components';
 import { Results } from '../Results';
+import { Tours } from '../Tours';
 import { VideoPanel } from '../VideoPanel';
 
 type Phase =
@@ -166,6 +167,7 @@ export function ViewerPage({ pid }: { pid: string }) {
             <Measurements pid={pid} embedded={embedded} box={box} scale={scale} onScale={setScale} />
             <Inspect embedded={embedded} box={box} scale={scale} />
             <VideoPanel pid={pid} player={embedded.player} />
+            <Tours pid={pid} embedded={embedded} box={box} />
           </aside>
         ) : null}
       </div>
