@@ -1,11 +1,12 @@
-"""The viewer's pick in Python: the world point a click at a CSS pixel picks (docs/viewer.md,
-"Picking"), for checks and measurements done in the viewer's maths without a browser.
+"""The viewer's click, in Python: which world point a click at a CSS pixel of the canvas picks
+(docs/viewer.md, "Picking"), for checks and measurements in the viewer's maths without a browser.
 
 web/src/pick.ts reads the G-buffer texel under the click; that texel holds the nearest fragment
-whose feature texel is occupied, rasterised at the texel's centre. Here the same texel's centre
-ray is cast against the asset's triangles with the reference renderer's rules (render/raster.cast,
-the texel test of render/reference.py), so the point agrees with the browser's to float32
-rounding. The section plane is not modelled (a pick with no section).
+whose feature texel is occupied, rasterised at the texel's centre. This module finds that texel
+and its centre (:func:`gbuffer_texel`), and casts the centre's ray on the asset with
+:func:`heritage_nerf.measure.pick.pick_points` (the reference renderer's rules), so the point
+agrees with the browser's to the rasteriser's interpolation (tests/web/test_viewer_measure.py:
+1e-4 units). The section plane is not modelled (a pick with no section).
 """
 
 from __future__ import annotations
@@ -15,28 +16,23 @@ import math
 import numpy as np
 
 
-def pick_ray(c2w, fov_y: float, css_size: tuple[float, float], x: float, y: float, supersample: int,
-             pixel_ratio: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
-    """``(eye [3], unit direction [3])`` of the G-buffer texel a click at CSS pixel ``(x, y)``
-    reads, for a canvas of ``css_size = (w, h)`` CSS pixels.
+def _c2w(c2w) -> np.ndarray:
+    m = np.asarray(c2w, np.float64)
+    return m.reshape(4, 4).T if m.ndim == 1 else m.reshape(4, 4)  # 16 numbers are column-major
+
+
+def gbuffer_texel(css_size: tuple[float, float], x: float, y: float, supersample: int,
+                  pixel_ratio: float = 1.0) -> tuple[int, int, int, int]:
+    """``(gx, gy, GW, GH)``: the G-buffer texel (WebGL rows: 0 at the bottom) a click at CSS pixel
+    ``(x, y)`` of a ``css_size = (w, h)`` canvas reads, and the G-buffer's size.
 
     Args:
-        c2w: 16 numbers column-major (``heritageViewer.getCamera().c2w``) or a ``[4, 4]`` matrix,
-            camera-to-world in OpenGL axes.
-        fov_y: vertical field of view, degrees.
         supersample: the manifest's ``supersample``.
         pixel_ratio: ``devicePixelRatio`` times the viewer's resolution scale.
     """
-    m = np.asarray(c2w, np.float64)
-    m = m.reshape(4, 4).T if m.size == 16 and m.ndim == 1 else m.reshape(4, 4)
     w, h = css_size
     gw, gh = math.floor(w * pixel_ratio) * supersample, math.floor(h * pixel_ratio) * supersample
-    gx = min(gw - 1, math.floor(x / w * gw))
-    gy = min(gh - 1, math.floor((1 - y / h) * gh))  # WebGL rows: 0 at the bottom
-    nx, ny = 2 * (gx + 0.5) / gw - 1, 2 * (gy + 0.5) / gh - 1
-    t = math.tan(math.radians(fov_y) / 2)
-    d = m[:3, :3] @ np.array([nx * t * gw / gh, ny * t, -1.0])
-    return m[:3, 3].copy(), d / np.linalg.norm(d)
+    return min(gw - 1, math.floor(x / w * gw)), min(gh - 1, math.floor((1 - y / h) * gh)), gw, gh
 
 
 def pick_point(asset, c2w, fov_y: float, css_size: tuple[float, float], x: float, y: float,
@@ -45,24 +41,19 @@ def pick_point(asset, c2w, fov_y: float, css_size: tuple[float, float], x: float
 
     Args:
         asset: :func:`heritage_nerf.render.load_asset` of the asset directory.
-        c2w, fov_y, css_size, pixel_ratio: as :func:`pick_ray`.
+        c2w: 16 numbers column-major (``heritageViewer.getCamera().c2w``) or a ``[4, 4]`` matrix,
+            camera-to-world in OpenGL axes.
+        fov_y: vertical field of view, degrees (``getCamera().fovY``).
+        css_size, pixel_ratio: the canvas, as :func:`gbuffer_texel`.
     """
     import torch
 
-    from heritage_nerf.render.raster import cast
-    from heritage_nerf.render.reference import texel_index
+    from heritage_nerf.measure.pick import pick_points
+    from heritage_nerf.models.views import Camera
 
-    eye, d = pick_ray(c2w, fov_y, css_size, x, y, asset.supersample, pixel_ratio)
-    m = np.asarray(c2w, np.float64)
-    m = m.reshape(4, 4).T if m.size == 16 and m.ndim == 1 else m.reshape(4, 4)
-    dev = asset.device
-    o = torch.tensor(eye[None], dtype=torch.float32, device=dev)
-    dirs = torch.tensor(d[None], dtype=torch.float32, device=dev)
-
-    def occupied(tri, b1, b2):
-        return asset.texels[texel_index(asset, tri, b1, b2), 0] > 0
-
-    tri, t, _, _ = cast(asset.triangles, torch.tensor(m, dtype=torch.float32), o, dirs, (1, 1), occupied)
-    if int(tri[0]) < 0:
-        return None
-    return eye + d * float(t[0])
+    gx, gy, gw, gh = gbuffer_texel(css_size, x, y, asset.supersample, pixel_ratio)
+    f = gh / (2 * math.tan(math.radians(fov_y) / 2))  # the G-buffer as an image: square pixels
+    cam = Camera(torch.tensor(_c2w(c2w), dtype=torch.float32), torch.tensor([f, f, gw / 2, gh / 2]), gw, gh)
+    # the texel's centre as a continuous image position (x right, y down)
+    pts, hit = pick_points(asset, cam, [[gx + 0.5, gh - 1 - gy + 0.5]])
+    return pts[0].numpy() if bool(hit[0]) else None
