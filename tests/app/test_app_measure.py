@@ -34,7 +34,8 @@ def project(app_server, tmp_path):
     make_strip_asset(tmp_path / "asset", evidence=False)
     shutil.copytree(tmp_path / "asset", app_server.data_dir / rel)
     Store(app_server.data_dir).add_artifact(pid, "job-test", "asset", rel)
-    return pid, c
+    yield pid, c
+    c.delete(f"/api/projects/{pid}")  # the server is shared: the projects page test expects none
 
 
 def precision4(x: float) -> str:

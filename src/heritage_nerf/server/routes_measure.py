@@ -2,11 +2,12 @@
 
 Measurements are what the viewer's measuring tool picks on the model (docs/viewer.md, "Measuring"):
 points in the asset's world space (scene units), a kind, a label. The server recomputes the value
-from the points with the same maths as web/src/measure.ts, so a stored value always matches its
-points. The scale (heritage_nerf.measure.scale) is set from two picked points or two photos'
-camera centres and a distance in metres; it is written into the project's scene
-(``transforms.json``) and into every baked asset of the project (``manifest.json``), never into
-the model. Bad input is refused with a 4xx message before anything is written.
+from the points with heritage_nerf.measure.geometry (the maths web/src/units.ts repeats), so a
+stored value always matches its points. The scale (heritage_nerf.measure.scale) is set from two
+picked points or two photos' camera centres and a distance in metres; it is written into the
+project's scene (``transforms.json``) and into every baked asset of the project
+(``manifest.json``), never into the model. Bad input is refused with a 4xx message before
+anything is written.
 """
 
 from __future__ import annotations
@@ -35,10 +36,7 @@ from heritage_nerf.server.routes_projects import project_or_404
 
 router = APIRouter(prefix="/api")
 
-KINDS = ("distance", "polyline", "height", "angle")
 MAX_POINTS = 1000
-# two picks nearer than this (scene units; a scene spans about 2) are one point picked twice
-MIN_SEPARATION = 1e-6
 
 
 class Plane(BaseModel):
@@ -69,45 +67,34 @@ def _point(v, where: str) -> np.ndarray:
     return np.asarray(v, np.float64)
 
 
-def _unit(v: np.ndarray, err: str) -> np.ndarray:
-    n = float(np.linalg.norm(v))
-    if n < 1e-12:
-        raise HTTPException(422, err)
-    return v / n
-
-
 def measure(kind: str, pts: list[np.ndarray], plane: dict | None) -> tuple[float, dict | None]:
-    """``(value, plane used)`` of a measurement: a length in scene units (distance, polyline,
-    height: signed, positive on the side the normal points to) or an angle in degrees. The same
-    maths as web/src/measure.ts; raises HTTPException(422) for a wrong count or coincident points."""
+    """``(value, plane used)`` of a measurement, with heritage_nerf.measure.geometry (the
+    reference of web/src/units.ts): a length in scene units (distance, polyline; height signed,
+    positive on the side the normal points to) or an angle in degrees. ``pts`` for a height are
+    the ground (1 point, up from ``plane.normal`` or +z; or 3 points) then the measured point.
+    Raises HTTPException(422) for a wrong count, coincident points or a degenerate ground."""
+    from heritage_nerf.measure.geometry import MeasureError, height, plane_from_points
+    from heritage_nerf.measure.geometry import measure as value_of
+
     need = {"distance": "exactly 2", "polyline": "2 or more", "height": "2 (ground point + point, up from "
             "plane.normal or +z) or 4 (3 ground points + point)", "angle": "exactly 3 (the vertex second)"}[kind]
     n = len(pts)
     if not ((kind == "distance" and n == 2) or (kind == "polyline" and n >= 2) or (kind == "height" and n in (2, 4))
             or (kind == "angle" and n == 3)):
         raise HTTPException(422, f"a {kind} measurement needs {need} points, got {n}")
-    same = "two consecutive points are the same point: pick points some distance apart"
-    if kind in ("distance", "polyline"):
-        segs = [float(np.linalg.norm(b - a)) for a, b in zip(pts, pts[1:])]
-        if min(segs) < MIN_SEPARATION:
-            raise HTTPException(422, same)
-        return float(sum(segs)), None
-    if kind == "angle":
-        a = _unit(pts[0] - pts[1], same)
-        b = _unit(pts[2] - pts[1], same)
-        return math.degrees(math.acos(max(-1.0, min(1.0, float(a @ b))))), None
-    target = pts[-1]
-    if n == 4:  # three ground points define the plane; the normal is turned to the side of +z
-        normal = _unit(np.cross(pts[1] - pts[0], pts[2] - pts[0]),
-                       "the three ground points are on one line: pick three points that span the ground")
-        if normal[2] < 0:
-            normal = -normal
-        origin = pts[0]
-    else:
-        origin = pts[0]
-        up = (plane or {}).get("normal", [0.0, 0.0, 1.0])
-        normal = _unit(_point(up, "plane.normal"), "plane.normal is the zero vector: give the ground's up direction")
-    return float((target - origin) @ normal), {"point": origin.tolist(), "normal": normal.tolist()}
+    try:
+        if kind != "height":
+            return value_of(kind, np.stack(pts)), None
+        if n == 4:  # three ground points define the plane (normal turned to +z's side)
+            origin, normal = plane_from_points(np.stack(pts[:3]))
+        else:
+            up = _point((plane or {}).get("normal", [0.0, 0.0, 1.0]), "plane.normal")
+            if not np.linalg.norm(up) > 0:
+                raise MeasureError("plane.normal is the zero vector: give the ground's up direction")
+            origin, normal = pts[0], up / np.linalg.norm(up)
+        return height(pts[-1], origin, normal), {"point": np.asarray(origin).tolist(), "normal": normal.tolist()}
+    except MeasureError as e:
+        raise HTTPException(422, str(e)) from None
 
 
 def project_scale(request: Request, pid: str) -> Scale:
