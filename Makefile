@@ -58,7 +58,7 @@ demo-train: install
 
 # Every test except those marked slow (the default for CI).
 test: install browser-deps gltf-validator server-deps
-	$(BIN)/python -m pytest -q -m "not slow" tests
+	$(BIN)/python -m pytest -q -m "not slow" --durations=25 tests
 
 test-all: install browser-deps gltf-validator server-deps
 	$(BIN)/python -m pytest -q tests
