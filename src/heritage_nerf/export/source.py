@@ -17,7 +17,8 @@ class AssetFiles:
     root: Path
     manifest: dict
     files: dict[str, bytes]
-    """``{file name: bytes}``: ``manifest.json``, the MLP file and each page's OBJ and two PNGs."""
+    """``{file name: bytes}``: ``manifest.json``, the MLP file, each page's OBJ and two PNGs and,
+    when the manifest has one, each page's evidence map."""
 
     @property
     def mlp_name(self) -> str:
@@ -44,6 +45,7 @@ def read_asset(asset_dir) -> AssetFiles:
         raise ExportError(str(e)) from None
     out = AssetFiles(root, man, {})
     names = [MANIFEST, out.mlp_name] + [p[k] for p in man["pages"] for k in ("obj", "feat0", "feat1")]
+    names += list((man.get("evidence") or {}).get("pages", []))  # the evidence map, for the viewer's overlay
     for name in names:
         if not _plain(name):
             raise ExportError(f"{root}/manifest.json names the file {name!r}, which is not a plain file name")
