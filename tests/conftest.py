@@ -67,3 +67,22 @@ def export_asset(tmp_path_factory) -> Path:
     finally:
         torch.set_num_threads(before)
     return root / "asset"
+
+
+@pytest.fixture(scope="session")
+def browser():
+    """One headless Chromium (software WebGL) for the whole session: Playwright's sync API allows
+    one instance per thread, so every browser test (app, viewer, export, publish) shares this
+    one. Skips when Chromium or playwright is missing, saying why."""
+    from heritage_nerf.viewer.browser import launch, unavailable
+
+    why = unavailable()
+    if why is not None:
+        pytest.skip(f"browser tests need Chromium + playwright: {why}")
+    from playwright.sync_api import sync_playwright
+
+    pw = sync_playwright().start()
+    b = launch(pw)
+    yield b
+    b.close()
+    pw.stop()

@@ -33,22 +33,6 @@ def shots() -> Path:
     return SHOTS
 
 
-@pytest.fixture(scope="module")
-def browser():
-    """Module-scoped: Playwright's sync API allows one instance at a time, and the viewer and export
-    tests start their own."""
-    skip_without_browser()
-    from playwright.sync_api import sync_playwright
-
-    from heritage_nerf.viewer.browser import launch
-
-    pw = sync_playwright().start()
-    b = launch(pw)
-    yield b
-    b.close()
-    pw.stop()
-
-
 @pytest.fixture(scope="session")
 def app_server(tmp_path_factory):
     """``hnerf serve`` with no worker: the pages, projects and uploads need none."""

@@ -108,43 +108,39 @@ _WHY = unavailable()
 
 
 @pytest.mark.skipif(_WHY is not None, reason=f"browser tests need Chromium + playwright: {_WHY}")
-def test_static_bundle_shows_model_metadata_and_annotations(static_site):
+def test_static_bundle_shows_model_metadata_and_annotations(static_site, browser):
     from PIL import Image
-    from playwright.sync_api import sync_playwright
-
-    from heritage_nerf.viewer.browser import launch
 
     frame_api = "document.getElementById('hn-viewer').contentWindow.heritageViewer"
-    with sync_playwright() as pw:
-        browser = launch(pw)
-        try:
-            page = browser.new_page(viewport={"width": 560, "height": 300}, device_scale_factor=1)
-            errors: list[str] = []
-            page.on("pageerror", lambda e: errors.append(str(e)))
-            page.goto(static_site)
-            page.wait_for_function(f"() => {frame_api}", timeout=30_000)
-            page.evaluate(f"() => {frame_api}.ready")
-            assert page.evaluate(f"() => {frame_api}.error") is None
-            page.wait_for_function("() => !document.querySelector('.hn-marker').hidden", timeout=10_000)
-            png = page.frame_locator("#hn-viewer").locator("canvas").screenshot()
-            rgb = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
-            off_bg = (np.abs(rgb - 255).max(-1) > 40).mean()  # the lego's background is white
-            at_bg = (np.abs(rgb - 255).max(-1) <= 3).mean()
-            assert off_bg > 0.03 and at_bg > 0.2, f"model {off_bg:.3f}, background {at_bg:.3f}"
+    # a page of the session browser (tests/conftest.py)
+    page = browser.new_page(viewport={"width": 560, "height": 300}, device_scale_factor=1)
+    try:
+        errors: list[str] = []
+        page.on("pageerror", lambda e: errors.append(str(e)))
+        page.goto(static_site)
+        page.wait_for_function(f"() => {frame_api}", timeout=30_000)
+        page.evaluate(f"() => {frame_api}.ready")
+        assert page.evaluate(f"() => {frame_api}.error") is None
+        page.wait_for_function("() => !document.querySelector('.hn-marker').hidden", timeout=10_000)
+        png = page.frame_locator("#hn-viewer").locator("canvas").screenshot()
+        rgb = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
+        off_bg = (np.abs(rgb - 255).max(-1) > 40).mean()  # the lego's background is white
+        at_bg = (np.abs(rgb - 255).max(-1) <= 3).mean()
+        assert off_bg > 0.03 and at_bg > 0.2, f"model {off_bg:.3f}, background {at_bg:.3f}"
 
-            text = page.locator("aside").inner_text()
-            for s in ["Lego bulldozer <test>", "CC-BY-4.0", "heritage-nerf tests", "Bucket",
-                      "The front bucket & its teeth.", "Cab", "Annotations (2)"]:
-                assert s in text, s
-            # the first anchor (on the model) is projected inside the viewer
-            box = page.locator(".hn-marker").first.bounding_box()
-            stage = page.locator("#hn-viewer").bounding_box()
-            cx, cy = box["x"] + box["width"] / 2 - stage["x"], box["y"] + box["height"] / 2 - stage["y"]
-            assert 0 < cx < stage["width"] and 0 < cy < stage["height"]
-            # clicking an annotation with a camera moves the viewer there
-            page.get_by_role("button", name="Cab").click()
-            pos = page.evaluate(f"() => {frame_api}.getCamera().c2w.slice(12, 15)")
-            assert np.allclose(pos, [3.0, -3.0, 2.0], atol=1e-4), pos
-            assert not errors, errors
-        finally:
-            browser.close()
+        text = page.locator("aside").inner_text()
+        for s in ["Lego bulldozer <test>", "CC-BY-4.0", "heritage-nerf tests", "Bucket",
+                  "The front bucket & its teeth.", "Cab", "Annotations (2)"]:
+            assert s in text, s
+        # the first anchor (on the model) is projected inside the viewer
+        box = page.locator(".hn-marker").first.bounding_box()
+        stage = page.locator("#hn-viewer").bounding_box()
+        cx, cy = box["x"] + box["width"] / 2 - stage["x"], box["y"] + box["height"] / 2 - stage["y"]
+        assert 0 < cx < stage["width"] and 0 < cy < stage["height"]
+        # clicking an annotation with a camera moves the viewer there
+        page.get_by_role("button", name="Cab").click()
+        pos = page.evaluate(f"() => {frame_api}.getCamera().c2w.slice(12, 15)")
+        assert np.allclose(pos, [3.0, -3.0, 2.0], atol=1e-4), pos
+        assert not errors, errors
+    finally:
+        page.close()

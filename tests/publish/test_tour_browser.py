@@ -22,8 +22,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "server"))
 
 from server_helpers import Server, free_port  # noqa: E402
 
-from heritage_nerf.viewer.browser import unavailable  # noqa: E402
-
 RECORD = """async () => {
   const p = window.hnerfTour || window.heritageViewer.tour;
   const v = window.hnerfApp ? window.hnerfApp.viewer.viewer : window.heritageViewer.viewer;
@@ -34,22 +32,6 @@ RECORD = """async () => {
     seen.push({i, cam: v.getCamera(), img: v.renderer.domElement.toDataURL()}); };
   window.__seen = seen;
 }"""
-
-
-@pytest.fixture(scope="module")
-def browser():
-    why = unavailable()
-    if why is not None:
-        pytest.skip(f"browser tests need Chromium + playwright: {why}")
-    from playwright.sync_api import sync_playwright
-
-    from heritage_nerf.viewer.browser import launch
-
-    pw = sync_playwright().start()
-    b = launch(pw)
-    yield b
-    b.close()
-    pw.stop()
 
 
 def _cameras():

@@ -40,15 +40,3 @@ def quad_asset(tmp_path):
     return make_quad_asset(tmp_path / "quad")
 
 
-@pytest.fixture(scope="session")
-def browser():
-    """A headless Chromium (software WebGL) for the whole session."""
-    from playwright.sync_api import sync_playwright
-
-    from heritage_nerf.viewer.browser import launch
-
-    pw = sync_playwright().start()
-    b = launch(pw)
-    yield b
-    b.close()
-    pw.stop()
