@@ -11,7 +11,6 @@ import logging
 import shutil
 import threading
 from contextlib import asynccontextmanager
-from dataclasses import dataclass
 from pathlib import Path
 
 from fastapi import FastAPI, Form, HTTPException, Request
@@ -19,25 +18,19 @@ from fastapi.responses import FileResponse, HTMLResponse, RedirectResponse
 from fastapi.staticfiles import StaticFiles
 
 from heritage_nerf import __version__
+from heritage_nerf.server import routes_jobs, routes_projects, routes_results
 from heritage_nerf.server.auth import COOKIE, LOGIN_PAGE, Guard
 from heritage_nerf.server.channel import make_channel
 from heritage_nerf.server.config import ServerConfig
+from heritage_nerf.server.deps import Platform, platform_of
 from heritage_nerf.server.queue import JobQueue
 from heritage_nerf.server.storage import Store
+
+__all__ = ["Platform", "create_app", "platform_of", "reap"]
 
 log = logging.getLogger("heritage_nerf.server")
 STATIC = Path(__file__).parent / "static"
 """The built web app (web/app: cd web/app && npm ci && npm run build)."""
-
-
-@dataclass
-class Platform:
-    """What every route needs (``request.app.state.platform``)."""
-
-    cfg: ServerConfig
-    store: Store
-    queue: JobQueue
-    channel: object
 
 
 def reap(p: Platform, startup: bool = False) -> list[str]:
@@ -66,8 +59,6 @@ def _reaper(p: Platform, stop: threading.Event) -> None:
 
 def create_app(cfg: ServerConfig) -> FastAPI:
     """The platform's HTTP app for ``cfg`` (creates the data dir and database if needed)."""
-    from heritage_nerf.server import routes_jobs, routes_projects, routes_results
-
     cfg.check()
     store = Store(cfg.data_dir, wal=cfg.queue_kind != "redis")
     queue = JobQueue(cfg)
@@ -155,7 +146,3 @@ def add_error_handlers(app: FastAPI, cfg: ServerConfig) -> None:
             parts.append(f"{loc}: {err.get('msg', 'invalid')}{shown}")
         return JSONResponse({"detail": scrub_paths("; ".join(parts) or "invalid request", [cfg.data_dir])},
                             status_code=422)
-
-
-def platform_of(request) -> Platform:
-    return request.app.state.platform

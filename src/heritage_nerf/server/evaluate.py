@@ -85,7 +85,9 @@ def run_evaluate(ctx) -> dict:
     from heritage_nerf.models.views import scene_camera
     from heritage_nerf.render.asset import load_asset
     from heritage_nerf.render.reference import render_asset
-    from heritage_nerf.server.stages import SCENE_REPORT, _input, _rel, scene_labels
+    from heritage_nerf.server.stage_base import SCENE_REPORT, scene_labels
+    from heritage_nerf.server.stage_base import data_rel as _rel
+    from heritage_nerf.server.stage_base import stage_input as _input
 
     asset_dir = _input(ctx, "bake", "asset")
     scene_dir = _input(ctx, "train", "scene")

@@ -30,26 +30,17 @@ from heritage_nerf.server import stages
 from heritage_nerf.server.channel import job_dir
 from heritage_nerf.server.progress import StageClock, finite, job_progress
 from heritage_nerf.server.scrub import scrub_paths
+from heritage_nerf.server.stage_base import JobFailed, JobStopped
 from heritage_nerf.server.storage import Store, new_id
 
 log = logging.getLogger("heritage_nerf.server")
+
+__all__ = ["JobContext", "JobFailed", "JobRunner", "JobStopped"]
 
 PIPELINE = ("process", "train", "bake", "evaluate", "render")
 KINDS = ("pipeline", "process", "train", "bake", "render")
 PROGRESS_SECONDS = 0.5
 """Least time between two progress writes to the database (and ``job_progress`` events)."""
-
-
-class JobStopped(Exception):
-    """Raised inside a job to stop it (``reason``: cancel, lost, shutdown)."""
-
-    def __init__(self, reason: str):
-        super().__init__(reason)
-        self.reason = reason
-
-
-class JobFailed(Exception):
-    """A job that cannot run as asked; the message is shown to the user as the job's error."""
 
 
 class JobContext:

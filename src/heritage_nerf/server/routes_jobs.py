@@ -10,10 +10,9 @@ from fastapi import APIRouter, HTTPException, Request, WebSocket, WebSocketDisco
 from fastapi.responses import FileResponse
 from pydantic import BaseModel, Field
 
-from heritage_nerf.server.app import platform_of
+from heritage_nerf.server.deps import job_or_404, platform_of, project_or_404
 from heritage_nerf.server.preview import PreviewError, parse_request
 from heritage_nerf.server.queue import queue_for
-from heritage_nerf.server.routes_projects import project_or_404
 
 router = APIRouter(prefix="/api")
 
@@ -73,13 +72,6 @@ def public_job(pf, job: dict) -> dict:
             "result": job["result"], "attempts": job["attempts"], "created": job["created"],
             "started": job["started"], "finished": job["finished"],
             "last_preview": None if last is None else {k: last.get(k) for k in ("step", "width", "height")}}
-
-
-def job_or_404(request: Request, jid: str) -> dict:
-    job = platform_of(request).store.job(jid)
-    if job is None:
-        raise HTTPException(404, f"no job {jid!r}: list a project's jobs with GET /api/projects/{{id}}/jobs")
-    return job
 
 
 def _inputs(pf, pid: str, kind: str, body: JobCreate) -> dict:

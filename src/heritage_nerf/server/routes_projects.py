@@ -15,8 +15,8 @@ from fastapi.responses import FileResponse, Response
 from pydantic import BaseModel, Field
 from python_multipart.exceptions import MultipartParseError
 
-from heritage_nerf.server.app import platform_of
 from heritage_nerf.server.channel import job_dir
+from heritage_nerf.server.deps import platform_of, project_or_404
 from heritage_nerf.server.upload_stream import StreamedFiles
 from heritage_nerf.server.uploads import Staging, UploadError
 
@@ -43,14 +43,6 @@ class Annotation(BaseModel):
     text: str = Field("", max_length=20000)
     anchor: list[float] = Field(..., min_length=3, max_length=3)
     camera: dict | None = Field(None, description="optional viewpoint: {c2w: [16], fovY: deg}")
-
-
-def project_or_404(request: Request, pid: str) -> dict:
-    p = platform_of(request).store.project(pid)
-    if p is None:
-        raise HTTPException(404, f"no project {pid!r}: create one with POST /api/projects (list them with "
-                                 "GET /api/projects)")
-    return p
 
 
 def public_project(p: dict) -> dict:

@@ -14,9 +14,7 @@ from pathlib import Path
 from fastapi import APIRouter, HTTPException, Request
 from fastapi.responses import FileResponse, Response
 
-from heritage_nerf.server.app import platform_of
-from heritage_nerf.server.routes_jobs import job_or_404
-from heritage_nerf.server.routes_projects import project_or_404
+from heritage_nerf.server.deps import job_or_404, platform_of, project_or_404
 
 router = APIRouter(prefix="/api")
 _cache: dict[tuple, dict] = {}
@@ -48,7 +46,7 @@ def views_of(request: Request, pid: str) -> dict:
     except (SceneError, OSError, ValueError) as e:
         raise HTTPException(422, f"the processed scene cannot be read ({type(e).__name__}): process the photos "
                                  "again") from None
-    from heritage_nerf.server.stages import scene_labels
+    from heritage_nerf.server.stage_base import scene_labels
 
     labels = scene_labels(platform_of(request).store, pid)
     for view in v["views"]:

@@ -25,8 +25,11 @@ import numpy as np
 from heritage_nerf.server import plan as planning
 from heritage_nerf.server.evaluate import run_evaluate  # noqa: F401  (a stage: ``run_evaluate``)
 from heritage_nerf.server.scrub import scrub_paths
+from heritage_nerf.server.stage_base import SCENE_REPORT, JobFailed, JobStopped, scene_labels
+from heritage_nerf.server.stage_base import data_rel as _rel
+from heritage_nerf.server.stage_base import stage_input as _input
 
-SCENE_REPORT = "capture_report.json"
+__all__ = ["SCENE_REPORT", "scene_labels", "run_evaluate"]
 VIEWS_FILE = "views.json"
 BAKE_PHASES = {"visibility": 0.75, "textures": 0.2, "write": 0.05}
 """The bake's phases and their shares of its time (the bake reports the first two)."""
@@ -40,20 +43,6 @@ def user_message(e: Exception, data_dir: Path | None = None) -> str:
     known = ("CaptureError", "SceneError", "RunError", "BakeError", "AssetError", "VideoError", "CameraPathError")
     text = text if type(e).__name__ in known else f"{type(e).__name__}: {text}"
     return scrub_paths(text, [data_dir] if data_dir else [])
-
-
-def _input(ctx, stage: str, key: str) -> Path:
-    done = ctx.result["stages"].get(stage)
-    rel = done.get(key) if done else ctx.params.get("inputs", {}).get(key)
-    if not rel:
-        from heritage_nerf.server.jobs import JobFailed
-
-        raise JobFailed(f"this job has no {key} to work on: run a {stage} job first")
-    return ctx.path(rel)
-
-
-def _rel(ctx, p: Path) -> str:
-    return str(p.relative_to(ctx.data_dir))
 
 
 def _machine(ctx):
@@ -155,13 +144,6 @@ def replan_training(ctx, scene: Path) -> dict:
     return settings
 
 
-def scene_labels(store, pid: str) -> dict[str, str]:
-    """``{scene image name: the photo's name as uploaded}`` of the project's latest scene."""
-    art = store.latest_artifact(pid, "scene")
-    job = store.job(art["job_id"]) if art else None
-    return dict(((job or {}).get("result") or {}).get("stages", {}).get("process", {}).get("labels") or {})
-
-
 def split_counts(scene: Path, n_all: int) -> tuple[int, int]:
     """``(training, held-out)`` image counts of a scene: its lists, else the loader's 1-in-8 rule."""
     t = scene / "transforms.json"
@@ -179,7 +161,6 @@ def run_process(ctx) -> dict:
     to :func:`process_rgbd`, one video to :func:`process_video`, photos to :func:`process_images`;
     1 in 8 images is held out for the evaluation unless the job says otherwise."""
     from heritage_nerf.capture import CaptureOptions, process_images, process_rgbd, process_video
-    from heritage_nerf.server.jobs import JobFailed
 
     uploads = [ctx.store.upload(u) for u in ctx.params.get("inputs", {}).get("uploads", [])]
     uploads = [u for u in uploads if u is not None]
@@ -306,7 +287,6 @@ def run_train(ctx) -> dict:
                         downscale=int(settings["downscale"]), overrides=overrides, **kw)
     if summary.get("interrupted"):
         ctx.check()  # cancel / pause / shutdown: JobStopped
-        from heritage_nerf.server.jobs import JobStopped
 
         raise JobStopped("shutdown")  # stopped from outside (a signal): run it again later
     if (run / "metrics.jsonl").is_file():

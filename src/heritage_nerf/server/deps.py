@@ -1,0 +1,47 @@
+"""What the routes share: the platform's objects and the lookups every route starts with.
+
+The routes import from here, never from ``app.py`` (which imports the routes) or from each other,
+so the server's layers go one way: app -> routes_* -> deps -> storage / queue / config.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from fastapi import HTTPException, Request
+
+from heritage_nerf.server.config import ServerConfig
+from heritage_nerf.server.queue import JobQueue
+from heritage_nerf.server.storage import Store
+
+
+@dataclass
+class Platform:
+    """What every route needs (``request.app.state.platform``)."""
+
+    cfg: ServerConfig
+    store: Store
+    queue: JobQueue
+    channel: object
+
+
+def platform_of(request) -> Platform:
+    """The platform of the app that received ``request`` (an HTTP request or a WebSocket)."""
+    return request.app.state.platform
+
+
+def project_or_404(request: Request, pid: str) -> dict:
+    """The project ``pid`` (a 404 saying how to find one when there is none)."""
+    p = platform_of(request).store.project(pid)
+    if p is None:
+        raise HTTPException(404, f"no project {pid!r}: create one with POST /api/projects (list them with "
+                                 "GET /api/projects)")
+    return p
+
+
+def job_or_404(request: Request, jid: str) -> dict:
+    """The job ``jid`` (a 404 saying how to list them when there is none)."""
+    job = platform_of(request).store.job(jid)
+    if job is None:
+        raise HTTPException(404, f"no job {jid!r}: list a project's jobs with GET /api/projects/{{id}}/jobs")
+    return job

@@ -1,0 +1,45 @@
+"""What the job runner (jobs.py) and the stages (stages.py, evaluate.py) share: the two ways a
+job stops early and the helpers a stage reads its inputs with.
+
+It imports nothing of the server, so the layer goes one way: jobs -> stages -> evaluate -> here.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+SCENE_REPORT = "capture_report.json"
+"""The capture's report, in the scene folder it wrote."""
+
+
+class JobStopped(Exception):
+    """Raised inside a job to stop it (``reason``: cancel, lost, shutdown)."""
+
+    def __init__(self, reason: str):
+        super().__init__(reason)
+        self.reason = reason
+
+
+class JobFailed(Exception):
+    """A job that cannot run as asked; the message is shown to the user as the job's error."""
+
+
+def stage_input(ctx, stage: str, key: str) -> Path:
+    """The ``key`` output of ``stage`` earlier in this job, else the one the job was created with."""
+    done = ctx.result["stages"].get(stage)
+    rel = done.get(key) if done else ctx.params.get("inputs", {}).get(key)
+    if not rel:
+        raise JobFailed(f"this job has no {key} to work on: run a {stage} job first")
+    return ctx.path(rel)
+
+
+def data_rel(ctx, p: Path) -> str:
+    """``p`` relative to the data dir (what the job's result and the database record)."""
+    return str(p.relative_to(ctx.data_dir))
+
+
+def scene_labels(store, pid: str) -> dict[str, str]:
+    """``{scene image name: the photo's name as uploaded}`` of the project's latest scene."""
+    art = store.latest_artifact(pid, "scene")
+    job = store.job(art["job_id"]) if art else None
+    return dict(((job or {}).get("result") or {}).get("stages", {}).get("process", {}).get("labels") or {})
