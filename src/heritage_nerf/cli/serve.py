@@ -37,21 +37,40 @@ def register(sub) -> None:
     p.add_argument("--max-file-mb", type=float, default=2048, help="largest uploaded file (default 2048 MB)")
     p.add_argument("--max-files", type=int, default=1000, help="most files per upload (default 1000)")
     p.add_argument("--max-pixels", type=float, default=64, help="most megapixels per image (default 64)")
+    p.add_argument("--project-quota-gb", type=float, default=100,
+                   help="most data one project may hold (default 100 GB; 0: no limit)")
+    p.add_argument("--total-quota-gb", type=float, default=0,
+                   help="most data the data dir may hold (default 0: no limit but the disk's)")
+    p.add_argument("--min-free-gb", type=float, default=1,
+                   help="free disk space kept for running jobs: uploads are refused below it (default 1 GB)")
+    p.add_argument("--max-queued", type=int, default=200,
+                   help="most jobs waiting or running at once (default 200; 0: no limit)")
+    p.add_argument("--uploads-per-minute", type=int, default=120,
+                   help="most upload requests per client address a minute (default 120; 0: no limit)")
+    p.add_argument("--embed-ancestors", default="*",
+                   help="sites that may frame a page opened with embed=1 (CSP frame-ancestors; default *)")
     p.add_argument("--verbose", action="store_true", help="log every request")
     p.set_defaults(func=run)
 
 
 def config_from(args, **extra):
-    from heritage_nerf.server.config import ConfigError, Limits, ServerConfig
+    from heritage_nerf.server.config import ConfigError, Limits, Quotas, ServerConfig
 
     limits = Limits()
     if getattr(args, "max_file_mb", None):
         limits.max_file_bytes = int(args.max_file_mb * (1 << 20))
         limits.max_files = args.max_files
         limits.max_pixels = int(args.max_pixels * 1e6)
+    gb = 1 << 30
+    quotas = Quotas()
+    if getattr(args, "project_quota_gb", None) is not None:  # hnerf worker has no such flags
+        quotas = Quotas(project_bytes=int(args.project_quota_gb * gb), total_bytes=int(args.total_quota_gb * gb),
+                        min_free_bytes=int(args.min_free_gb * gb), max_queued=args.max_queued,
+                        uploads_per_minute=args.uploads_per_minute)
+        extra.setdefault("embed_ancestors", args.embed_ancestors)
     cfg = ServerConfig(data_dir=args.data_dir, queue=args.queue, heartbeat_seconds=args.heartbeat,
                        lease_seconds=args.lease, reap_seconds=min(5.0, args.lease / 2),
-                       checkpoint_minutes=args.checkpoint_minutes, limits=limits, **extra)
+                       checkpoint_minutes=args.checkpoint_minutes, limits=limits, quotas=quotas, **extra)
     if not 0 < cfg.checkpoint_minutes <= 1.0:
         raise UsageError("--checkpoint-minutes: give a value in (0, 1]: platform jobs checkpoint at least every minute")
     try:

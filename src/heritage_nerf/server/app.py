@@ -24,6 +24,7 @@ from heritage_nerf.server.channel import make_channel
 from heritage_nerf.server.config import ServerConfig
 from heritage_nerf.server.deps import Platform, platform_of
 from heritage_nerf.server.queue import JobQueue
+from heritage_nerf.server.security import SecurityHeaders
 from heritage_nerf.server.storage import Store
 
 __all__ = ["Platform", "create_app", "platform_of", "reap"]
@@ -116,7 +117,9 @@ def create_app(cfg: ServerConfig) -> FastAPI:
             return FileResponse(STATIC / "index.html", headers={"Cache-Control": "no-cache"})
         return {"heritage-nerf": __version__, "api": "/docs"}
 
-    app.add_middleware(Guard, token=cfg.token, max_request_bytes=cfg.limits.max_request_bytes)
+    app.add_middleware(Guard, token=cfg.token, max_request_bytes=cfg.limits.max_request_bytes,
+                       max_json_bytes=cfg.limits.max_json_bytes)
+    app.add_middleware(SecurityHeaders, embed_ancestors=cfg.embed_ancestors)  # outermost: on refusals too
     return app
 
 
@@ -146,3 +149,15 @@ def add_error_handlers(app: FastAPI, cfg: ServerConfig) -> None:
             parts.append(f"{loc}: {err.get('msg', 'invalid')}{shown}")
         return JSONResponse({"detail": scrub_paths("; ".join(parts) or "invalid request", [cfg.data_dir])},
                             status_code=422)
+
+    @app.exception_handler(Exception)
+    async def failed(request, exc):
+        """A defect or a full disk: a sentence, never the traceback (that goes to the server's log)."""
+        from heritage_nerf.server.quotas import disk_full_error, is_disk_full
+
+        if is_disk_full(exc):
+            e = disk_full_error()
+            return JSONResponse({"detail": e.detail}, status_code=e.status_code, headers=e.headers)
+        log.error("request %s %s failed", request.method, request.url.path, exc_info=exc)
+        return JSONResponse({"detail": "the server failed on this request (it is in the server's log): "
+                                       "try again, and report it if it happens again"}, status_code=500)

@@ -12,6 +12,8 @@ import json
 from http.cookies import SimpleCookie
 from urllib.parse import parse_qs
 
+from starlette.exceptions import HTTPException
+
 COOKIE = "hnerf_token"
 OPEN_PATHS = {"/login", "/api/login"}
 NEED_TOKEN = ("this server needs its access token: send the header 'Authorization: Bearer TOKEN' "
@@ -44,11 +46,17 @@ def _token_of(scope) -> str | None:
     return None
 
 
-class Guard:
-    """ASGI middleware: token check, then ``Content-Length`` against the request limit."""
+UPLOAD_SUFFIX = "/uploads"
+"""Only uploads (``POST /api/projects/{id}/uploads``) may send more than ``max_json_bytes``."""
 
-    def __init__(self, app, token: str | None, max_request_bytes: int):
-        self.app, self.token, self.max_request = app, token, max_request_bytes
+
+class Guard:
+    """ASGI middleware: token check, then the body's size: ``Content-Length`` against the request
+    limit, and any body but an upload's (JSON, forms) held to ``max_json_bytes`` as it is read,
+    so that a large or endless (chunked) JSON body is refused before it fills the memory."""
+
+    def __init__(self, app, token: str | None, max_request_bytes: int, max_json_bytes: int = 1 << 20):
+        self.app, self.token, self.max_request, self.max_json = app, token, max_request_bytes, max_json_bytes
 
     async def __call__(self, scope, receive, send):
         if scope["type"] not in ("http", "websocket"):
@@ -64,11 +72,58 @@ class Guard:
                     return await _redirect(send, "/login")
                 return await _reply(send, 401, NEED_TOKEN)
         if scope["type"] == "http":
+            upload = scope["path"].rstrip("/").endswith(UPLOAD_SUFFIX)
+            limit = self.max_request if upload else self.max_json
             for k, v in scope.get("headers", []):
-                if k.lower() == b"content-length" and v.isdigit() and int(v) > self.max_request:
-                    return await _reply(send, 413, f"the request is larger than the limit of {self.max_request} "
-                                                   "bytes: upload fewer or smaller files per request")
+                if k.lower() == b"content-length" and v.isdigit() and int(v) > limit:
+                    return await _reply(send, 413, _too_large(limit, upload))
+            if not upload:
+                return await self._capped_call(scope, receive, send, limit)
         return await self.app(scope, receive, send)
+
+    async def _capped_call(self, scope, receive, send, limit: int):
+        started = False
+
+        async def tracking_send(message):
+            nonlocal started
+            started = started or message["type"] == "http.response.start"
+            await send(message)
+
+        try:
+            return await self.app(scope, _capped(receive, limit), tracking_send)
+        except BodyTooLarge as e:
+            if not started:  # the usual case: a route reads its whole body before it answers
+                await _reply(send, 413, e.detail)
+
+
+def _too_large(limit: int, upload: bool) -> str:
+    if upload:
+        return f"the request is larger than the limit of {limit} bytes: upload fewer or smaller files per request"
+    return f"the request body is larger than the limit of {limit} bytes for settings and metadata: send less"
+
+
+class BodyTooLarge(HTTPException):
+    """A non-upload body went past its limit while being read: a 413 (an ``HTTPException``, so
+    that FastAPI's body parsing passes it on instead of calling it a parse error)."""
+
+    def __init__(self, detail: str):
+        super().__init__(413, detail)
+
+
+def _capped(receive, limit: int):
+    """``receive`` that raises :class:`BodyTooLarge` once the body passes ``limit`` bytes."""
+    seen = 0
+
+    async def wrapped():
+        nonlocal seen
+        message = await receive()
+        if message["type"] == "http.request":
+            seen += len(message.get("body", b""))
+            if seen > limit:
+                raise BodyTooLarge(_too_large(limit, False))
+        return message
+
+    return wrapped
 
 
 async def _reply(send, status: int, detail: str) -> None:

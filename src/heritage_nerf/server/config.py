@@ -31,6 +31,26 @@ class Limits:
     """Largest uncompressed / compressed size ratio of a zip entry (zip-bomb guard)."""
     max_zip_bytes: int = 8 << 30
     """Largest total uncompressed size of a zip."""
+    max_json_bytes: int = 4 << 20
+    """Largest body of any request but an upload (metadata, job settings, a camera path)."""
+
+
+@dataclass
+class Quotas:
+    """What protects the machine from its users (each refusal a 4xx / 503 whose message the web
+    app shows; 0 turns a limit off)."""
+
+    project_bytes: int = 100 << 30
+    """Most bytes one project may hold (its uploads and its jobs' outputs): 413 past it."""
+    total_bytes: int = 0
+    """Most bytes the whole data dir may hold (0: no limit but the disk's): 503 past it."""
+    min_free_bytes: int = 1 << 30
+    """Free space the data dir's disk keeps: uploads are refused (503) below it, so that running
+    jobs can still write their checkpoints."""
+    max_queued: int = 200
+    """Most jobs waiting or running at once: 503 past it (wait for some to finish)."""
+    uploads_per_minute: int = 120
+    """Most upload requests per client (address) per minute: 429 with Retry-After past it."""
 
 
 @dataclass
@@ -48,6 +68,10 @@ class ServerConfig:
     token: str | None = None
     """Required on every request when set (always set when bound beyond loopback)."""
     limits: Limits = field(default_factory=Limits)
+    quotas: Quotas = field(default_factory=Quotas)
+    embed_ancestors: str = "*"
+    """Who may frame a page asked for with ``embed=1`` (a CSP frame-ancestors source list);
+    every other page may only be framed by this origin."""
     heartbeat_seconds: float = 5.0
     """How often a worker renews the lease of its running job."""
     lease_seconds: float = 30.0

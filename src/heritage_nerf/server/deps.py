@@ -12,6 +12,7 @@ from fastapi import HTTPException, Request
 
 from heritage_nerf.server.config import ServerConfig
 from heritage_nerf.server.queue import JobQueue
+from heritage_nerf.server.quotas import Guards
 from heritage_nerf.server.storage import Store
 
 
@@ -23,6 +24,12 @@ class Platform:
     store: Store
     queue: JobQueue
     channel: object
+    guards: Guards | None = None
+    """Quotas, queue length and upload rate (made from ``cfg`` when not given)."""
+
+    def __post_init__(self):
+        if self.guards is None:
+            self.guards = Guards(self.cfg.quotas, self.cfg.data_dir)
 
 
 def platform_of(request) -> Platform:
@@ -37,6 +44,11 @@ def project_or_404(request: Request, pid: str) -> dict:
         raise HTTPException(404, f"no project {pid!r}: create one with POST /api/projects (list them with "
                                  "GET /api/projects)")
     return p
+
+
+def client_of(request) -> str:
+    """The client's address (the upload-rate limit counts per address)."""
+    return request.client.host if request.client else "unknown"
 
 
 def job_or_404(request: Request, jid: str) -> dict:

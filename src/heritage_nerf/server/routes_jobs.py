@@ -123,6 +123,7 @@ def create_job(pid: str, body: JobCreate, request: Request):
             raise HTTPException(422, f"camera_path: {e} (save one from the viewer)") from None
     params = body.model_dump(exclude_none=True)
     params["inputs"] = _inputs(pf, pid, body.kind, body)
+    pf.guards.check_queue(pf.store)
     job = pf.store.create_job(pid, body.kind, params, queue_for(params))
     pf.queue.enqueue(job)
     return public_job(pf, job)

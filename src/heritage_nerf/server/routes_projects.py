@@ -16,7 +16,8 @@ from pydantic import BaseModel, Field
 from python_multipart.exceptions import MultipartParseError
 
 from heritage_nerf.server.channel import job_dir
-from heritage_nerf.server.deps import platform_of, project_or_404
+from heritage_nerf.server.deps import client_of, platform_of, project_or_404
+from heritage_nerf.server.quotas import disk_full_error, is_disk_full
 from heritage_nerf.server.upload_stream import StreamedFiles
 from heritage_nerf.server.uploads import Staging, UploadError
 
@@ -107,6 +108,9 @@ async def upload(pid: str, request: Request):
     limit while streaming; all are checked before any is kept; on any refusal nothing is stored."""
     project_or_404(request, pid)
     pf = platform_of(request)
+    pf.guards.check_rate(client_of(request))
+    declared = request.headers.get("content-length", "")
+    pf.guards.check_upload(pf.store, pid, int(declared) if declared.isdigit() else 0)
     staging = Staging(pf.cfg.data_dir / "projects" / pid / "uploads", pf.cfg.limits)
     try:
         try:
@@ -123,8 +127,14 @@ async def upload(pid: str, request: Request):
         except MultipartParseError:
             raise HTTPException(422, "the multipart body is malformed: send the files as multipart/form-data "
                                      "in the field 'files'") from None
+        except OSError as e:
+            if is_disk_full(e):
+                raise disk_full_error() from None
+            raise
         finally:
             stream.close()
+        if not declared.isdigit():  # a chunked body: its size is known only now
+            pf.guards.check_upload(pf.store, pid, sum(n for _, _, n in received))
 
         def work():
             for path, label, n in received:
@@ -135,6 +145,10 @@ async def upload(pid: str, request: Request):
             rows = await asyncio.to_thread(work)  # decoding photos and videos blocks: off the event loop
         except UploadError as e:
             raise HTTPException(e.status, e.message) from None
+        except Exception as e:  # noqa: BLE001  (only a full disk is answered here; the rest is re-raised)
+            if is_disk_full(e):
+                raise disk_full_error() from None
+            raise
     finally:
         staging.cleanup()
     return {"files": [public_upload(u) for u in rows]}

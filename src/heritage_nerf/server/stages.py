@@ -14,6 +14,7 @@ scene is known.
 
 from __future__ import annotations
 
+import errno
 import json
 import math
 import shutil
@@ -39,6 +40,9 @@ PHASES = {"bake": BAKE_PHASES, "evaluate": {"views": 1.0}, "render": {"frames": 
 
 def user_message(e: Exception, data_dir: Path | None = None) -> str:
     """A library error as the one line (plus advice) a user reads, without server paths."""
+    if getattr(e, "errno", None) in (errno.ENOSPC, errno.EDQUOT) or "database or disk is full" in str(e):
+        return ("the server's disk is full: free space (delete old projects or jobs), then resume this job "
+                "(it continues from its last checkpoint)")
     text = str(e).strip() or type(e).__name__
     known = ("CaptureError", "SceneError", "RunError", "BakeError", "AssetError", "VideoError", "CameraPathError")
     text = text if type(e).__name__ in known else f"{type(e).__name__}: {text}"

@@ -198,6 +198,12 @@ class Store:
             args += list(states)
         return self._all(sql + " ORDER BY created", args)
 
+    def count_jobs(self, states: tuple[str, ...]) -> int:
+        """How many jobs of all projects are in one of ``states`` (the queue-length limit)."""
+        with self._conn() as c:
+            sql = f"SELECT COUNT(*) FROM jobs WHERE state IN ({','.join('?' * len(states))})"
+            return int(c.execute(sql, list(states)).fetchone()[0])
+
     def claim_job(self, jid: str, lease: str) -> dict | None:
         """Take a queued job for the lease holder ``lease``; None when it is not queued (done,
         cancelled, or running under another live lease): that is what makes a duplicate queue

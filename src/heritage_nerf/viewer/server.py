@@ -34,6 +34,13 @@ MIME = {
 }
 
 
+PAGE_POLICY = ("default-src 'self'; script-src 'self'; style-src 'self' 'unsafe-inline'; "
+               "img-src 'self' data: blob:; media-src 'self' blob:; connect-src 'self'; worker-src 'self' blob:; "
+               "object-src 'none'; base-uri 'self'; form-action 'none'; frame-ancestors *")
+"""The viewer page's CSP: only its own scripts and files; any site may frame it (it is made to be
+embedded); the platform's pages have their own (server/security.py)."""
+
+
 class ViewerError(Exception):
     """The viewer cannot be served (bad asset directory, busy port, viewer not built)."""
 
@@ -100,6 +107,9 @@ class _Handler(BaseHTTPRequestHandler):
         self.send_header("Content-Length", str(len(data)))
         self.send_header("Cache-Control", "no-cache")
         self.send_header("X-Content-Type-Options", "nosniff")
+        self.send_header("Referrer-Policy", "no-referrer")
+        if f.suffix.lower() == ".html":
+            self.send_header("Content-Security-Policy", PAGE_POLICY)
         self.end_headers()
         if body:
             self.wfile.write(data)
