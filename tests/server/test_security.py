@@ -17,8 +17,8 @@ from heritage_nerf.server.config import ServerConfig
 TOKEN = "s3cret-token-for-tests"
 SECRET = "TOP-SECRET-FILE-CONTENT"
 # dot segments written plainly ("..") are removed by the HTTP client itself; these reach the server
-TRAVERSALS = ["%2e%2e", "%2e%2e%2fheritage.db", "..%2F..%2Fheritage.db", "..%5cheritage.db", "%2e%2e%2fsecret.txt", "....//secret.txt",
-              "/etc/passwd", "%00", "secret.txt", "heritage.db", "a" * 300]
+TRAVERSALS = ["%2e%2e", "%2e%2e%2fheritage.db", "..%2F..%2Fheritage.db", "..%5cheritage.db", "%2e%2e%2fsecret.txt",
+              "....//secret.txt", "/etc/passwd", "%00", "secret.txt", "heritage.db", "a" * 300]
 
 
 @pytest.fixture(scope="module")

@@ -201,8 +201,8 @@ class Store:
     def count_jobs(self, states: tuple[str, ...]) -> int:
         """How many jobs of all projects are in one of ``states`` (the queue-length limit)."""
         with self._conn() as c:
-            sql = f"SELECT COUNT(*) FROM jobs WHERE state IN ({','.join('?' * len(states))})"
-            return int(c.execute(sql, list(states)).fetchone()[0])
+            sql = f"SELECT COUNT(*) AS n FROM jobs WHERE state IN ({','.join('?' * len(states))})"
+            return int(c.execute(sql, list(states)).fetchone()["n"])
 
     def claim_job(self, jid: str, lease: str) -> dict | None:
         """Take a queued job for the lease holder ``lease``; None when it is not queued (done,
