@@ -66,8 +66,11 @@ test-all: install browser-deps gltf-validator server-deps
 bench: install
 	$(BIN)/python benchmarks/run.py
 
+# ruff, then the dependency audit (pip-audit, npm audit): skipped with a message where the advisory
+# data cannot be reached (offline), so lint still passes there (scripts/audit_deps.py).
 lint: install
 	$(BIN)/python -m ruff check src tests
+	$(BIN)/python scripts/audit_deps.py
 
 clean:
 	rm -rf $(VENV) build runs .pytest_cache
