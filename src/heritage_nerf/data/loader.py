@@ -61,10 +61,17 @@ def load_scene(path: str | Path, split: str = "train", downscale: int = 1) -> Sc
     path = Path(path)
     fmt = detect_format(path)
     root = path.parent if path.is_file() else path
-    if fmt == "transforms":
-        scene = load_transforms(path, split, int(downscale))
-    else:
-        scene = _LOADERS[fmt](root, split, int(downscale))
+    try:
+        if fmt == "transforms":
+            scene = load_transforms(path, split, int(downscale))
+        else:
+            scene = _LOADERS[fmt](root, split, int(downscale))
+    except SceneError:
+        raise
+    except (TypeError, ValueError, KeyError, IndexError, AttributeError, ZeroDivisionError, OverflowError,
+            EOFError) as e:  # a file of the right name whose content has the wrong shape or types
+        raise SceneError(f"{path}: its {fmt} files do not parse ({type(e).__name__}: {e}): write them again "
+                         "(hnerf process) or check them against the format") from None
     if scene.num_images == 0:
         raise SceneError(f"{path}: split {split!r} yielded zero images")
     return scene

@@ -23,6 +23,7 @@ from heritage_nerf.server.auth import COOKIE, LOGIN_PAGE, Guard
 from heritage_nerf.server.channel import make_channel
 from heritage_nerf.server.config import ServerConfig
 from heritage_nerf.server.deps import Platform, platform_of
+from heritage_nerf.server.openapi_links import add_links
 from heritage_nerf.server.queue import JobQueue
 from heritage_nerf.server.security import SecurityHeaders
 from heritage_nerf.server.storage import Store
@@ -85,6 +86,7 @@ def create_app(cfg: ServerConfig) -> FastAPI:
     app.include_router(routes_jobs.router)
     app.include_router(routes_results.router)
     add_error_handlers(app, cfg)
+    add_links(app)
 
     @app.get("/api/health", tags=["platform"])
     def health():

@@ -58,8 +58,10 @@ class JobCreate(BaseModel):
 
 
 def public_job(pf, job: dict) -> dict:
-    arts = {}
+    arts, ids = {}, {}
     for a in pf.store.artifacts(job=job["id"]):
+        if a["name"] in DOWNLOADS:
+            ids[a["name"]] = a["id"]
         if a["name"] in DOWNLOADS:
             arts[a["name"]] = f"/api/artifacts/{a['id']}"
         elif a["name"] == "asset":
@@ -67,7 +69,7 @@ def public_job(pf, job: dict) -> dict:
     frames = pf.channel.history(job["id"], 50)
     last = next((e for e in reversed(frames) if e.get("type") == "preview"), None)
     return {"id": job["id"], "project_id": job["project_id"], "kind": job["kind"], "state": job["state"],
-            "progress": job["progress"], "error": job["error"], "artifacts": arts,
+            "progress": job["progress"], "error": job["error"], "artifacts": arts, "artifact_ids": ids,
             "params": {k: v for k, v in job["params"].items() if k != "inputs"},
             "result": job["result"], "attempts": job["attempts"], "created": job["created"],
             "started": job["started"], "finished": job["finished"],

@@ -1,0 +1,237 @@
+"""Bad inputs: schemathesis over the whole HTTP API from its OpenAPI schema (with the token, a
+worker taking the jobs it creates, and the schema's links for its stateful phase), and hypothesis
+over the data loaders behind the uploads and the job settings (``transforms.json``,
+``poses_bounds.npy``, camera-path JSON, annotations, zips, image files).
+
+The rule for every case: no 5xx, no traceback or server path in the answer, and a refused upload
+stores nothing (no upload row, no staging folder left).
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import re
+import sqlite3
+import subprocess
+import sys
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from reliability.harness import LEGO
+
+
+@dataclass
+class Fuzzed:
+    """One fuzzer's count: cases tried, cases that broke the rule, and the first few of them."""
+
+    what: str
+    cases: int = 0
+    bad: int = 0
+    examples: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+
+
+def schemathesis_run(url: str, token: str | None, seed: int, max_examples: int, max_time: float,
+                     out: Path) -> Fuzzed:
+    """``schemathesis run`` on ``url``'s schema, checking ``not_a_server_error``, every phase."""
+    f = Fuzzed("schemathesis: whole API" + (" (token on)" if token else ""))
+    report = out / "schemathesis.json"
+    exe = Path(sys.executable).with_name("schemathesis")
+    cmd = [str(exe), "run", f"{url}/openapi.json", "-n", str(max_examples), "--seed", str(seed),
+           "-c", "not_a_server_error", "--phases", "examples,coverage,fuzzing,stateful", "-w", "1",
+           "--max-time", str(int(max_time)), "--report", "json", "--report-json-path", str(report),
+           "--request-timeout", "30", "--generation-deterministic"]
+    if token:
+        cmd += ["-H", f"Authorization: Bearer {token}"]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=max_time + 120)
+    (out / "schemathesis.log").write_text(r.stdout + r.stderr)
+    try:
+        d = json.loads(report.read_text())
+    except (OSError, json.JSONDecodeError):
+        f.bad, f.notes = 1, [f"no report: {r.stdout[-500:]} {r.stderr[-500:]}"]
+        return f
+    f.cases = int(d["test_cases"]["generated"])
+    f.bad = int(d["test_cases"]["with_failures"]) + len(d.get("errors") or [])
+    f.examples = [json.dumps(x)[:300] for x in (d.get("failures") or [])[:3]]
+    links = re.findall(r"(\d+)\s*/\s*(\d+)\s+links? (?:covered|selected)", r.stdout, re.I) or \
+        re.findall(r"Links\s*[:\-]?\s*(\d+)\s+covered\s*/\s*(\d+)", r.stdout, re.I)
+    if links:
+        f.notes.append(f"stateful links covered: {links[0][0]} of {links[0][1]}")
+    ops = d.get("operations", {})
+    f.notes.append(f"{ops.get('tested', 0)} operations, stop: {d.get('stop_reason')}")
+    return f
+
+
+# ------------------------------------------------------------------------------ hypothesis
+def _scene_zip(transforms: bytes | None = None, poses: bytes | None = None, n: int = 3) -> bytes:
+    """A small posed scene (``n`` lego photos) with the given transforms.json / poses_bounds.npy."""
+    frames = json.loads((LEGO / "transforms_train.json").read_text())["frames"][:n]
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w") as z:
+        for fr in frames:
+            z.write(LEGO / (fr["file_path"][2:] + ".png"), "s/" + fr["file_path"][2:] + ".png")
+        if transforms is not None:
+            z.writestr("s/transforms.json", transforms)
+        if poses is not None:
+            z.writestr("s/poses_bounds.npy", poses)
+    return buf.getvalue()
+
+
+def _stored(data_dir: Path, pid: str) -> int:
+    with sqlite3.connect(data_dir / "heritage.db") as db:
+        return db.execute("SELECT COUNT(*) FROM uploads WHERE project_id = ?", (pid,)).fetchone()[0]
+
+
+def _clean(text: str, data_dir: Path) -> bool:
+    return "Traceback" not in text and str(data_dir) not in text and 'File "' not in text
+
+
+def hypothesis_loaders(client, data_dir: Path, examples: int, seed: int = 0) -> list[Fuzzed]:
+    """Each loader behind the API, fed generated input through the real app (``client``: an
+    in-process ``TestClient``); returns one :class:`Fuzzed` per loader."""
+    from hypothesis import HealthCheck, given, seed as hseed, settings
+    from hypothesis import strategies as st
+
+    pid = client.post("/api/projects", json={"title": "fuzz"}).json()["id"]
+    out: list[Fuzzed] = []
+    json_values = st.recursive(st.none() | st.booleans() | st.floats(allow_nan=True) | st.integers() | st.text(max_size=8),
+                               lambda kids: st.lists(kids, max_size=4) | st.dictionaries(st.text(max_size=8), kids,
+                                                                                        max_size=4), max_leaves=20)
+    base = json.loads((LEGO / "transforms_train.json").read_text())
+    base["frames"] = base["frames"][:3]
+    keys = ["camera_angle_x", "frames", "fl_x", "w", "h", "train_filenames", "test_filenames", "aabb_scale"]
+    fkeys = ["file_path", "transform_matrix", "rotation"]
+
+    @st.composite
+    def transforms(draw):
+        kind = draw(st.integers(0, 3))
+        if kind == 0:
+            return draw(st.binary(max_size=200))
+        if kind == 1:
+            return json.dumps(draw(json_values)).encode()
+        d = json.loads(json.dumps(base))
+        for _ in range(draw(st.integers(1, 4))):
+            frames = d.get("frames")
+            if draw(st.booleans()) and isinstance(frames, list) and frames:
+                fr = frames[draw(st.integers(0, len(frames) - 1))]
+                if isinstance(fr, dict):
+                    fr[draw(st.sampled_from(fkeys))] = draw(json_values)
+            else:
+                d[draw(st.sampled_from(keys))] = draw(json_values)
+        return json.dumps(d).encode()
+
+    def check(f: Fuzzed, r, before: int, stored_ok: bool = True) -> None:
+        f.cases += 1
+        wrong = r.status_code >= 500 or not _clean(r.text, data_dir)
+        if r.status_code >= 400 and _stored(data_dir, pid) != before:
+            wrong = True
+        if list((data_dir / "projects" / pid / "uploads").glob(".staging-*")):
+            wrong = True
+        if wrong:
+            f.bad += 1
+            if len(f.examples) < 3:
+                f.examples.append(f"{r.status_code}: {r.text[:200]}")
+
+    def upload(name: str, data: bytes, ctype: str = "application/zip"):
+        return client.post(f"/api/projects/{pid}/uploads", files=[("files", (name, data, ctype))])
+
+    cfg = settings(max_examples=examples, deadline=None, database=None, derandomize=True,
+                   suppress_health_check=list(HealthCheck))
+
+    f1 = Fuzzed("hypothesis: transforms.json in a scene zip")
+
+    @cfg
+    @given(transforms())
+    def t_transforms(data):
+        before = _stored(data_dir, pid)
+        check(f1, upload("scene.zip", _scene_zip(transforms=data)), before)
+
+    f2 = Fuzzed("hypothesis: poses_bounds.npy in a scene zip")
+
+    @cfg
+    @given(st.integers(0, 2), st.binary(max_size=300), st.lists(st.floats(allow_nan=True, width=32), max_size=60))
+    def t_poses(kind, raw, vals):
+        import numpy as np
+
+        if kind == 0:
+            data = raw
+        else:
+            buf = io.BytesIO()
+            arr = np.array(vals, np.float32)
+            np.save(buf, arr.reshape(3, -1) if kind == 2 and arr.size % 3 == 0 and arr.size else arr)
+            data = buf.getvalue()
+        before = _stored(data_dir, pid)
+        check(f2, upload("llff.zip", _scene_zip(poses=data)), before)
+
+    f3 = Fuzzed("hypothesis: camera-path JSON (render job)")
+
+    @cfg
+    @given(json_values, st.booleans())
+    def t_path(value, wrap):
+        body = {"kind": "render", "camera_path": {"keyframes": value} if wrap else (value if isinstance(value, dict)
+                                                                                 else {"x": value})}
+        r = client.post(f"/api/projects/{pid}/jobs", content=json.dumps(body),  # NaN / Infinity literals too
+                        headers={"Content-Type": "application/json"})
+        f3.cases += 1
+        if r.status_code >= 500 or not _clean(r.text, data_dir):
+            f3.bad += 1
+            f3.examples.append(f"{r.status_code}: {r.text[:200]}") if len(f3.examples) < 3 else None
+
+    f4 = Fuzzed("hypothesis: annotations JSON")
+
+    @cfg
+    @given(st.dictionaries(st.sampled_from(["text", "title", "position", "normal", "kind", "camera", "x"]),
+                           json_values, max_size=5))
+    def t_annotations(body):
+        r = client.post(f"/api/projects/{pid}/annotations", content=json.dumps(body),
+                        headers={"Content-Type": "application/json"})
+        f4.cases += 1
+        if r.status_code >= 500 or not _clean(r.text, data_dir):
+            f4.bad += 1
+            f4.examples.append(f"{r.status_code}: {r.text[:200]}") if len(f4.examples) < 3 else None
+
+    f5 = Fuzzed("hypothesis: zip files (entries, names, links)")
+
+    @cfg
+    @given(st.lists(st.tuples(st.text(min_size=1, max_size=12), st.binary(max_size=64), st.integers(0, 3)),
+                    min_size=0, max_size=4), st.binary(max_size=32))
+    def t_zip(entries, tail):
+        buf = io.BytesIO()
+        try:
+            with zipfile.ZipFile(buf, "w") as z:
+                for name, data, mode in entries:
+                    info = zipfile.ZipInfo(name)
+                    info.external_attr = {0: 0o644, 1: 0o120777, 2: 0o40755, 3: 0o100755}[mode] << 16
+                    z.writestr(info, data)
+        except (ValueError, UnicodeEncodeError):
+            return
+        before = _stored(data_dir, pid)
+        check(f5, upload("x.zip", buf.getvalue() + tail), before)
+
+    f6 = Fuzzed("hypothesis: image files (headers, truncation, noise)")
+    from PIL import Image
+
+    img = io.BytesIO()
+    Image.new("RGB", (40, 30), (120, 80, 40)).save(img, "PNG")
+    jpg = io.BytesIO()
+    Image.new("RGB", (40, 30), (120, 80, 40)).save(jpg, "JPEG")
+
+    @cfg
+    @given(st.sampled_from([img.getvalue(), jpg.getvalue()]), st.integers(0, 400), st.binary(max_size=24),
+           st.integers(0, 2))
+    def t_image(good, cut, noise, how):
+        data = good[:cut] if how == 0 else good[:cut] + noise + good[cut + len(noise):] if how == 1 else noise + good
+        before = _stored(data_dir, pid)
+        check(f6, upload("photo.png", data, "image/png"), before)
+
+    for f, t in ((f1, t_transforms), (f2, t_poses), (f3, t_path), (f4, t_annotations), (f5, t_zip), (f6, t_image)):
+        try:
+            hseed(seed)(t)()
+        except Exception as e:  # noqa: BLE001  (hypothesis re-raises the first failing case: counted)
+            f.bad = max(f.bad, 1)
+            subs = getattr(e, "exceptions", [e])
+            f.notes.append(f"{type(e).__name__}: " + "; ".join(f"{type(x).__name__}: {str(x)[:120]}" for x in subs))
+        out.append(f)
+    return out
