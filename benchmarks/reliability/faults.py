@@ -87,26 +87,41 @@ def wait_stage(c: httpx.Client, jid: str, stage: str, timeout: float = 240) -> b
     return False
 
 
+def wait_claimed(c: httpx.Client, jid: str, attempts: int, timeout: float = 120) -> None:
+    """Until a worker has claimed job ``jid`` more than ``attempts`` times (or it ended)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        job = c.get(f"/api/jobs/{jid}").json()
+        if job["attempts"] > attempts or job["state"] in ("done", "failed", "cancelled"):
+            return
+        time.sleep(0.1)
+
+
 def kill_workers_in_stages(pf: Platform, rng: random.Random, stages=STAGES, job: dict | None = None,
-                           settle: float = 400) -> tuple[Tried, list[str]]:
-    """One job; in each of ``stages``, at a random moment, kill -9 the worker running it."""
-    t = Tried("kill -9 worker (" + ", ".join(stages) + ")")
+                           settle: float | None = 400, pid: str | None = None) -> tuple[Tried, list[str]]:
+    """One job; in each of ``stages`` (a stage may come twice), at a random moment, kill -9 the
+    worker running it (a new one starts at once). ``settle`` None: return without waiting for the
+    job to end nor auditing it (the caller does)."""
+    t = Tried("kill -9 worker (" + ", ".join(dict.fromkeys(stages)) + ")")
     missed = []
     with pf.client() as c:
-        pid = lego_project(c, "kill worker")
+        pid = pid or lego_project(c, "kill worker")
         jid = c.post(f"/api/projects/{pid}/jobs", json=job or TINY_PIPELINE).json()["id"]
         for s in stages:
             if not wait_stage(c, jid, s):
                 missed.append(s)
                 continue
+            attempts = c.get(f"/api/jobs/{jid}").json()["attempts"]
             time.sleep(rng.uniform(0.0, 1.5 if s in ("train", "bake") else 0.3))
             pf.kill9_worker(0)
             t.times += 1
+            wait_claimed(c, jid, attempts)  # the next kill hits the worker that took the job over
+        if missed:
+            t.notes.append(f"stages over before a kill: {missed}")
+        if settle is None:
+            return t, [jid]
         wait_settled(c, [jid], settle)
-        a = audit(pf.data_dir, c, [jid])
-    t.add(a, times=0)
-    if missed:
-        t.notes.append(f"stages over before a kill: {missed}")
+        t.add(audit(pf.data_dir, c, [jid]), times=0)
     return t, [jid]
 
 
@@ -259,3 +274,110 @@ def disk_full(root: Path, rng: random.Random) -> list[Tried]:
         finally:
             pf.stop()
     return [up, ck]
+
+
+def scene_project(c: httpx.Client, title: str, timeout: float = 120) -> str:
+    """A project whose scene is processed (the lego zip through a process job): train jobs can run."""
+    pid = lego_project(c, title)
+    jid = c.post(f"/api/projects/{pid}/jobs", json={"kind": "process"}).json()["id"]
+    wait_settled(c, [jid], timeout)
+    return pid
+
+
+def redis_restart(root: Path, rng: random.Random) -> Tried:
+    """The Redis queue: a job running and one waiting when redis-server is killed and started
+    again (empty: no persistence); both must end."""
+    import redis as redis_lib
+
+    t = Tried("Redis restarted under a running job")
+    exe = shutil.which("redis-server")
+    if exe is None:
+        t.notes.append("skipped: redis-server not installed (scripts/ci_server_deps.sh)")
+        return t
+    from server_helpers import free_port
+
+    port = free_port()
+    rdir = root / "redis"
+    rdir.mkdir(parents=True, exist_ok=True)
+
+    def start():
+        p = subprocess.Popen([exe, "--port", str(port), "--bind", "127.0.0.1", "--save", "", "--appendonly", "no",
+                              "--dir", str(rdir)], stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
+        r = redis_lib.Redis(port=port)
+        for _ in range(100):
+            try:
+                r.ping()
+                break
+            except redis_lib.ConnectionError:
+                time.sleep(0.1)
+        return p
+
+    proc = start()
+    pf = Platform(root / "rdata", workers=1, queue=f"redis://127.0.0.1:{port}/0",
+                  extra=["--min-free-gb", "0"]).start()
+    try:
+        with pf.client() as c:
+            pid = scene_project(c, "redis")
+            body = {"kind": "train", "preset": "tiny", "steps": 200, "downscale": 4}
+            jids = [c.post(f"/api/projects/{pid}/jobs", json=body).json()["id"] for _ in range(2)]
+            wait_stage(c, jids[0], "train")
+            time.sleep(rng.uniform(0.5, 2.0))
+            proc.kill()
+            proc.wait()
+            time.sleep(rng.uniform(0.5, 2.0))
+            proc = start()
+            t.times += 1
+            wait_settled(c, jids, 300)
+            t.add(audit(pf.data_dir, c, jids), times=0)
+    finally:
+        pf.stop()
+        proc.kill()
+        proc.wait()
+    return t
+
+
+def corrupt_files(pf: Platform, rng: random.Random) -> list[Tried]:
+    """An asset page truncated, then rendered; a checkpoint truncated while its job is paused,
+    then resumed: each job ends done or failed with a reason, the server keeps answering."""
+    ck, asset = Tried("truncated checkpoint, then resume"), Tried("truncated asset file, then render")
+    with pf.client() as c:
+        pid = scene_project(c, "corrupt")
+        train = {"kind": "train", "preset": "tiny", "steps": 150, "downscale": 4}
+        first = c.post(f"/api/projects/{pid}/jobs", json=train).json()["id"]
+        wait_settled(c, [first], 240)
+        bake = c.post(f"/api/projects/{pid}/jobs", json={"kind": "bake", "bake_views": 0}).json()
+        if "id" in bake:
+            wait_settled(c, [bake["id"]], 300)
+            pages = sorted((pf.data_dir / "jobs" / bake["id"]).rglob("*.png"))
+            if pages:
+                victim = pages[rng.randrange(len(pages))]
+                victim.write_bytes(victim.read_bytes()[:40])
+            r = c.post(f"/api/projects/{pid}/jobs", json={"kind": "render", "video_seconds": 0.5, "video_fps": 4,
+                                                         "video_size": 32}).json()
+            asset.times += 1
+            if "id" in r:
+                wait_settled(c, [r["id"]], 240)
+                asset.add(audit(pf.data_dir, c, [r["id"]], expect_failed={r["id"]}), times=0)
+                job = c.get(f"/api/jobs/{r['id']}").json()
+                asset.notes.append(f"ended {job['state']}" + (f": {job['error'][:100]}" if job["error"] else ""))
+            else:
+                asset.notes.append(f"render refused: {str(r)[:100]}")
+
+        jid = c.post(f"/api/projects/{pid}/jobs", json={**train, "steps": 400}).json()["id"]
+        deadline = time.monotonic() + 180
+        while time.monotonic() < deadline and not list((pf.data_dir / "jobs" / jid).rglob("*.pt")):
+            time.sleep(0.3)
+        c.post(f"/api/jobs/{jid}/pause")
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and c.get(f"/api/jobs/{jid}").json()["state"] not in ("paused", "done"):
+            time.sleep(0.3)
+        for p in (pf.data_dir / "jobs" / jid).rglob("*.pt"):
+            data = p.read_bytes()
+            p.write_bytes(data[: rng.randrange(1, max(2, len(data) // 2))])
+        c.post(f"/api/jobs/{jid}/resume")
+        ck.times += 1
+        wait_settled(c, [jid], 240)
+        ck.add(audit(pf.data_dir, c, [jid], expect_failed={jid}), times=0)
+        job = c.get(f"/api/jobs/{jid}").json()
+        ck.notes.append(f"ended {job['state']}" + (f": {job['error'][:100]}" if job["error"] else ""))
+    return [ck, asset]

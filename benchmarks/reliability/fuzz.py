@@ -34,19 +34,19 @@ class Fuzzed:
 
 
 def schemathesis_run(url: str, token: str | None, seed: int, max_examples: int, max_time: float,
-                     out: Path) -> Fuzzed:
-    """``schemathesis run`` on ``url``'s schema, checking ``not_a_server_error``, every phase."""
+                     out: Path, phases: str = "examples,coverage,fuzzing,stateful") -> Fuzzed:
+    """``schemathesis run`` on ``url``'s schema, checking ``not_a_server_error`` in ``phases``."""
     f = Fuzzed("schemathesis: whole API" + (" (token on)" if token else ""))
-    report = out / "schemathesis.json"
+    report = out / f"schemathesis-{phases.replace(',', '-')}.json"
     exe = Path(sys.executable).with_name("schemathesis")
     cmd = [str(exe), "run", f"{url}/openapi.json", "-n", str(max_examples), "--seed", str(seed),
-           "-c", "not_a_server_error", "--phases", "examples,coverage,fuzzing,stateful", "-w", "1",
+           "-c", "not_a_server_error", "--phases", phases, "-w", "1",
            "--max-time", str(int(max_time)), "--report", "json", "--report-json-path", str(report),
            "--request-timeout", "30", "--generation-deterministic"]
     if token:
         cmd += ["-H", f"Authorization: Bearer {token}"]
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=max_time + 120)
-    (out / "schemathesis.log").write_text(r.stdout + r.stderr)
+    report.with_suffix(".log").write_text(r.stdout + r.stderr)
     try:
         d = json.loads(report.read_text())
     except (OSError, json.JSONDecodeError):
@@ -55,8 +55,7 @@ def schemathesis_run(url: str, token: str | None, seed: int, max_examples: int, 
     f.cases = int(d["test_cases"]["generated"])
     f.bad = int(d["test_cases"]["with_failures"]) + len(d.get("errors") or [])
     f.examples = [json.dumps(x)[:300] for x in (d.get("failures") or [])[:3]]
-    links = re.findall(r"(\d+)\s*/\s*(\d+)\s+links? (?:covered|selected)", r.stdout, re.I) or \
-        re.findall(r"Links\s*[:\-]?\s*(\d+)\s+covered\s*/\s*(\d+)", r.stdout, re.I)
+    links = re.findall(r"API Links:\s*(\d+) covered / (\d+) selected", r.stdout)
     if links:
         f.notes.append(f"stateful links covered: {links[0][0]} of {links[0][1]}")
     ops = d.get("operations", {})
@@ -91,12 +90,14 @@ def _clean(text: str, data_dir: Path) -> bool:
 def hypothesis_loaders(client, data_dir: Path, examples: int, seed: int = 0) -> list[Fuzzed]:
     """Each loader behind the API, fed generated input through the real app (``client``: an
     in-process ``TestClient``); returns one :class:`Fuzzed` per loader."""
-    from hypothesis import HealthCheck, given, seed as hseed, settings
+    from hypothesis import HealthCheck, given, settings
+    from hypothesis import seed as hseed
     from hypothesis import strategies as st
 
     pid = client.post("/api/projects", json={"title": "fuzz"}).json()["id"]
     out: list[Fuzzed] = []
-    json_values = st.recursive(st.none() | st.booleans() | st.floats(allow_nan=True) | st.integers() | st.text(max_size=8),
+    leaves = st.none() | st.booleans() | st.floats(allow_nan=True) | st.integers() | st.text(max_size=8)
+    json_values = st.recursive(leaves,
                                lambda kids: st.lists(kids, max_size=4) | st.dictionaries(st.text(max_size=8), kids,
                                                                                         max_size=4), max_leaves=20)
     base = json.loads((LEGO / "transforms_train.json").read_text())

@@ -51,9 +51,9 @@ class Platform:
 
     def start(self) -> "Platform":
         self.data_dir.parent.mkdir(parents=True, exist_ok=True)
-        self.server.start()
-        for _ in range(self.n):
+        for _ in range(self.n):  # their start (importing torch) overlaps the server's
             self.start_worker()
+        self.server.start()
         self.wait_workers(self.n)
         return self
 
