@@ -14,6 +14,8 @@ STEPS = [
     [sys.executable, str(HERE / "viewer_bench.py"), "--asset", str(HERE.parent / "runs" / "bench-asset")],
     [sys.executable, str(HERE / "capture_bench.py")],
     [sys.executable, str(HERE / "server_bench.py")],
+    # load held, faults survived, bad inputs tried (about 30 minutes; --short is the CI mode)
+    [sys.executable, str(HERE / "reliability_bench.py")],
     # the method's own 10-view RGB-D protocol against NeRF and nerfacto (creates the peers' venv)
     [sys.executable, str(HERE / "paper_tables.py")],
 ]

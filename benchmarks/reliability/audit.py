@@ -57,12 +57,15 @@ def audit(data_dir: Path, client: httpx.Client, job_ids: list[str], sent: dict[s
     """Check the platform on ``data_dir`` after a fault (see the module docstring). ``sent``:
     ``{upload name: sha256 of the bytes sent}`` of the uploads the server said it stored."""
     a = Audit()
-    try:
-        ok = client.get("/api/health").json().get("ok") is True
-    except (httpx.HTTPError, ValueError):
-        ok = False
+    why = ""
+    try:  # answering is a 200, or a 503 that says why (a full disk)
+        r = client.get("/api/health")
+        why = f"{r.status_code} {r.text[:120]}"
+        ok = r.json().get("ok") is True or (r.status_code == 503 and bool(r.json().get("detail")))
+    except (httpx.HTTPError, ValueError) as e:
+        ok, why = False, why or f"{type(e).__name__}: {e}"
     if not ok:
-        a.bad("the server does not answer")
+        a.bad(f"the server does not answer ({why})")
     db = sqlite3.connect(data_dir / "heritage.db")
     db.row_factory = sqlite3.Row
     try:

@@ -235,7 +235,7 @@ def disk_full(root: Path, rng: random.Random) -> list[Tried]:
         pf = Platform(disk / "data", workers=1, extra=["--min-free-gb", "0"]).start()
         try:
             with pf.client() as c:
-                pid = lego_project(c, "disk")
+                pid = scene_project(c, "disk")
                 filler = fill(disk, keep=2 << 20)
                 blobs = {f"d{i}.jpg": photo(2000 + i, size=300) + bytes(256 << 10) for i in range(12)}
                 r = c.post(f"/api/projects/{pid}/uploads", files=[("files", (n, b, "image/jpeg"))
@@ -255,21 +255,27 @@ def disk_full(root: Path, rng: random.Random) -> list[Tried]:
                 time.sleep(rng.uniform(1.0, 3.0))
                 filler = fill(disk, keep=0)
                 ck.times += 1
-                wait_settled(c, [jid], 240)
-                job = c.get(f"/api/jobs/{jid}").json()
+                wait_settled(c, [jid], 90)
+                try:
+                    r = c.get(f"/api/jobs/{jid}")
+                    job = r.json() if r.status_code == 200 else {"state": f"answer {r.status_code}",
+                                                                 "error": r.json().get("detail", "")}
+                except (httpx.HTTPError, ValueError) as e:  # the server itself on a full disk
+                    job = {"state": f"no answer ({type(e).__name__})", "error": ""}
+                filler.unlink()  # the audit needs space too (SQLite's shared-memory file)
+                wait_settled(c, [jid], 120)  # what was written while the disk was full is sorted out now
                 a = audit(pf.data_dir, c, [jid], expect_failed={jid})
                 if job["state"] == "failed" and "disk is full" not in (job["error"] or ""):
                     a.bad(f"the job failed without saying the disk is full: {job['error']}")
-                filler.unlink()
-                if job["state"] == "failed":  # resumed once there is space: it continues and ends
+                if c.get(f"/api/jobs/{jid}").json()["state"] == "failed":  # resumed with space: continues, ends
                     c.post(f"/api/jobs/{jid}/resume")
-                    wait_settled(c, [jid], 240)
+                wait_settled(c, [jid], 240)
                 a2 = audit(pf.data_dir, c, [jid])
                 if c.get(f"/api/jobs/{jid}").json()["state"] != "done":
                     a2.bad("the job did not end done after the space came back")
                 a.lost += a2.lost
                 a.problems += a2.problems
-                ck.notes.append(f"first ending: {job['state']} ({(job['error'] or '')[:80]})")
+                ck.notes.append(f"with the disk full: {job['state']} ({(job['error'] or '')[:80]})")
                 ck.add(a, times=0)
         finally:
             pf.stop()

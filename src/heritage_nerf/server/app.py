@@ -90,9 +90,20 @@ def create_app(cfg: ServerConfig) -> FastAPI:
 
     @app.get("/api/health", tags=["platform"])
     def health():
-        """Liveness, version, queue kind and the number of live workers."""
-        return {"ok": True, "version": __version__, "queue": cfg.queue_kind,
-                "workers": len(store.live_workers(cfg.lease_seconds))}
+        """Liveness, version, queue kind and the number of live workers; a 503 saying why when the
+        database cannot be read (a full disk, say): the server still answers."""
+        try:
+            workers = len(store.live_workers(cfg.lease_seconds))
+        except Exception as e:  # noqa: BLE001  (health must answer whatever broke)
+            from fastapi.responses import JSONResponse
+
+            from heritage_nerf.server.quotas import is_disk_full
+
+            why = ("the server's disk is full: free space on it" if is_disk_full(e, cfg.data_dir)
+                   else "the database cannot be read: see the server's log")
+            log.error("health: %s", e)
+            return JSONResponse({"ok": False, "version": __version__, "detail": why}, status_code=503)
+        return {"ok": True, "version": __version__, "queue": cfg.queue_kind, "workers": workers}
 
     @app.get("/login", response_class=HTMLResponse, include_in_schema=False)
     def login_page():
@@ -157,7 +168,7 @@ def add_error_handlers(app: FastAPI, cfg: ServerConfig) -> None:
         """A defect or a full disk: a sentence, never the traceback (that goes to the server's log)."""
         from heritage_nerf.server.quotas import disk_full_error, is_disk_full
 
-        if is_disk_full(exc):
+        if is_disk_full(exc, cfg.data_dir):
             e = disk_full_error()
             return JSONResponse({"detail": e.detail}, status_code=e.status_code, headers=e.headers)
         log.error("request %s %s failed", request.method, request.url.path, exc_info=exc)

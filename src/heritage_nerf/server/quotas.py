@@ -52,11 +52,20 @@ def disk_full_error() -> HTTPException:
                               "the server, then send it again", headers={"Retry-After": "60"})
 
 
-def is_disk_full(e: BaseException) -> bool:
-    """Whether ``e`` is the file system (or SQLite) saying there is no space left."""
+def is_disk_full(e: BaseException, data_dir: Path | None = None) -> bool:
+    """Whether ``e`` is the file system (or SQLite) saying there is no space left. SQLite in WAL
+    mode says only "disk I/O error" when it cannot grow its files: with ``data_dir`` given, that
+    counts too when the data dir's disk has (almost) no space left."""
     if isinstance(e, OSError) and e.errno in DISK_FULL:
         return True
-    return "database or disk is full" in str(e)
+    if "database or disk is full" in str(e):
+        return True
+    if data_dir is not None and "disk I/O error" in str(e):
+        try:
+            return shutil.disk_usage(data_dir).free < (1 << 20)
+        except OSError:
+            return False
+    return False
 
 
 class Guards:

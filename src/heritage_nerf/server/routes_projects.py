@@ -128,7 +128,7 @@ async def upload(pid: str, request: Request):
             raise HTTPException(422, "the multipart body is malformed: send the files as multipart/form-data "
                                      "in the field 'files'") from None
         except OSError as e:
-            if is_disk_full(e):
+            if is_disk_full(e, pf.cfg.data_dir):
                 raise disk_full_error() from None
             raise
         finally:
@@ -146,7 +146,7 @@ async def upload(pid: str, request: Request):
         except UploadError as e:
             raise HTTPException(e.status, e.message) from None
         except Exception as e:  # noqa: BLE001  (only a full disk is answered here; the rest is re-raised)
-            if is_disk_full(e):
+            if is_disk_full(e, pf.cfg.data_dir):
                 raise disk_full_error() from None
             raise
     finally:
