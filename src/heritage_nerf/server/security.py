@@ -6,8 +6,10 @@ One ASGI middleware, outermost, so that refusals of the token / size guard carry
   ``Cross-Origin-Resource-Policy: same-origin`` (no other site may embed an answer as a resource);
 - HTML pages: a Content-Security-Policy that allows only this origin's scripts (no inline script,
   no ``eval``), its images / blobs (the viewer's textures), WebSockets back to it, and framing by
-  ``frame_ancestors`` -- ``'self'`` for the app, but a page asked for with ``embed=1`` in its query
-  (the viewer embedded in an iframe, with oEmbed) takes ``embed_ancestors`` (default ``*``).
+  ``frame_ancestors`` -- ``'self'`` for the app (``/``) and the login page, which act on the
+  user's behalf; every other page (a published viewer page), and ``/`` asked for with ``embed=1``
+  in its query string (``/?embed=1#/...``: the hash never reaches the server), takes
+  ``embed_ancestors`` (default ``*``: the viewer is made to be embedded in other sites' iframes).
 
 There is no CORS middleware on purpose: a page of another origin can send simple requests but never
 read an answer (no ``Access-Control-Allow-Origin``), and a preflighted request (JSON, a token
@@ -18,6 +20,8 @@ from __future__ import annotations
 
 from urllib.parse import parse_qs
 
+APP_PAGES = {"/", "/login", "/index.html"}
+"""The pages that act on the user's behalf: framed only by this origin."""
 COMMON = [(b"x-content-type-options", b"nosniff"), (b"referrer-policy", b"no-referrer"),
           (b"cross-origin-resource-policy", b"same-origin")]
 
@@ -42,7 +46,8 @@ class SecurityHeaders:
         if scope["type"] != "http":
             return await self.app(scope, receive, send)
         query = parse_qs(scope.get("query_string", b"").decode("latin-1"))
-        policy = self.embed if query.get("embed") == ["1"] else self.page
+        own = scope["path"] in APP_PAGES and query.get("embed") != ["1"]
+        policy = self.page if own else self.embed
 
         async def send_with_headers(message):
             if message["type"] == "http.response.start":
