@@ -111,3 +111,25 @@ def test_a_full_disk_refuses_the_upload_keeps_nothing_and_recovers(tmp_path):
         assert _upload(c, pid, _jpeg(31)).status_code == 200  # the space came back: it works again
         with sqlite3.connect(disk / "data" / "heritage.db") as db:
             assert db.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
+
+
+def test_a_full_disk_over_real_http_answers_503_without_breaking_the_connection(tmp_path):
+    """Regression (found by the reliability bench): on ENOSPC the upload answered before reading
+    the rest of the body, so the client's connection was reset instead of showing the message."""
+    from server_helpers import Server
+
+    with small_disk(tmp_path / "disk", 16) as disk:
+        srv = Server(disk / "data", workers=0, extra=["--min-free-gb", "0"]).start()
+        try:
+            with srv.client() as c:
+                pid = c.post("/api/projects", json={"title": "full"}).json()["id"]
+                with open(disk / "filler", "wb") as f:  # the disk fills up (another program, say)
+                    f.write(bytes(max(0, shutil.disk_usage(disk).free - (2 << 20))))
+                big = [("files", (f"b{i}.jpg", _jpeg(40 + i, size=300) + bytes(256 << 10), "image/jpeg"))
+                       for i in range(12)]
+                r = c.post(f"/api/projects/{pid}/uploads", files=big)
+                assert r.status_code == 503 and "disk is full" in r.json()["detail"]
+                assert c.get("/api/health").status_code in (200, 503)  # the same connection still works
+                assert c.get(f"/api/projects/{pid}/uploads").json()["files"] == []
+        finally:
+            srv.stop()

@@ -118,19 +118,26 @@ async def upload(pid: str, request: Request):
                                    pf.cfg.limits.max_file_bytes, pf.cfg.limits.max_files)
         except UploadError as e:
             raise HTTPException(e.status, e.message) from None
+        full = False
         try:
             async for chunk in request.stream():
-                stream.write(chunk)  # past a refusal the rest of the body is only read, not kept
+                if full:
+                    continue  # the rest of the body is read and dropped: the client gets the 503, not a reset
+                try:
+                    stream.write(chunk)  # past a refusal the rest of the body is only read, not kept
+                except OSError as e:
+                    if not is_disk_full(e, pf.cfg.data_dir):
+                        raise
+                    full = True
+                    stream.close()
+            if full:
+                raise disk_full_error()
             received = stream.finish()
         except UploadError as e:
             raise HTTPException(e.status, e.message) from None
         except MultipartParseError:
             raise HTTPException(422, "the multipart body is malformed: send the files as multipart/form-data "
                                      "in the field 'files'") from None
-        except OSError as e:
-            if is_disk_full(e, pf.cfg.data_dir):
-                raise disk_full_error() from None
-            raise
         finally:
             stream.close()
         if not declared.isdigit():  # a chunked body: its size is known only now

@@ -105,6 +105,11 @@ class StreamedFiles:
         return self.files
 
     def close(self) -> None:
-        if self._out is not None:
-            self._out.close()
-            self._out = None
+        """Close the file being written (its buffered rest may not fit a full disk: the staging
+        folder, and the file with it, is removed by the caller)."""
+        out, self._out = self._out, None
+        if out is not None:
+            try:
+                out.close()
+            except OSError:
+                pass
