@@ -36,18 +36,26 @@ STATIC = Path(__file__).parent / "static"
 
 
 def reap(p: Platform, startup: bool = False) -> list[str]:
-    """Re-queue jobs whose lease went stale; at startup also re-send every queued job's message
-    (one may have been lost with a killed process; duplicates are skipped by the claim)."""
+    """Re-queue jobs whose lease went stale; at startup, and whenever the queue holds fewer
+    messages than there are queued jobs, also re-send every queued job's message (one may have
+    been lost with a killed process or a restarted Redis; duplicates are skipped by the claim)."""
     ids = []
     for job in p.store.requeue_stale(p.cfg.lease_seconds):
         log.warning("job %s: its worker stopped renewing the lease; re-queued", job["id"])
         p.queue.enqueue(job)
         ids.append(job["id"])
+    queued = [j for j in p.store.jobs(states=("queued",)) if j["id"] not in ids]
+    if not startup and queued:
+        # fewer messages than queued jobs: the queue lost some (Redis restarted without persistence,
+        # say) -- send every queued job's again; the claim skips the duplicates
+        pending = p.queue.pending()
+        if pending < len(queued):
+            log.warning("%d queued jobs but %d queue messages: sending them again", len(queued), pending)
+            startup = True
     if startup:
-        for job in p.store.jobs(states=("queued",)):
-            if job["id"] not in ids:
-                p.queue.enqueue(job)
-                ids.append(job["id"])
+        for job in queued:
+            p.queue.enqueue(job)
+            ids.append(job["id"])
     return ids
 
 

@@ -1,0 +1,38 @@
+"""Regression (found by the reliability bench): a job waiting in the Redis queue when Redis was
+restarted (no persistence) stayed ``queued`` for ever: its message was gone and only a server
+start re-sent messages. The reaper now re-sends them whenever the queue holds fewer messages than
+there are queued jobs."""
+
+from __future__ import annotations
+
+from heritage_nerf.server.app import reap
+from heritage_nerf.server.channel import make_channel
+from heritage_nerf.server.config import ServerConfig
+from heritage_nerf.server.deps import Platform
+from heritage_nerf.server.queue import JobQueue
+from heritage_nerf.server.storage import Store
+
+
+def _platform(tmp_path, queue: str = "") -> Platform:
+    cfg = ServerConfig(data_dir=tmp_path / "data", queue=queue)
+    return Platform(cfg, Store(cfg.data_dir, wal=not queue), JobQueue(cfg), make_channel(cfg))
+
+
+def _lost_messages_are_sent_again(p: Platform) -> None:
+    p.queue.flush()
+    pid = p.store.create_project({"title": "q"})["id"]
+    jobs = [p.store.create_job(pid, "train", {}, "main") for _ in range(2)]
+    for j in jobs:
+        p.queue.enqueue(j)
+    assert reap(p) == [] and p.queue.pending() == 2  # nothing lost: nothing sent twice
+    p.queue.flush()  # what a Redis restart without persistence does
+    assert sorted(reap(p)) == sorted(j["id"] for j in jobs)
+    assert p.queue.pending() == 2
+
+
+def test_redis_restart_losing_messages(tmp_path, redis_url):
+    _lost_messages_are_sent_again(_platform(tmp_path, redis_url))
+
+
+def test_sqlite_queue_losing_messages(tmp_path):
+    _lost_messages_are_sent_again(_platform(tmp_path))
