@@ -245,6 +245,30 @@ def table(res: dict, mode: str, seconds: float, load_avg: float) -> str:
     return "\n".join(md)
 
 
+def rerun(args) -> int:
+    """``--rerun``: the named scenarios again on the current code, merged into ``--json``'s run."""
+    res = json.loads(args.json.read_text())
+    rng = random.Random(args.seed + 1)
+    parts = {"disk": lambda root: faults.disk_full(root / "disk", rng),
+             "redis": lambda root: [faults.redis_restart(root / "redis", rng)]}
+    stamp = time.strftime("%H:%M UTC", time.gmtime())
+    with tempfile.TemporaryDirectory(prefix="hnerf-rel-") as tmp:
+        for name in args.rerun.split(","):
+            for t in parts[name](Path(tmp)):
+                old = [r for r in res["tried"] if r["what"] == t.what]
+                t.notes.append(f"run again at {stamp} after the fix of the defect it found"
+                               + (f" (first run: lost {old[0]['lost']}: {'; '.join(old[0]['notes'])[:200]})"
+                                  if old else ""))
+                res["tried"] = [r for r in res["tried"] if r["what"] != t.what] + [asdict(t)]
+                mark(f"{t.what}: {t.times} times, lost {t.lost} {t.notes[:2]}")
+    args.json.write_text(json.dumps(res, indent=1))
+    md = table(res, "full", res.get("seconds", 0.0), os.getloadavg()[0])
+    update_section("reliability", md, "Reliability: load held, faults survived, bad inputs tried")
+    print(md)
+    lost = sum(t["lost"] for t in res["tried"]) + sum(f["bad"] for f in res["fuzz"])
+    return 1 if lost else 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--short", action="store_true", help="the CI mode (about a minute)")
@@ -255,7 +279,11 @@ def main(argv=None) -> int:
     ap.add_argument("--load-seconds", type=float, default=120)
     ap.add_argument("--write", action="store_true", help="write results.md (always in the full mode)")
     ap.add_argument("--json", type=Path, default=None, help="also write the figures as JSON here")
+    ap.add_argument("--rerun", default="", help="disk,redis: run only these fault scenarios again (after a fix) "
+                                                "and replace their rows in --json's figures, then write the table")
     args = ap.parse_args(argv)
+    if args.rerun:
+        return rerun(args)
     t0 = time.monotonic()
     with tempfile.TemporaryDirectory(prefix="hnerf-rel-") as tmp:
         root = Path(tmp)
