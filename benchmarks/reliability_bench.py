@@ -254,6 +254,16 @@ def rerun(args) -> int:
     stamp = time.strftime("%H:%M UTC", time.gmtime())
     with tempfile.TemporaryDirectory(prefix="hnerf-rel-") as tmp:
         for name in args.rerun.split(","):
+            if name == "load":
+                from reliability.load import run_load
+
+                res["load"] = asdict(run_load(Path(tmp) / "load", users=args.users, photos=args.photos,
+                                              seconds=args.load_seconds))
+                res["load"]["notes"].append(f"run at {stamp}, after the rest of the run (its first try broke in "
+                                            "the bench's own setup)")
+                res.pop("load_error", None)
+                mark(f"load: {json.dumps(res['load'])[:300]}")
+                continue
             for t in parts[name](Path(tmp)):
                 old = [r for r in res["tried"] if r["what"] == t.what]
                 t.notes.append(f"run again at {stamp} after the fix of the defect it found"
@@ -279,8 +289,8 @@ def main(argv=None) -> int:
     ap.add_argument("--load-seconds", type=float, default=120)
     ap.add_argument("--write", action="store_true", help="write results.md (always in the full mode)")
     ap.add_argument("--json", type=Path, default=None, help="also write the figures as JSON here")
-    ap.add_argument("--rerun", default="", help="disk,redis: run only these fault scenarios again (after a fix) "
-                                                "and replace their rows in --json's figures, then write the table")
+    ap.add_argument("--rerun", default="", help="load,disk,redis: run only these parts again (after a fix) and "
+                                                "replace their figures in --json's run, then write the table")
     args = ap.parse_args(argv)
     if args.rerun:
         return rerun(args)

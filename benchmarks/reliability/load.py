@@ -16,7 +16,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from reliability.faults import lego_project
+from reliability.faults import scene_project
 from reliability.harness import Platform
 
 HERE = Path(__file__).resolve().parent
@@ -55,7 +55,7 @@ def run_load(root: Path, users: int = 20, photos: int = 40, seconds: float = 90,
     pf = Platform(root / "data", workers=2, extra=["--uploads-per-minute", "0", "--min-free-gb", "0"]).start()
     try:
         with pf.client() as c:
-            pid = lego_project(c, "load training")
+            pid = scene_project(c, "load training")
             body = {"kind": "train", "preset": "tiny", "steps": 10_000_000, "minutes": 600, "downscale": 2}
             jids = [c.post(f"/api/projects/{pid}/jobs", json=body).json()["id"] for _ in range(2)]
             deadline = time.monotonic() + 180
