@@ -36,3 +36,21 @@ def test_redis_restart_losing_messages(tmp_path, redis_url):
 
 def test_sqlite_queue_losing_messages(tmp_path):
     _lost_messages_are_sent_again(_platform(tmp_path))
+
+
+def test_a_job_survives_its_live_channel_going_down(tmp_path):
+    """Regression (the same bench run): with Redis down, publishing a live event raised inside the
+    training's event sink and the job failed, then its final state could not be published either
+    and it was left running. Events are best effort now; the job's state is in the database."""
+    from server_helpers import free_port
+
+    from heritage_nerf.server.jobs import JobContext, JobRunner
+
+    cfg = ServerConfig(data_dir=tmp_path / "data", queue=f"redis://127.0.0.1:{free_port()}/0")  # nobody there
+    store = Store(cfg.data_dir, wal=False)
+    runner = JobRunner(cfg, store, make_channel(cfg))
+    pid = store.create_project({"title": "c"})["id"]
+    job = store.create_job(pid, "train", {}, "main")
+    ctx = JobContext(runner, job, "lease")
+    ctx.publish({"type": "progress", "step": 1})  # raised redis.ConnectionError before
+    ctx.publish({"type": "state", "state": "done", "error": None})

@@ -87,8 +87,13 @@ class JobContext:
 
     # -------------------------------------------------- reporting
     def publish(self, event: dict, frame: bytes | None = None) -> None:
+        """Send a live event. Best effort: the channel down (Redis restarting) loses the event, not
+        the job -- its state and progress are in the database."""
         if not self.lost.is_set():
-            self.channel.publish(self.job["id"], event, frame)
+            try:
+                self.channel.publish(self.job["id"], event, frame)
+            except Exception as e:  # noqa: BLE001
+                log.warning("job %s: live event %s not sent (%s)", self.job["id"], event.get("type"), e)
 
     def begin_stage(self, name: str, phases: dict[str, float] | None = None) -> None:
         """Stage ``name`` starts: its clock runs from now, with the plan's estimate of it and the

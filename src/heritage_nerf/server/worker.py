@@ -70,8 +70,12 @@ def run_worker(cfg: ServerConfig, device: str = "auto", parent_pid: int | None =
     log.info("worker %s on %s queue, device %s", runner.worker_id, cfg.queue_kind, device)
     try:
         while not runner.shutdown.is_set():
-            if not queue.work_one(queues) and cfg.queue_kind != "redis":
-                time.sleep(0.25)  # the SQLite queue does not block; Redis reads block 0.5 s
+            try:
+                if not queue.work_one(queues) and cfg.queue_kind != "redis":
+                    time.sleep(0.25)  # the SQLite queue does not block; Redis reads block 0.5 s
+            except Exception:  # noqa: BLE001  (the queue unreachable -- Redis restarting: wait, try again)
+                log.exception("the queue cannot be read: trying again in 1 s")
+                runner.shutdown.wait(1.0)
     except KeyboardInterrupt:
         pass
     finally:
