@@ -284,7 +284,10 @@ def run_train(ctx) -> dict:
     if resuming:
         try:
             summary = train(scene, run, resume=True, **kw)
-        except RunError:  # a run dir without a checkpoint: the crash came before the first save
+        except RunError as e:  # no checkpoint (the crash came before the first save) or a damaged one
+            if "damaged" in str(e):
+                ctx.publish({"type": "warning", "message": user_message(e, ctx.data_dir) + " -- training again "
+                             "from the start"})
             shutil.rmtree(run)
     if summary is None:
         summary = train(scene, run, preset=settings["preset"], minutes=settings["minutes"], steps=p.get("steps"),

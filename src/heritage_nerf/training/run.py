@@ -7,6 +7,7 @@ A run directory holds ``config.json`` (what was trained on, with which configura
 from __future__ import annotations
 
 import json
+import pickle
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -158,7 +159,11 @@ def train(data: str | Path, out: str | Path, *, preset: str = "fast", minutes: f
             holdout = None
     trainer = Trainer(scene, cfg, dev, sinks, save, holdout=holdout)
     if resume:
-        state, _ = checkpoint.load(out / "checkpoint", map_location=dev)
+        try:
+            state, _ = checkpoint.load(out / "checkpoint", map_location=dev)
+        except (OSError, RuntimeError, EOFError, ValueError, pickle.UnpicklingError) as e:  # damaged / cut short
+            raise RunError(f"the checkpoint of {out} is damaged ({type(e).__name__}: {str(e)[:80]}): delete "
+                           "its checkpoint folder to train again from the start") from None
         trainer.load_state_dict(state)
     if on_trainer is not None:
         on_trainer(trainer)
