@@ -28,6 +28,11 @@ def test_the_app_runs_under_its_csp(browser, app_server):
         page.wait_for_selector("#root *", timeout=30_000)
         page.wait_for_timeout(500)
         assert page.evaluate("window.__csp") == [], page.evaluate("window.__csp")
+        with app_server.client() as c:  # the viewer page too (its WebGL set-up; no asset yet: its message)
+            pid = c.post("/api/projects", json={"title": "csp"}).json()["id"]
+        page.goto(f"{app_server.url}/#/projects/{pid}/viewer")
+        page.wait_for_timeout(1500)
+        assert page.evaluate("window.__csp") == [], page.evaluate("window.__csp")
         assert not [c for c in console if "Content Security Policy" in c], console
         assert not errors, errors
     finally:
