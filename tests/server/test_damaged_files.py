@@ -11,6 +11,7 @@ from server_helpers import LEGO
 from heritage_nerf.training import RunError, train
 
 
+@pytest.mark.slow  # a real (tiny) training run: ~10 s
 def test_resuming_from_a_cut_checkpoint_is_a_clear_run_error(tmp_path):
     run = tmp_path / "run"
     train(LEGO, run, preset="tiny", steps=4, downscale=8)

@@ -113,9 +113,12 @@ def test_a_full_disk_refuses_the_upload_keeps_nothing_and_recovers(tmp_path):
             assert db.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
 
 
+@pytest.mark.slow  # a real hnerf serve (~15 s); the in-process full-disk test above runs by default
 def test_a_full_disk_over_real_http_answers_503_without_breaking_the_connection(tmp_path):
     """Regression (found by the reliability bench): on ENOSPC the upload answered before reading
-    the rest of the body, so the client's connection was reset instead of showing the message."""
+    the rest of the body, so the client's connection could be reset instead of showing the
+    message (the bench saw the reset; this test did not reproduce it before the fix, it checks the
+    whole path over real HTTP)."""
     from server_helpers import Server
 
     with small_disk(tmp_path / "disk", 16) as disk:

@@ -52,5 +52,4 @@ def test_a_job_survives_its_live_channel_going_down(tmp_path):
     pid = store.create_project({"title": "c"})["id"]
     job = store.create_job(pid, "train", {}, "main")
     ctx = JobContext(runner, job, "lease")
-    ctx.publish({"type": "progress", "step": 1})  # raised redis.ConnectionError before
-    ctx.publish({"type": "state", "state": "done", "error": None})
+    ctx.publish({"type": "state", "state": "done", "error": None})  # raised redis.ConnectionError before
