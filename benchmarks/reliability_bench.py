@@ -249,8 +249,15 @@ def rerun(args) -> int:
     """``--rerun``: the named scenarios again on the current code, merged into ``--json``'s run."""
     res = json.loads(args.json.read_text())
     rng = random.Random(args.seed + 1)
+    def corrupt(root: Path) -> list[faults.Tried]:
+        pf = Platform(root / "cdata", workers=1, token=TOKEN, extra=["--min-free-gb", "0"]).start()
+        try:
+            return faults.corrupt_files(pf, rng)
+        finally:
+            pf.stop()
+
     parts = {"disk": lambda root: faults.disk_full(root / "disk", rng),
-             "redis": lambda root: [faults.redis_restart(root / "redis", rng)]}
+             "redis": lambda root: [faults.redis_restart(root / "redis", rng)], "corrupt": corrupt}
     stamp = time.strftime("%H:%M UTC", time.gmtime())
     with tempfile.TemporaryDirectory(prefix="hnerf-rel-") as tmp:
         for name in args.rerun.split(","):
@@ -289,7 +296,7 @@ def main(argv=None) -> int:
     ap.add_argument("--load-seconds", type=float, default=120)
     ap.add_argument("--write", action="store_true", help="write results.md (always in the full mode)")
     ap.add_argument("--json", type=Path, default=None, help="also write the figures as JSON here")
-    ap.add_argument("--rerun", default="", help="load,disk,redis: run only these parts again (after a fix) and "
+    ap.add_argument("--rerun", default="", help="load,disk,redis,corrupt: run only these parts again (after a fix) and "
                                                 "replace their figures in --json's run, then write the table")
     args = ap.parse_args(argv)
     if args.rerun:
