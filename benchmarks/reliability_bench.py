@@ -259,8 +259,17 @@ def rerun(args) -> int:
     parts = {"disk": lambda root: faults.disk_full(root / "disk", rng),
              "redis": lambda root: [faults.redis_restart(root / "redis", rng)], "corrupt": corrupt}
     stamp = time.strftime("%H:%M UTC", time.gmtime())
+    if args.merge:
+        other = json.loads(args.merge.read_text())
+        names = {t["what"] for t in other.get("rerun", [])}
+        res["tried"] = [r for r in res["tried"] if r["what"] not in names] + other.get("rerun", [])
+        if "load" in other and args.rerun == "load":
+            res["load"] = other["load"]
+            res.pop("load_error", None)
+        args.rerun = ""
+    res.setdefault("rerun", [])
     with tempfile.TemporaryDirectory(prefix="hnerf-rel-") as tmp:
-        for name in args.rerun.split(","):
+        for name in filter(None, args.rerun.split(",")):
             if name == "load":
                 from reliability.load import run_load
 
@@ -277,6 +286,7 @@ def rerun(args) -> int:
                                + (f" (first run: lost {old[0]['lost']}: {'; '.join(old[0]['notes'])[:200]})"
                                   if old else ""))
                 res["tried"] = [r for r in res["tried"] if r["what"] != t.what] + [asdict(t)]
+                res["rerun"] = [r for r in res["rerun"] if r["what"] != t.what] + [asdict(t)]
                 mark(f"{t.what}: {t.times} times, lost {t.lost} {t.notes[:2]}")
     args.json.write_text(json.dumps(res, indent=1))
     md = table(res, "full", res.get("seconds", 0.0), os.getloadavg()[0])
@@ -296,6 +306,8 @@ def main(argv=None) -> int:
     ap.add_argument("--load-seconds", type=float, default=120)
     ap.add_argument("--write", action="store_true", help="write results.md (always in the full mode)")
     ap.add_argument("--json", type=Path, default=None, help="also write the figures as JSON here")
+    ap.add_argument("--merge", type=Path, default=None, help="with --rerun: take the rows (and the load) of "
+                                                             "another --rerun's JSON instead of running them")
     ap.add_argument("--rerun", default="", help="load,disk,redis,corrupt: run only these parts again (after a fix) and "
                                                 "replace their figures in --json's run, then write the table")
     args = ap.parse_args(argv)
