@@ -45,7 +45,8 @@ def schemathesis_run(url: str, token: str | None, seed: int, max_examples: int, 
            "--request-timeout", "30", "--generation-deterministic"]
     if token:
         cmd += ["-H", f"Authorization: Bearer {token}"]
-    r = subprocess.run(cmd, capture_output=True, text=True, timeout=max_time + 120)
+    # its own cache (.schemathesis/) goes beside the report, not into the working tree
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=max_time + 120, cwd=out)
     report.with_suffix(".log").write_text(r.stdout + r.stderr)
     try:
         d = json.loads(report.read_text())
