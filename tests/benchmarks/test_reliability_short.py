@@ -28,7 +28,9 @@ def test_short_mode_survives_its_faults_and_loses_nothing(tmp_path):
     res = json.loads(out.read_text())
     tried = {t["what"]: t for t in res["tried"]}
     kills = sum(t["times"] for w, t in tried.items() if w.startswith("kill -9"))
-    assert kills == 3, tried
+    notes = [n for t in tried.values() for n in t["notes"]]
+    # on a fast machine the tiny training may end before the second kill: the bench says so
+    assert kills == 3 or (kills == 2 and any("over before a kill" in n for n in notes)), tried
     assert all(t["lost"] == 0 for t in tried.values()) and res["lost"] == 0
     worker = next(t for w, t in tried.items() if w.startswith("kill -9 worker"))
     assert worker["jobs"] == worker["done"] == 1  # the killed job resumed and finished
