@@ -53,3 +53,17 @@ def test_a_job_survives_its_live_channel_going_down(tmp_path):
     job = store.create_job(pid, "train", {}, "main")
     ctx = JobContext(runner, job, "lease")
     ctx.publish({"type": "state", "state": "done", "error": None})  # raised redis.ConnectionError before
+
+
+def test_preview_requests_with_the_channel_down_are_none(tmp_path):
+    """The same Redis restart: the training's poll for preview requests raised and failed the job."""
+    from server_helpers import free_port
+
+    from heritage_nerf.server.jobs import JobContext, JobRunner
+    from heritage_nerf.server.stages import _preview_request
+
+    cfg = ServerConfig(data_dir=tmp_path / "data", queue=f"redis://127.0.0.1:{free_port()}/0")
+    store = Store(cfg.data_dir, wal=False)
+    pid = store.create_project({"title": "p"})["id"]
+    ctx = JobContext(JobRunner(cfg, store, make_channel(cfg)), store.create_job(pid, "train", {}, "main"), "l")
+    assert _preview_request(ctx) is None

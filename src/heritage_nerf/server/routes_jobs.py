@@ -66,7 +66,10 @@ def public_job(pf, job: dict) -> dict:
             arts[a["name"]] = f"/api/artifacts/{a['id']}"
         elif a["name"] == "asset":
             arts["asset"] = f"/api/projects/{job['project_id']}/asset/manifest.json"
-    frames = pf.channel.history(job["id"], 50)
+    try:
+        frames = pf.channel.history(job["id"], 50)
+    except Exception:  # noqa: BLE001  (the live channel down -- Redis restarting: the job's state is in the DB)
+        frames = []
     last = next((e for e in reversed(frames) if e.get("type") == "preview"), None)
     return {"id": job["id"], "project_id": job["project_id"], "kind": job["kind"], "state": job["state"],
             "progress": job["progress"], "error": job["error"], "artifacts": arts, "artifact_ids": ids,

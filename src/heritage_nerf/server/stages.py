@@ -38,6 +38,15 @@ PHASES = {"bake": BAKE_PHASES, "evaluate": {"views": 1.0}, "render": {"frames": 
 """Phases of the stages whose weights do not depend on the plan (the capture's do: see the plan)."""
 
 
+def _preview_request(ctx) -> dict | None:
+    """The next preview request of the job, None when there is none -- or when the live channel is
+    down (Redis restarting): previews are best effort, the training goes on."""
+    try:
+        return ctx.channel.take_preview_request(ctx.job["id"])
+    except Exception:  # noqa: BLE001
+        return None
+
+
 def user_message(e: Exception, data_dir: Path | None = None) -> str:
     """A library error as the one line (plus advice) a user reads, without server paths."""
     if getattr(e, "errno", None) in (errno.ENOSPC, errno.EDQUOT) or "database or disk is full" in str(e):
@@ -244,7 +253,7 @@ def run_train(ctx) -> dict:
     settings = (ctx.result.get("plan") or {}).get("training")
     if settings is None or not resuming:
         settings = replan_training(ctx, scene)
-    live = LivePreview(lambda: ctx.channel.take_preview_request(ctx.job["id"]), ctx.publish, scene=scene,
+    live = LivePreview(lambda: _preview_request(ctx), ctx.publish, scene=scene,
                        downscale=settings["downscale"])
     state = {"stop_sent": False, "published": 0.0, "stage": ""}
     stage_names = {0: "carving", 1: "continuous opacity", 2: "continuous + binary", 3: "binary, fine-tuning"}
