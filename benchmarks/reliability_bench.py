@@ -241,6 +241,9 @@ def table(res: dict, mode: str, seconds: float, load_avg: float) -> str:
                "| endpoint | requests | errors | p50 ms | p99 ms |", "|---|---|---|---|---|"]
         for e in ld["endpoints"]:
             md.append(f"| {e['name']} | {e['n']} | {e['fail']} | {e['p50']:.0f} | {e['p99']:.0f} |")
+        reads = [e["p99"] for e in ld["endpoints"] if e["name"].startswith("GET")]
+        if reads:
+            md += ["", f"Worst p99 of the reads (GET): **{max(reads):.0f} ms** (target < 500 ms)."]
         md += [f"- {n}" for n in ld["notes"]]
     return "\n".join(md)
 
