@@ -11,7 +11,6 @@ import logging
 import shutil
 import threading
 from contextlib import asynccontextmanager
-from dataclasses import dataclass
 from pathlib import Path
 
 from fastapi import FastAPI, Form, HTTPException, Request
@@ -19,40 +18,44 @@ from fastapi.responses import FileResponse, HTMLResponse, RedirectResponse
 from fastapi.staticfiles import StaticFiles
 
 from heritage_nerf import __version__
+from heritage_nerf.server import routes_jobs, routes_projects, routes_results
 from heritage_nerf.server.auth import COOKIE, LOGIN_PAGE, Guard
 from heritage_nerf.server.channel import make_channel
 from heritage_nerf.server.config import ServerConfig
+from heritage_nerf.server.deps import Platform, platform_of
+from heritage_nerf.server.openapi_links import add_links
 from heritage_nerf.server.queue import JobQueue
+from heritage_nerf.server.security import SecurityHeaders
 from heritage_nerf.server.storage import Store
+
+__all__ = ["Platform", "create_app", "platform_of", "reap"]
 
 log = logging.getLogger("heritage_nerf.server")
 STATIC = Path(__file__).parent / "static"
 """The built web app (web/app: cd web/app && npm ci && npm run build)."""
 
 
-@dataclass
-class Platform:
-    """What every route needs (``request.app.state.platform``)."""
-
-    cfg: ServerConfig
-    store: Store
-    queue: JobQueue
-    channel: object
-
-
 def reap(p: Platform, startup: bool = False) -> list[str]:
-    """Re-queue jobs whose lease went stale; at startup also re-send every queued job's message
-    (one may have been lost with a killed process; duplicates are skipped by the claim)."""
+    """Re-queue jobs whose lease went stale; at startup, and whenever the queue holds fewer
+    messages than there are queued jobs, also re-send every queued job's message (one may have
+    been lost with a killed process or a restarted Redis; duplicates are skipped by the claim)."""
     ids = []
     for job in p.store.requeue_stale(p.cfg.lease_seconds):
         log.warning("job %s: its worker stopped renewing the lease; re-queued", job["id"])
         p.queue.enqueue(job)
         ids.append(job["id"])
+    queued = [j for j in p.store.jobs(states=("queued",)) if j["id"] not in ids]
+    if not startup and queued:
+        # fewer messages than queued jobs: the queue lost some (Redis restarted without persistence,
+        # say) -- send every queued job's again; the claim skips the duplicates
+        pending = p.queue.pending()
+        if pending < len(queued):
+            log.warning("%d queued jobs but %d queue messages: sending them again", len(queued), pending)
+            startup = True
     if startup:
-        for job in p.store.jobs(states=("queued",)):
-            if job["id"] not in ids:
-                p.queue.enqueue(job)
-                ids.append(job["id"])
+        for job in queued:
+            p.queue.enqueue(job)
+            ids.append(job["id"])
     return ids
 
 
@@ -66,8 +69,6 @@ def _reaper(p: Platform, stop: threading.Event) -> None:
 
 def create_app(cfg: ServerConfig) -> FastAPI:
     """The platform's HTTP app for ``cfg`` (creates the data dir and database if needed)."""
-    from heritage_nerf.server import routes_jobs, routes_projects, routes_results
-
     cfg.check()
     store = Store(cfg.data_dir, wal=cfg.queue_kind != "redis")
     queue = JobQueue(cfg)
@@ -97,12 +98,24 @@ def create_app(cfg: ServerConfig) -> FastAPI:
     from heritage_nerf.server.routes_publish import router as publish_router  # issue 22: publishing
     app.include_router(publish_router)
     add_error_handlers(app, cfg)
+    add_links(app)
 
     @app.get("/api/health", tags=["platform"])
     def health():
-        """Liveness, version, queue kind and the number of live workers."""
-        return {"ok": True, "version": __version__, "queue": cfg.queue_kind,
-                "workers": len(store.live_workers(cfg.lease_seconds))}
+        """Liveness, version, queue kind and the number of live workers; a 503 saying why when the
+        database cannot be read (a full disk, say): the server still answers."""
+        try:
+            workers = len(store.live_workers(cfg.lease_seconds))
+        except Exception as e:  # noqa: BLE001  (health must answer whatever broke)
+            from fastapi.responses import JSONResponse
+
+            from heritage_nerf.server.quotas import is_disk_full
+
+            why = ("the server's disk is full: free space on it" if is_disk_full(e, cfg.data_dir)
+                   else "the database cannot be read: see the server's log")
+            log.error("health: %s", e)
+            return JSONResponse({"ok": False, "version": __version__, "detail": why}, status_code=503)
+        return {"ok": True, "version": __version__, "queue": cfg.queue_kind, "workers": workers}
 
     @app.get("/login", response_class=HTMLResponse, include_in_schema=False)
     def login_page():
@@ -129,7 +142,9 @@ def create_app(cfg: ServerConfig) -> FastAPI:
             return FileResponse(STATIC / "index.html", headers={"Cache-Control": "no-cache"})
         return {"heritage-nerf": __version__, "api": "/docs"}
 
-    app.add_middleware(Guard, token=cfg.token, max_request_bytes=cfg.limits.max_request_bytes)
+    app.add_middleware(Guard, token=cfg.token, max_request_bytes=cfg.limits.max_request_bytes,
+                       max_json_bytes=cfg.limits.max_json_bytes)
+    app.add_middleware(SecurityHeaders, embed_ancestors=cfg.embed_ancestors)  # outermost: on refusals too
     return app
 
 
@@ -160,6 +175,14 @@ def add_error_handlers(app: FastAPI, cfg: ServerConfig) -> None:
         return JSONResponse({"detail": scrub_paths("; ".join(parts) or "invalid request", [cfg.data_dir])},
                             status_code=422)
 
+    @app.exception_handler(Exception)
+    async def failed(request, exc):
+        """A defect or a full disk: a sentence, never the traceback (that goes to the server's log)."""
+        from heritage_nerf.server.quotas import disk_full_error, is_disk_full
 
-def platform_of(request) -> Platform:
-    return request.app.state.platform
+        if is_disk_full(exc, cfg.data_dir):
+            e = disk_full_error()
+            return JSONResponse({"detail": e.detail}, status_code=e.status_code, headers=e.headers)
+        log.error("request %s %s failed", request.method, request.url.path, exc_info=exc)
+        return JSONResponse({"detail": "the server failed on this request (it is in the server's log): "
+                                       "try again, and report it if it happens again"}, status_code=500)

@@ -30,26 +30,17 @@ from heritage_nerf.server import stages
 from heritage_nerf.server.channel import job_dir
 from heritage_nerf.server.progress import StageClock, finite, job_progress
 from heritage_nerf.server.scrub import scrub_paths
+from heritage_nerf.server.stage_base import JobFailed, JobStopped
 from heritage_nerf.server.storage import Store, new_id
 
 log = logging.getLogger("heritage_nerf.server")
+
+__all__ = ["JobContext", "JobFailed", "JobRunner", "JobStopped"]
 
 PIPELINE = ("process", "train", "bake", "evaluate", "render")
 KINDS = ("pipeline", "process", "train", "bake", "render")
 PROGRESS_SECONDS = 0.5
 """Least time between two progress writes to the database (and ``job_progress`` events)."""
-
-
-class JobStopped(Exception):
-    """Raised inside a job to stop it (``reason``: cancel, lost, shutdown)."""
-
-    def __init__(self, reason: str):
-        super().__init__(reason)
-        self.reason = reason
-
-
-class JobFailed(Exception):
-    """A job that cannot run as asked; the message is shown to the user as the job's error."""
 
 
 class JobContext:
@@ -96,8 +87,13 @@ class JobContext:
 
     # -------------------------------------------------- reporting
     def publish(self, event: dict, frame: bytes | None = None) -> None:
+        """Send a live event. Best effort: the channel down (Redis restarting) loses the event, not
+        the job -- its state and progress are in the database."""
         if not self.lost.is_set():
-            self.channel.publish(self.job["id"], event, frame)
+            try:
+                self.channel.publish(self.job["id"], event, frame)
+            except Exception as e:  # noqa: BLE001
+                log.warning("job %s: live event %s not sent (%s)", self.job["id"], event.get("type"), e)
 
     def begin_stage(self, name: str, phases: dict[str, float] | None = None) -> None:
         """Stage ``name`` starts: its clock runs from now, with the plan's estimate of it and the

@@ -10,10 +10,9 @@ from fastapi import APIRouter, HTTPException, Request, WebSocket, WebSocketDisco
 from fastapi.responses import FileResponse
 from pydantic import BaseModel, Field
 
-from heritage_nerf.server.app import platform_of
+from heritage_nerf.server.deps import job_or_404, platform_of, project_or_404
 from heritage_nerf.server.preview import PreviewError, parse_request
 from heritage_nerf.server.queue import queue_for
-from heritage_nerf.server.routes_projects import project_or_404
 
 router = APIRouter(prefix="/api")
 
@@ -59,27 +58,25 @@ class JobCreate(BaseModel):
 
 
 def public_job(pf, job: dict) -> dict:
-    arts = {}
+    arts, ids = {}, {}
     for a in pf.store.artifacts(job=job["id"]):
+        if a["name"] in DOWNLOADS:
+            ids[a["name"]] = a["id"]
         if a["name"] in DOWNLOADS:
             arts[a["name"]] = f"/api/artifacts/{a['id']}"
         elif a["name"] == "asset":
             arts["asset"] = f"/api/projects/{job['project_id']}/asset/manifest.json"
-    frames = pf.channel.history(job["id"], 50)
+    try:
+        frames = pf.channel.history(job["id"], 50)
+    except Exception:  # noqa: BLE001  (the live channel down -- Redis restarting: the job's state is in the DB)
+        frames = []
     last = next((e for e in reversed(frames) if e.get("type") == "preview"), None)
     return {"id": job["id"], "project_id": job["project_id"], "kind": job["kind"], "state": job["state"],
-            "progress": job["progress"], "error": job["error"], "artifacts": arts,
+            "progress": job["progress"], "error": job["error"], "artifacts": arts, "artifact_ids": ids,
             "params": {k: v for k, v in job["params"].items() if k != "inputs"},
             "result": job["result"], "attempts": job["attempts"], "created": job["created"],
             "started": job["started"], "finished": job["finished"],
             "last_preview": None if last is None else {k: last.get(k) for k in ("step", "width", "height")}}
-
-
-def job_or_404(request: Request, jid: str) -> dict:
-    job = platform_of(request).store.job(jid)
-    if job is None:
-        raise HTTPException(404, f"no job {jid!r}: list a project's jobs with GET /api/projects/{{id}}/jobs")
-    return job
 
 
 def _inputs(pf, pid: str, kind: str, body: JobCreate) -> dict:
@@ -131,6 +128,7 @@ def create_job(pid: str, body: JobCreate, request: Request):
             raise HTTPException(422, f"camera_path: {e} (save one from the viewer)") from None
     params = body.model_dump(exclude_none=True)
     params["inputs"] = _inputs(pf, pid, body.kind, body)
+    pf.guards.check_queue(pf.store)
     job = pf.store.create_job(pid, body.kind, params, queue_for(params))
     pf.queue.enqueue(job)
     return public_job(pf, job)

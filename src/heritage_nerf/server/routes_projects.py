@@ -15,8 +15,9 @@ from fastapi.responses import FileResponse, Response
 from pydantic import BaseModel, Field
 from python_multipart.exceptions import MultipartParseError
 
-from heritage_nerf.server.app import platform_of
 from heritage_nerf.server.channel import job_dir
+from heritage_nerf.server.deps import client_of, platform_of, project_or_404
+from heritage_nerf.server.quotas import disk_full_error, is_disk_full
 from heritage_nerf.server.upload_stream import StreamedFiles
 from heritage_nerf.server.uploads import Staging, UploadError
 
@@ -43,14 +44,6 @@ class Annotation(BaseModel):
     text: str = Field("", max_length=20000)
     anchor: list[float] = Field(..., min_length=3, max_length=3)
     camera: dict | None = Field(None, description="optional viewpoint: {c2w: [16], fovY: deg}")
-
-
-def project_or_404(request: Request, pid: str) -> dict:
-    p = platform_of(request).store.project(pid)
-    if p is None:
-        raise HTTPException(404, f"no project {pid!r}: create one with POST /api/projects (list them with "
-                                 "GET /api/projects)")
-    return p
 
 
 def public_project(p: dict) -> dict:
@@ -115,6 +108,9 @@ async def upload(pid: str, request: Request):
     limit while streaming; all are checked before any is kept; on any refusal nothing is stored."""
     project_or_404(request, pid)
     pf = platform_of(request)
+    pf.guards.check_rate(client_of(request))
+    declared = request.headers.get("content-length", "")
+    pf.guards.check_upload(pf.store, pid, int(declared) if declared.isdigit() else 0)
     staging = Staging(pf.cfg.data_dir / "projects" / pid / "uploads", pf.cfg.limits)
     try:
         try:
@@ -122,9 +118,20 @@ async def upload(pid: str, request: Request):
                                    pf.cfg.limits.max_file_bytes, pf.cfg.limits.max_files)
         except UploadError as e:
             raise HTTPException(e.status, e.message) from None
+        full = False
         try:
             async for chunk in request.stream():
-                stream.write(chunk)  # past a refusal the rest of the body is only read, not kept
+                if full:
+                    continue  # the rest of the body is read and dropped: the client gets the 503, not a reset
+                try:
+                    stream.write(chunk)  # past a refusal the rest of the body is only read, not kept
+                except OSError as e:
+                    if not is_disk_full(e, pf.cfg.data_dir):
+                        raise
+                    full = True
+                    stream.close()
+            if full:
+                raise disk_full_error()
             received = stream.finish()
         except UploadError as e:
             raise HTTPException(e.status, e.message) from None
@@ -133,6 +140,8 @@ async def upload(pid: str, request: Request):
                                      "in the field 'files'") from None
         finally:
             stream.close()
+        if not declared.isdigit():  # a chunked body: its size is known only now
+            pf.guards.check_upload(pf.store, pid, sum(n for _, _, n in received))
 
         def work():
             for path, label, n in received:
@@ -143,6 +152,10 @@ async def upload(pid: str, request: Request):
             rows = await asyncio.to_thread(work)  # decoding photos and videos blocks: off the event loop
         except UploadError as e:
             raise HTTPException(e.status, e.message) from None
+        except Exception as e:  # noqa: BLE001  (only a full disk is answered here; the rest is re-raised)
+            if is_disk_full(e, pf.cfg.data_dir):
+                raise disk_full_error() from None
+            raise
     finally:
         staging.cleanup()
     return {"files": [public_upload(u) for u in rows]}

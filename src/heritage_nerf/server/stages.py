@@ -14,6 +14,7 @@ scene is known.
 
 from __future__ import annotations
 
+import errno
 import json
 import math
 import shutil
@@ -25,8 +26,11 @@ import numpy as np
 from heritage_nerf.server import plan as planning
 from heritage_nerf.server.evaluate import run_evaluate  # noqa: F401  (a stage: ``run_evaluate``)
 from heritage_nerf.server.scrub import scrub_paths
+from heritage_nerf.server.stage_base import SCENE_REPORT, JobFailed, JobStopped, scene_labels
+from heritage_nerf.server.stage_base import data_rel as _rel
+from heritage_nerf.server.stage_base import stage_input as _input
 
-SCENE_REPORT = "capture_report.json"
+__all__ = ["SCENE_REPORT", "scene_labels", "run_evaluate"]
 VIEWS_FILE = "views.json"
 BAKE_PHASES = {"visibility": 0.75, "textures": 0.2, "write": 0.05}
 """The bake's phases and their shares of its time (the bake reports the first two)."""
@@ -34,26 +38,24 @@ PHASES = {"bake": BAKE_PHASES, "evaluate": {"views": 1.0}, "render": {"frames": 
 """Phases of the stages whose weights do not depend on the plan (the capture's do: see the plan)."""
 
 
+def _preview_request(ctx) -> dict | None:
+    """The next preview request of the job, None when there is none -- or when the live channel is
+    down (Redis restarting): previews are best effort, the training goes on."""
+    try:
+        return ctx.channel.take_preview_request(ctx.job["id"])
+    except Exception:  # noqa: BLE001
+        return None
+
+
 def user_message(e: Exception, data_dir: Path | None = None) -> str:
     """A library error as the one line (plus advice) a user reads, without server paths."""
+    if getattr(e, "errno", None) in (errno.ENOSPC, errno.EDQUOT) or "database or disk is full" in str(e):
+        return ("the server's disk is full: free space (delete old projects or jobs), then resume this job "
+                "(it continues from its last checkpoint)")
     text = str(e).strip() or type(e).__name__
     known = ("CaptureError", "SceneError", "RunError", "BakeError", "AssetError", "VideoError", "CameraPathError")
     text = text if type(e).__name__ in known else f"{type(e).__name__}: {text}"
     return scrub_paths(text, [data_dir] if data_dir else [])
-
-
-def _input(ctx, stage: str, key: str) -> Path:
-    done = ctx.result["stages"].get(stage)
-    rel = done.get(key) if done else ctx.params.get("inputs", {}).get(key)
-    if not rel:
-        from heritage_nerf.server.jobs import JobFailed
-
-        raise JobFailed(f"this job has no {key} to work on: run a {stage} job first")
-    return ctx.path(rel)
-
-
-def _rel(ctx, p: Path) -> str:
-    return str(p.relative_to(ctx.data_dir))
 
 
 def _machine(ctx):
@@ -155,13 +157,6 @@ def replan_training(ctx, scene: Path) -> dict:
     return settings
 
 
-def scene_labels(store, pid: str) -> dict[str, str]:
-    """``{scene image name: the photo's name as uploaded}`` of the project's latest scene."""
-    art = store.latest_artifact(pid, "scene")
-    job = store.job(art["job_id"]) if art else None
-    return dict(((job or {}).get("result") or {}).get("stages", {}).get("process", {}).get("labels") or {})
-
-
 def split_counts(scene: Path, n_all: int) -> tuple[int, int]:
     """``(training, held-out)`` image counts of a scene: its lists, else the loader's 1-in-8 rule."""
     t = scene / "transforms.json"
@@ -179,7 +174,6 @@ def run_process(ctx) -> dict:
     to :func:`process_rgbd`, one video to :func:`process_video`, photos to :func:`process_images`;
     1 in 8 images is held out for the evaluation unless the job says otherwise."""
     from heritage_nerf.capture import CaptureOptions, process_images, process_rgbd, process_video
-    from heritage_nerf.server.jobs import JobFailed
 
     uploads = [ctx.store.upload(u) for u in ctx.params.get("inputs", {}).get("uploads", [])]
     uploads = [u for u in uploads if u is not None]
@@ -259,7 +253,7 @@ def run_train(ctx) -> dict:
     settings = (ctx.result.get("plan") or {}).get("training")
     if settings is None or not resuming:
         settings = replan_training(ctx, scene)
-    live = LivePreview(lambda: ctx.channel.take_preview_request(ctx.job["id"]), ctx.publish, scene=scene,
+    live = LivePreview(lambda: _preview_request(ctx), ctx.publish, scene=scene,
                        downscale=settings["downscale"])
     state = {"stop_sent": False, "published": 0.0, "stage": ""}
     stage_names = {0: "carving", 1: "continuous opacity", 2: "continuous + binary", 3: "binary, fine-tuning"}
@@ -299,14 +293,16 @@ def run_train(ctx) -> dict:
     if resuming:
         try:
             summary = train(scene, run, resume=True, **kw)
-        except RunError:  # a run dir without a checkpoint: the crash came before the first save
+        except RunError as e:  # no checkpoint (the crash came before the first save) or a damaged one
+            if "damaged" in str(e):
+                ctx.publish({"type": "warning", "message": user_message(e, ctx.data_dir) + " -- training again "
+                             "from the start"})
             shutil.rmtree(run)
     if summary is None:
         summary = train(scene, run, preset=settings["preset"], minutes=settings["minutes"], steps=p.get("steps"),
                         downscale=int(settings["downscale"]), overrides=overrides, **kw)
     if summary.get("interrupted"):
         ctx.check()  # cancel / pause / shutdown: JobStopped
-        from heritage_nerf.server.jobs import JobStopped
 
         raise JobStopped("shutdown")  # stopped from outside (a signal): run it again later
     if (run / "metrics.jsonl").is_file():
