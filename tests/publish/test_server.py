@@ -102,6 +102,9 @@ def test_uploads_are_the_inputs_and_the_archive_validates(platform_app, tmp_path
     store.add_uploads(pid, [{"id": "u1", "kind": "image", "name": "statue-01.jpg",
                              "path": f"projects/{pid}/uploads/img-1.jpg", "bytes": photo.stat().st_size, "info": {}}])
     client.post(f"/api/projects/{pid}/tours", json=a_tour())
+    m = client.post(f"/api/projects/{pid}/measurements",
+                    json={"kind": "distance", "points": [[0, 0, 0], [0.3, 0.4, 0]], "label": "bucket"})
+    assert m.status_code == 200, m.text
     p = client.get(f"/api/projects/{pid}/paradata.json").json()
     assert [i["name"] for i in p["inputs"]] == ["statue-01.jpg"]
     assert p["inputs"][0]["sha256"] == hashlib.sha256(photo.read_bytes()).hexdigest()
@@ -113,3 +116,5 @@ def test_uploads_are_the_inputs_and_the_archive_validates(platform_app, tmp_path
     bagit.Bag(str(bag)).validate()
     assert (bag / "data" / "photos" / "statue-01.jpg").read_bytes() == photo.read_bytes()
     assert json.loads((bag / "data" / "tours.json").read_text())[0]["title"] == "Around the bulldozer"
+    saved = json.loads((bag / "data" / "measurements.json").read_text())  # the measurement is archived
+    assert [(x["label"], round(x["value"], 6)) for x in saved] == [("bucket", 0.5)]

@@ -1,5 +1,6 @@
 """A project's records for publishing, from the platform's store, in one place: the annotations
-and the tours (and, once measurements land, those too), shaped as the exports take them."""
+and the tours, shaped as the exports take them (the measurements, with their readouts in the
+project's scale, come from ``server/measurements.export_measurements``)."""
 
 from __future__ import annotations
 

@@ -57,3 +57,19 @@ def job_or_404(request: Request, jid: str) -> dict:
     if job is None:
         raise HTTPException(404, f"no job {jid!r}: list a project's jobs with GET /api/projects/{{id}}/jobs")
     return job
+
+
+def asset_dir(request: Request, pid: str):
+    """The directory of project ``pid``'s latest baked asset (a 404 saying how to make one)."""
+    project_or_404(request, pid)
+    pf = platform_of(request)
+    art = pf.store.latest_artifact(pid, "asset")
+    if art is None:
+        raise HTTPException(404, "this project has no baked asset yet: run a pipeline (or bake) job and wait "
+                                 "for it to finish")
+    return pf.cfg.data_dir / art["path"]
+
+
+def public_annotation(a: dict) -> dict:
+    """An annotation as clients see it."""
+    return {"id": a["id"], **a["body"], "created": a["created"], "updated": a["updated"]}

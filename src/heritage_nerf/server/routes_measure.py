@@ -24,15 +24,13 @@ from heritage_nerf.measure.scale import (
     UNSCALED,
     Scale,
     ScaleError,
-    format_length,
-    read_scale,
     scale_from_cameras,
     scale_from_points,
     sensor_scale,
     write_scale,
 )
-from heritage_nerf.server.app import platform_of
-from heritage_nerf.server.routes_projects import project_or_404
+from heritage_nerf.server.deps import platform_of, project_or_404
+from heritage_nerf.server.measurements import project_scale, public_measurement
 
 router = APIRouter(prefix="/api")
 
@@ -97,26 +95,6 @@ def measure(kind: str, pts: list[np.ndarray], plane: dict | None) -> tuple[float
         raise HTTPException(422, str(e)) from None
 
 
-def project_scale(request: Request, pid: str) -> Scale:
-    """The scale of the project's latest asset (else its scene; else unscaled)."""
-    pf = platform_of(request)
-    for name in ("asset", "scene"):
-        art = pf.store.latest_artifact(pid, name)
-        if art is not None:
-            try:
-                return read_scale(pf.cfg.data_dir / art["path"])
-            except (ScaleError, OSError, ValueError):
-                continue
-    return UNSCALED
-
-
-def public_measurement(m: dict, scale: Scale) -> dict:
-    b = m["body"]
-    text = f"{b['value']:.1f}°" if b["kind"] == "angle" else format_length(b["value"], scale)
-    return {"id": m["id"], **b, "unit": "degrees" if b["kind"] == "angle" else "units", "text": text,
-            "created": m["created"]}
-
-
 @router.post("/projects/{pid}/measurements", tags=["measurements"])
 def add_measurement(pid: str, body: Measurement, request: Request):
     """Save a measurement; the answer has the value the server computed and its readout."""
@@ -147,11 +125,6 @@ def delete_measurement(pid: str, mid: str, request: Request):
                                  f"GET /api/projects/{pid}/measurements")
     store.delete_measurement(mid)
     return {"deleted": mid}
-
-
-def export_measurements(store, pid: str, scale: Scale) -> list[dict]:
-    """The project's measurements as the export zip's ``measurements.json`` lists them."""
-    return [{k: v for k, v in public_measurement(m, scale).items() if k != "id"} for m in store.measurements(pid)]
 
 
 # ------------------------------------------------------------------------------ scale

@@ -16,7 +16,7 @@ from pydantic import BaseModel, Field
 from python_multipart.exceptions import MultipartParseError
 
 from heritage_nerf.server.channel import job_dir
-from heritage_nerf.server.deps import client_of, platform_of, project_or_404
+from heritage_nerf.server.deps import asset_dir, client_of, platform_of, project_or_404, public_annotation
 from heritage_nerf.server.quotas import disk_full_error, is_disk_full
 from heritage_nerf.server.upload_stream import StreamedFiles
 from heritage_nerf.server.uploads import Staging, UploadError
@@ -223,10 +223,6 @@ def scene_summary(pid: str, request: Request, max_points: int = 4000):
 
 
 # ------------------------------------------------------------------------------ annotations
-def public_annotation(a: dict) -> dict:
-    return {"id": a["id"], **a["body"], "created": a["created"], "updated": a["updated"]}
-
-
 def annotation_or_404(request: Request, pid: str, aid: str) -> dict:
     a = platform_of(request).store.annotation(aid)
     if a is None or a["project_id"] != pid:
@@ -261,16 +257,6 @@ def delete_annotation(pid: str, aid: str, request: Request):
 
 
 # ------------------------------------------------------------------------------ asset, export
-def asset_dir(request: Request, pid: str):
-    project_or_404(request, pid)
-    pf = platform_of(request)
-    art = pf.store.latest_artifact(pid, "asset")
-    if art is None:
-        raise HTTPException(404, "this project has no baked asset yet: run a pipeline (or bake) job and wait "
-                                 "for it to finish")
-    return pf.cfg.data_dir / art["path"]
-
-
 @router.get("/projects/{pid}/asset/{name}", tags=["asset"])
 def asset_file(pid: str, name: str, request: Request):
     """A file of the project's latest baked asset (``manifest.json``, ``shape0.obj``, ...)."""
@@ -310,7 +296,7 @@ def export(pid: str, request: Request):
             z.writestr(info, (d / "views.json").read_bytes())
         data = buf.getvalue()
     from heritage_nerf.export.web import with_measurements  # issue 21: the saved measurements
-    from heritage_nerf.server.routes_measure import export_measurements, project_scale
+    from heritage_nerf.server.measurements import export_measurements, project_scale
 
     data = with_measurements(data, export_measurements(platform_of(request).store, pid, project_scale(request, pid)))
     return Response(data, media_type="application/zip",

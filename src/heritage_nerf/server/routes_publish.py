@@ -18,8 +18,7 @@ from fastapi.responses import FileResponse, JSONResponse, Response
 from pydantic import BaseModel, Field
 
 from heritage_nerf.publish import PublishError
-from heritage_nerf.server.app import platform_of
-from heritage_nerf.server.routes_projects import asset_dir, project_or_404, public_annotation
+from heritage_nerf.server.deps import asset_dir, platform_of, project_or_404, public_annotation
 
 router = APIRouter()
 JSONLD = "application/ld+json"
@@ -277,8 +276,11 @@ def archive(pid: str, request: Request, photos: bool = True):
     para = project_paradata(request, pid)
     uploads = [(u["name"], pf.cfg.data_dir / u["path"]) for u in pf.store.uploads(pid)
                if u["kind"] == "image" and (pf.cfg.data_dir / u["path"]).is_file()]
+    from heritage_nerf.server.measurements import export_measurements, project_scale
+
+    measurements = export_measurements(pf.store, pid, project_scale(request, pid))
     try:
-        files = archive_export(d, meta, notes, tours, copy_photos=photos, paradata=para,
+        files = archive_export(d, meta, notes, tours, copy_photos=photos, paradata=para, measurements=measurements,
                                scene_dir=_artifact_dir(request, pid, "scene"), photos=uploads or None)
     except PublishError as e:
         raise _err(e, 409) from None
