@@ -23,6 +23,7 @@ def test_the_app_runs_under_its_csp(browser, app_server):
     page.on("console", lambda m: console.append(m.text))
     errors: list[str] = []
     page.on("pageerror", lambda e: errors.append(str(e)))
+    pid = None
     try:
         page.goto(app_server.url + "/#/")
         page.wait_for_selector("#root *", timeout=30_000)
@@ -37,3 +38,6 @@ def test_the_app_runs_under_its_csp(browser, app_server):
         assert not errors, errors
     finally:
         page.close()
+        if pid is not None:  # the server is shared: the projects page test expects none
+            with app_server.client() as c:
+                c.delete(f"/api/projects/{pid}")
