@@ -40,7 +40,7 @@ sys.path.insert(0, str(HERE))
 
 from reliability import faults  # noqa: E402
 from reliability.audit import audit, wait_settled  # noqa: E402
-from reliability.fuzz import Fuzzed, hypothesis_loaders, schemathesis_run  # noqa: E402
+from reliability.fuzz import SPEC_5XX, Fuzzed, hypothesis_loaders, schemathesis_run  # noqa: E402
 from reliability.harness import Platform  # noqa: E402
 from results import update_section  # noqa: E402
 
@@ -111,6 +111,8 @@ def short(root: Path, seed: int) -> dict:
         mark("server kill")
         st = schemathesis_run(pf.server.url, TOKEN, seed, max_examples=2, max_time=12, out=root,
                               phases="fuzzing,stateful")
+        so = schemathesis_run(pf.server.url, TOKEN, seed, max_examples=20, max_time=6, out=root,
+                              phases="coverage,fuzzing", only=SPEC_5XX)
         mark("schemathesis")
         with pf.client() as c:
             wait_settled(c, jids, 120)
@@ -119,7 +121,7 @@ def short(root: Path, seed: int) -> dict:
         mark("settled")
     finally:
         pf.stop()
-    return {"tried": [asdict(t) for t in tried], "fuzz": [asdict(st)]}
+    return {"tried": [asdict(t) for t in tried], "fuzz": [asdict(st), asdict(so)]}
 
 
 def _merge(into: faults.Tried, t: faults.Tried) -> None:
@@ -195,7 +197,9 @@ def full(root: Path, seed: int, kills: int, users: int, photos: int, load_second
         st2 = schemathesis_run(pf.server.url, TOKEN, seed, max_examples=30, max_time=150, out=root,
                                phases="stateful")
         st2.what += ", stateful phase alone (links)"
-        out["fuzz"] += [asdict(st), asdict(st2)]
+        so = schemathesis_run(pf.server.url, TOKEN, seed, max_examples=200, max_time=60, out=root,
+                              phases="coverage,fuzzing", only=SPEC_5XX)
+        out["fuzz"] += [asdict(st), asdict(st2), asdict(so)]
         mark("schemathesis")
     finally:
         pf.stop()

@@ -33,16 +33,26 @@ class Fuzzed:
     notes: list[str] = field(default_factory=list)
 
 
+SPEC_5XX = "/oembed"
+"""The one route whose 5xx is the protocol's: oEmbed answers ``501 Not Implemented`` for a format
+it does not serve (oembed.com, 2.3.5). The whole-API runs leave it out; :func:`schemathesis_run`
+with ``only=SPEC_5XX`` checks it against its documented statuses instead, so a 500 still fails."""
+
+
 def schemathesis_run(url: str, token: str | None, seed: int, max_examples: int, max_time: float,
-                     out: Path, phases: str = "examples,coverage,fuzzing,stateful") -> Fuzzed:
-    """``schemathesis run`` on ``url``'s schema, checking ``not_a_server_error`` in ``phases``."""
-    f = Fuzzed("schemathesis: whole API" + (" (token on)" if token else ""))
-    report = out / f"schemathesis-{phases.replace(',', '-')}.json"
+                     out: Path, phases: str = "examples,coverage,fuzzing,stateful", only: str | None = None) -> Fuzzed:
+    """``schemathesis run`` on ``url``'s schema, checking ``not_a_server_error`` in ``phases``
+    (every operation but :data:`SPEC_5XX`), or, with ``only``, that one path's answers keep to
+    its documented status codes."""
+    f = Fuzzed("schemathesis: " + (f"GET {only} (documented statuses)" if only else "whole API")
+               + (" (token on)" if token else ""))
+    report = out / f"schemathesis-{phases.replace(',', '-')}{'-' + only.strip('/') if only else ''}.json"
     exe = Path(sys.executable).with_name("schemathesis")
     cmd = [str(exe), "run", f"{url}/openapi.json", "-n", str(max_examples), "--seed", str(seed),
-           "-c", "not_a_server_error", "--phases", phases, "-w", "1",
+           "-c", "status_code_conformance" if only else "not_a_server_error", "--phases", phases, "-w", "1",
            "--max-time", str(int(max_time)), "--report", "json", "--report-json-path", str(report),
            "--request-timeout", "30", "--generation-deterministic"]
+    cmd += ["--include-path", only] if only else ["--exclude-path", SPEC_5XX]
     if token:
         cmd += ["-H", f"Authorization: Bearer {token}"]
     # its own cache (.schemathesis/) goes beside the report, not into the working tree

@@ -36,8 +36,9 @@ def test_short_mode_survives_its_faults_and_loses_nothing(tmp_path):
     assert worker["jobs"] == worker["done"] == 1  # the killed job resumed and finished
     disk = tried["disk full during upload"]
     assert disk["times"] == 1 or any("skipped" in n for n in disk["notes"])
-    (st,) = res["fuzz"]
+    st, so = res["fuzz"]  # the whole API; GET /oembed against its documented statuses (its 501 is the spec's)
     assert st["cases"] > 50 and st["bad"] == 0
+    assert "/oembed" in so["what"] and so["cases"] > 0 and so["bad"] == 0
     assert "lost / broken: 0" in r.stdout
 
 

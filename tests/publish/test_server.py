@@ -74,7 +74,8 @@ def test_oembed_follows_the_spec(platform_app):
     assert f'src="http://testserver/embed/{pid}/?ui=0&amp;embed=1"' in o["html"] and o["html"].startswith("<iframe")
     for bad, status, words in ((f"http://elsewhere.example/#/projects/{pid}", 404, "not on this server"),
                                ("http://testserver/#/projects/ffffffffffffffff/viewer", 404, "does not exist"),
-                               ("http://testserver/#/nothing", 404, "not a project page"), ("", 400, "url")):
+                               ("http://testserver/#/nothing", 404, "not a project page"), ("", 400, "url"),
+                               ("http://[", 400, "not a valid URL")):  # a 500 the reliability fuzzer found
         r = client.get("/oembed", params={"url": bad})
         assert r.status_code == status and words in r.json()["detail"], (bad, r.text)
     assert client.get("/oembed", params={"url": url, "format": "xml"}).status_code == 501

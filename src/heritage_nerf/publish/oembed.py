@@ -33,7 +33,10 @@ def project_of_url(url: str, host: str) -> str:
     Raises: :class:`OEmbedError` 404 for another host or a URL that names no project page."""
     if not url:
         raise OEmbedError(400, "url: give the page to embed, e.g. /oembed?url=http://HOST/#/projects/ID/viewer")
-    parts = urlsplit(url)
+    try:
+        parts = urlsplit(url)
+    except ValueError:  # e.g. "http://[": an unclosed IPv6 host (found by the reliability fuzzer)
+        raise OEmbedError(400, f"url {url[:100]!r} is not a valid URL") from None
     if parts.scheme not in ("http", "https") or not parts.netloc:
         raise OEmbedError(404, f"url {url[:100]!r} is not an http(s) URL of this server")
     if parts.netloc.lower() != host.lower():

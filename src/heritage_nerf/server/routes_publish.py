@@ -245,7 +245,10 @@ def model_glb(pid: str, request: Request):
     return Response(data, media_type="model/gltf-binary", headers={"Access-Control-Allow-Origin": "*"})
 
 
-@router.get("/oembed", tags=["publish"])
+@router.get("/oembed", tags=["publish"], responses={
+    400: {"description": "no url, a malformed one, or a bad maxwidth / maxheight"},
+    404: {"description": "a URL of another host, or of no project here"},
+    501: {"description": "a format other than json (the oEmbed spec's answer)"}})
 def oembed(request: Request, url: str = "", maxwidth: int | None = None, maxheight: int | None = None,
            format: str = "json"):  # noqa: A002  (the spec's parameter name)
     """oEmbed 1.0 (https://oembed.com/): ``rich``, an iframe of the embeddable viewer."""
