@@ -80,7 +80,7 @@ def test_projects_upload_errors_and_empty_states(browser, app_server, shots, tmp
     # the list shows it; the viewer of a project with no model says what to do; an unknown job too
     page.goto(app_server.url + "/#/")
     page.get_by_role("link", name="Stone lion").wait_for()
-    page.wait_for_function("document.querySelector('img.thumb')?.naturalWidth > 0")  # the first photo
+    page.wait_for_function("() => document.querySelector('img.thumb')?.naturalWidth > 0")  # the first photo
     page.screenshot(path=shots / "projects.png")
     with app_server.client() as c:
         uid = c.get(f"/api/projects/{pid}/uploads").json()["files"][0]["id"]

@@ -126,7 +126,7 @@ def test_first_capture_at_the_defaults(browser, user_server, shots, shared_datas
     assert {ch["name"] for ch in plan["choices"]} >= {"budget", "max_size", "preset", "downscale", "minutes"}
 
     # the viewer: opened by itself, at the first training photo's camera, not blank; the metrics beside
-    page.wait_for_function("window.hnerfApp && window.hnerfApp.ready === true", timeout=120_000)
+    page.wait_for_function("() => window.hnerfApp && window.hnerfApp.ready === true", timeout=120_000)
     with srv.client() as c:
         views = c.get(f"/api/projects/{pid}/asset/views.json").json()
         background = c.get(f"/api/projects/{pid}/asset/manifest.json").json()["background"]

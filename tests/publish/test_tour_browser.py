@@ -77,7 +77,7 @@ def test_author_reload_play_and_export(browser, small_run, tmp_path):
         page.wait_for_selector(".tour-list li .tour-play")
         page.evaluate(RECORD)
         page.click(".tour-play")
-        page.wait_for_function("window.__seen.length === 3 && !window.hnerfTour.playing", timeout=30000)
+        page.wait_for_function("() => window.__seen.length === 3 && !window.hnerfTour.playing", timeout=30000)
         _check_visits(page.evaluate("window.__seen"), cams)
         assert "View 3" in page.inner_text(".hv-tour")
         # the project page: publishing needs a licence from the picker; then the links
@@ -117,12 +117,12 @@ def test_author_reload_play_and_export(browser, small_run, tmp_path):
                 time.sleep(0.1)
         page = browser.new_page(viewport={"width": 1280, "height": 800})
         page.goto(f"http://127.0.0.1:{port}/viewer/index.html?ui=0&asset=../asset/")
-        page.wait_for_function("window.heritageViewer && window.heritageViewer.tour", timeout=30000)
+        page.wait_for_function("() => window.heritageViewer && window.heritageViewer.tour", timeout=30000)
         page.evaluate("() => window.heritageViewer.ready")
         page.wait_for_selector(".hv-tour")
         page.evaluate(RECORD)
         page.click(".hv-tour-play")
-        page.wait_for_function("window.__seen.length === 3 && !window.heritageViewer.tour.playing", timeout=30000)
+        page.wait_for_function("() => window.__seen.length === 3 && !window.heritageViewer.tour.playing", timeout=30000)
         _check_visits(page.evaluate("window.__seen"), cams)
         page.close()
     finally:

@@ -225,7 +225,7 @@ def test_record_captures_a_video(page):
 def test_ui_overlays_and_path_editor(browser, server):
     page = open_page(browser, server.url, size=600)
     assert page.locator(".hv-stats").is_visible()
-    page.wait_for_function("document.querySelector('.hv-stats').textContent.includes('fps')")
+    page.wait_for_function("() => document.querySelector('.hv-stats').textContent.includes('fps')")
     assert "triangles" in page.locator(".hv-stats").inner_text()
     add = page.get_by_role("button", name="+ Keyframe")
     add.click()

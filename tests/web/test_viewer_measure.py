@@ -186,17 +186,18 @@ def test_evidence_overlay_draws_the_colours_of_its_texels(viewer_page):
     pts = [to_pixel(-1.0, 0.3), to_pixel(-0.3, 0.2), to_pixel(1.0, 0.0), to_pixel(0.0, 0.0)]  # q0, q1 beside q3, q2, q3
     lo, hi = grey(LOW), grey(TOP_F)
     page.locator(".hv-evidence-toggle").check()
-    page.wait_for_function("heritageViewer.evidence.on")
+    # predicates as functions: an expression string is eval-ed, which the viewer's CSP forbids
+    page.wait_for_function("() => heritageViewer.evidence.on")
     red = lambda g: [255 * (0.4 * g + 0.6), 255 * 0.4 * g, 255 * 0.4 * g]  # noqa: E731
     yellow = lambda g: [255 * (0.4 * g + 0.6), 255 * (0.4 * g + 0.6), 255 * 0.4 * g]  # noqa: E731
     want = [red(lo), yellow(lo), [255 * lo] * 3, red(hi)]  # views 1, 3, 9, 0
     assert np.allclose(pixels(page, pts), want, atol=2), pixels(page, pts)
     # hover: the texel's views and px/cm (px/unit 100 at 0.5 m per unit: 200 px/m = 2 px/cm)
     page.mouse.move(*pts[1])
-    page.wait_for_function("document.querySelector('.hv-evidence-readout').textContent.includes('views')")
+    page.wait_for_function("() => document.querySelector('.hv-evidence-readout').textContent.includes('views')")
     assert page.locator(".hv-evidence-readout").inner_text() == "3 views · 2.00 px/cm"
     page.locator(".hv-evidence-toggle").uncheck()
-    page.wait_for_function("!heritageViewer.evidence.on")
+    page.wait_for_function("() => !heritageViewer.evidence.on")
     assert np.allclose(pixels(page, pts[:1]), [[255 * lo] * 3], atol=2)
     # the weakly seen regions: the raised quad (0 views) and the left one (1 view), a camera to each
     page.get_by_role("button", name="Weakly seen regions").click()
