@@ -249,6 +249,13 @@ def make(minutes: float) -> dict[str, Path]:
     return out
 
 
+def _error_table(c: dict) -> list[str]:
+    """The distance-error row of a :func:`_compare_centres` result, as markdown lines."""
+    return ["| median error | 95th percentile | max | within 1 % |", "|---|---|---|---|",
+            f"| {c['median_error_pct']:.3f} % | {c['p95_error_pct']:.3f} % | {c['max_error_pct']:.3f} % | "
+            f"{100 * c['within_1pct']:.1f} % |", ""]
+
+
 def table(r: dict) -> str:
     md = []
     k = r.get("kitchen")
@@ -273,9 +280,7 @@ def table(r: dict) -> str:
                f"{lg['reference'][0]} and {lg['reference'][1]} ({lg['reference_m']:.3f} m apart by the metric "
                f"poses, `hnerf scale --cameras`). The other {lg['pairs']} camera-centre distances (baselines of at "
                "least a quarter of the reference) against the metric poses (7-Scenes' tracked poses):", "",
-               "| median error | 95th percentile | max | within 1 % |", "|---|---|---|---|",
-               f"| {lg['median_error_pct']:.3f} % | {lg['p95_error_pct']:.3f} % | {lg['max_error_pct']:.3f} % | "
-               f"{100 * lg['within_1pct']:.1f} % |", ""]
+               *_error_table(lg)]
     sy = r.get("synthetic")
     if sy:
         md += ["### Scale from one length on a capture of known geometry (renders through COLMAP)", "",
@@ -284,9 +289,7 @@ def table(r: dict) -> str:
                f"Truth: the cameras the renders were made from, one scene unit taken as {SYNTH_M_PER_UNIT} m. "
                f"Scale set from {sy['reference'][0]} – {sy['reference'][1]} ({sy['reference_m']:.3f} m, "
                f"`hnerf scale --cameras`); the other {sy['pairs']} distances of at least a quarter of it:", "",
-               "| median error | 95th percentile | max | within 1 % |", "|---|---|---|---|",
-               f"| {sy['median_error_pct']:.3f} % | {sy['p95_error_pct']:.3f} % | {sy['max_error_pct']:.3f} % | "
-               f"{100 * sy['within_1pct']:.1f} % |", ""]
+               *_error_table(sy)]
     f = r.get("fox")
     if f:
         md += ["### Evidence map against held-out error (fox)", "",

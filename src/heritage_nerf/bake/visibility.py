@@ -301,7 +301,8 @@ def find_visible(model, cameras: list[Camera], supersample: int = 2, *, extra: l
         for i, (c, k, x) in enumerate(zip(cams, pilots, is_extra)):
             o, d = sampling.lattice_rays(c, supersample, k, dev)
             first = tracer.run(o, d, x)
-            seen[i].append(first[first >= 0])
+            if not x:  # the evidence counts training photos only
+                seen[i].append(first[first >= 0])
             hits = first[first >= 0]
             areas = sampling.projected_area(sampling.quad_world_corners(model, hits), c) if hits.numel() else first[:0]
             strides.append(sampling.choose_stride(areas.float(), supersample, k))
@@ -324,7 +325,8 @@ def find_visible(model, cameras: list[Camera], supersample: int = 2, *, extra: l
             continue  # the pilot lattice was as fine as this view needs
         o, d = sampling.lattice_rays(c, supersample, s, dev, skip=k)  # the pilot's rays are done
         first = tracer.run(o, d, x)
-        seen[i].append(first[first >= 0])
+        if not x:
+            seen[i].append(first[first >= 0])
     t2 = time.monotonic()
     train_strides = [s if k is None else min(s, k) for s, k in zip(strides[:len(cameras)], pilots[:len(cameras)])]
     occluding = _occluders(model, tracer, list(cameras), train_strides, supersample, chunk)

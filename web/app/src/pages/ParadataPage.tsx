@@ -42,8 +42,9 @@ export function ParadataPage({ pid }: { pid: string }) {
       </div>
       <p className="muted">Recorded {fmt(p.made)}. Each part maps to a CIDOC-CRM / CRMdig class (docs/publish.md).</p>
       <h2>Capture</h2>
+      {c.method == null && c.registered == null ? <p className="muted">No capture recorded for this project.</p> : (
       <p>{fmt(c.method)}: <strong>{fmt(c.registered)}</strong> of {fmt(c.total)} images placed
-        {c.reprojection_error_px != null ? `, mean reprojection error ${fmt(c.reprojection_error_px)} px` : ''}, {fmt(c.points)} points.</p>
+        {c.reprojection_error_px != null ? `, mean reprojection error ${fmt(c.reprojection_error_px)} px` : ''}, {fmt(c.points)} points.</p>)}
       {c.skipped?.length ? <ul className="skipped">{c.skipped.map((s: Json, i: number) => <li key={i}>{s.file}: {s.reason}</li>)}</ul> : null}
       {c.unregistered?.length ? <p>Not placed: {c.unregistered.join(', ')}</p> : null}
       <h2>Inputs ({p.inputs?.length ?? 0})</h2>
@@ -57,7 +58,8 @@ export function ParadataPage({ pid }: { pid: string }) {
       <h2>Software</h2>
       <Rows obj={p.software} />
       <h2>Training</h2>
-      <p>Preset {fmt(t.preset)}, {fmt(t.steps)} steps in {fmt(t.seconds)} s{t.finished ? '' : ' (not finished)'}.</p>
+      {t.preset == null && t.steps == null ? <p className="muted">No training run recorded for this project.</p> : (
+      <p>Preset {fmt(t.preset)}, {fmt(t.steps)} steps in {fmt(t.seconds)} s{t.finished ? '' : ' (not finished)'}.</p>)}
       <Rows obj={t.machine} />
       <details><summary>Every setting</summary><pre className="paradata-config">{JSON.stringify(t.config, null, 2)}</pre></details>
       <h2>Evaluation</h2>
