@@ -92,8 +92,14 @@ def _processed(name: str, args: list[str]) -> str:
     return str(out)
 
 
-def one(name: str, minutes: float, device: str) -> dict:
-    """Train, evaluate, bake, evaluate the asset and draw the figure, in this process."""
+def one(name: str, minutes: float | None, device: str, overrides: dict | None = None, steps: int | None = None,
+        tag: str = "", kind: str | None = None) -> dict:
+    """Train, evaluate, bake, evaluate the asset and draw the figure, in this process.
+
+    ``overrides``: extra TrainConfig fields (screening runs, ``--set``); ``steps``: a step budget
+    instead of minutes (screening side by side: the result does not depend on the machine's load);
+    ``tag``: a screening run's name; its figure goes to ``runs/screen/<scene>-<tag>.png`` (the
+    table's figures stay)."""
     import torch
 
     from heritage_nerf.bake import bake_run
@@ -104,7 +110,9 @@ def one(name: str, minutes: float, device: str) -> dict:
     from heritage_nerf.render import evaluate_asset, load_asset, render_asset
     from heritage_nerf.training import train
 
-    data, ds, overrides = scene_source(name)
+    data, ds, scene_over = scene_source(name)
+    asked = dict(overrides or {})
+    figure = REPO / "runs" / "screen" / f"{name}-{tag}.png" if tag else FIGURES / f"real_{name}.png"
     keep = os.environ.get("HNERF_BENCH_KEEP")  # a folder to keep each scene's run and asset in
     with tempfile.TemporaryDirectory() as tmp:
         base = Path(keep) / name if keep else Path(tmp)
@@ -113,8 +121,11 @@ def one(name: str, minutes: float, device: str) -> dict:
 
             shutil.rmtree(base, ignore_errors=True)
         run, asset_dir = base / "run", base / "asset"
-        res = train(data, run, preset="fast", minutes=minutes, downscale=ds, device=device,
-                    overrides=dict(overrides))
+        merged = {**scene_over, **asked}
+        if "model" in scene_over and "model" in asked:
+            merged["model"] = {**scene_over["model"], **asked["model"]}
+        res = train(data, run, preset="fast", minutes=minutes, steps=steps, downscale=ds, device=device,
+                    overrides=merged, kind=kind)
         log = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines() if line.strip()]
         t0 = time.monotonic()
         ev = evaluate_run(run, device=device)
@@ -128,15 +139,18 @@ def one(name: str, minutes: float, device: str) -> dict:
         pick = list(range(min(4, scene.num_images)))
         top = torch.cat([scene.images[i] for i in pick], 1)
         bottom = torch.cat([render_asset(asset, scene_camera(scene, i))["rgb"].clamp(0, 1) for i in pick], 1)
-        write_atomic(FIGURES / f"real_{name}.png", png_bytes(to_uint8(torch.cat([top, bottom], 0))))
+        write_atomic(figure, png_bytes(to_uint8(torch.cat([top, bottom], 0))))
     rss_gb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024 ** 2
     progress = [e for e in log if e["event"] == "progress"]
     held = [{k: e[k] for k in ("stage", "step", "continuous", "binary", "seconds")} for e in log
             if e["event"] == "heldout"]
     hpr = [e["hits_per_ray"] for e in progress]
-    return {"scene": name, "minutes": minutes, "steps": res["step"], "train_s": res["elapsed"],
+    last = [e["psnr"] for e in progress[-8:]]  # training PSNR of the last logged batches
+    return {"scene": name, "minutes": minutes, "tag": tag, "overrides": asked, "steps": res["step"],
+            "train_s": res["elapsed"],
             "hits_per_ray": sum(hpr) / len(hpr) if hpr else None,
             "hits_per_ray_stage1": _mean([e["hits_per_ray"] for e in progress if e["stage"] == 1]),
+            "train_psnr": _mean(last), "quads": ea.get("counts", {}).get("quads"),
             "eval_s": t1 - t0, "bake_s": t2 - t1, "held_out": held,
             "kind": res.get("kind"), "space": res.get("space", {}).get("kind"), "grid": res.get("space", {}).get("res"),
             "views": ev.get("views"), "binary": ev["binary"], "continuous": ev["continuous"],

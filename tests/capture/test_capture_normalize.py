@@ -93,3 +93,15 @@ def test_room_box_contains_the_cameras_and_forward_is_detected():
     assert np.all(cams >= aabb[0]) and np.all(cams <= aabb[1])
     forward = np.stack([look_at([x, 0, 5], [x, 0, 0]) for x in np.linspace(-1, 1, 6)])
     assert guess_kind(forward) == "forward"
+
+
+def test_a_wide_arc_facing_a_facade_is_an_object_not_forward_facing():
+    # photos walked along a 50-degree arc in front of a façade, all looking at its centre: the
+    # mean view direction is 0.97 long, but the end views turn 25 degrees from it
+    angles = np.radians(np.linspace(-25, 25, 9))
+    eyes = np.stack([10 * np.sin(angles), np.zeros_like(angles), 10 * np.cos(angles)], -1)
+    arc = np.stack([look_at(e, [0, 0, 0]) for e in eyes])
+    assert np.linalg.norm((-arc[:, :3, 2]).mean(0)) > 0.9
+    assert guess_kind(arc) == "object"
+    narrow = np.stack([look_at(e * [0.2, 1, 1], [0, 0, 0]) for e in eyes])  # a few degrees apart
+    assert guess_kind(narrow) == "forward"

@@ -137,3 +137,14 @@ def test_packed_transmittance_matches_the_padded_one(binary):
     (g1,) = torch.autograd.grad((T1 * gT).sum() + (F1 * gTf).sum(), a)
     (g0,) = torch.autograd.grad((T0 * gT).sum() + (F0 * gTf).sum(), a)
     assert torch.allclose(g1, g0, atol=1e-5)
+
+
+def test_scale_gradient_is_identity_forward_and_scales_backward():
+    x = torch.tensor([1.0, 2.0, 3.0], requires_grad=True)
+    y = comp.scale_gradient(x, torch.tensor([0.0, 0.25, 1.0]))
+    assert torch.equal(y.detach(), x.detach())
+    (y * torch.tensor([4.0, 4.0, 4.0])).sum().backward()
+    assert torch.equal(x.grad, torch.tensor([0.0, 1.0, 4.0]))
+    m = torch.ones(2, 3, requires_grad=True)
+    comp.scale_gradient(m, torch.tensor([[0.5], [2.0]])).sum().backward()
+    assert torch.equal(m.grad, torch.tensor([[0.5] * 3, [2.0] * 3]))

@@ -160,6 +160,7 @@ def test_space_for_scene_follows_the_kind():
 
 @pytest.mark.parametrize("space", [
     ContractedSpace([0.0, 0.0, 0.0], 1.0, 8, 2, 8.0),
+    ContractedSpace([0.0, 0.0, 0.0], 2.0, 8, 2, 8.0, object_half=1.0, margin=2, chords_before=4),
     NDCSpace(torch.eye(4), (40.0, 40.0), (32.0, 32.0), 0.5, 20.0, 8),
 ])
 def test_model_renders_through_every_space(space):
@@ -206,3 +207,72 @@ def test_model_with_shell_tubes_never_hits_a_radial_shell_quad():
     quad = out["hit_qt"] // 2
     assert out["hits"] > R and bool(m.quad_ok[quad].all())
     assert int(m.fixed_cells.numel()) == space.res ** 3 - 8 ** 3
+
+
+def test_a_linear_margin_keeps_the_object_cells_and_world_planes_flat():
+    # object cube half 1 with 8 cells, linear region half 2 with 2 margin cells per side, shell 2
+    sp = ContractedSpace([0.0, 0.0, 0.0], 2.0, inner=8, shell=2, far=8.0, object_half=1.0, margin=2)
+    assert sp.res == 8 + 4 + 4
+    # hand values: the object cube's faces at u = M + K and M + K + N; the region's at M and res - M
+    u = sp.to_grid(torch.tensor([[0.0, 0.0, 0.0], [1.0, -1.0, 0.5], [2.0, -2.0, 1.5]]))
+    assert torch.allclose(u, torch.tensor([[8.0, 8.0, 8.0], [12.0, 4.0, 10.0], [14.0, 2.0, 13.0]]), atol=1e-5)
+    x = torch.randn(400, 3) * 3
+    x = x[(x.abs().amax(-1) < 15.0)]
+    assert torch.allclose(sp.to_world(sp.to_grid(x)), x, atol=1e-3)
+    # a world plane inside one block of the region maps to a grid plane: points of x + y = 1.5,
+    # 1 < x, y < 2 (the margin block on +x, +y) have u_x + u_y constant
+    t = torch.rand(50, 1) * 0.5
+    pts = torch.cat([1.0 + t, 0.5 - t + 1.0, torch.rand(50, 1) * 1.8 - 0.9], 1)
+    u = sp.to_grid(pts)
+    assert torch.allclose(u[:, 0] + u[:, 1], (u[0, 0] + u[0, 1]).expand(50), atol=1e-4)
+    assert sp.deformable().reshape(16, 16, 16)[2:14, 2:14, 2:14].all()
+    assert not sp.deformable().reshape(16, 16, 16)[1].any()
+    assert space_from_dict(sp.to_dict()).to_dict() == sp.to_dict()
+    half = sp.with_resolution(4)
+    assert (half.inner, half.margin, half.shell, half.res) == (4, 1, 1, 8)
+
+
+def test_margin_segments_are_exact_pieces_of_the_world_ray():
+    sp = ContractedSpace([0.0, 0.0, 0.0], 2.0, inner=8, shell=2, far=8.0, object_half=1.0, margin=2,
+                         chords_before=4)
+    o = torch.tensor([[5.0, 0.3, -0.2], [1.5, 1.8, 0.1]])
+    d = torch.nn.functional.normalize(torch.tensor([[-1.0, -0.1, 0.05], [-0.3, -1.0, 0.0]]), dim=-1)
+    seg = sp.segments(o, d)
+    live = (seg.tf > seg.tn).nonzero()[:, 0]
+    assert live.numel() > 8
+    for p in live.tolist():
+        r = int(seg.ray[p])
+        ends = [sp.to_world((seg.og[p] + t * seg.dg[p])[None])[0] for t in (seg.tn[p], 0.5 * (seg.tn[p] + seg.tf[p]))]
+        off = ends[1] - o[r]
+        perp = off - (off * d[r]).sum() * d[r]
+        inside = ((ends[1] - sp.centre).abs().amax() <= sp.half + 1e-4)
+        if inside:  # the linear region's pieces are exact: the midpoint lies on the ray
+            assert perp.norm().item() < 1e-4
+    # pieces are contiguous and in depth order along each ray
+    for r in range(2):
+        pts = [seg.og[p] + seg.tn[p] * seg.dg[p] for p in live.tolist() if int(seg.ray[p]) == r]
+        dist = [float(((sp.to_world(q[None])[0] - o[r]) * d[r]).sum()) for q in pts]
+        assert dist == sorted(dist)
+
+
+def test_tube_mode_hits_the_shell_where_the_world_ray_crosses_each_tube_cube():
+    sp = ContractedSpace([0.0, 0.0, 0.0], 1.0, 8, 4, 8.0, chords_before=4, tubes=True)
+    torch.manual_seed(0)
+    m = FeatureMesh(ModelConfig(resolution=8, feature_dim=4, hidden=8, init_opacity=0.3, shell_tubes=True), space=sp)
+    o = torch.tensor([[5.0, 0.3, 0.2], [0.2, -0.1, 0.0], [3.0, 3.0, -2.5]])
+    d = torch.nn.functional.normalize(torch.tensor([[-1.0, 0.05, 0.02], [0.3, 1.0, 0.2], [-0.2, -1.0, 0.9]]), dim=-1)
+    h = m.trace_rays(o, d, m.occupancy)
+    t, _, _, pos = m.hit_fields(h.qt, h.cell, h.seg, h.segments, o, d, False, False)
+    x = o[h.ray] + t[:, None] * d[h.ray]  # the world point at the hit's distance along its ray
+    u = sp.to_grid(x)
+    radius = (x - sp.centre).abs().amax(-1) / sp.half
+    shell = radius > 1.0 + 1e-4
+    assert shell.sum() >= 8  # both rays cross several tubes (the second from inside the box)
+    tubes = sp.tube_radii()
+    # every shell hit lies on a tube cube, where the grid point of the hit is (exact, no chord error)
+    assert ((radius[shell, None] - tubes[None]).abs().amin(1) < 1e-4).all()
+    assert torch.allclose(u[shell], pos[shell], atol=2e-3)
+    # and on no radial quad
+    axis = h.qt // 2 // sp.res ** 3
+    own = (x[shell] - sp.centre).abs().gather(1, axis[shell, None])[:, 0] / sp.half
+    assert torch.allclose(own, radius[shell], atol=1e-4)

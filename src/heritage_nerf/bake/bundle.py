@@ -69,7 +69,7 @@ class BakeReport:
 
 def bake_run(run_dir, out_dir, patch: int | None = None, page: int = 4096, progress=None, *,
              data=None, extra_views: int | None = None, device: str = "auto",
-             force: bool = False, min_component: int = MIN_COMPONENT,
+             force: bool = False, min_component: int | None = None,
              full_visibility: bool = False) -> BakeReport:
     """Bake the run in ``run_dir`` into the asset directory ``out_dir``.
 
@@ -88,6 +88,10 @@ def bake_run(run_dir, out_dir, patch: int | None = None, page: int = 4096, progr
         device: ``auto`` / ``cpu`` / ``cuda``.
         force: replace an existing non-empty ``out_dir``.
         min_component: smallest connected piece of quads kept (bake/prune; 0 = keep all).
+            Default: ``MIN_COMPONENT`` for bounded objects (the extra cameras around them find
+            pieces no photo backs), 0 for spaces traced along whole rays, whose asset is what the
+            model shows (a real-scene fox: 22.00 dB held out keeping all, 21.97 at 8, which
+            drops 8 % of the quads the model shows the training cameras).
         full_visibility: trace every sub-pixel of every camera instead of the per-view lattice
             (bake/sampling), the slow reference.
     Raises: :class:`BakeError` (and ``SceneError`` for an unreadable scene); nothing is left behind.
@@ -119,6 +123,8 @@ def bake_run(run_dir, out_dir, patch: int | None = None, page: int = 4096, progr
         timings, cpu = {}, {}
         t0, c0 = time.monotonic(), time.process_time()
         cams = [scene_camera(scene, i) for i in range(scene.num_images)]
+        if min_component is None:
+            min_component = MIN_COMPONENT if model.space.bounded else 0
         n_extra = (DEFAULT_EXTRA_VIEWS if extra_views is None else extra_views) if model.space.bounded else 0
         extra_cams = []
         if n_extra:

@@ -72,18 +72,11 @@ def patch_points(model, quad_ids: torch.Tensor, patch: int):
     return texel_points(model, None, s0.repeat(Q), t0.repeat(Q), corners)
 
 
-@torch.no_grad()
 def patch_opaque(model, quad_ids: torch.Tensor, patch: int, threshold: float = 0.5,
                  chunk: int = 1 << 17) -> torch.Tensor:
     """``[Q]`` bool: quads ``quad_ids [Q]`` with a texel whose opacity (``model.alpha_at``, what
-    baking stores) exceeds ``threshold`` -- the quads a binary ray can stop at."""
-    pp = patch * patch
-    out = torch.zeros(quad_ids.shape[0], dtype=torch.bool, device=quad_ids.device)
-    step = max(1, chunk // pp)
-    for a in range(0, quad_ids.shape[0], step):
-        cell, frac = patch_points(model, quad_ids[a:a + step], patch)
-        out[a:a + step] = (model.alpha_at(cell, frac) > threshold).reshape(-1, pp).any(1)
-    return out
+    baking stores) exceeds ``threshold`` (``FeatureMesh.opaque_capable``)."""
+    return model.opaque_capable(quad_ids, threshold, chunk, patch)
 
 
 @torch.no_grad()

@@ -35,8 +35,8 @@ import torch
 from heritage_nerf.bake import sampling
 from heritage_nerf.bake.prune import MIN_COMPONENT, Pruned, prune
 from heritage_nerf.bake.sampling import look_at, sphere_cameras  # noqa: F401  (public here too)
-from heritage_nerf.bake.textures import patch_opaque
 from heritage_nerf.functional import quads
+from heritage_nerf.functional.quads import candidate_quads as candidate_mask  # noqa: F401  (public here too)
 from heritage_nerf.models.views import Camera
 
 MARGIN_ALPHA = 0.5 - 1e-3
@@ -87,37 +87,12 @@ def search_grid(model) -> torch.Tensor:
     return model.occupancy_binary if model.occupancy_binary.numel() else model.occupancy
 
 
-def candidate_mask(occupancy: torch.Tensor, res: int) -> torch.Tensor:
-    """``[3 N^3]`` bool over quad ids: valid quads touching an occupied cell.
-
-    Quad ``(a, c)`` joins the vertices of cells ``c, c+e_u, c+e_u+e_v, c+e_v`` and is valid when
-    ``c_u, c_v <= N-2`` (functional/quads).
-    """
-    n = res
-    occ = occupancy.reshape(n, n, n).bool()
-    out = torch.zeros(3, n, n, n, dtype=torch.bool, device=occ.device)
-    for a in range(3):
-        u, v = (a + 1) % 3, (a + 2) % 3
-        sl = [slice(None)] * 3
-        sl[u] = slice(0, n - 1)
-        sl[v] = slice(0, n - 1)
-        acc = torch.zeros_like(occ[tuple(sl)])
-        for du in (0, 1):
-            for dv in (0, 1):
-                s2 = [slice(None)] * 3
-                s2[u] = slice(du, n - 1 + du)
-                s2[v] = slice(dv, n - 1 + dv)
-                acc |= occ[tuple(s2)]
-        out[a][tuple(sl)] = acc
-    return out.reshape(-1)
-
-
 @torch.no_grad()
 def opaque_grid(model, patch: int, chunk: int = 1 << 17) -> tuple[torch.Tensor, int]:
     """The search grid cut to what a binary ray can stop at: ``(grid [N^3] bool, quads)``.
 
     A binary ray stops at a quad only where the texel it reads is opaque, so a candidate quad
-    none of whose ``P x P`` texels is opaque (bake/textures.patch_opaque, with the margin
+    none of whose ``P x P`` texels is opaque (``FeatureMesh.opaque_capable``, with the margin
     :data:`MARGIN_ALPHA` below 0.5) never ends one, and a cell in which no other quad can
     either is dead weight for the walk. The grid kept is the search grid's cells that are one
     of the four cells of such an *opaque-capable* quad; ``quads`` counts those quads.
@@ -129,7 +104,7 @@ def opaque_grid(model, patch: int, chunk: int = 1 << 17) -> tuple[torch.Tensor, 
     """
     occ = search_grid(model)
     cand = candidate_mask(occ, model.res).nonzero()[:, 0]
-    capable = cand[patch_opaque(model, cand, patch, MARGIN_ALPHA, chunk)]
+    capable = cand[model.opaque_capable(cand, MARGIN_ALPHA, chunk, patch)]
     grid = torch.zeros_like(occ)
     grid[quads.quad_corner_cells(capable, model.res).reshape(-1)] = True
     return grid & occ, int(capable.shape[0])
@@ -159,11 +134,11 @@ def first_opaque(model, origins: torch.Tensor, dirs: torch.Tensor, terminate: bo
     R = origins.shape[0]
     rule = model.stop_rule(continuous=False, binary=True, quantize=True, min_alpha=MARGIN_ALPHA) if terminate else None
     occ = search_grid(model) if occupancy is None else occupancy
-    h = model.trace_rays(origins, dirs, occ, stop=rule)
+    h = model.trace_rays(origins, dirs, occ, stop=rule, binary=True)
     first = torch.full((R,), -1, dtype=torch.long, device=dev)
     if h.qt.numel() == 0:
         return first, h.qt // 2, h.overflow
-    _, _, alpha, _ = model.hit_fields(h.qt, h.cell, h.seg, h.segments, origins, dirs, True, False)
+    _, _, alpha, _ = model.hit_fields(h.qt, h.cell, h.seg, h.segments, origins, dirs, True, False, world=True)
     opaque = alpha > 0.5
     pos = h.lin - h.ray * h.K  # depth rank of each hit in its ray
     best = torch.full((R,), h.K, dtype=torch.long, device=dev)
@@ -253,7 +228,7 @@ def _worth_opaque_grid(model, cand: int, pilot_cpu: float, pilot_rays: int, main
     ids = candidate_mask(occ, model.res).nonzero()[:, 0]
     sample = ids[torch.linspace(0, ids.shape[0] - 1, min(2048, ids.shape[0])).long()]
     c0 = time.process_time()
-    patch_opaque(model, sample, model.cfg.patch, MARGIN_ALPHA)
+    model.opaque_capable(sample, MARGIN_ALPHA)
     per_quad = (time.process_time() - c0) / sample.shape[0]
     return per_quad * ids.shape[0] < OPAQUE_GRID_SHARE * pilot_cpu / pilot_rays * main_rays
 

@@ -83,12 +83,27 @@ def focus_point(centres: np.ndarray, dirs: np.ndarray) -> np.ndarray:
     return np.linalg.lstsq(a, b, rcond=None)[0]
 
 
+FORWARD_MAX_ANGLE = 15.0
+"""Degrees: a capture is forward-facing when every camera looks within this angle of the mean
+view direction. The forward space is the mean camera's NDC (models/space.NDCSpace), which
+covers a little more than that camera's field of view: a camera turned further sees past the
+grid's edge (the sceaux castle, photographed along a 50° arc, lost the side of every end view:
+13.5 dB held out as forward-facing). LLFF captures turn by a few degrees."""
+
+
 def guess_kind(c2w: np.ndarray) -> str:
-    """``"forward"`` when the cameras look one way (|mean view dir| > 0.9), ``"object"`` when they
-    look at a common point in front of at least 80 % of them, else ``"room"``."""
+    """``"forward"`` when the cameras look one way (every view direction within
+    :data:`FORWARD_MAX_ANGLE` of the mean), ``"object"`` when they look at a common point in
+    front of at least 80 % of them, else ``"room"``."""
     centres, dirs = c2w[:, :3, 3], -c2w[:, :3, 2]
-    if len(c2w) < 2 or np.linalg.norm(dirs.mean(0)) > 0.9:
+    dirs = dirs / np.linalg.norm(dirs, axis=-1, keepdims=True)
+    mean = dirs.mean(0)
+    if len(c2w) < 2:
         return "forward"
+    if np.linalg.norm(mean) > 1e-6:
+        cos = dirs @ (mean / np.linalg.norm(mean))
+        if cos.min() >= np.cos(np.radians(FORWARD_MAX_ANGLE)):
+            return "forward"
     p = focus_point(centres, dirs)
     in_front = ((p[None] - centres) * dirs).sum(1) > 0
     return "object" if in_front.mean() >= 0.8 else "room"

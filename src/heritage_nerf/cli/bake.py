@@ -20,7 +20,8 @@ def register(sub) -> None:
     p.add_argument("--extra-views", type=int,
                    help="cameras on a sphere around object scenes, for their back (default 128; 0 = none)")
     p.add_argument("--min-component", type=int, default=None,
-                   help="smallest connected piece of quads kept (default 8; 0 = keep every piece)")
+                   help="smallest connected piece of quads kept (default: 8 for bounded objects, 0 for "
+                        "scenes traced along whole rays; 0 = keep every piece)")
     p.add_argument("--device", default="auto", help="auto | cpu | cuda")
     p.add_argument("--force", action="store_true", help="replace an existing non-empty --out")
     p.set_defaults(func=run)

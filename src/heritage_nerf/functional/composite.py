@@ -18,6 +18,30 @@ def binarize(alpha: torch.Tensor) -> torch.Tensor:
     return alpha + (hard - alpha).detach()
 
 
+class _ScaleGradient(torch.autograd.Function):
+    @staticmethod
+    def forward(ctx, x, scale):
+        ctx.save_for_backward(scale)
+        return x.view_as(x)
+
+    @staticmethod
+    def backward(ctx, grad):
+        (scale,) = ctx.saved_tensors
+        return grad * scale, None
+
+
+def scale_gradient(x: torch.Tensor, scale: torch.Tensor) -> torch.Tensor:
+    """Identity forward; backward multiplies the gradient of ``x [M, ...]`` by ``scale`` (a
+    constant broadcast against ``x``: ``[M]`` for ``[M]``, ``[M, 1]`` for ``[M, C]``).
+
+    Used for the near-camera gradient scaling of "Floaters No More" (Philip & Deschaintre,
+    2023): a cell near a camera covers many of its pixels, so one view's rays pour gradient
+    into it and it grows into a floater that explains that view alone; with each hit's
+    gradient scaled by ``clamp((t / t0)^2, 0, 1)`` (``t`` its distance from the camera), the
+    views that see the cell from afar, and through it, decide."""
+    return _ScaleGradient.apply(x, scale.detach().to(x.dtype))
+
+
 def transmittance(alpha: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """Exclusive transmittance of each hit and what passes all of them.
 

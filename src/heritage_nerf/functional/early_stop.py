@@ -73,22 +73,36 @@ class StopRule:
     ``α (1 - α)`` of the sigmoid (or their weight), so they teach almost nothing either."""
 
 
+CURVED_MIN_ALPHA = 0.01
+"""In curved cells (where the renderer takes hits on the world triangles, FeatureMesh), hits are
+dropped only below this, whatever ``min_alpha``: the opacity judged at the grid hit can be a
+neighbouring texel's."""
+
+
 def keep_prefix(alpha: torch.Tensor, valid: torch.Tensor, stop_T: float, opaque: float,
-                n_opaque: int = 1, min_alpha: float = 0.0) -> torch.Tensor:
+                n_opaque: int = 1, min_alpha: float = 0.0, curved: torch.Tensor | None = None) -> torch.Tensor:
     """The hits a ray needs, by the rule of the module docstring.
 
     Args:
         alpha: ``[R, K]`` opacity of each ray's depth-sorted hits (anything at padding).
         valid: ``[R, K]`` bool, real hits (a prefix of each row).
         stop_T, opaque, n_opaque, min_alpha: as in :class:`StopRule`.
+        curved: optional ``[R, K]`` bool, hits in curved cells: dropped only below
+            :data:`CURVED_MIN_ALPHA`, and an opaque one counts half towards ``n_opaque`` (the
+            binary image then keeps the next opaque hit too, in case the world triangle shows
+            this one clear).
     Returns: ``[R, K]`` bool, ``valid`` cut after each ray's settling hit, without the hits
         clearer than ``min_alpha`` (which count for nothing in the rule either).
     """
-    clear = valid & (alpha < min_alpha)
+    lo = torch.full_like(alpha, min_alpha)
+    if curved is not None:
+        lo = torch.where(curved, torch.full_like(alpha, min(min_alpha, CURVED_MIN_ALPHA)), lo)
+    clear = valid & (alpha < lo)
     valid = valid & ~clear
     a = torch.where(valid, alpha, torch.zeros((), dtype=alpha.dtype, device=alpha.device))
     T_after = torch.cumprod(1 - a, dim=1)
-    seen = torch.cumsum((a > opaque).to(torch.int32), dim=1) >= n_opaque
+    halves = (a > opaque).to(torch.int32) * (2 if curved is None else torch.where(curved, 1, 2))
+    seen = torch.cumsum(halves, dim=1) >= 2 * n_opaque
     settled = torch.ones_like(valid)
     if stop_T > 0:
         settled &= T_after < stop_T
@@ -118,12 +132,14 @@ def field_alpha(field: OpacityField, qt: torch.Tensor, cell: torch.Tensor, seg: 
 
 
 def trim_rows(alpha: torch.Tensor, valid: torch.Tensor, seg_ray: torch.Tensor | None, stop_T: float,
-              opaque: float, n_opaque: int = 1, min_alpha: float = 0.0) -> torch.Tensor:
+              opaque: float, n_opaque: int = 1, min_alpha: float = 0.0,
+              curved: torch.Tensor | None = None) -> torch.Tensor:
     """:func:`keep_prefix` on traced rows: ``alpha, valid [S, K]`` per segment, ``seg_ray [S]`` the
-    ray of each segment (consecutive segments of a ray in depth order; None: one ray each).
+    ray of each segment (consecutive segments of a ray in depth order; None: one ray each),
+    ``curved [S, K]`` hits in curved cells (or None).
     Returns ``[S, K]`` bool, the hits each segment keeps."""
     if seg_ray is None:
-        return keep_prefix(alpha, valid, stop_T, opaque, n_opaque, min_alpha)
+        return keep_prefix(alpha, valid, stop_T, opaque, n_opaque, min_alpha, curved)
     S, K = valid.shape
     lin = valid.reshape(-1).nonzero()[:, 0]
     ray = seg_ray.index_select(0, lin // max(K, 1))
@@ -134,6 +150,10 @@ def trim_rows(alpha: torch.Tensor, valid: torch.Tensor, seg_ray: torch.Tensor | 
     dst = ray * Kr + pos
     a = alpha.new_zeros(R * Kr).index_copy_(0, dst, alpha.reshape(-1).index_select(0, lin)).reshape(R, Kr)
     v = torch.zeros(R * Kr, dtype=torch.bool, device=valid.device).index_fill_(0, dst, True).reshape(R, Kr)
-    keep = keep_prefix(a, v, stop_T, opaque, n_opaque, min_alpha).reshape(-1).index_select(0, dst)
+    c = None
+    if curved is not None:
+        c = torch.zeros(R * Kr, dtype=torch.bool, device=valid.device).index_copy_(
+            0, dst, curved.reshape(-1).index_select(0, lin)).reshape(R, Kr)
+    keep = keep_prefix(a, v, stop_T, opaque, n_opaque, min_alpha, c).reshape(-1).index_select(0, dst)
     seg_keep = torch.zeros(S * K, dtype=torch.bool, device=valid.device).index_copy_(0, lin, keep)
     return seg_keep.reshape(S, K)

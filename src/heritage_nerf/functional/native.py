@@ -84,7 +84,7 @@ def _load() -> ctypes.CDLL | None:
         p = ctypes.c_void_p
         lib.hnerf_trace.restype = ctypes.c_int
         lib.hnerf_trace.argtypes = [ctypes.c_int, p, p, p, p, ctypes.c_int, p, ctypes.c_float, p, p,
-                                    ctypes.c_int, ctypes.c_int, p, p, p, p, p, p, ctypes.c_int, p]
+                                    ctypes.c_int, ctypes.c_int, p, p, p, p, p, p, ctypes.c_int, p, p]
         lib.hnerf_gather_rows.restype = ctypes.c_int64
         lib.hnerf_gather_rows.argtypes = [ctypes.c_int64, ctypes.c_int, p, ctypes.c_int64, p, p]
         lib.hnerf_scatter_add_rows.restype = None
@@ -160,7 +160,7 @@ def _stop_struct(rule, res: int):
 def trace(origins: torch.Tensor, dirs: torch.Tensor, t_near: torch.Tensor, t_far: torch.Tensor,
           offsets: torch.Tensor, limit: float, occupancy: torch.Tensor, res: int, cap: int,
           macro: torch.Tensor | None = None, block: int = 0, stop=None, group_start: torch.Tensor | None = None,
-          quad_mask: torch.Tensor | None = None):
+          quad_mask: torch.Tensor | None = None, curved: torch.Tensor | None = None):
     """Find every ray / quad-triangle intersection in occupied cells, in depth order.
 
     Args:
@@ -179,6 +179,9 @@ def trace(origins: torch.Tensor, dirs: torch.Tensor, t_near: torch.Tensor, t_far
         group_start: with ``stop``, ``[G + 1]`` int32: segments ``group_start[g] ..
             group_start[g+1] - 1`` are the consecutive parts of one ray (None: one ray each).
         quad_mask: optional ``[3 res**3]`` bool by quad id: quads marked False are never hit.
+        curved: optional ``[res**3]`` bool, cells where the renderer recomputes hits on world
+            triangles: with ``stop``, a hit there is dropped only below 0.01 and an opaque one
+            counts half towards the binary stop (:func:`early_stop.keep_prefix`).
 
     Returns:
         ``(qt [R, K] int32, cell [R, K] int32, t [R, K] float32, count [R] int32, overflowed)``
@@ -205,11 +208,15 @@ def trace(origins: torch.Tensor, dirs: torch.Tensor, t_near: torch.Tensor, t_far
     qm = None if quad_mask is None or quad_mask.numel() == 0 else quad_mask.detach().to(torch.uint8).contiguous()
     if qm is not None and qm.shape[0] != 3 * res ** 3:
         raise ValueError(f"quad_mask has {qm.shape[0]} entries, expected 3 * {res}^3")
+    cv = None if curved is None or curved.numel() == 0 else curved.detach().to(torch.uint8).contiguous()
+    if cv is not None and cv.shape[0] != res ** 3:
+        raise ValueError(f"curved has {cv.shape[0]} entries, expected {res}^3")
     over = lib.hnerf_trace(R, _ptr(o), _ptr(d), _ptr(tn), _ptr(tf), res, _ptr(v), limit, _ptr(occ),
                            None if mac is None else _ptr(mac), block if mac is not None else 0, cap,
                            _ptr(qt), _ptr(cell), _ptr(t), _ptr(count),
                            None if st is None else ctypes.addressof(st), None if gs is None else _ptr(gs),
-                           0 if gs is None else gs.shape[0] - 1, None if qm is None else _ptr(qm))
+                           0 if gs is None else gs.shape[0] - 1, None if qm is None else _ptr(qm),
+                           None if cv is None else _ptr(cv))
     del alive
     k = int(count.max()) if R else 0
     return qt[:, :k], cell[:, :k], t[:, :k], count, int(over)

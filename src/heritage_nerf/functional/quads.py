@@ -160,6 +160,31 @@ def texel_point(qt: torch.Tensor, b1: torch.Tensor, b2: torch.Tensor, offsets: t
         return cijk, (x - cijk).clamp(0, 1)
 
 
+def candidate_quads(occupancy: torch.Tensor, res: int) -> torch.Tensor:
+    """``[3 N^3]`` bool over quad ids: valid quads touching an occupied cell.
+
+    Quad ``(a, c)`` joins the vertices of cells ``c, c+e_u, c+e_u+e_v, c+e_v`` and is valid when
+    ``c_u, c_v <= N-2`` (functional/quads).
+    """
+    n = res
+    occ = occupancy.reshape(n, n, n).bool()
+    out = torch.zeros(3, n, n, n, dtype=torch.bool, device=occ.device)
+    for a in range(3):
+        u, v = (a + 1) % 3, (a + 2) % 3
+        sl = [slice(None)] * 3
+        sl[u] = slice(0, n - 1)
+        sl[v] = slice(0, n - 1)
+        acc = torch.zeros_like(occ[tuple(sl)])
+        for du in (0, 1):
+            for dv in (0, 1):
+                s2 = [slice(None)] * 3
+                s2[u] = slice(du, n - 1 + du)
+                s2[v] = slice(dv, n - 1 + dv)
+                acc |= occ[tuple(s2)]
+        out[a][tuple(sl)] = acc
+    return out.reshape(-1)
+
+
 def hit_geometry(qt: torch.Tensor, cell: torch.Tensor, ray: torch.Tensor, og: torch.Tensor,
                  dg: torch.Tensor, offsets: torch.Tensor, res: int, sink=None):
     """Exact geometry of found hits, differentiable in the vertex offsets.
@@ -239,7 +264,7 @@ def macro_block(res: int) -> int:
 def trace(origins, dirs, t_near, t_far, offsets, occupancy, res: int, cap: int = 1024,
           use_native: bool | None = None, macro: torch.Tensor | None = None, cap_hint: int = 0,
           stop=None, seg_ray: torch.Tensor | None = None, packed: bool = False,
-          quad_mask: torch.Tensor | None = None):
+          quad_mask: torch.Tensor | None = None, curved: torch.Tensor | None = None):
     """Every hit of rays with the quads in occupied cells, in depth order (no gradients).
 
     Args:
@@ -261,6 +286,8 @@ def trace(origins, dirs, t_near, t_far, offsets, occupancy, res: int, cap: int =
         packed: return the hits flat instead (:class:`PackedHits`), skipping the padded rows.
         quad_mask: optional ``[3 N^3]`` bool by quad id: quads marked False are never hit
             (empty or None: every quad).
+        curved: optional ``[N^3]`` bool, with ``stop``: cells where the renderer takes hits on
+            world triangles (the rule there: functional/early_stop.keep_prefix ``curved``).
 
     Returns: ``(qt [R, K] int64, cell [R, K] int64, t [R, K], valid [R, K] bool, overflowed)``,
         or with ``packed`` ``(PackedHits, overflowed)``.
@@ -274,7 +301,7 @@ def trace(origins, dirs, t_near, t_far, offsets, occupancy, res: int, cap: int =
         first = min(cap, cap_hint) if cap_hint > 0 else cap
         qt, cell, t, count, over = native.trace(origins, dirs, t_near, t_far, offsets, OFFSET_LIMIT,
                                                 occupancy, res, first, macro, macro_block(res), stop, groups,
-                                                quad_mask)
+                                                quad_mask, curved)
         if over and first < cap:
             redo = (count >= first).nonzero()[:, 0]
             sub = None
@@ -284,7 +311,7 @@ def trace(origins, dirs, t_near, t_far, offsets, occupancy, res: int, cap: int =
                 sub = _group_start(seg_ray[redo])
             q2, c2, t2, n2, over = native.trace(origins[redo], dirs[redo], t_near[redo], t_far[redo],
                                                 offsets, OFFSET_LIMIT, occupancy, res, cap, macro,
-                                                macro_block(res), stop, sub, quad_mask)
+                                                macro_block(res), stop, sub, quad_mask, curved)
             k = max(qt.shape[1], q2.shape[1])
             qt, cell, t = (torch.nn.functional.pad(x, (0, k - x.shape[1])) for x in (qt, cell, t))
             qt[redo, :q2.shape[1]], cell[redo, :q2.shape[1]], t[redo, :q2.shape[1]] = q2, c2, t2
@@ -312,8 +339,11 @@ def trace(origins, dirs, t_near, t_far, offsets, occupancy, res: int, cap: int =
         a = early_stop.field_alpha(stop.field, qt.reshape(-1)[lin], cell.reshape(-1)[lin], seg_h,
                                    origins, dirs, offsets, res)
         alpha = torch.zeros(valid.numel(), device=dev, dtype=a.dtype).index_copy_(0, lin, a).reshape(valid.shape)
+        cv = None
+        if curved is not None and curved.numel():
+            cv = curved.to(dev).index_select(0, cell.reshape(-1)).reshape(valid.shape) & valid
         keep = early_stop.trim_rows(alpha, valid, seg_ray, stop.stop_T, stop.opaque, stop.n_opaque,
-                                    stop.min_alpha)
+                                    stop.min_alpha, cv)
         # close the gaps the dropped hits leave: each kept hit moves to its rank in the row
         n = keep.sum(1)
         dst = (torch.cumsum(keep.long(), 1) - 1).clamp(min=0)

@@ -69,6 +69,20 @@ class ModelConfig:
     ``grid cells x (patch - 1)`` (the texture cannot hold finer detail than its texels)."""
     texture_log2_table: int = 17
     """At most ``2^k`` rows per level (finer levels are hashed into them)."""
+    box_scale: float = 1.0
+    """Contracted spaces: the linear (uncontracted) region is the scene's cube scaled by this;
+    the object region stays the scene's cube. The shell then reaches ``far`` of the region's
+    radii."""
+    margin: float = 0.0
+    """Contracted spaces with ``box_scale > 1``: cells per side between the object cube and the
+    linear region's edge, as a fraction of ``resolution`` (the object cube keeps ``resolution``
+    cells; models/space.ContractedSpace); 0 = the region is uniform, ``resolution`` cells across
+    it all."""
+    shell_before: bool = False
+    """Contracted spaces: trace the shell between each camera and the object box too (whole
+    rays, one chord per shell cell), so that what the mesh shows in front of the box from any
+    camera is what the model was trained to show (docs/scene-spaces.md). False: rays start at
+    the box (or where they pass closest to it); that stretch is left unmodelled."""
     shell_tubes: bool = False
     """Contracted spaces: in the shell, only quads across the radius (SceneSpace.quad_mask) and
     no vertex offsets (SceneSpace.deformable), as MobileNeRF's background tubes; False = every
@@ -134,8 +148,10 @@ class FeatureMesh(nn.Module):
         self.register_buffer("quad_ok", torch.zeros(0, dtype=torch.bool) if qm is None else qm, persistent=False)
         self.register_buffer("fixed_cells", torch.zeros(0, dtype=torch.long) if df is None else (~df).nonzero()[:, 0],
                              persistent=False)
-        # once opacity is frozen: the (sparser) grid that binary rendering searches
+        # once opacity is frozen: the (sparser) grid that binary rendering searches, and the
+        # quads it may hit there (empty: all; set_binary_occupancy)
         self.register_buffer("occupancy_binary", torch.zeros(0, dtype=torch.bool))
+        self.register_buffer("quad_binary", torch.zeros(0, dtype=torch.bool))
         self.register_buffer("occ_value", torch.zeros(n ** 3))  # all cells searched until the first update
         self.register_buffer("frozen_table", torch.zeros(0, cfg.feature_dim))
         self.register_buffer("frozen_fine", torch.zeros(0, lv.features) if lv else None)
@@ -166,7 +182,7 @@ class FeatureMesh(nn.Module):
         return self.space.to_world(x_grid)
 
     def trace_rays(self, origins: torch.Tensor, dirs: torch.Tensor, occ: torch.Tensor, near: float = 0.0,
-                   stop: StopRule | None = None):
+                   stop: StopRule | None = None, binary: bool = False):
         """Every hit of world rays ``[R, 3]`` with the quads of occupied cells ``occ [G^3]``.
 
         The scene space turns each ray into grid segments (one, or chords in a contracted
@@ -176,15 +192,20 @@ class FeatureMesh(nn.Module):
 
         Returns: ``Hits`` with, per hit ``[M]``: ``qt`` triangle code, ``cell`` flat cell, ``seg``
         segment index, ``ray`` ray index, ``lin`` flat index into the ``[R, K]`` per-ray layout
-        (ray-major, depth order); plus ``K``, the ``segments`` and ``overflow``.
+        (ray-major, depth order); plus ``K``, the ``segments`` and ``overflow``. ``binary``: the
+        search is the binary model's (``occ`` the binary grid or part of it): only its quads
+        (``quad_binary``, see :meth:`set_binary_occupancy`) are hit.
         """
         seg = self.space.segments(origins, dirs, near)
+        mask = self.quad_ok
+        if binary and self.quad_binary.numel():
+            mask = self.quad_binary & self.quad_ok if self.quad_ok.numel() else self.quad_binary
         cap = self.cfg.max_hits or 4 * self.res
         hint = self.__dict__.get("_cap_hint", 64)
         seg_ray = seg.ray if stop is not None and seg.ray.shape[0] != origins.shape[0] else None
         ph, over = quads.trace(seg.og, seg.dg, seg.tn, seg.tf, self.offsets, occ, self.res, cap,
                                macro=self._macro(occ), cap_hint=hint, stop=stop, seg_ray=seg_ray, packed=True,
-                               quad_mask=self.quad_ok)
+                               quad_mask=mask, curved=self._curved_cells() if stop is not None and binary else None)
         # next time, rows a little wider than this batch's longest (rays are alike step to step)
         self.__dict__["_cap_hint"] = max(16, 2 * ph.width)
         # Hits are addressed by flat indices: index_select / index_copy on one dimension are far
@@ -363,14 +384,59 @@ class FeatureMesh(nn.Module):
             cache[key] = quads.macro_occupancy(occ, self.res, quads.macro_block(self.res))
         return cache[key]
 
-    def set_binary_occupancy(self, threshold: float) -> float:
+    def set_binary_occupancy(self, threshold: float, whole_quads: bool = True, margin: float = 1e-3) -> float:
         """Fix the binary model's search grid: cells whose max opacity exceeds ``threshold``
-        (binary hits need > 0.5; a lower threshold leaves a margin for sampling)."""
+        (binary hits need > 0.5; a lower threshold leaves a margin for sampling).
+
+        ``whole_quads``: the binary model then sees whole quads, as the baked mesh shows them.
+        The tracer finds a quad only inside searched cells, and a quad spans four: the part of
+        a kept quad in a cell the grid had dropped was invisible to the model, yet drawn by the
+        mesh (a real scene: 14 % of the sub-pixels of a training view differed). The quads
+        touching the grid that can be opaque (:meth:`opaque_capable`, ``0.5 - margin``) become
+        the binary model's quad set ``quad_binary``, and all four cells of each join the grid;
+        other quads of the added cells are never hit (the tracer's quad mask). Returns the
+        searched fraction."""
         occ = self.occ_value > threshold
         if self.carve.numel():
             occ &= self.carve
+        if whole_quads:
+            cand = quads.candidate_quads(occ, self.res)
+            if self.quad_ok.numel():
+                cand &= self.quad_ok
+            ids = cand.nonzero()[:, 0]
+            ids = ids[self.opaque_capable(ids, 0.5 - margin)]
+            keep = torch.zeros_like(cand)
+            keep[ids] = True
+            self.quad_binary = keep
+            occ = occ.clone()
+            occ[quads.quad_corner_cells(ids, self.res).reshape(-1)] = True
+        else:
+            self.quad_binary = torch.zeros(0, dtype=torch.bool, device=occ.device)
         self.occupancy_binary = occ
         return float(occ.float().mean())
+
+    @torch.no_grad()
+    def opaque_capable(self, quad_ids: torch.Tensor, threshold: float = 0.5, chunk: int = 1 << 17,
+                       patch: int | None = None) -> torch.Tensor:
+        """``[Q]`` bool: quads ``quad_ids [Q]`` with a texel (``patch`` per side, default the
+        model's; bake/textures' convention) whose opacity exceeds ``threshold`` -- the quads a
+        binary ray can stop at."""
+        p = int(patch or self.cfg.patch)
+        m = max(1, p - 1)
+        r = torch.arange(p, device=quad_ids.device, dtype=torch.float32) / m
+        tt, ss = torch.meshgrid(r, r, indexing="ij")
+        s0, t0 = ss.reshape(-1), tt.reshape(-1)
+        pp = p * p
+        out = torch.zeros(quad_ids.shape[0], dtype=torch.bool, device=quad_ids.device)
+        step = max(1, chunk // pp)
+        for a in range(0, quad_ids.shape[0], step):
+            ids = quad_ids[a:a + step]
+            corners = self.vertices_of(quads.quad_corner_cells(ids, self.res)).repeat_interleave(pp, 0)
+            x = quads.quad_point(corners, s0.repeat(ids.shape[0]), t0.repeat(ids.shape[0]))
+            cijk = x.floor().long().clamp(0, self.res - 1)
+            alpha = self.alpha_at(cijk, (x - cijk).clamp(0, 1))
+            out[a:a + step] = (alpha > threshold).reshape(-1, pp).any(1)
+        return out
 
     def set_carve(self, mask: torch.Tensor) -> None:
         """Restrict the search for good to cells ``mask [N^3]`` (bool) -- the space a coarse
@@ -382,7 +448,8 @@ class FeatureMesh(nn.Module):
     def render(self, origins: torch.Tensor, dirs: torch.Tensor, background: torch.Tensor | None = None,
                *, continuous: bool = True, binary: bool = True, supersample: int = 1,
                quantize: bool = False, near: float = 0.0, colour_eps: float = 1e-4,
-               early_stop: bool = False, terminate: bool = False, min_alpha: float = 0.0) -> dict:
+               early_stop: bool = False, terminate: bool = False, min_alpha: float = 0.0,
+               grad_near: float = 0.0) -> dict:
         """Render rays.
 
         Args:
@@ -406,6 +473,10 @@ class FeatureMesh(nn.Module):
                 (``alpha``, ``hits``...) cover only the hits kept.
             min_alpha: with ``terminate``, hits clearer than this are not reported at all (a
                 per-hit occupancy test; see functional/early_stop.StopRule.min_alpha).
+            grad_near: world distance ``t0`` of the near-camera gradient scaling: the gradients
+                of each hit's opacity and texture features are scaled by ``clamp((t / t0)^2, 0,
+                1)``, ``t`` its distance from the ray's origin (functional/composite.
+                scale_gradient); 0 = off. The images are unchanged.
 
         Returns: dict with ``rgb``, ``depth``, ``acc`` (continuous, ``[R, 3]``/``[R]``) and
         ``rgb_binary``, ``depth_binary``, ``acc_binary`` (per pixel), plus ``hits`` (number of
@@ -439,13 +510,19 @@ class FeatureMesh(nn.Module):
         R = origins.shape[0]
         dev = origins.device
         occ = self.occupancy
-        if binary and not continuous and self.occupancy_binary.numel():
+        binary_only = binary and not continuous
+        if binary_only and self.occupancy_binary.numel():
             occ = self.occupancy_binary
         rule = self.stop_rule(continuous, binary, quantize, colour_eps, min_alpha) if terminate else None
-        hits = self.trace_rays(origins, dirs, occ, near, rule)
+        hits = self.trace_rays(origins, dirs, occ, near, rule, binary=binary_only)
         lin, qt_h, cell_h, over = hits.lin, hits.qt, hits.cell, hits.overflow
         seg = hits.segments
-        t_h, h, alpha_h, pos_h = self.hit_fields(qt_h, cell_h, hits.seg, seg, origins, dirs, quantize, snap)
+        t_h, h, alpha_h, pos_h = self.hit_fields(qt_h, cell_h, hits.seg, seg, origins, dirs, quantize, snap,
+                                                 world=binary_only)
+        near_scale = None
+        if grad_near > 0 and torch.is_grad_enabled():
+            near_scale = (t_h.detach() / grad_near).square().clamp(0.0, 1.0)
+            alpha_h = comp.scale_gradient(alpha_h, near_scale)
         # Compositing runs on the packed hits, ray by ray (hits are ray-major, in depth order):
         # no padded [R, K] layout, whose width is the batch's longest ray.
         ray_h = hits.ray
@@ -476,6 +553,8 @@ class FeatureMesh(nn.Module):
         ray_s = ray_h.index_select(0, sel_idx)
         dirs_s = dirs.index_select(0, ray_s)
         f = self.texture_at(h.index_select(0, sel_idx), quantize, snap, pos_h.index_select(0, sel_idx))
+        if near_scale is not None:
+            f = comp.scale_gradient(f, near_scale.index_select(0, sel_idx)[:, None])
         colour_mlp = self.snap_colour_mlp if snap else self.colour_mlp
         per_ray = lambda v: v.new_zeros(R).index_add(0, ray_h, v)  # noqa: E731  [M] -> [R] sums
 
@@ -501,20 +580,79 @@ class FeatureMesh(nn.Module):
                 out["acc_binary"] = 1 - Tb_final
         return out
 
-    def hit_fields(self, qt_h, cell_h, seg_h, seg, origins, dirs, quantize: bool, snap: bool):
+    def hit_fields(self, qt_h, cell_h, seg_h, seg, origins, dirs, quantize: bool, snap: bool,
+                   world: bool = False):
         """At hits ``[M]`` (codes, cells, segment indices into ``seg``): world distance along the
         ray ``[M]``, features ``[M, F]``, opacity ``[M]`` and the grid point they were taken at
         ``[M, 3]`` -- the hit point, or its quad's nearest texel with ``quantize``; from the
-        frozen table with ``snap``."""
+        frozen table with ``snap``. ``world``: hits in curved cells are taken on the quads'
+        world triangles (:meth:`_world_hits`) -- the binary model as the mesh shows it."""
         t_s, b1, b2, frac = quads.hit_geometry(qt_h, cell_h, seg_h, seg.og, seg.dg, self.offsets, self.res,
                                                self.sinks.get("offsets"))
         t_h = self.space.hit_distance(seg, seg_h, t_s, origins, dirs)
+        miss = None
+        curved = self._curved_cells() if world else None
+        if curved is not None and qt_h.numel():
+            sel = curved.index_select(0, cell_h).nonzero()[:, 0]
+            if sel.numel():
+                qt_h, t_h, b1, b2, frac, miss = self._world_hits(sel, qt_h, cell_h, seg_h, seg, origins, dirs,
+                                                                 t_h, b1, b2, frac)
         if quantize:
             cijk, frac = self._texel_points(qt_h, b1, b2)
         else:
             cijk = quads.unflatten_index(cell_h, self.res)
         h = self.features(cijk, frac, self.frozen_table if snap else None)
-        return t_h, h, self.alpha_at(cijk, frac, h), cijk.to(frac.dtype) + frac.detach()
+        alpha = self.alpha_at(cijk, frac, h)
+        if miss is not None:
+            alpha = torch.where(miss, torch.zeros_like(alpha), alpha)
+        return t_h, h, alpha, cijk.to(frac.dtype) + frac.detach()
+
+    def _curved_cells(self) -> torch.Tensor | None:
+        """``[G^3]`` bool: cells where the warp is not affine (a contracted shell), cached."""
+        key = "_curved"
+        if key not in self.__dict__:
+            mask = self.space.curved_cells()
+            self.__dict__[key] = None if mask is None else mask.to(self.centre.device)
+        return self.__dict__[key]
+
+    def _world_hits(self, sel, qt_h, cell_h, seg_h, seg, origins, dirs, t_h, b1, b2, frac):
+        """Hits ``sel`` in curved cells, recomputed on the quad's *world* triangles.
+
+        A quad is flat in grid space; the mesh draws the flat world triangles between its
+        vertices' world positions, which in a contracted shell are not the same surface (and
+        the traced chord only follows the curved ray). The model takes the mesh's: the world
+        ray against the two world triangles of the quad the grid trace found, the triangle it
+        crosses, its distance and barycentrics (what the viewer's texture lookup reads); a ray
+        that crosses neither is a miss there (opacity 0). Differentiable in the offsets."""
+        q = qt_h.index_select(0, sel) // 2
+        cells = quads.quad_corner_cells(q, self.res)  # [S, 4]: V00, V10, V11, V01
+        corners = self.to_world(self.vertices_of(cells))
+        ray = seg.ray.index_select(0, seg_h.index_select(0, sel))
+        o, d = origins.index_select(0, ray), dirs.index_select(0, ray)
+        v00, v10, v11, v01 = corners.unbind(1)
+        ta, a1, a2 = quads.ray_triangle(o, d, v00, v10, v11)
+        tb, c1, c2 = quads.ray_triangle(o, d, v00, v11, v01)
+        eps = 1e-6
+        in_a = torch.isfinite(ta) & (a1 >= -eps) & (a2 >= -eps) & (a1 + a2 <= 1 + eps)
+        in_b = torch.isfinite(tb) & (c1 >= -eps) & (c2 >= -eps) & (c1 + c2 <= 1 + eps)
+        was_b = (qt_h.index_select(0, sel) % 2) == 1
+        use_b = in_b & (~in_a | was_b)
+        tri = use_b.long()
+        nt = torch.where(use_b, tb, ta)
+        nt = torch.where(in_a | in_b, nt, t_h.index_select(0, sel))
+        n1 = torch.where(use_b, c1, a1).clamp(0, 1)
+        n2 = torch.where(use_b, c2, a2).clamp(0, 1)
+        miss = torch.zeros(qt_h.shape[0], dtype=torch.bool, device=qt_h.device)
+        miss[sel] = ~(in_a | in_b)
+        qt_h = qt_h.index_copy(0, sel, 2 * q + tri)
+        t_h = t_h.index_put((sel,), nt)
+        b1 = b1.index_put((sel,), n1.detach())
+        b2 = b2.index_put((sel,), n2.detach())
+        x = o + nt.detach()[:, None] * d
+        u = self.space.to_grid(x)
+        cell = quads.unflatten_index(cell_h.index_select(0, sel), self.res).to(u.dtype)
+        frac = frac.index_put((sel,), (u - cell).clamp(0, 1))
+        return qt_h, t_h, b1, b2, frac, miss
 
     def _pixel_shade(self, wb_r, wt_r, wb_s, f_s, ray_s, dirs, s: int, background):
         """Viewer shading of binary hits: per pixel, average the first-hit features and view

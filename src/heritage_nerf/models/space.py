@@ -84,6 +84,25 @@ class SceneSpace:
         r = seg.ray.index_select(0, idx)
         return ((x - origins.index_select(0, r)) * dirs.index_select(0, r)).sum(-1)
 
+    def object_entry(self, origins: torch.Tensor, dirs: torch.Tensor) -> torch.Tensor:
+        """``[R]`` world distance at which each ray ``[R, 3]`` reaches the object region (what the
+        photos are of); ``inf`` where it misses it. The stretch before it is free space for a
+        camera whose ray reached the object (training/carve.free_before_object). Default: 0,
+        nothing is known free (the whole grid is the object region)."""
+        return torch.zeros(origins.shape[0], device=origins.device)
+
+    def curved_cells(self) -> torch.Tensor | None:
+        """``[G^3]`` bool: cells where the warp is not affine, so a quad flat in grid space is not
+        the flat world triangles the mesh draws (FeatureMesh intersects the world triangles
+        there); None where it is affine everywhere (box: affine; NDC: projective, planes stay
+        planes)."""
+        return None
+
+    def object_distance(self, x: torch.Tensor) -> torch.Tensor | None:
+        """``[P]`` world distance from points ``x [P, 3]`` to the object region (0 inside), or
+        None where the grid is all object region (nothing in it is known to be free)."""
+        return None
+
     def to_dict(self) -> dict:
         raise NotImplementedError
 
@@ -157,36 +176,65 @@ class BoxSpace(SceneSpace):
 
 
 class ContractedSpace(SceneSpace):
-    """Object box at full resolution plus a contracted shell out to ``far`` box radii.
+    """A linear region at full resolution plus a contracted shell out to ``far`` of its radii.
+
+    The linear region ``centre +- half`` is mapped to the grid by a separable, piecewise-affine
+    warp: with ``margin = 0`` uniformly (``inner`` cells across it), else the object cube
+    ``centre +- object_half`` gets ``inner`` cells and each side of it ``margin`` coarser cells out
+    to the region's edge. World planes stay planes within each of those blocks, so quads there
+    bake to exactly the triangles the model traced. Beyond the region, the contraction.
 
     Args:
-        centre, half: the inner box ``centre +- half`` (world).
-        inner: cells per axis of the inner box ``N``; shell: cells per side ``M``; ``res = N + 2M``.
-        far: the grid ends at ``|y|_inf = far`` (box radii); rays beyond see the background.
-        chords: chords per ray after the box (about one per shell cell); chords_before: chords
-            from the camera to the box, 0 = that stretch is not modelled (the photographer
-            stood there: with it, each view can explain itself with a few large cells in front
-            of its own camera -- fox, 2 min: streaks and a training PSNR of 17 dB). Rays that miss
-            the box start where they pass closest to its centre.
+        centre, half: the linear region ``centre +- half`` (world).
+        inner: cells per axis of the object cube ``N`` (the whole region when ``margin`` is 0);
+            margin: cells ``K`` per side between the object cube and the region's edge;
+            shell: cells per side ``M``; ``res = N + 2K + 2M``.
+        far: the grid ends at ``|y|_inf = far`` (radii of the linear region); rays beyond see the
+            background.
+        chords: chords per ray after the region (about one per shell cell); chords_before: chords
+            from the camera to the region, 0 = that stretch is not modelled (the photographer
+            stood there). Rays that miss the region start where they pass closest to its centre.
+        object_half: the object cube's half-size (default ``half``): the region the photos are
+            of (:meth:`object_entry`; training/carve.free_before_object).
+        tubes: the shell holds only its "tubes" (:meth:`quad_mask`: quads on cube faces of
+            constant radius, flat in the world) and each ray is traced there exactly: instead of
+            long chords along the curved ray, a short chord across each tube plane it crosses,
+            centred on the exact world crossing (the slab test of that radius's cube). The model
+            then hits a tube quad where the mesh's triangle is; radial shell quads are never hit.
     """
 
     kind = "contract"
 
     def __init__(self, centre, half: float, inner: int, shell: int, far: float = 16.0,
-                 chords: int | None = None, chords_before: int = 0):
+                 chords: int | None = None, chords_before: int = 0, object_half: float | None = None,
+                 margin: int = 0, tubes: bool = False):
         if far <= 1.0:
-            raise ValueError("far must exceed 1 (the box radius)")
+            raise ValueError("far must exceed 1 (the linear region's radius)")
         self.centre = torch.as_tensor(centre, dtype=torch.float32).reshape(3).clone()
         self.half, self.inner, self.shell, self.far = float(half), int(inner), int(shell), float(far)
-        self.res = self.inner + 2 * self.shell
+        self.margin = int(margin)
+        self.object_half = float(object_half) if object_half else self.half
+        if self.margin > 0 and not self.object_half < self.half:
+            raise ValueError("a margin needs an object cube smaller than the linear region")
+        self.res = self.inner + 2 * self.margin + 2 * self.shell
         self.chords = int(chords if chords is not None else max(4, self.shell))
         self.chords_before = int(chords_before)
+        self.tubes = bool(tubes)
+        # breakpoints of the per-axis map from contracted z in [-2, 2] to grid u in [0, res]
+        n, k, m = self.inner, self.margin, self.shell
+        if k > 0:
+            b = self.object_half / self.half
+            self._zs = [-2.0, -1.0, -b, b, 1.0, 2.0]
+            self._us = [0.0, m, m + k, m + k + n, m + 2 * k + n, 2 * m + 2 * k + n]
+        else:
+            self._zs = [-2.0, -1.0, 1.0, 2.0]
+            self._us = [0.0, m, m + n, 2 * m + n]
 
     def to(self, device):
         self.centre = self.centre.to(device)
         return self
 
-    # -- the contraction of box-normalised points y (|y|_inf <= 1 is the box) and its inverse
+    # -- the contraction of region-normalised points y (|y|_inf <= 1 is the region) and its inverse
     def contract(self, y: torch.Tensor) -> torch.Tensor:
         r = y.abs().amax(-1, keepdim=True).clamp(min=1e-12)
         rc = r.clamp(1.0, self.far)
@@ -200,15 +248,20 @@ class ContractedSpace(SceneSpace):
         return torch.where(rho <= 1, z, z / rho * r)
 
     # -- contracted coordinates z in [-2, 2] <-> grid u in [0, res], piecewise linear per axis
+    @staticmethod
+    def _piecewise(x, xs, ys):
+        """Per element, the piecewise-linear map through knots ``xs -> ys`` (linear beyond the ends)."""
+        out = ys[0] + (x - xs[0]) * ((ys[1] - ys[0]) / (xs[1] - xs[0]))
+        for i in range(1, len(xs) - 1):
+            seg = ys[i] + (x - xs[i]) * ((ys[i + 1] - ys[i]) / (xs[i + 1] - xs[i]))
+            out = torch.where(x > xs[i], seg, out)
+        return out
+
     def _z_to_u(self, z):
-        n, m = self.inner, self.shell
-        inner = m + (z + 1) * (n / 2)
-        return torch.where(z < -1, (z + 2) * m, torch.where(z > 1, m + n + (z - 1) * m, inner))
+        return self._piecewise(z, self._zs, self._us)
 
     def _u_to_z(self, u):
-        n, m = self.inner, self.shell
-        inner = (u - m) * (2 / n) - 1
-        return torch.where(u < m, u / m - 2, torch.where(u > m + n, (u - m - n) / m + 1, inner))
+        return self._piecewise(u, self._us, self._zs)
 
     def to_grid(self, x):
         return self._z_to_u(self.contract((x - self.centre.to(x)) / self.half))
@@ -225,48 +278,140 @@ class ContractedSpace(SceneSpace):
         t_enter, t_far = ray_box(y0, dy, -self.far * one, self.far * one, near)
         t_far = t_far.clamp(min=near)
         hits_box = t_out > t_in
-        # a ray that misses the box: split where it comes closest to the centre
+        # a ray that misses the region: split where it comes closest to the centre
         t_mid = (-(y0 * dy).sum(-1) / (dy * dy).sum(-1)).clamp(min=near)
         t_mid = torch.minimum(t_mid, t_far)
         t_in = torch.where(hits_box, t_in, t_mid)
         t_out = torch.where(hits_box, t_out, t_mid)
         t_near = torch.minimum(t_enter, t_in)  # a camera outside the grid: from where the ray enters
-        # the box part: one exact affine segment (inner grid u is affine in y)
-        n, m = self.inner, self.shell
-        og_box = m + (y0 + 1) * (n / 2)
-        dg_box = dy * (n / 2)
-        # shell parts: chords between samples, before the box uniform in t, after it uniform in
+        # shell parts: chords between samples, before the region uniform in t, after it uniform in
         # 1/t (the contraction's steps are steps in disparity)
         kb, ka = self.chords_before, self.chords
         sb = torch.linspace(0, 1, kb + 1, device=dev)
         tb = t_near[:, None] + (t_in - t_near)[:, None] * sb[None]
-        # after the box: equal steps of 1 / (s + b), s the distance past t_out and b that point's
-        # distance from the centre -- about equal steps of disparity seen from the centre
+        # after the region: equal steps of 1 / (s + b), s the distance past t_out and b that
+        # point's distance from the centre -- about equal steps of disparity seen from the centre
         sa = torch.linspace(0, 1, ka + 1, device=dev)
         b = (y0 + t_out[:, None] * dy).norm(dim=-1).clamp(min=1.0)[:, None] * self.half
         span = (t_far - t_out).clamp(min=0)[:, None]
         ta = t_out[:, None] + 1 / (1 / b + (1 / (span + b) - 1 / b) * sa[None]) - b
         ta = torch.minimum(torch.maximum(ta, t_out[:, None]), t_far[:, None])
-        ts = torch.cat([tb, ta], 1)  # [R, kb + 1 + ka + 1]
+        if self.margin > 0:
+            # the linear region: exact pieces between the crossings of the object cube's planes
+            # (the warp is affine between them, so each piece is a straight grid segment)
+            bo = self.object_half / self.half
+            cross = torch.cat([(bo - y0) / torch.where(dy.abs() > 1e-12, dy, torch.full_like(dy, 1e-12)),
+                               (-bo - y0) / torch.where(dy.abs() > 1e-12, dy, torch.full_like(dy, 1e-12))], 1)
+            cross = torch.minimum(torch.maximum(cross, t_in[:, None]), t_out[:, None])
+            tl = torch.cat([t_in[:, None], cross.sort(1).values, t_out[:, None]], 1)  # [R, 8]
+        else:
+            tl = torch.stack([t_in, t_out], 1)
+        if self.tubes:
+            tb, ta = self._tube_crossings(y0, dy, t_in, t_out, near)
+            return self._tube_segments(origins, dirs, tb, tl, ta, t_in, t_out, hits_box)
+        ts = torch.cat([tb, tl, ta], 1)
         ug = self.to_grid(origins[:, None] + ts[..., None] * dirs[:, None])
-        ub, ua = ug[:, :kb + 1], ug[:, kb + 1:]
-        og_c = torch.cat([ub[:, :-1], ua[:, :-1]], 1)
-        dg_c = torch.cat([ub[:, 1:] - ub[:, :-1], ua[:, 1:] - ua[:, :-1]], 1)
-        seg_len = torch.cat([tb[:, 1:] - tb[:, :-1], ta[:, 1:] - ta[:, :-1]], 1)
-        # per ray: kb chords, the box segment, ka chords (depth order)
-        og = torch.cat([og_c[:, :kb], og_box[:, None], og_c[:, kb:]], 1).reshape(-1, 3)
-        dg = torch.cat([dg_c[:, :kb], dg_box[:, None], dg_c[:, kb:]], 1).reshape(-1, 3)
-        P = kb + 1 + ka
+        nb, nl = kb + 1, tl.shape[1]
+        parts_t = [tb, tl, ta]
+        parts_u = [ug[:, :nb], ug[:, nb:nb + nl], ug[:, nb + nl:]]
+        og = torch.cat([u[:, :-1] for u in parts_u], 1)
+        dg = torch.cat([u[:, 1:] - u[:, :-1] for u in parts_u], 1)
+        seg_len = torch.cat([t[:, 1:] - t[:, :-1] for t in parts_t], 1)
+        P = og.shape[1]
         tn = torch.zeros(R, P, device=dev)
         tf = (seg_len > 0).float()
-        tf = torch.cat([tf[:, :kb], torch.zeros(R, 1, device=dev), tf[:, kb:]], 1)
-        tn[:, kb] = t_in
-        tf[:, kb] = torch.where(hits_box, t_out, t_in)
+        if self.margin == 0:
+            # the region is one exact affine segment whose parameter is the world distance
+            m, n = self.shell, self.inner
+            og[:, kb] = m + (y0 + 1) * (n / 2)
+            dg[:, kb] = dy * (n / 2)
+            tn[:, kb] = t_in
+            tf[:, kb] = torch.where(hits_box, t_out, t_in)
+        og, dg = og.reshape(-1, 3), dg.reshape(-1, 3)
         tn, tf = tn.reshape(-1), tf.reshape(-1)
-        # the chords' own parameter runs over [0, 1); the box segment's is world distance
+        # chords' own parameter runs over [0, 1); the uniform region's is world distance
         tn, tf = _clip(og, dg, tn, tf, self.res)
         ray = torch.arange(R, device=dev).repeat_interleave(P)
         return Segments(og, dg, tn, tf, ray)
+
+    def tube_radii(self) -> torch.Tensor:
+        """``[M]`` region-normalised world radii of the shell's tube planes (grid planes
+        ``u = M + 2K + N + j + 1/2``, the quads' planes through the shell cells' centres)."""
+        j = torch.arange(self.shell, dtype=torch.float64)
+        rho = 1 + (j + 0.5) / self.shell
+        return (1 / (1 - (rho - 1) * (1 - 1 / self.far))).float()
+
+    def _tube_crossings(self, y0, dy, t_in, t_out, near):
+        """World distances ``([R, M] before, [R, M] after)`` at which rays cross the tube
+        cubes before the linear region (entering them, whole rays only) and after it (leaving
+        them), sorted, ``inf`` where there is none."""
+        r = self.tube_radii().to(y0)  # [M]
+        safe = torch.where(dy.abs() > 1e-12, dy, torch.full_like(dy, 1e-12))
+        a = (-r[None, :, None] - y0[:, None]) / safe[:, None]  # [R, M, 3]
+        b = (r[None, :, None] - y0[:, None]) / safe[:, None]
+        t_en = torch.minimum(a, b).amax(-1)
+        t_ex = torch.maximum(a, b).amin(-1)
+        crosses = t_ex > t_en
+        inf = torch.full_like(t_en, float("inf"))
+        outside = y0.abs().amax(-1, keepdim=True) > r[None]
+        before = torch.where(crosses & outside & (t_en > near) & (t_en < t_in[:, None]), t_en, inf)
+        if self.chords_before == 0:
+            before = inf
+        after = torch.where(crosses & (t_ex > near) & (t_ex > t_out[:, None]), t_ex, inf)
+        return before.sort(1).values, after.sort(1).values
+
+    def _tube_segments(self, origins, dirs, tb, tl, ta, t_in, t_out, hits_box):
+        """Segments of :meth:`segments` in ``tubes`` mode: short chords across the tube planes
+        at the crossings ``tb``/``ta`` ``[R, M]``, the linear region's pieces between ``tl``."""
+        dev, R = origins.device, origins.shape[0]
+        M = tb.shape[1]
+        cross = torch.cat([tb, ta], 1)  # [R, 2M]
+        live = torch.isfinite(cross)
+        tc = torch.where(live, cross, torch.zeros_like(cross))
+        # half-length: a small fraction of the crossing's distance from the centre (world)
+        y_at = (origins[:, None] + tc[..., None] * dirs[:, None] - self.centre.to(origins)) / self.half
+        delta = 1e-3 * self.half * y_at.abs().amax(-1).clamp(min=1.0)
+        pa = origins[:, None] + (tc - delta)[..., None] * dirs[:, None]
+        pb = origins[:, None] + (tc + delta)[..., None] * dirs[:, None]
+        ua, ub = self.to_grid(pa), self.to_grid(pb)
+        ul = self.to_grid(origins[:, None] + tl[..., None] * dirs[:, None])
+        og = torch.cat([ua[:, :M], ul[:, :-1], ua[:, M:]], 1)
+        dg = torch.cat([ub[:, :M] - ua[:, :M], ul[:, 1:] - ul[:, :-1], ub[:, M:] - ua[:, M:]], 1)
+        lin_len = tl[:, 1:] - tl[:, :-1]
+        tf = torch.cat([live[:, :M].float(), (lin_len > 0).float(), live[:, M:].float()], 1)
+        P = og.shape[1]
+        tn = torch.zeros(R, P, device=dev)
+        kb = M
+        if self.margin == 0:
+            m, n = self.shell, self.inner
+            y0 = (origins - self.centre.to(origins)) / self.half
+            og[:, kb] = m + (y0 + 1) * (n / 2)
+            dg[:, kb] = dirs / self.half * (n / 2)
+            tn[:, kb] = t_in
+            tf[:, kb] = torch.where(hits_box, t_out, t_in)
+        og = torch.where(torch.isfinite(og), og, torch.zeros_like(og)).reshape(-1, 3)
+        dg = torch.where(torch.isfinite(dg), dg, torch.zeros_like(dg)).reshape(-1, 3)
+        tn, tf = tn.reshape(-1), tf.reshape(-1)
+        tn, tf = _clip(og, dg, tn, tf, self.res)
+        ray = torch.arange(R, device=dev).repeat_interleave(P)
+        return Segments(og, dg, tn, tf, ray)
+
+    def object_entry(self, origins, dirs):
+        """Where each ray enters the object cube (``inf``: it misses it; 0 from inside)."""
+        one = torch.ones(3, device=origins.device)
+        y0 = (origins - self.centre.to(origins)) / self.object_half
+        t_in, t_out = ray_box(y0, dirs / self.object_half, -one, one)
+        return torch.where(t_out > t_in, t_in, torch.full_like(t_in, float("inf")))
+
+    def curved_cells(self):
+        """The shell (the linear region is piecewise affine)."""
+        g, m = self.res, self.shell
+        inside = (torch.arange(g) >= m) & (torch.arange(g) < g - m)
+        return ~(inside[:, None, None] & inside[None, :, None] & inside[None, None, :]).reshape(-1)
+
+    def object_distance(self, x):
+        y = ((x - self.centre.to(x)).abs() - self.object_half).clamp(min=0)
+        return y.norm(dim=-1)
 
     def _quad_centres_z(self):
         """Contracted coordinates ``[3, G^3, 3]`` of every quad's centre, by axis and corner cell:
@@ -284,9 +429,10 @@ class ContractedSpace(SceneSpace):
 
     def quad_mask(self):
         """In the shell only the quads across the contraction's radius: MobileNeRF's "tubes",
-        faces of constant max-norm radius. A radial quad there spans up to ``far`` box radii
-        along a viewing direction -- from any camera off the centre, a long streak -- and a
-        background needs none: every ray outwards crosses the tube faces."""
+        faces of constant max-norm radius. A radial quad there spans up to ``far`` radii along
+        a viewing direction -- from any camera off the centre, a long streak -- and a
+        background needs none: every ray outwards crosses the tube faces. A tube face is flat
+        in the world too (a face of a cube), so the mesh shows what the model traced."""
         z = self._quad_centres_z().abs()  # [3, G^3, 3]
         rho = z.amax(-1)
         axis = torch.arange(3)[:, None]
@@ -294,27 +440,36 @@ class ContractedSpace(SceneSpace):
         return ((rho <= 1.0 + 1e-6) | (own >= rho - 1e-6)).reshape(-1)
 
     def deformable(self):
-        """Only the object box's cells: a shell cell spans a stretch of depth that grows to
+        """Only the linear region's cells: a shell cell spans a stretch of depth that grows to
         infinity, so half a cell of offset there moves a vertex by a large world distance."""
-        g, m, n = self.res, self.shell, self.inner
-        inside = (torch.arange(g) >= m) & (torch.arange(g) < m + n)
+        g, m = self.res, self.shell
+        inside = (torch.arange(g) >= m) & (torch.arange(g) < g - m)
         return (inside[:, None, None] & inside[None, :, None] & inside[None, None, :]).reshape(-1)
+
+    def _like(self, **kw) -> "ContractedSpace":
+        d = {"centre": self.centre, "half": self.half, "inner": self.inner, "shell": self.shell, "far": self.far,
+             "chords": self.chords, "chords_before": self.chords_before, "object_half": self.object_half,
+             "margin": self.margin, "tubes": self.tubes}
+        d.update(kw)
+        return ContractedSpace(**d)
 
     def with_resolution(self, n):
         shell = max(1, round(n * self.shell / self.inner))
-        return ContractedSpace(self.centre, self.half, n, shell, self.far, max(4, shell), self.chords_before)
+        margin = max(1, round(n * self.margin / self.inner)) if self.margin else 0
+        before = max(4, shell) if self.chords_before else 0
+        return self._like(inner=n, shell=shell, margin=margin, chords=max(4, shell), chords_before=before)
 
     def whole_rays(self):
-        """Chords through the shell between the camera and the box as well (training skips that
-        stretch: see docs/scene-spaces.md); one per shell cell."""
+        """Chords through the shell between the camera and the region as well (what a model
+        trained without them skips: see docs/scene-spaces.md); one per shell cell."""
         if self.chords_before >= self.shell:
             return self
-        return ContractedSpace(self.centre, self.half, self.inner, self.shell, self.far, self.chords,
-                               max(self.shell, 4))
+        return self._like(chords_before=max(self.shell, 4))
 
     def to_dict(self):
         return {"kind": self.kind, "centre": self.centre.tolist(), "half": self.half, "inner": self.inner,
-                "shell": self.shell, "far": self.far, "chords": self.chords, "chords_before": self.chords_before}
+                "shell": self.shell, "far": self.far, "chords": self.chords, "chords_before": self.chords_before,
+                "object_half": self.object_half, "margin": self.margin, "tubes": self.tubes}
 
 
 class NDCSpace(SceneSpace):
@@ -454,4 +609,8 @@ def space_for_scene(scene, cfg) -> SceneSpace:
     if scene.kind == "object" and scene.background is not None:
         return BoxSpace(centre, half, n)
     far = 4.0 if scene.kind == "room" else float(cfg.far)
-    return ContractedSpace(centre, half, n, shell_cells(n, cfg.shell), far)
+    shell = shell_cells(n, cfg.shell)
+    margin = int(math.ceil(n * cfg.margin)) if cfg.margin > 0 and cfg.box_scale > 1 else 0
+    return ContractedSpace(centre, half * cfg.box_scale, n, shell, far,
+                           chords_before=max(shell, 4) if cfg.shell_before else 0, object_half=half,
+                           margin=margin, tubes=cfg.shell_tubes)

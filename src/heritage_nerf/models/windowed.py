@@ -46,7 +46,7 @@ def render_windowed(model, origins: torch.Tensor, dirs: torch.Tensor, background
     # shade the whole grid, looking for an opaque hit it may never find.
     min_alpha = 0.5 - 1e-3 if binary else min_alpha
     rule = model.stop_rule(continuous, binary, quantize, stop_T, min_alpha) if terminate and native_trace else None
-    h = model.trace_rays(origins, dirs, occ, near, rule)
+    h = model.trace_rays(origins, dirs, occ, near, rule, binary=binary)
     K = h.K
     if rule is not None:  # the trace has already cut every ray where it settles: one window
         window = max(window, K)
@@ -70,7 +70,8 @@ def render_windowed(model, origins: torch.Tensor, dirs: torch.Tensor, background
             ri, col = rk[:, 0], rk[:, 1]
             j = idx[ri, col + k0]
             qt_h, cell_h, seg_h = h.qt[j], h.cell[j], h.seg[j]
-            t_h, feat, alpha, pos = model.hit_fields(qt_h, cell_h, seg_h, h.segments, origins, dirs, quantize, snap)
+            t_h, feat, alpha, pos = model.hit_fields(qt_h, cell_h, seg_h, h.segments, origins, dirs, quantize, snap,
+                                                     world=binary)
             evaluated += int(j.shape[0])
             W = k1 - k0
             if continuous:

@@ -116,6 +116,79 @@ def frustum_mask(space, c2w: torch.Tensor, intrinsics: torch.Tensor, width: int,
     return cells.reshape(-1) > 0.5
 
 
+@torch.no_grad()
+def near_cameras(space, centres: torch.Tensor, radius, chunk: int = 1 << 15) -> torch.Tensor:
+    """``[G^3]`` bool: cells that come within ``radius`` (world; a float, or ``[C]`` one per
+    camera) of a camera centre ``centres [C, 3]``.
+
+    A cell's extent is the world box of its 8 corners (mapped by the scene space: contracted
+    shell cells are large, and one that holds a camera is in reach of it wherever its corners
+    lie). The photographer stood there: nothing opaque can be that close to a lens that saw
+    the scene through it."""
+    g = space.res
+    m = g + 1
+    dev = centres.device
+    ax = torch.arange(m, device=dev, dtype=torch.float32)
+    u = torch.stack(torch.meshgrid(ax, ax, ax, indexing="ij"), -1)  # [m, m, m, 3], x slowest
+    x = space.to_world(u.reshape(-1, 3)).reshape(m, m, m, 3)
+    x = torch.where(torch.isfinite(x), x, torch.zeros_like(x))
+    lo = x[:-1, :-1, :-1].clone()
+    hi = x[:-1, :-1, :-1].clone()
+    for i in (0, 1):
+        for j in (0, 1):
+            for k in (0, 1):
+                c = x[i:i + g, j:j + g, k:k + g]
+                lo = torch.minimum(lo, c)
+                hi = torch.maximum(hi, c)
+    lo, hi = lo.reshape(-1, 3), hi.reshape(-1, 3)
+    out = torch.zeros(g ** 3, dtype=torch.bool, device=dev)
+    r = torch.as_tensor(radius, dtype=torch.float32, device=dev).reshape(-1)
+    for s in range(0, g ** 3, chunk):
+        a, b = lo[s:s + chunk, None], hi[s:s + chunk, None]  # [C', 1, 3]
+        gap = torch.maximum(a - centres[None], centres[None] - b).clamp(min=0)  # [C', N, 3]
+        out[s:s + chunk] = (gap.norm(dim=-1) < r[None]).any(1)
+    return out
+
+
+@torch.no_grad()
+def free_before_object(space, c2w: torch.Tensor, intrinsics: torch.Tensor, width: int, height: int,
+                       margin: float, stride: int = 4, samples: int = 96,
+                       distortion: torch.Tensor | None = None) -> torch.Tensor:
+    """``[G^3]`` bool: cells that a training ray crosses before it reaches the object region.
+
+    Every ray of a training photo that reaches the object box (:meth:`SceneSpace.object_entry`)
+    saw the object through the stretch in front of it, so that stretch is empty. Nothing
+    opaque may stand there, or the mesh would show it from every other camera whose rays do
+    not cross it the same way -- the shards in front of a contracted scene's object. Rays on a
+    lattice of ``stride`` pixels, ``samples`` points each, up to ``margin`` (world) before the
+    entry (surfaces that pass through the box's faces keep their cells there).
+    """
+    from heritage_nerf.functional.rays import camera_rays
+
+    g = space.res
+    dev = c2w.device
+    out = torch.zeros(g ** 3, dtype=torch.bool, device=dev)
+    ys, xs = torch.meshgrid(torch.arange(stride / 2, height, stride, device=dev),
+                            torch.arange(stride / 2, width, stride, device=dev), indexing="ij")
+    uv = torch.stack([xs.reshape(-1), ys.reshape(-1)], -1).float()
+    n = uv.shape[0]
+    frac = (torch.arange(samples, device=dev, dtype=torch.float32) + 0.5) / samples
+    for i in range(c2w.shape[0]):
+        dist = None if distortion is None else distortion[i:i + 1].expand(n, -1)
+        o, d = camera_rays(c2w[i:i + 1].expand(n, 4, 4), intrinsics[i:i + 1].expand(n, -1), uv, dist)
+        t = space.object_entry(o, d) - margin
+        ok = torch.isfinite(t) & (t > 0)
+        if not bool(ok.any()):
+            continue
+        o, d, t = o[ok], d[ok], t[ok]
+        x = o[:, None] + (t[:, None] * frac[None])[..., None] * d[:, None]  # [n, samples, 3]
+        u = space.to_grid(x.reshape(-1, 3)).floor().long()
+        inside = ((u >= 0) & (u < g)).all(-1)
+        u = u[inside]
+        out[(u[:, 0] * g + u[:, 1]) * g + u[:, 2]] = True
+    return out
+
+
 class DecayingWeight(WeightMax):
     """Per-cell max of recent hit compositing weights: ``v <- max(decay v, new weights)``.
 

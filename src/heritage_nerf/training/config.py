@@ -58,6 +58,29 @@ class TrainConfig:
     ``cull_near``) are dead from the start (training/carve.frustum_mask)."""
     cull_near: float = 0.02
     """Near plane of that test, in half-sizes of the training cube."""
+    camera_clearance: float = 0.0
+    """Cells within this distance of any training camera's centre (in half-sizes of the
+    training cube; the world box of the cell's corners) are dead from the start: the
+    photographer stood there, and a surface near one camera can explain that view alone
+    (nerfacc marks cells nearer than ``near_plane`` to any camera dead; MobileNeRF drops hits
+    within 0.2 of the camera). 0 = off."""
+    free_before_object: float = -1.0
+    """Cells that a training ray crosses before it reaches the object box are dead from the start
+    (training/carve.free_before_object: the photo saw the object through them, so they are
+    empty; kept, the shell quads there become shards in front of the object from every other
+    camera), up to this many half-sizes of the training cube before the box (surfaces through
+    the box's faces keep their cells); negative = off. Spaces without an object region inside
+    the grid (box, NDC) have no such cells."""
+    camera_clearance_object: float = 0.0
+    """Cameras outside the object region (a contracted scene's box): cells within this fraction
+    of the camera's distance to the box are dead from the start (training/carve.near_cameras),
+    a scale-free clearance: what stood that close to the lens would have hidden the object
+    from it. Rays that miss the box (the surroundings at the image's edges) otherwise grow
+    floaters in front of their own camera. 0 = off."""
+    near_gradient: float = 0.0
+    """Near-camera gradient scaling ("Floaters No More"): each hit's opacity and texture
+    gradients are scaled by ``clamp((t / t0)^2, 0, 1)``, ``t`` its distance from the camera and
+    ``t0`` this many half-sizes of the training cube (FeatureMesh.render ``grad_near``); 0 = off."""
     cull_margin: float = 0.05
     """Its image margin, as a fraction of the image's larger side (lens distortion, offsets)."""
     weight_cull: float = 0.0
@@ -108,9 +131,12 @@ class TrainConfig:
     """Adam learning rate of the colour corrections."""
     distortion_weight: float = 0.0
     """Weight of the distortion loss (functional/losses.distortion_loss) while the continuous
-    model trains, on distances in grid space (contracted where the space contracts) divided by
-    the grid size: pulls each ray's weight into one place, so fog becomes surfaces and empty
-    space can be culled. 0 = off."""
+    model trains (stages 1 and 2, never while carving), on distances in grid space (contracted
+    where the space contracts) divided by the grid size: pulls each ray's weight into one
+    place, so fog becomes surfaces and empty space can be culled. 0 = off. Not while carving:
+    the coarse model then put every ray's weight on one layer and the carve mask kept only
+    that layer, so the fine model could find nothing else (fern at 252 px, 400 steps, weight
+    0.03: 1.3 hits per ray, training PSNR 16.6 dB; from stage 1 on: 21 hits per ray, 19.2)."""
     sparsity_weight: float = 1e-4
     """L1 on hit opacities, against floaters."""
     depth_weight: float = 0.02
@@ -201,9 +227,19 @@ def _tiny() -> TrainConfig:
 # + hits clearer than 1e-2 dropped, binarisation from mid stage 1 18.84; distortion 0.03 19.07;
 # + the texture encoding (8 levels x 2, 2^16 rows) 20.91 (2405 steps; binary = continuous at
 # every stage end). Lego 100 px, 2 minutes: 27.96 -> 28.16 dB with them (more steps: fewer hits).
-REAL_SCENE_SETTINGS = dict(distortion_weight=0.03, weight_cull=0.005, stop_transmittance=0.01,
-                           min_hit_alpha=0.01, binarize_from=0.5)
+# Round 3 (docs/real-captures.md; fox, 2400 steps, binary / baked on the 7 held-out views):
+# as above 21.25 / 16.19 (shards); whole rays with the stretch before the object box dead
+# (free_before_object) 19.13 / 19.23; + each camera's clearance 0.8 of its distance to the box
+# 21.89 / 21.75; + distortion 0.01 instead of 0.03 22.19 / 21.98. The distortion loss no longer
+# acts while carving: there it collapsed forward-facing scenes onto one layer (fern at 252 px,
+# 400 steps, 0.01: training PSNR 18.70 and 15 hits per ray in stage 1; without it in carving
+# 19.43 and 22; 0.03 16.62 / 1.3 -> 19.24 / 21).
+REAL_SCENE_SETTINGS = dict(distortion_weight=0.01, weight_cull=0.005,
+                           stop_transmittance=0.01, min_hit_alpha=0.01, binarize_from=0.5,
+                           free_before_object=0.05, camera_clearance_object=0.8)
 """Training settings both CPU and GPU presets use (see the measurements above)."""
+REAL_SCENE_MODEL = dict(shell_before=True)
+"""Model settings both presets use: contracted scenes trace whole rays (docs/scene-spaces.md)."""
 
 
 def _fast() -> TrainConfig:
@@ -212,13 +248,14 @@ def _fast() -> TrainConfig:
     # quads / 27 MB (128^3, patch 17: 163k quads / 110 MB). A quad then covers ~1.2 px of a
     # 100 px view, so 5 texels per side are already finer than the images. Texture detail comes
     # from the multi-resolution encoding (its finest level one cell per texel), not the corners.
-    return TrainConfig(model=ModelConfig(resolution=64, patch=5, texture_levels=8, texture_log2_table=16),
+    return TrainConfig(model=ModelConfig(resolution=64, patch=5, texture_levels=8, texture_log2_table=16,
+                                         **REAL_SCENE_MODEL),
                        steps=100000, minutes=5.0, hits_per_step=1 << 17, **REAL_SCENE_SETTINGS)
 
 
 def _quality() -> TrainConfig:
     return TrainConfig(model=ModelConfig(resolution=128, feature_dim=16, hidden=64, texture_levels=16,
-                                         texture_log2_table=19),
+                                         texture_log2_table=19, **REAL_SCENE_MODEL),
                        steps=30000, hits_per_step=1 << 20, min_rays=4096, max_rays=1 << 16, **REAL_SCENE_SETTINGS)
 
 

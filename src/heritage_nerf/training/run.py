@@ -203,6 +203,8 @@ def load_model(run_dir: str | Path, device: str = "auto") -> tuple[FeatureMesh, 
             model.frozen_fine = torch.empty_like(sd["frozen_fine"])
     model.carve = torch.empty_like(sd["carve"])
     model.occupancy_binary = torch.empty_like(sd["occupancy_binary"])
+    sd.setdefault("quad_binary", torch.zeros(0, dtype=torch.bool))  # runs saved before it existed
+    model.quad_binary = torch.empty_like(sd["quad_binary"])
     for name in ("texture_mlp", "colour_mlp"):  # runs saved before the continuous snapshot existed
         if not any(k.startswith(f"snap_{name}.") for k in sd):
             sd.update({f"snap_{k}": v for k, v in sd.items() if k.startswith(f"{name}.")})

@@ -85,6 +85,7 @@ class Trainer:
         self.coarse = None  # the carving stage's model, while it lasts
         self.weight_max = None
         self._scene_size = (scene.width, scene.height)
+        self._cube_half = float(scene.cube()[1])  # lengths in "half-sizes of the training cube"
         if cfg.frustum_cull:
             self._cull_unseen(self.model)
         if cfg.carve_resolution > 0 and cfg.carve_steps > 0:
@@ -109,8 +110,19 @@ class Trainer:
         """Cells no training camera sees leave the search for good (``frustum_cull``)."""
         cfg = self.cfg
         w, h = self._scene_size
-        near = cfg.cull_near * float(model.space.half)
+        near = cfg.cull_near * self._cube_half
         mask = carve.frustum_mask(model.space, self.c2w, self.intr, w, h, near, cfg.cull_margin * max(w, h))
+        if cfg.free_before_object >= 0:
+            mask &= ~carve.free_before_object(model.space, self.c2w, self.intr, w, h,
+                                              cfg.free_before_object * self._cube_half,
+                                              distortion=self.dist)
+        centres = self.c2w[:, :3, 3]
+        radius = torch.full((centres.shape[0],), cfg.camera_clearance * self._cube_half, device=self.device)
+        dist = model.space.object_distance(centres) if cfg.camera_clearance_object > 0 else None
+        if dist is not None:
+            radius = torch.maximum(radius, cfg.camera_clearance_object * dist)
+        if bool((radius > 0).any()):
+            mask &= ~carve.near_cameras(model.space, centres, radius)
         model.set_carve(mask & model.carve if model.carve.numel() else mask)
         model.occ_value[~mask] = 0
 
@@ -299,7 +311,8 @@ class Trainer:
             bg = self.fixed_bg if self.fixed_bg is not None else torch.sigmoid(self.bg_logit)
         out = m.render(o, d, bg, continuous=stage < 3, binary=stage >= 2,
                        supersample=s, quantize=stage == 3 and cfg.quantize_final, terminate=cfg.terminate_rays,
-                       min_alpha=cfg.min_hit_alpha, colour_eps=cfg.stop_transmittance)
+                       min_alpha=cfg.min_hit_alpha, colour_eps=cfg.stop_transmittance,
+                       grad_near=cfg.near_gradient * self._cube_half)
         if self.appearance is not None:  # training only: each photo's own exposure
             if "rgb" in out:
                 per_ray = img if out["rgb"].shape[0] == img.shape[0] else img.repeat_interleave(s * s)
@@ -353,7 +366,8 @@ class Trainer:
                     dl_b = losses.depth_loss(out["depth_binary"], d_px, v_px, w_px)
                     extra["depth_rmse_binary"] = float(dl_b.detach()) ** 0.5
                     loss = loss + w * cfg.depth_weight_binary * cfg.depth_weight * dl_b
-            if cfg.distortion_weight > 0 and "hit_w" in out:
+            if cfg.distortion_weight > 0 and stage >= 1 and "hit_w" in out:
+                # not while carving: see TrainConfig.distortion_weight
                 loss = loss + cfg.distortion_weight * self._distortion(m, out)
             if cfg.sparsity_weight > 0:
                 loss = loss + cfg.sparsity_weight * losses.sparsity_loss(out["alpha"])
@@ -459,6 +473,8 @@ class Trainer:
             self.weight_max.value.copy_(sd["coarse"]["weight_max"])
         self.model.carve = sd["model"]["carve"].to(self.device)
         self.model.occupancy_binary = sd["model"]["occupancy_binary"].to(self.device)
+        sd["model"].setdefault("quad_binary", torch.zeros(0, dtype=torch.bool))
+        self.model.quad_binary = sd["model"]["quad_binary"].to(self.device)
         frozen = sd["model"]["frozen_table"]
         if frozen.shape[0] > 0:
             self.model.freeze_opacity()

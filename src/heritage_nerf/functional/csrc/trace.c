@@ -243,10 +243,16 @@ typedef struct {
 
 /* Walk one segment; returns its hit count. With `stop`, updates `st` and ends the walk (and
  * sets st->done) at the hit after which the ray is settled. */
+/* Cells marked in `curved` (optional, [N^3]) are where the warp is not affine: the renderer
+ * takes a hit there on the quad's world triangles, so the opacity evaluated here at the grid
+ * hit can be another texel's. There a hit is dropped only below CURVED_MIN_ALPHA, and an opaque
+ * one counts half towards the binary stop (two of them, or one elsewhere, settle the ray). */
+#define CURVED_MIN_ALPHA 0.01f
+
 static int trace_segment(const float *o, const float *d, float t, float t_end, int N, const float *offsets,
                          float lim, const uint8_t *occ, const uint8_t *macro, int B, int M, int cap,
                          int32_t *qt, int32_t *cell_out, float *t_out, int *overflow,
-                         const hnerf_stop_t *stop, ray_state *st, const uint8_t *qmask) {
+                         const hnerf_stop_t *stop, ray_state *st, const uint8_t *qmask, const uint8_t *curved) {
   int count = 0;
   if (!(t < t_end)) return 0;
   int c[3], step[3];
@@ -301,12 +307,14 @@ static int trace_segment(const float *o, const float *d, float t, float t_end, i
           int w = before;
           for (int h = before; h < count; ++h) {
             float al = hit_alpha(stop, N, offsets, lim, o, d, qt[h], cell_out[h], t_out[h]);
-            if (al < stop->min_alpha) continue;  /* too clear to matter: not reported */
+            int cv = curved && curved[cell_out[h]];
+            float lo = cv && CURVED_MIN_ALPHA < stop->min_alpha ? CURVED_MIN_ALPHA : stop->min_alpha;
+            if (al < lo) continue;  /* too clear to matter: not reported */
             if (w != h) { qt[w] = qt[h]; cell_out[w] = cell_out[h]; t_out[w] = t_out[h]; }
             ++w;
             st->T *= 1.0f - al;
-            if (al > stop->opaque) st->seen_opaque += 1;
-            if (!(need_c && st->T >= stop->stop_T) && !(need_b && st->seen_opaque < stop->n_opaque)) {
+            if (al > stop->opaque) st->seen_opaque += cv ? 1 : 2;  /* in halves */
+            if (!(need_c && st->T >= stop->stop_T) && !(need_b && st->seen_opaque < 2 * stop->n_opaque)) {
               st->done = 1;
               return w;
             }
@@ -330,7 +338,8 @@ static int trace_segment(const float *o, const float *d, float t, float t_end, i
 int hnerf_trace(int R, const float *orig, const float *dir, const float *tnear, const float *tfar,
                 int N, const float *offsets, float lim, const uint8_t *occ, const uint8_t *macro, int B,
                 int cap, int32_t *out_qt, int32_t *out_cell, float *out_t, int32_t *out_count,
-                const hnerf_stop_t *stop, const int32_t *group_start, int G, const uint8_t *qmask) {
+                const hnerf_stop_t *stop, const int32_t *group_start, int G, const uint8_t *qmask,
+                const uint8_t *curved) {
   int overflowed = 0;
   int M = B > 0 ? (N + B - 1) / B : 0;
   if (!group_start) G = R;
@@ -344,7 +353,7 @@ int hnerf_trace(int R, const float *orig, const float *dir, const float *tnear, 
       out_count[r] = trace_segment(orig + 3 * (int64_t)r, dir + 3 * (int64_t)r, tnear[r], tfar[r], N, offsets,
                                    lim, occ, macro, B, M, cap, out_qt + (int64_t)r * cap,
                                    out_cell + (int64_t)r * cap, out_t + (int64_t)r * cap, &overflow, stop, &st,
-                                   qmask);
+                                   qmask, curved);
       overflowed += overflow;
     }
   }
