@@ -140,6 +140,7 @@ def one(name: str, minutes: float | None, device: str, overrides: dict | None = 
         top = torch.cat([scene.images[i] for i in pick], 1)
         bottom = torch.cat([render_asset(asset, scene_camera(scene, i))["rgb"].clamp(0, 1) for i in pick], 1)
         write_atomic(figure, png_bytes(to_uint8(torch.cat([top, bottom], 0))))
+        viewer = _viewer_shots(asset_dir, figure.with_name(figure.stem + "_viewer.png"))
     rss_gb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024 ** 2
     progress = [e for e in log if e["event"] == "progress"]
     held = [{k: e[k] for k in ("stage", "step", "continuous", "binary", "seconds")} for e in log
@@ -150,11 +151,28 @@ def one(name: str, minutes: float | None, device: str, overrides: dict | None = 
             "train_s": res["elapsed"],
             "hits_per_ray": sum(hpr) / len(hpr) if hpr else None,
             "hits_per_ray_stage1": _mean([e["hits_per_ray"] for e in progress if e["stage"] == 1]),
-            "train_psnr": _mean(last), "quads": ea.get("counts", {}).get("quads"),
+            "train_psnr": _mean(last), "quads": ea.get("counts", {}).get("kept"), "viewer": viewer,
             "eval_s": t1 - t0, "bake_s": t2 - t1, "held_out": held,
             "kind": res.get("kind"), "space": res.get("space", {}).get("kind"), "grid": res.get("space", {}).get("res"),
             "views": ev.get("views"), "binary": ev["binary"], "continuous": ev["continuous"],
             "baked": ea["baked"], "asset_mb": ea["asset_mb"], "peak_gb": rss_gb}
+
+
+def _viewer_shots(asset_dir: Path, out: Path) -> str | None:
+    """Chromium screenshots of the asset in the web viewer from a held-out camera and from a view
+    halfway between two training photos (benchmarks/real_viewer_shots.py); the reason when no
+    browser can run here."""
+    from heritage_nerf.files import png_bytes, write_atomic
+    from heritage_nerf.viewer.browser import unavailable
+
+    why = unavailable()
+    if why:
+        return f"no viewer screenshots: {why}"
+    import real_viewer_shots
+
+    res = real_viewer_shots.shots(asset_dir)
+    write_atomic(out, png_bytes(res["image"]))
+    return f"{out.name}: held-out view {res['view']}, halfway between training photos {res['pair']}"
 
 
 PROTOCOL = {
@@ -217,11 +235,13 @@ def table(rows: list[dict], device: str, skipped: list[str]) -> str:
     cpu = platform.processor() or platform.machine()
     lines = [f"`fast` preset, {device} ({os.cpu_count()} cores, {cpu}), held-out views only. "
              "Command: `.venv/bin/python benchmarks/real_bench.py`. Pictures: `benchmarks/figures/real_*.png` "
-             "(held-out photos above the baked asset rendered with the viewer's maths).", "",
+             "(held-out photos above the baked asset rendered with the viewer's maths) and "
+             "`real_*_viewer.png` (Chromium: a held-out photo, the web viewer from its camera, the viewer "
+             "halfway between the two nearest training photos).", "",
              "| scene | protocol | kind → space (grid) | budget | steps | hits/ray (stage 1) | "
              "binary PSNR / SSIM / LPIPS | baked PSNR | continuous PSNR | held-out at stage ends (cont. / bin.) | "
-             "depth RMSE | eval / bake | asset | peak mem |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "depth RMSE | eval / bake | asset | quads | peak mem |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         b, c, k = r["binary"], r["continuous"], r["baked"]
         depth = f"{b['depth_rmse']:.3f}" if "depth_rmse" in b else "–"
@@ -233,7 +253,7 @@ def table(rows: list[dict], device: str, skipped: list[str]) -> str:
                      f"{r['minutes']:g} min | {r['steps']} | {hpr} | "
                      f"{b['psnr']:.2f} / {b['ssim']:.3f} / {b['lpips']:.3f} | {k['psnr']:.2f} | {c['psnr']:.2f} | "
                      f"{_held_cell(r)} | {depth} | {times} | {r['asset_mb']:.1f} MB | "
-                     f"{r['peak_gb']:.2f} GB |")
+                     f"{'–' if r.get('quads') is None else format(r['quads'], ',')} | {r['peak_gb']:.2f} GB |")
     for s in skipped:
         lines.append(f"\nSkipped: {s}")
     return "\n".join(lines)
