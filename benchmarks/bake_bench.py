@@ -61,9 +61,9 @@ def measure(run: Path, asset: Path, device: str) -> dict:
     bake_s = time.monotonic() - t0
     asset_ev = evaluate_asset(asset, device=device)
     man = json.loads((asset / "manifest.json").read_text())
-    kinds = {"obj": 0, "png": 0, "json": 0}
+    kinds = {"mesh": 0, "png": 0, "json": 0}
     for name, n in man["bytes"].items():
-        kinds["obj" if name.endswith(".obj") else "png" if name.endswith(".png") else "json"] += n
+        kinds["mesh" if name.endswith((".obj", ".bin")) else "png" if name.endswith(".png") else "json"] += n
     return {"preset": info.preset, "steps": model_ev.get("steps"), "train_s": model_ev.get("train_seconds"),
             "binary": model_ev["binary"], "baked": asset_ev["baked"], "asset_mb": report.total_mb,
             "mb": {k: v / 1e6 for k, v in kinds.items()}, "counts": man["counts"], "patch": man["patch"],
@@ -87,7 +87,7 @@ def table(r: dict, device: str) -> str:
         f"| baked asset (`hnerf eval --asset`) | {a['psnr']:.2f} | {a['ssim']:.3f} | {a['lpips']:.3f} |",
         "",
         f"- PSNR gap (binary − baked): {gap:+.3f} dB (target ≤ {GAP_DB} dB): {gap_ok}",
-        f"- asset size: {r['asset_mb']:.2f} MB (OBJ {r['mb']['obj']:.2f}, PNG {r['mb']['png']:.2f}, "
+        f"- asset size: {r['asset_mb']:.2f} MB (mesh {r['mb']['mesh']:.2f}, PNG {r['mb']['png']:.2f}, "
         f"JSON {r['mb']['json']:.2f}; {r['pages']} page(s)) (target ≤ {BUDGET_MB:g} MB): {size_ok}",
         f"- quads: {c['candidates']:,} candidates, {c['hit']:,} hit, {c['kept']:,} kept "
         f"({c['views']} cameras of which {c['extra_views']} on a sphere, {c['rays']:,} rays); "

@@ -78,7 +78,7 @@ def test_the_whole_journey(browser, worker_server, shots, shared_datasets, tmp_p
     loss = page.locator("figure.chart").first
     page.wait_for_function("() => document.querySelector('figure.chart').dataset.points >= 2", timeout=300_000)
     first = int(loss.get_attribute("data-points"))
-    page.wait_for_function(f"document.querySelector('figure.chart').dataset.points > {first}", timeout=60_000)
+    page.wait_for_function(f"() => document.querySelector('figure.chart').dataset.points > {first}", timeout=60_000)
     page.wait_for_function("() => (document.querySelector('.preview-img')?.dataset.frames ?? 0) >= 2", timeout=60_000)
     page.screenshot(path=shots / "training.png")
     page.get_by_label("depth", exact=True).check()
@@ -92,7 +92,7 @@ def test_the_whole_journey(browser, worker_server, shots, shared_datasets, tmp_p
     page.evaluate("window.hnerfJobSocket.drop()")
     page.get_by_text("connection lost: reconnecting").wait_for(timeout=5_000)
     page.locator(".conn-open").wait_for(timeout=30_000)
-    page.wait_for_function(f"document.querySelector('.preview-img').dataset.frames > {frames}", timeout=60_000)
+    page.wait_for_function(f"() => document.querySelector('.preview-img').dataset.frames > {frames}", timeout=60_000)
     assert "Achieved: previews took" in page.get_by_test_id("achieved").inner_text()
     # the viewer of a project whose model is still being made says so
     other = new_page(browser, f"{srv.url}/#/projects/{pid}/viewer")

@@ -9,6 +9,7 @@ made once per session.
 from __future__ import annotations
 
 import argparse
+import io
 import json
 import shutil
 from pathlib import Path
@@ -19,8 +20,9 @@ import torch
 from PIL import Image
 
 from heritage_nerf.bake import BakeError, bake_run
+from heritage_nerf.bake.obj import obj_bytes
 from heritage_nerf.bake.visibility import candidate_mask, search_grid
-from heritage_nerf.render.asset import parse_obj
+from heritage_nerf.render.asset import page_quads
 
 REPO = Path(__file__).resolve().parents[2]
 SAMPLE = REPO / "samples" / "lego_100"
@@ -62,25 +64,27 @@ def test_files_parse_back_with_the_stated_counts(tiny_asset):
     trimesh = pytest.importorskip("trimesh")
     asset, report = tiny_asset
     man = _manifest(asset)
-    assert man["format"] == "heritage-nerf-asset" and man["version"] == 1
+    assert man["format"] == "heritage-nerf-asset" and man["version"] == 2
     assert sorted(p.name for p in asset.iterdir()) == sorted(
-        ["manifest.json", "mlp.json"] + [p[k] for p in man["pages"] for k in ("obj", "feat0", "feat1")]
+        ["manifest.json", "mlp.json"] + [p[k] for p in man["pages"] for k in ("mesh", "feat0", "feat1")]
         + man["evidence"]["pages"])
     kept = man["counts"]["kept"]
     assert kept > 0 and sum(p["quads"] for p in man["pages"]) == kept
     occupied = 0
     for i, p in enumerate(man["pages"]):
-        assert p["obj"] == f"shape{i}.obj" and p["feat0"] == f"shape{i}.pngfeat0.png"
-        v, vt, faces = parse_obj((asset / p["obj"]).read_bytes())
-        assert vt.shape == (4 * p["quads"], 2) and faces.shape == (2 * p["quads"], 3, 2)
+        assert p["mesh"] == f"shape{i}.mesh.bin" and p["feat0"] == f"shape{i}.pngfeat0.png"
+        data = (asset / p["mesh"]).read_bytes()
+        assert len(data) == 12 * p["vertices"] + 16 * p["quads"]
+        v = np.frombuffer(data, "<f4", count=3 * p["vertices"]).reshape(-1, 3)
         assert len(v) <= 4 * p["quads"] and len(np.unique(v, axis=0)) == len(v)  # shared corners once
-        # a third-party loader splits vertices per (position, UV) pair: 4 per quad again
-        mesh = trimesh.load(asset / p["obj"], process=False)
-        assert mesh.vertices.shape == (4 * p["quads"], 3) and mesh.faces.shape == (2 * p["quads"], 3)
-        assert mesh.visual.uv.shape == (4 * p["quads"], 2)
-        assert (mesh.visual.uv >= 0).all() and (mesh.visual.uv <= 1).all()
+        corners, uvs = page_quads(p, man["patch"], data)
+        assert corners.shape == (p["quads"], 4, 3) and uvs.shape == (p["quads"], 4, 2)
+        assert (uvs >= 0).all() and (uvs <= 1).all()
         lo, hi = np.array(man["scene_box"])
-        assert (mesh.vertices >= lo - 1e-4).all() and (mesh.vertices <= hi + 1e-4).all()
+        assert (corners >= lo - 1e-4).all() and (corners <= hi + 1e-4).all()
+        # the same quads through a third-party loader, from the OBJ the MobileNeRF export writes
+        mesh = trimesh.load(io.BytesIO(obj_bytes(corners, uvs)), file_type="obj", process=False)
+        assert mesh.vertices.shape == (4 * p["quads"], 3) and mesh.faces.shape == (2 * p["quads"], 3)
         for k in ("feat0", "feat1"):
             with Image.open(asset / p[k]) as im:
                 assert im.mode == "RGBA" and im.size == (p["width"], p["height"])

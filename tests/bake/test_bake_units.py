@@ -14,13 +14,14 @@ import pytest
 import torch
 
 from heritage_nerf.bake import atlas
+from heritage_nerf.bake.mesh import mesh_bytes, parse_mesh
 from heritage_nerf.bake.obj import obj_bytes, quad_faces
 from heritage_nerf.bake.textures import bake_patches, pack_features, rgba_png, snap, texel_coords, texel_points
 from heritage_nerf.bake.visibility import candidate_mask, first_opaque, look_at, sphere_cameras
 from heritage_nerf.functional import quads
 from heritage_nerf.models.feature_mesh import FeatureMesh, ModelConfig
 from heritage_nerf.models.views import Camera
-from heritage_nerf.render.asset import parse_obj
+from heritage_nerf.render.asset import page_quads, parse_obj
 
 
 # ------------------------------------------------------------------ atlas
@@ -80,6 +81,58 @@ def test_obj_layout_parses_back():
     mesh = trimesh.load(io.BytesIO(data), file_type="obj", process=False)  # splits per (v, vt) pair
     assert mesh.vertices.shape == (12, 3) and mesh.faces.shape == (6, 3)
     np.testing.assert_allclose(mesh.vertices[mesh.faces], pos.reshape(-1, 3)[quad_faces(3)], atol=1e-5)
+
+
+# ------------------------------------------------------------------ binary mesh (format 2)
+def test_mesh_layout_by_hand():
+    # two unit quads side by side share an edge: 6 distinct corners, 4 indices each
+    pos = np.array([[[0.0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]],
+                    [[1.0, 0, 0], [2, 0, 0], [2, 1, 0], [1, 1, 0]]])
+    data, nv = mesh_bytes(pos)
+    assert nv == 6 and len(data) == 6 * 12 + 2 * 16
+    v = np.frombuffer(data, "<f4", count=18).reshape(6, 3)
+    index = np.frombuffer(data, "<u4", offset=72).reshape(2, 4)
+    assert index[0, 1] == index[1, 0] and index[0, 2] == index[1, 3]  # the shared edge, once
+    np.testing.assert_array_equal(v[index], pos)
+    np.testing.assert_array_equal(parse_mesh(data, 2, 6), pos)
+    assert mesh_bytes(np.zeros((0, 4, 3))) == (b"", 0)
+
+
+def test_mesh_uvs_are_the_atlas_rule():
+    # page of 3 quads with 4-texel patches: 2 columns, 2 rows (8 x 8 texels); quad 2 is at (0, 4)
+    pg = atlas.plan_pages(3, 4, 64)[0]
+    g = np.random.default_rng(3)
+    pos = g.random((3, 4, 3))
+    data, nv = mesh_bytes(pos)
+    page = {"mesh": "m", "vertices": nv, "quads": 3, "width": pg.width, "height": pg.height}
+    corners, uvs = page_quads(page, 4, data)
+    np.testing.assert_allclose(corners, pos, atol=1e-7)
+    np.testing.assert_allclose(uvs, atlas.corner_uvs(pg))
+    assert (pg.width, pg.height) == (8, 8)
+    np.testing.assert_allclose(uvs[2, 0], [0.5 / 8, 1 - 4.5 / 8])  # V00 of quad 2: texel (0, 4)
+    np.testing.assert_allclose(uvs[2, 2], [3.5 / 8, 1 - 7.5 / 8])  # V11: texel (3, 7)
+
+
+@pytest.mark.parametrize("cut, message", [(1, "bytes"), (0, None)])
+def test_mesh_size_must_match_the_counts(cut, message):
+    data, nv = mesh_bytes(np.random.default_rng(0).random((2, 4, 3)))
+    if message:
+        with pytest.raises(ValueError, match=message):
+            parse_mesh(data[:-cut], 2, nv)
+    else:
+        assert parse_mesh(data, 2, nv).shape == (2, 4, 3)
+
+
+def test_mesh_is_a_fifth_of_the_obj_text():
+    # a 40 x 40 sheet of grid quads (shared corners), UVs of the atlas: binary vs OBJ text
+    n = 40
+    ij = np.stack(np.meshgrid(np.arange(n), np.arange(n), indexing="ij"), -1).reshape(-1, 2).astype(float)
+    st = atlas.CORNER_ST
+    pos = np.concatenate([(ij[:, None, :] + st[None]) * 0.01, np.zeros((n * n, 4, 1))], -1)
+    pg = atlas.plan_pages(n * n, 5, 4096)[0]
+    binary, _ = mesh_bytes(pos)
+    text = obj_bytes(pos, atlas.corner_uvs(pg))
+    assert len(binary) * 5 < len(text)  # 6x at this sheet's short indices, more on real scenes
 
 
 # ------------------------------------------------------------------ textures

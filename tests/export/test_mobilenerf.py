@@ -17,6 +17,7 @@ import pytest
 import torch
 from PIL import Image
 
+from heritage_nerf.bake.manifest import geometry_file
 from heritage_nerf.export import ExportError
 from heritage_nerf.export.mobilenerf import (
     VIEWERS,
@@ -26,6 +27,7 @@ from heritage_nerf.export.mobilenerf import (
     up_rotation,
 )
 from heritage_nerf.export.output import write_tree
+from heritage_nerf.render.asset import TRIANGLE_CORNERS, page_quads, parse_obj
 
 SAMPLE = Path(__file__).resolve().parents[2] / "samples" / "lego_100"
 MIN_PSNR = 40.0
@@ -47,9 +49,9 @@ def test_files_parse_back_with_the_asset_counts(export_asset, exports):
     man = json.loads((export_asset / "manifest.json").read_text())
     files = exports["synthetic"]
     assert set(files) == {"mlp.json", "export.json", "README.md"} | {
-        p[k] for p in man["pages"] for k in ("obj", "feat0", "feat1")}
-    for p in man["pages"]:
-        mesh = trimesh.load(io.BytesIO(files[p["obj"]]), file_type="obj", process=False, force="mesh")
+        f"shape{i}.{k}" for i in range(len(man["pages"])) for k in ("obj", "pngfeat0.png", "pngfeat1.png")}
+    for i, p in enumerate(man["pages"]):
+        mesh = trimesh.load(io.BytesIO(files[f"shape{i}.obj"]), file_type="obj", process=False, force="mesh")
         assert len(mesh.faces) == 2 * p["quads"]
         for k in ("feat0", "feat1"):
             im = Image.open(io.BytesIO(files[p[k]]))
@@ -62,14 +64,19 @@ def test_files_parse_back_with_the_asset_counts(export_asset, exports):
 
 def test_positions_are_the_assets_under_world_to_export(export_asset, exports):
     man = json.loads((export_asset / "manifest.json").read_text())
-    src = obj_vertices((export_asset / man["pages"][0]["obj"]).read_bytes())
+    p0 = man["pages"][0]
+    corners, uvs = page_quads(p0, man["patch"], (export_asset / geometry_file(p0)).read_bytes())
+    src = corners.reshape(-1, 3)
     for viewer, files in exports.items():
         m = np.array(json.loads(files["export.json"])["world_to_export"])
         assert m.shape == (4, 4) and np.allclose(m[3], [0, 0, 0, 1])
         s = json.loads(files["export.json"])["scale"]
         assert np.allclose(m[:3, :3] @ m[:3, :3].T, s * s * np.eye(3), atol=1e-9)  # a similarity
-        got = obj_vertices(files[man["pages"][0]["obj"]])
-        assert np.abs(got - (src @ m[:3, :3].T + m[:3, 3])).max() < 2e-6
+        v, vt, faces = parse_obj(files["shape0.obj"])
+        want = (corners @ m[:3, :3].T + m[:3, 3])[:, TRIANGLE_CORNERS].reshape(-1, 3, 3)
+        assert np.abs(v[faces[..., 0]] - want).max() < 2e-6  # each triangle's corners, in order
+        np.testing.assert_allclose(vt[faces[..., 1]], uvs[:, TRIANGLE_CORNERS].reshape(-1, 3, 2), atol=1e-6)
+        assert len(obj_vertices(files["shape0.obj"])) == len(v)
         # z-up world: the OBJ's axes are (x, z, -y) as in MobileNeRF's own exports
         assert np.allclose(m[:3, :3] / s, [[1, 0, 0], [0, 0, 1], [0, -1, 0]])
         assert default_camera_fits(m, src, VIEWERS[viewer]), viewer

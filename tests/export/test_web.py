@@ -29,7 +29,7 @@ from heritage_nerf.viewer.browser import unavailable
 def test_bundle_holds_viewer_asset_metadata_and_annotations(export_asset, metadata, annotations):
     files = web_bundle_files(export_asset, metadata, annotations)
     man = json.loads(files["asset/manifest.json"])
-    pages = [p[k] for p in man["pages"] for k in ("obj", "feat0", "feat1")] + man["evidence"]["pages"]
+    pages = [p[k] for p in man["pages"] for k in ("mesh", "feat0", "feat1")] + man["evidence"]["pages"]
     assert {f"asset/{n}" for n in ["manifest.json", "mlp.json", *pages]} <= set(files)  # the evidence map too
     for name in pages + ["mlp.json"]:
         assert files[f"asset/{name}"] == (export_asset / name).read_bytes()

@@ -15,6 +15,7 @@ import torch
 from heritage_nerf.bake import atlas
 from heritage_nerf.bake import manifest as mf
 from heritage_nerf.bake.bundle import write_asset
+from heritage_nerf.bake.mesh import mesh_bytes
 from heritage_nerf.bake.obj import obj_bytes
 from heritage_nerf.bake.textures import rgba_png
 from heritage_nerf.models.views import Camera
@@ -35,7 +36,8 @@ def _features() -> tuple[np.ndarray, np.ndarray]:
     return f0, f1
 
 
-def _files(version: int = mf.VERSION, width_lie: int = 0) -> dict:
+def _files(version: int = mf.VERSION, width_lie: int = 0, geometry: str = "mesh") -> dict:
+    """The one-quad asset's files; ``geometry="obj"`` writes format 1 (an OBJ page)."""
     pg = atlas.plan_pages(1, P, 64)[0]
     corners = np.array([[[-1.0, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]]])
     f0, f1 = _features()
@@ -43,8 +45,15 @@ def _files(version: int = mf.VERSION, width_lie: int = 0) -> dict:
     w[0, 0] = 1.0  # red logit = feature 0
     w[4, 1] = 1.0  # green logit = feature 4
     mlp = {"0_weights": w.tolist(), "0_bias": [0.0, 0.0, -20.0], "obj_num": 1}
-    pages = [{**mf.page_files(0), "quads": 1, "width": pg.width + width_lie, "height": pg.height}]
-    files = {"shape0.obj": obj_bytes(corners, atlas.corner_uvs(pg)),
+    mesh, n_vertices = mesh_bytes(corners)
+    names = {**mf.page_files(0), "vertices": n_vertices}
+    geo = {"shape0.mesh.bin": mesh}
+    if geometry == "obj":
+        version = 1
+        names = {k: v for k, v in names.items() if k not in ("mesh", "vertices")} | {"obj": "shape0.obj"}
+        geo = {"shape0.obj": obj_bytes(corners, atlas.corner_uvs(pg))}
+    pages = [{**names, "quads": 1, "width": pg.width + width_lie, "height": pg.height}]
+    files = {**geo,
              "shape0.pngfeat0.png": rgba_png(atlas.page_image(pg, f0[None])),
              "shape0.pngfeat1.png": rgba_png(atlas.page_image(pg, f1[None])),
              "mlp.json": json.dumps(mlp).encode()}
@@ -70,6 +79,18 @@ def test_loads_what_was_written(tmp_path):
     assert a.triangles.shape == (2, 3, 3) and a.uvs.shape == (2, 3, 2) and a.texels.shape == (9, 8)
     assert a.page_size.tolist() == [[3, 3]] and [w.shape for w, _ in a.layers] == [(11, 3)]
     assert a.background.tolist() == BG and a.supersample == 1
+
+
+def test_format_1_obj_pages_still_load_the_same(tmp_path):
+    """An asset baked before the binary mesh (format 1, an OBJ page) reads as the same triangles,
+    UVs and render: the binary mesh moved the bytes, not the geometry."""
+    write_asset(tmp_path / "v2", _files())
+    write_asset(tmp_path / "v1", _files(geometry="obj"))
+    a, b = load_asset(tmp_path / "v2"), load_asset(tmp_path / "v1")
+    assert a.manifest["version"] == 2 and b.manifest["version"] == 1
+    assert torch.allclose(a.triangles, b.triangles, atol=1e-5) and torch.allclose(a.uvs, b.uvs, atol=1e-6)
+    cam = _top_camera(12)
+    assert torch.equal(render_asset(a, cam)["rgb"], render_asset(b, cam)["rgb"])
 
 
 def test_every_pixel_by_hand(tmp_path):
@@ -119,12 +140,19 @@ def test_supersampling_averages_features_then_shades(tmp_path):
     assert abs(one["rgb"][r, c, 0].item() - 1 / (1 + np.exp(-mean_f0))) < 1e-6
 
 
+# 4 vertices, one quad whose last corner is vertex 9
+_BAD_INDEX = np.zeros(12, "<f4").tobytes() + np.array([0, 1, 2, 9], "<u4").tobytes()
+
+
 @pytest.mark.parametrize("breakage, message", [
     (lambda f: f.pop("shape0.pngfeat1.png"), "missing"),
     (lambda f: f.update({"manifest.json": json.dumps({"format": "other"}).encode()}), "not a heritage-nerf-asset"),
     (lambda f: f.update({"manifest.json": _files(version=99)["manifest.json"]}), "version 99"),
     (lambda f: f.update({"manifest.json": _files(width_lie=1)["manifest.json"]}), "manifest says"),
-    (lambda f: f.update({"shape0.obj": b"v 0 0 0\nvt 0 0\nf 1/1 1/1 1/1 1/1\n"}), "triangles"),
+    (lambda f: f.update({"shape0.mesh.bin": b"\0" * 5}), "truncated"),
+    (lambda f: f.update({"shape0.mesh.bin": _BAD_INDEX}), "out of range"),
+    (lambda f: f.update({**_files(geometry="obj"), "shape0.obj": b"v 0 0 0\nvt 0 0\nf 1/1 1/1 1/1 1/1\n"}),
+     "triangles"),
     (lambda f: f.update({"mlp.json": b"{}"}), "no layers"),
 ])
 def test_broken_assets_are_refused_with_the_reason(tmp_path, breakage, message):

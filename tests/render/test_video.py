@@ -12,7 +12,7 @@ import pytest
 from heritage_nerf.bake import atlas
 from heritage_nerf.bake import manifest as mf
 from heritage_nerf.bake.bundle import write_asset
-from heritage_nerf.bake.obj import obj_bytes
+from heritage_nerf.bake.mesh import mesh_bytes
 from heritage_nerf.bake.textures import rgba_png
 from heritage_nerf.cli.errors import UsageError
 from heritage_nerf.render import camera_path as cp
@@ -37,8 +37,9 @@ def quad_asset(tmp_path_factory):
     w = np.zeros((11, 3))
     w[0, 0], w[4, 1] = 6.0, 6.0
     mlp = {"0_weights": w.tolist(), "0_bias": [-3.0, -3.0, 0.0], "obj_num": 1}
-    pages = [{**mf.page_files(0), "quads": 1, "width": pg.width, "height": pg.height}]
-    files = {"shape0.obj": obj_bytes(corners, atlas.corner_uvs(pg)),
+    mesh, n_vertices = mesh_bytes(corners)
+    pages = [{**mf.page_files(0), "quads": 1, "vertices": n_vertices, "width": pg.width, "height": pg.height}]
+    files = {"shape0.mesh.bin": mesh,
              "shape0.pngfeat0.png": rgba_png(atlas.page_image(pg, f0[None])),
              "shape0.pngfeat1.png": rgba_png(atlas.page_image(pg, f1[None])),
              "mlp.json": json.dumps(mlp).encode()}

@@ -47,8 +47,8 @@ def test_photos_to_asset_video_and_export(platform, shared_datasets):
         manifest = c.get(arts["asset"]).json()
         assert manifest["format"] == "heritage-nerf-asset"
         for page in manifest["pages"]:
-            for key in ("obj", "feat0", "feat1"):
-                r = c.get(f"/api/projects/{pid}/asset/{page[key]}")
+            for name in (page["mesh"], page["feat0"], page["feat1"]):
+                r = c.get(f"/api/projects/{pid}/asset/{name}")
                 assert r.status_code == 200 and len(r.content) > 0
         assert c.get(f"/api/projects/{pid}/asset/mlp.json").json()
         assert c.get(f"/api/projects/{pid}/asset/..%2Fheritage.db").status_code == 404

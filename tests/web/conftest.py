@@ -14,7 +14,7 @@ def make_quad_asset(root, P: int = 3):
     from heritage_nerf.bake import atlas
     from heritage_nerf.bake import manifest as mf
     from heritage_nerf.bake.bundle import write_asset
-    from heritage_nerf.bake.obj import obj_bytes
+    from heritage_nerf.bake.mesh import mesh_bytes
     from heritage_nerf.bake.textures import rgba_png
 
     pg = atlas.plan_pages(1, P, 64)[0]
@@ -22,8 +22,9 @@ def make_quad_asset(root, P: int = 3):
     f0 = np.full((1, P, P, 4), 100, np.uint8)
     f1 = np.full((1, P, P, 4), 50, np.uint8)
     mlp = {"0_weights": np.eye(11, 3).tolist(), "0_bias": [0.0, 0.0, 0.0], "obj_num": 1}
-    pages = [{**mf.page_files(0), "quads": 1, "width": pg.width, "height": pg.height}]
-    files = {"shape0.obj": obj_bytes(corners, atlas.corner_uvs(pg)),
+    mesh, n_vertices = mesh_bytes(corners)
+    pages = [{**mf.page_files(0), "quads": 1, "vertices": n_vertices, "width": pg.width, "height": pg.height}]
+    files = {"shape0.mesh.bin": mesh,
              "shape0.pngfeat0.png": rgba_png(atlas.page_image(pg, f0)),
              "shape0.pngfeat1.png": rgba_png(atlas.page_image(pg, f1)),
              "mlp.json": json.dumps(mlp).encode()}

@@ -29,7 +29,7 @@ def make_strip_asset(root, scale=None, evidence=True):
     from heritage_nerf.bake import atlas
     from heritage_nerf.bake import manifest as mf
     from heritage_nerf.bake.bundle import write_asset
-    from heritage_nerf.bake.obj import obj_bytes
+    from heritage_nerf.bake.mesh import mesh_bytes
     from heritage_nerf.bake.textures import rgba_png
 
     quads = [[[x0, -0.5, z], [x1, -0.5, z], [x1, 0.5, z], [x0, 0.5, z]]
@@ -39,8 +39,9 @@ def make_strip_asset(root, scale=None, evidence=True):
     f0[3] = TOP_F
     f1 = np.full((len(quads), P, P, 4), 50, np.uint8)
     mlp = {"0_weights": np.eye(11, 3).tolist(), "0_bias": [0.0, 0.0, 0.0], "obj_num": 1}
-    pages = [{**mf.page_files(0), "quads": len(quads), "width": pg.width, "height": pg.height}]
-    files = {"shape0.obj": obj_bytes(np.array(quads), atlas.corner_uvs(pg)),
+    mesh, n_vertices = mesh_bytes(np.array(quads))
+    pages = [{**mf.page_files(0), "quads": len(quads), "vertices": n_vertices, "width": pg.width, "height": pg.height}]
+    files = {"shape0.mesh.bin": mesh,
              "shape0.pngfeat0.png": rgba_png(atlas.page_image(pg, f0)),
              "shape0.pngfeat1.png": rgba_png(atlas.page_image(pg, f1)),
              "mlp.json": json.dumps(mlp).encode()}

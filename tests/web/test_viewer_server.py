@@ -43,7 +43,8 @@ def test_routes_and_mime_types(server, quad_asset):
     assert st == 200 and ct.startswith("text/javascript")
     st, ct, body, _ = _get(server, "/asset/manifest.json")
     assert st == 200 and ct == "application/json" and json.loads(body)["format"] == "heritage-nerf-asset"
-    assert _get(server, "/asset/shape0.obj")[1].startswith("text/plain")
+    st, ct, body, _ = _get(server, "/asset/shape0.mesh.bin")
+    assert st == 200 and ct == "application/octet-stream" and body == (quad_asset / "shape0.mesh.bin").read_bytes()
     st, ct, body, _ = _get(server, "/asset/shape0.pngfeat0.png")
     assert st == 200 and ct == "image/png" and body == (quad_asset / "shape0.pngfeat0.png").read_bytes()
     st, _, body, length = _get(server, "/asset/mlp.json", "HEAD")

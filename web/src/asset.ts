@@ -1,6 +1,7 @@
 /**
- * Loader of a baked asset (docs/asset-format.md): manifest.json, mlp.json, the OBJ pages and the
- * two feature PNGs of each page, with byte progress and readable errors.
+ * Loader of a baked asset (docs/asset-format.md): manifest.json, mlp.json, the mesh of each page
+ * (format 2: binary, UVs from the atlas rule; format 1: OBJ) and its two feature PNGs, with byte
+ * progress and readable errors.
  *
  * PNGs are decoded with createImageBitmap({premultiplyAlpha: 'none', colorSpaceConversion:
  * 'none'}): alpha is a feature, not a transparency, and the bytes must reach the GPU unchanged.
@@ -9,10 +10,14 @@
 import { MlpError, parseMlp, type MlpLayer } from './shaders';
 
 export const ASSET_FORMAT = 'heritage-nerf-asset';
-export const ASSET_VERSION = 1;
+export const ASSET_VERSION = 2;
+/** Versions this viewer reads: 1 had an OBJ per page, 2 a binary mesh. */
+export const ASSET_READS = [1, 2];
 
 export interface PageInfo {
-  obj: string;
+  mesh?: string; // format 2
+  vertices?: number; // format 2
+  obj?: string; // format 1
   feat0: string;
   feat1: string;
   quads: number;
@@ -99,15 +104,16 @@ function parseJson(bytes: Uint8Array, where: string): Record<string, unknown> {
 
 export function checkManifest(d: Record<string, unknown>, where = 'manifest.json'): Manifest {
   if (d.format !== ASSET_FORMAT) throw new AssetError(`${where} is not a ${ASSET_FORMAT} manifest`);
-  if (d.version !== ASSET_VERSION) {
-    throw new AssetError(`${where} has format version ${String(d.version)}; this viewer reads version ${ASSET_VERSION}`);
+  if (!ASSET_READS.includes(d.version as number)) {
+    throw new AssetError(`${where} has format version ${String(d.version)}; this viewer reads versions ${ASSET_READS.join(', ')}`);
   }
   const missing = ['pages', 'patch', 'mlp', 'background', 'supersample'].filter((k) => !(k in d));
   if (missing.length) throw new AssetError(`${where} lacks ${missing.join(', ')}`);
   const pages = d.pages;
   if (!Array.isArray(pages)) throw new AssetError(`${where}: pages must be a list`);
   pages.forEach((p, i) => {
-    for (const k of ['obj', 'feat0', 'feat1', 'quads', 'width', 'height']) {
+    const keys = d.version === 1 ? ['obj'] : ['mesh', 'vertices'];
+    for (const k of [...keys, 'feat0', 'feat1', 'quads', 'width', 'height']) {
       if (!(k in p)) throw new AssetError(`${where}: page ${i} lacks "${k}"`);
     }
   });
@@ -174,6 +180,53 @@ export function parseObj(text: string, where: string) {
   return { positions, uvs, index: null, triangles };
 }
 
+/**
+ * Decode a format-2 page mesh (docs/asset-format.md): float32 [vertices, 3] positions, then uint32
+ * [quads, 4] corner indices V00, V10, V11, V01 (little-endian). Quad k owns atlas patch k
+ * (column k mod cols, row k div cols, cols = width / P); corner (s, t) gets
+ * u = (x0 + 0.5 + s (P-1)) / W, v = 1 - (y0 + 0.5 + t (P-1)) / H. Returns 4 vertices per quad and
+ * the index of its triangles (V00, V10, V11), (V00, V11, V01).
+ */
+export function parseMesh(bytes: Uint8Array, info: PageInfo, patch: number, where: string) {
+  const q = info.quads;
+  const nv = info.vertices ?? -1;
+  const want = nv * 12 + q * 16;
+  if (!(nv >= 0) || bytes.length !== want) {
+    throw new AssetError(`${where} has ${bytes.length} bytes; ${nv} vertices and ${q} quads need ${want}`);
+  }
+  const W = info.width;
+  const H = info.height;
+  const cols = Math.floor(W / patch);
+  if (patch < 2 || W % patch || H % patch || cols * (H / patch) < q) {
+    throw new AssetError(`${where}: a ${W}x${H} page of ${patch}-texel patches cannot hold ${q} quads`);
+  }
+  // copy out of the fetch buffer: typed views need 4-byte alignment
+  const buf = bytes.slice().buffer;
+  const v = new Float32Array(buf, 0, nv * 3);
+  const corner = new Uint32Array(buf, nv * 12, q * 4);
+  const positions = new Float32Array(q * 12);
+  const uvs = new Float32Array(q * 8);
+  const index = new Uint32Array(q * 6);
+  const ST = [0, 0, 1, 0, 1, 1, 0, 1];
+  for (let k = 0; k < q; k++) {
+    const x0 = (k % cols) * patch;
+    const y0 = Math.floor(k / cols) * patch;
+    for (let c = 0; c < 4; c++) {
+      const a = corner[4 * k + c];
+      if (a >= nv) throw new AssetError(`${where}: corner index ${a} out of range (${nv} vertices)`);
+      const o = 4 * k + c;
+      positions[3 * o] = v[3 * a];
+      positions[3 * o + 1] = v[3 * a + 1];
+      positions[3 * o + 2] = v[3 * a + 2];
+      uvs[2 * o] = (x0 + 0.5 + ST[2 * c] * (patch - 1)) / W;
+      uvs[2 * o + 1] = 1 - (y0 + 0.5 + ST[2 * c + 1] * (patch - 1)) / H;
+    }
+    index.set([4 * k, 4 * k + 1, 4 * k + 2, 4 * k, 4 * k + 2, 4 * k + 3], 6 * k);
+  }
+  if (!positions.every(Number.isFinite)) throw new AssetError(`${where}: a position is not finite`);
+  return { positions, uvs, index, triangles: 2 * q };
+}
+
 async function decodePng(bytes: Uint8Array, name: string, w: number, h: number): Promise<ImageBitmap> {
   let bmp: ImageBitmap;
   try {
@@ -217,14 +270,17 @@ export async function loadAsset(base: string, progress: Progress = () => {}): Pr
     throw e;
   }
   const pages = await Promise.all(manifest.pages.map(async (info, i): Promise<PageData> => {
-    const [objBytes, f0, f1] = await Promise.all([
-      fetchBytes(base + info.obj, tick(info.obj)),
+    const geoName = (info.mesh ?? info.obj) as string;
+    const [geoBytes, f0, f1] = await Promise.all([
+      fetchBytes(base + geoName, tick(geoName)),
       fetchBytes(base + info.feat0, tick(info.feat0)),
       fetchBytes(base + info.feat1, tick(info.feat1)),
     ]);
-    const geo = parseObj(new TextDecoder().decode(objBytes), info.obj);
+    const geo = info.mesh
+      ? parseMesh(geoBytes, info, manifest.patch, geoName)
+      : parseObj(new TextDecoder().decode(geoBytes), geoName);
     if (geo.triangles !== 2 * info.quads) {
-      throw new AssetError(`${info.obj} has ${geo.triangles} triangles, the manifest says ${info.quads} quads (page ${i})`);
+      throw new AssetError(`${geoName} has ${geo.triangles} triangles, the manifest says ${info.quads} quads (page ${i})`);
     }
     const [feat0, feat1] = await Promise.all([
       decodePng(f0, info.feat0, info.width, info.height),

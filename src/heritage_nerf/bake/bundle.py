@@ -2,7 +2,7 @@
 
 :func:`bake_run` loads the run, finds the visible quads (bake/visibility), evaluates their texel
 patches (bake/textures), lays them out in pages (bake/atlas) and encodes every file in memory
-(bake/obj, bake/mlp, PNG, bake/manifest). Only then are the files written, into a temporary
+(bake/mesh, bake/mlp, PNG, bake/manifest). Only then are the files written, into a temporary
 directory ``ASSET_DIR.tmp-XXXX`` next to the target, which is renamed into place at the end:
 an asset directory is complete or absent. Any error removes the temporary directory (and any
 parent directories this call created).
@@ -19,12 +19,13 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
 import torch
 
 from heritage_nerf.bake import atlas, evidence
 from heritage_nerf.bake import manifest as mf
+from heritage_nerf.bake.mesh import mesh_bytes
 from heritage_nerf.bake.mlp import mlp_bytes, mlp_layout
-from heritage_nerf.bake.obj import obj_bytes
 from heritage_nerf.bake.prune import MIN_COMPONENT
 from heritage_nerf.bake.textures import bake_patches, pack_features, rgba_png
 from heritage_nerf.bake.visibility import find_visible, sphere_cameras
@@ -149,7 +150,7 @@ def bake_run(run_dir, out_dir, patch: int | None = None, page: int = 4096, progr
         t0, c0 = time.monotonic(), time.process_time()
         n_pages = len(atlas.plan_pages(len(corners), patch, page))
         # write progress: 3 files encoded per page, then every file written
-        n_write = 3 * n_pages + 4 * n_pages + 2  # then obj, feat0, feat1, evidence per page, mlp, manifest
+        n_write = 3 * n_pages + 4 * n_pages + 2  # then mesh, feat0, feat1, evidence per page, mlp, manifest
         wprog = (lambda d: progress("write", d, n_write)) if progress else None
         files, pages = encode_pages(corners, occ, feats, patch, page, progress=wprog)
         plan = atlas.plan_pages(len(corners), patch, page)
@@ -201,7 +202,7 @@ def _scene_scale(scene_dir) -> dict:
 
 
 def encode_pages(corners, occ: torch.Tensor, feats: torch.Tensor, patch: int, page: int, progress=None):
-    """OBJ and feature PNG bytes of every atlas page.
+    """Binary mesh (bake/mesh) and feature PNG bytes of every atlas page.
 
     Args: ``corners [Q, 4, 3]`` world corners V00, V10, V11, V01 of the kept quads (array),
         ``occ [Q, P, P]`` bool and ``feats [Q, P, P, 8]`` uint8 texel values (bake/textures);
@@ -214,14 +215,14 @@ def encode_pages(corners, occ: torch.Tensor, feats: torch.Tensor, patch: int, pa
         names = mf.page_files(pg.index)
         sl = slice(pg.first, pg.first + pg.count)
         f0, f1 = pack_features(occ[sl], feats[sl])
-        files[names["obj"]] = obj_bytes(corners[sl], atlas.corner_uvs(pg),
-                                        [f"heritage-nerf asset page {pg.index}: {pg.count} quads"])
+        files[names["mesh"]], n_vertices = mesh_bytes(np.asarray(corners[sl]))
         tick(3 * pg.index + 1)
         files[names["feat0"]] = rgba_png(atlas.page_image(pg, f0))
         tick(3 * pg.index + 2)
         files[names["feat1"]] = rgba_png(atlas.page_image(pg, f1))
         tick(3 * pg.index + 3)
-        pages.append({**names, "quads": pg.count, "width": pg.width, "height": pg.height})
+        pages.append({**names, "quads": pg.count, "vertices": n_vertices, "width": pg.width,
+                      "height": pg.height})
     return files, pages
 
 

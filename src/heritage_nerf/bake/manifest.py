@@ -11,7 +11,10 @@ import json
 from pathlib import Path
 
 FORMAT = "heritage-nerf-asset"
-VERSION = 1
+VERSION = 2
+READS = (1, 2)
+"""Versions this hnerf reads: 1 had an OBJ per page (``"obj"``), 2 a binary mesh (``"mesh"``,
+``"vertices"``: bake/mesh)."""
 MANIFEST = "manifest.json"
 MLP_FILE = "mlp.json"
 VIEW_DIR = "world, unit, from camera to point"
@@ -31,7 +34,17 @@ class AssetError(ValueError):
 
 def page_files(i: int) -> dict:
     """The published file names of page ``i``."""
-    return {"obj": f"shape{i}.obj", "feat0": f"shape{i}.pngfeat0.png", "feat1": f"shape{i}.pngfeat1.png"}
+    return {"mesh": f"shape{i}.mesh.bin", "feat0": f"shape{i}.pngfeat0.png", "feat1": f"shape{i}.pngfeat1.png"}
+
+
+def geometry_file(page: dict) -> str:
+    """The page's geometry file: its binary mesh (format 2) or its OBJ (format 1)."""
+    return page["mesh"] if "mesh" in page else page["obj"]
+
+
+def page_file_names(page: dict) -> list[str]:
+    """Every file of one manifest page, geometry first."""
+    return [geometry_file(page), page["feat0"], page["feat1"]]
 
 
 def build_manifest(*, pages: list[dict], grid: int, scene_box, centre, half: float, patch: int,
@@ -40,7 +53,7 @@ def build_manifest(*, pages: list[dict], grid: int, scene_box, centre, half: flo
                    evidence: dict | None = None) -> dict:
     """Assemble the manifest (see docs/asset-format.md for each key).
 
-    ``pages``: ``[{"obj", "feat0", "feat1", "quads", "width", "height"}]``; ``sizes``:
+    ``pages``: ``[{"mesh", "feat0", "feat1", "quads", "vertices", "width", "height"}]``; ``sizes``:
     ``{file name: bytes}`` of every file but the manifest itself.
     """
     return {
@@ -86,13 +99,15 @@ def check_manifest(d: dict, where: str = "manifest.json") -> dict:
     """Raise :class:`AssetError` unless ``d`` is a manifest this version reads; returns ``d``."""
     if not isinstance(d, dict) or d.get("format") != FORMAT:
         raise AssetError(f"{where} is not a {FORMAT} manifest")
-    if d.get("version") != VERSION:
-        raise AssetError(f"{where} has format version {d.get('version')}; this hnerf reads version {VERSION}")
+    if d.get("version") not in READS:
+        raise AssetError(f"{where} has format version {d.get('version')}; this hnerf reads versions "
+                         f"{', '.join(map(str, READS))} (a newer hnerf made it: update hnerf, or bake again)")
     missing = [k for k in ("pages", "grid", "patch", "mlp", "background", "supersample") if k not in d]
     if missing:
         raise AssetError(f"{where} lacks {', '.join(missing)}")
     for i, p in enumerate(d["pages"]):
-        for k in ("obj", "feat0", "feat1", "quads", "width", "height"):
-            if k not in p:
+        keys = ("obj",) if d["version"] == 1 else ("mesh", "vertices")
+        for k in (*keys, "feat0", "feat1", "quads", "width", "height"):
+            if not isinstance(p, dict) or k not in p:
                 raise AssetError(f"{where}: page {i} lacks {k!r}")
     return d

@@ -1,6 +1,7 @@
 """Wavefront OBJ of one atlas page: positions, UVs and two triangles per quad, as bytes.
 
-Layout (what :func:`heritage_nerf.render.asset.parse_obj` and the viewer read): each distinct
+The page geometry of asset format 1 (format 2 stores bake/mesh instead); still what the
+MobileNeRF export writes. Layout (what :func:`heritage_nerf.render.asset.parse_obj` reads): each distinct
 corner position is written once (neighbouring quads share the grid vertex between them), while
 every quad owns 4 UVs ``4q+1 .. 4q+4`` (1-based, OBJ) for its corners V00, V10, V11, V01; its
 faces are ``T0 = (V00, V10, V11)`` and ``T1 = (V00, V11, V01)`` (the training diagonal), written
@@ -26,13 +27,15 @@ def quad_faces(n_quads: int) -> np.ndarray:
     return np.stack([t0, t1], axis=1).reshape(-1, 3)
 
 
-def obj_bytes(positions: np.ndarray, uvs: np.ndarray, header: list[str] | None = None) -> bytes:
+def obj_bytes(positions: np.ndarray, uvs: np.ndarray, header: list[str] | None = None,
+              position_format: str = POSITION_FORMAT) -> bytes:
     """Encode one page.
 
     Args:
         positions: ``[n, 4, 3]`` world positions of the corners V00, V10, V11, V01 of each quad.
         uvs: ``[n, 4, 2]`` their texture coordinates (see bake/atlas).
         header: comment lines written first (``# `` added).
+        position_format: printf format of one coordinate.
     Returns: the OBJ file's bytes (ASCII, ``\\n`` line ends).
     """
     n = positions.shape[0]
@@ -43,7 +46,7 @@ def obj_bytes(positions: np.ndarray, uvs: np.ndarray, header: list[str] | None =
         buf.write(f"# {line}\n")
     if n:
         unique, inverse = np.unique(positions.reshape(-1, 3), axis=0, return_inverse=True)
-        np.savetxt(buf, unique, fmt="v " + " ".join([POSITION_FORMAT] * 3))
+        np.savetxt(buf, unique, fmt="v " + " ".join([position_format] * 3))
         np.savetxt(buf, uvs.reshape(-1, 2), fmt="vt " + " ".join([UV_FORMAT] * 2))
         corners = quad_faces(n)  # [2n, 3] indices of (quad, corner) = UV indices
         pos = inverse.reshape(-1)[corners]

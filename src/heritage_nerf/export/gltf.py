@@ -131,7 +131,8 @@ def glb_bytes(asset_dir, metadata: dict | None = None, up=(0.0, 0.0, 1.0),
     Returns: the GLB file's bytes. Raises :class:`ExportError` for an unreadable asset.
     """
     from heritage_nerf import __version__
-    from heritage_nerf.render.asset import AssetError, load_mlp, parse_obj
+    from heritage_nerf.bake.manifest import geometry_file
+    from heritage_nerf.render.asset import TRIANGLE_CORNERS, AssetError, load_mlp, page_quads
 
     if metadata is not None and not isinstance(metadata, dict):
         raise ExportError("metadata must be a JSON object (a dict)")
@@ -154,17 +155,14 @@ def glb_bytes(asset_dir, metadata: dict | None = None, up=(0.0, 0.0, 1.0),
     prims = []
     for i, p in enumerate(man["pages"]):
         try:
-            v, vt, faces = parse_obj(asset.files[p["obj"]], p["obj"])
+            corners, corner_uv = page_quads(p, man["patch"], asset.files[geometry_file(p)])
         except AssetError as e:
             raise ExportError(str(e)) from None
-        if faces.shape[0] != 2 * int(p["quads"]):
-            raise ExportError(f"{p['obj']} has {faces.shape[0]} triangles, the manifest says {p['quads']} quads")
-        # one glTF vertex per OBJ UV (each quad owns 4): its position is that corner's
-        pos_of_uv = np.zeros(len(vt), np.int64)
-        pos_of_uv[faces[..., 1].reshape(-1)] = faces[..., 0].reshape(-1)
-        positions = (v[pos_of_uv] @ rot.T).astype(np.float32)
+        # one glTF vertex per quad corner (each quad owns its 4 UVs)
+        positions = (corners.reshape(-1, 3) @ rot.T).astype(np.float32).reshape(-1, 3)
+        vt = corner_uv.reshape(-1, 2)
         uvs = np.stack([vt[:, 0], 1 - vt[:, 1]], -1).astype(np.float32)  # glTF: v runs down the image
-        index = faces[..., 1].astype(np.uint32).reshape(-1)
+        index = (4 * np.arange(len(corners))[:, None, None] + TRIANGLE_CORNERS).astype(np.uint32).reshape(-1)
         acc = doc["accessors"]
         acc.append({"bufferView": buf.add(positions.tobytes(), _ARRAY), "componentType": _FLOAT,
                     "count": len(positions), "type": "VEC3",

@@ -37,6 +37,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from heritage_nerf.bake.manifest import geometry_file
+from heritage_nerf.bake.obj import obj_bytes
 from heritage_nerf.export.source import ExportError, read_asset
 
 
@@ -132,20 +134,6 @@ def object_points(points: np.ndarray, manifest: dict) -> np.ndarray:
     return points[inside] if inside.any() else points
 
 
-def transform_obj(obj: bytes, world_to_export: np.ndarray) -> bytes:
-    """The OBJ with every ``v`` line mapped by the 4 x 4 similarity (6 decimals, as MobileNeRF
-    writes); ``vt`` and ``f`` lines unchanged, so the texel layout is the asset's."""
-    lines = obj.split(b"\n")
-    idx = [i for i, ln in enumerate(lines) if ln.startswith((b"v ", b"v\t"))]
-    if not idx:
-        return obj
-    v = np.array([ln.split()[1:4] for ln in (lines[i] for i in idx)], dtype=np.float64)
-    p = v @ world_to_export[:3, :3].T + world_to_export[:3, 3]
-    for i, row in zip(idx, p):
-        lines[i] = b"v %.6f %.6f %.6f" % tuple(row)
-    return b"\n".join(lines)
-
-
 def _rgba(png: bytes) -> np.ndarray:
     from PIL import Image
 
@@ -201,17 +189,25 @@ def mobilenerf_files(asset_dir, viewer: str = "synthetic", up=(0.0, 0.0, 1.0)) -
         raise ExportError("the MobileNeRF viewers run a 3-layer colour MLP; this asset's has another "
                           f"depth (layers {man['mlp'].get('layers')})")
     rot = up_rotation(up)
-    points = np.concatenate([obj_vertices(asset.files[p["obj"]]) for p in man["pages"]])
+    from heritage_nerf.render.asset import AssetError, page_quads
+
+    try:
+        quads = [page_quads(p, man["patch"], asset.files[geometry_file(p)]) for p in man["pages"]]
+    except AssetError as e:
+        raise ExportError(str(e)) from None
+    points = np.concatenate([c.reshape(-1, 3) for c, _ in quads]) if quads else np.zeros((0, 3))
     if points.size == 0:
         raise ExportError(f"{asset.root}: the asset has no vertices to export")
     m = fit_similarity(object_points(points, man), spec, rot)
     files = {}
-    for p in man["pages"]:
-        files[p["obj"]] = transform_obj(asset.files[p["obj"]], m)
+    for i, (p, (corners, uvs)) in enumerate(zip(man["pages"], quads)):
+        # the viewers load shape{i}.obj (three.js OBJLoader), 6 decimals as MobileNeRF writes
+        moved = corners @ m[:3, :3].T + m[:3, 3]
+        files[f"shape{i}.obj"] = obj_bytes(moved, uvs, position_format="%.6f")
         f0, f1 = _rgba(asset.files[p["feat0"]]), _rgba(asset.files[p["feat1"]])
         occupied = f0[..., 0] > 0  # an occupied texel's feat1 may be all zero
-        files[p["feat0"]] = alpha_to_viewer(f0, occupied)
-        files[p["feat1"]] = alpha_to_viewer(f1, occupied)
+        files[f"shape{i}.pngfeat0.png"] = alpha_to_viewer(f0, occupied)
+        files[f"shape{i}.pngfeat1.png"] = alpha_to_viewer(f1, occupied)
     folded = fold_direction(mlp, np.asarray(spec.swizzle) @ rot)
     folded["obj_num"] = len(man["pages"])
     files["mlp.json"] = json.dumps(folded).encode()

@@ -34,7 +34,7 @@ def _plain(name) -> bool:
 def read_asset(asset_dir) -> AssetFiles:
     """Load the manifest of ``asset_dir`` and the files it lists (only those: stray files in the
     directory are not exported). Raises :class:`ExportError` naming what is missing or wrong."""
-    from heritage_nerf.bake.manifest import MANIFEST, AssetError, read_manifest
+    from heritage_nerf.bake.manifest import MANIFEST, AssetError, page_file_names, read_manifest
 
     root = Path(asset_dir)
     if not root.is_dir():
@@ -44,7 +44,7 @@ def read_asset(asset_dir) -> AssetFiles:
     except AssetError as e:
         raise ExportError(str(e)) from None
     out = AssetFiles(root, man, {})
-    names = [MANIFEST, out.mlp_name] + [p[k] for p in man["pages"] for k in ("obj", "feat0", "feat1")]
+    names = [MANIFEST, out.mlp_name] + [n for p in man["pages"] for n in page_file_names(p)]
     names += list((man.get("evidence") or {}).get("pages", []))  # the evidence map, for the viewer's overlay
     for name in names:
         if not _plain(name):

@@ -1,8 +1,9 @@
-"""Load a baked asset (manifest + OBJ pages + feature PNGs + mlp.json) into tensors.
+"""Load a baked asset (manifest + mesh pages + feature PNGs + mlp.json) into tensors.
 
 The loader reads what the viewer reads, by the rules of docs/asset-format.md, and nothing the
-baker knows besides: triangles come from the OBJ faces (any ``f v/vt ...`` triangle list), UVs
-from ``vt``, features from the two PNGs of each page, the network from ``mlp.json``.
+baker knows besides: triangles come from each page's binary mesh (format 2: corner positions,
+UVs from the manifest's atlas rule) or OBJ (format 1: any ``f v/vt ...`` triangle list, UVs from
+``vt``), features from the two PNGs of each page, the network from ``mlp.json``.
 """
 
 from __future__ import annotations
@@ -15,7 +16,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from heritage_nerf.bake.manifest import AssetError, read_manifest
+from heritage_nerf.bake.atlas import Page, corner_uvs
+from heritage_nerf.bake.manifest import AssetError, geometry_file, page_file_names, read_manifest
+from heritage_nerf.bake.mesh import parse_mesh
 
 _V = re.compile(rb"^v[ \t]+(\S+)[ \t]+(\S+)[ \t]+(\S+)", re.M)
 _VT = re.compile(rb"^vt[ \t]+(\S+)[ \t]+(\S+)", re.M)
@@ -88,6 +91,51 @@ def parse_obj(data: bytes, where: str = "OBJ") -> tuple[np.ndarray, np.ndarray, 
     return v, vt, faces
 
 
+# a quad's triangles T0 = (V00, V10, V11), T1 = (V00, V11, V01) as corner indices
+TRIANGLE_CORNERS = np.array([[0, 1, 2], [0, 2, 3]])
+
+
+def page_quads(page: dict, patch: int, data: bytes) -> tuple[np.ndarray, np.ndarray]:
+    """Corners of one manifest page's quads from its geometry file's bytes ``data``.
+
+    Returns: ``(corners [Q, 4, 3], uvs [Q, 4, 2])`` float64, corners V00, V10, V11, V01. A
+    format-1 OBJ must hold the baker's layout (two triangles per quad sharing V00 and V11).
+    """
+    name, q = geometry_file(page), int(page["quads"])
+    if "mesh" in page:
+        try:
+            corners = parse_mesh(data, q, page["vertices"], name)
+        except ValueError as e:
+            raise AssetError(str(e)) from None
+        w, h, p = int(page["width"]), int(page["height"]), int(patch)
+        if p < 2 or w % p or h % p or (w // p) * (h // p) < q:
+            raise AssetError(f"{name}: the manifest says a {w}x{h} page of {p}-texel patches, which "
+                             f"cannot hold {q} quads")
+        pg = Page(index=0, first=0, count=q, cols=w // p, rows=h // p, patch=p)
+        return corners, corner_uvs(pg)
+    pos, uv = _obj_triangles(data, name, q)
+    t0, t1 = pos[0::2], pos[1::2]
+    if not (np.array_equal(t0[:, 0], t1[:, 0]) and np.array_equal(t0[:, 2], t1[:, 1])):
+        raise AssetError(f"{name}: its triangles are not the quads (V00, V10, V11), (V00, V11, V01) of a bake")
+    return (np.concatenate([t0, t1[:, 2:]], axis=1), np.concatenate([uv[0::2], uv[1::2, 2:]], axis=1))
+
+
+def page_triangles(page: dict, patch: int, data: bytes) -> tuple[np.ndarray, np.ndarray]:
+    """``(positions [T, 3, 3], uvs [T, 3, 2])`` float64 of one page's triangles (see
+    :func:`page_quads`; a format-1 OBJ may be any triangle list)."""
+    if "mesh" not in page:
+        return _obj_triangles(data, geometry_file(page), int(page["quads"]))
+    corners, uvs = page_quads(page, patch, data)
+    return (corners[:, TRIANGLE_CORNERS].reshape(-1, 3, 3), uvs[:, TRIANGLE_CORNERS].reshape(-1, 3, 2))
+
+
+def _obj_triangles(data: bytes, name: str, quads: int) -> tuple[np.ndarray, np.ndarray]:
+    v, vt, faces = parse_obj(data, name)
+    if faces.shape[0] != 2 * quads:
+        raise AssetError(f"{name} has {faces.shape[0]} triangles, the manifest says {quads} quads")
+    return v[faces[..., 0]], vt[faces[..., 1]]
+
+
 def load_mlp(d: dict, layout: dict | None = None) -> list:
     """``mlp.json`` dict -> ``[(W [in, out], b [out])]`` float32 tensors, checked against the
     manifest's ``layers`` when given."""
@@ -128,15 +176,13 @@ def load_asset(root, device="cpu") -> Asset:
     man = read_manifest(root)
     tris, uvs, pages, tex, starts, sizes, start = [], [], [], [], [], [], 0
     for i, pg in enumerate(man["pages"]):
-        for k in ("obj", "feat0", "feat1"):
-            if not (root / pg[k]).is_file():
-                raise AssetError(f"{root}: {pg[k]} (page {i}) is missing")
-        v, vt, faces = parse_obj((root / pg["obj"]).read_bytes(), pg["obj"])
-        if faces.shape[0] != 2 * int(pg["quads"]):
-            raise AssetError(f"{pg['obj']} has {faces.shape[0]} triangles, the manifest says {pg['quads']} quads")
-        tris.append(torch.from_numpy(v[faces[..., 0]]).float())
-        uvs.append(torch.from_numpy(vt[faces[..., 1]]).float())
-        pages.append(torch.full((faces.shape[0],), i, dtype=torch.long))
+        for name in page_file_names(pg):
+            if not (root / name).is_file():
+                raise AssetError(f"{root}: {name} (page {i}) is missing")
+        pos, uv = page_triangles(pg, man["patch"], (root / geometry_file(pg)).read_bytes())
+        tris.append(torch.from_numpy(pos).float())
+        uvs.append(torch.from_numpy(uv).float())
+        pages.append(torch.full((pos.shape[0],), i, dtype=torch.long))
         w, h = int(pg["width"]), int(pg["height"])
         f0, f1 = _read_png(root / pg["feat0"], w, h), _read_png(root / pg["feat1"], w, h)
         tex.append(torch.from_numpy(np.concatenate([f0, f1], axis=-1).reshape(-1, 8)))

@@ -259,7 +259,7 @@ def delete_annotation(pid: str, aid: str, request: Request):
 # ------------------------------------------------------------------------------ asset, export
 @router.get("/projects/{pid}/asset/{name}", tags=["asset"])
 def asset_file(pid: str, name: str, request: Request):
-    """A file of the project's latest baked asset (``manifest.json``, ``shape0.obj``, ...)."""
+    """A file of the project's latest baked asset (``manifest.json``, ``shape0.mesh.bin``, ...)."""
     d = asset_dir(request, pid)
     files = {p.name: p for p in d.iterdir() if p.is_file() and not p.name.startswith(".")}
     if name not in files:  # only names the server listed: never a path the client builds

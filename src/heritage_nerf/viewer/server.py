@@ -26,6 +26,7 @@ MIME = {
     ".json": "application/json",
     ".png": "image/png",
     ".obj": "text/plain; charset=utf-8",
+    ".bin": "application/octet-stream",
     ".svg": "image/svg+xml",
     ".ico": "image/x-icon",
     ".txt": "text/plain; charset=utf-8",
@@ -48,7 +49,7 @@ class ViewerError(Exception):
 def check_asset_dir(asset_dir) -> dict:
     """The parsed manifest of ``asset_dir`` after the cheap checks the viewer relies on
     (manifest format and version, every page file present); :class:`ViewerError` otherwise."""
-    from heritage_nerf.bake.manifest import AssetError, read_manifest
+    from heritage_nerf.bake.manifest import AssetError, page_file_names, read_manifest
 
     root = Path(asset_dir)
     if not root.is_dir():
@@ -58,7 +59,7 @@ def check_asset_dir(asset_dir) -> dict:
     except AssetError as e:
         raise ViewerError(str(e)) from None
     names = [man["mlp"].get("file", "mlp.json") if isinstance(man["mlp"], dict) else "mlp.json"]
-    names += [p[k] for p in man["pages"] for k in ("obj", "feat0", "feat1")]
+    names += [n for p in man["pages"] for n in page_file_names(p)]
     for name in names:
         if not _plain_name(name) or not (root / name).is_file():
             raise ViewerError(f"{root}: {name} is missing (the manifest lists it)")
