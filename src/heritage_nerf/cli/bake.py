@@ -9,7 +9,7 @@ from heritage_nerf.cli.main import UsageError
 
 def register(sub) -> None:
     p = sub.add_parser("bake", help="bake a run into a real-time asset",
-                       description="Bake a trained run into an asset directory (OBJ pages, feature PNGs, "
+                       description="Bake a trained run into an asset directory (binary mesh pages, feature PNGs, "
                                    "mlp.json, manifest.json) that the browser viewer renders.")
     p.add_argument("--run", required=True, help="run directory (with a checkpoint)")
     p.add_argument("--out", required=True, help="asset directory to create (must not exist or be empty)")
