@@ -148,6 +148,21 @@ def _model(seed=0, n=6, patch=5) -> FeatureMesh:
     return m
 
 
+def test_opaque_capable_reads_the_texels_the_bake_stores():
+    # FeatureMesh.opaque_capable (models may not import bake) walks the same P x P texel points
+    # as bake/textures.patch_points: a quad is opaque-capable iff one of its baked texels is opaque
+    from heritage_nerf.bake.textures import patch_points
+
+    m = _model(seed=4)
+    ids = candidate_mask(torch.ones(m.res ** 3, dtype=torch.bool), m.res).nonzero()[:, 0]  # every valid quad
+    cell, frac = patch_points(m, ids, 5)
+    alpha = m.alpha_at(cell, frac).reshape(-1, 25)
+    for thr in (0.45, 0.5, 0.55):  # this model's opacities lie in [0.23, 0.62]
+        want = (alpha > thr).any(1)
+        assert 0 < int(want.sum()) < want.numel()  # some quads each way
+        assert torch.equal(m.opaque_capable(ids, thr, chunk=1000), want)
+
+
 def test_texel_points_are_the_models():
     m = _model()
     n = m.res

@@ -72,13 +72,6 @@ def patch_points(model, quad_ids: torch.Tensor, patch: int):
     return texel_points(model, None, s0.repeat(Q), t0.repeat(Q), corners)
 
 
-def patch_opaque(model, quad_ids: torch.Tensor, patch: int, threshold: float = 0.5,
-                 chunk: int = 1 << 17) -> torch.Tensor:
-    """``[Q]`` bool: quads ``quad_ids [Q]`` with a texel whose opacity (``model.alpha_at``, what
-    baking stores) exceeds ``threshold`` (``FeatureMesh.opaque_capable``)."""
-    return model.opaque_capable(quad_ids, threshold, chunk, patch)
-
-
 @torch.no_grad()
 def texel_values(model, cell: torch.Tensor, frac: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """``(occupied [M] bool, features [M, 8] uint8)`` at texel points, exactly as

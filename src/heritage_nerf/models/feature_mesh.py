@@ -170,6 +170,7 @@ class FeatureMesh(nn.Module):
     def _apply(self, fn, recurse=True):
         out = super()._apply(fn, recurse)
         self.space.to(self.centre.device)  # the space's own tensors follow the model's device
+        self.__dict__.pop("_curved", None)  # cached from the space (_curved_cells): rebuilt on use
         return out
 
     def to_grid(self, origins: torch.Tensor, dirs: torch.Tensor):
