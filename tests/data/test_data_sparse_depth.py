@@ -112,3 +112,29 @@ def test_bad_sparse_depth_files_name_themselves(ring_scene):
     with pytest.raises(SceneError, match=r"expected uv \[M, 2\], depth \[M\]"):
         load_scene(path, split="all")
     assert data["frames"][0]["sparse_depth_path"] == "sd0.npz"
+
+
+def test_numpy_reads_on_the_loader_pool_take_the_header_lock(tmp_path):
+    """CPython 3.11's AST builder is not safe from two threads at once and numpy parses .npy
+    headers with it (a CI run failed so): sparse and .npy depth reads wait for the shared lock."""
+    import threading
+
+    from heritage_nerf.data.images import NUMPY_READ_LOCK, read_depth
+    from heritage_nerf.data.sparse_depth import read_sparse_depth
+
+    npz = tmp_path / "s.npz"
+    np.savez(npz, uv=np.array([[1.0, 2.0]], np.float32), depth=np.array([3.0], np.float32))
+    npy = tmp_path / "d.npy"
+    np.save(npy, np.full((4, 6), 2.0, np.float32))
+    got = {}
+    readers = [threading.Thread(target=lambda: got.__setitem__("sparse", read_sparse_depth(npz))),
+               threading.Thread(target=lambda: got.__setitem__("dense", read_depth(npy)))]
+    with NUMPY_READ_LOCK:
+        for t in readers:
+            t.start()
+        for t in readers:
+            t.join(0.3)
+        assert not got and all(t.is_alive() for t in readers)  # both wait for the lock
+    for t in readers:
+        t.join(10)
+    assert got["sparse"][1].tolist() == [3.0] and got["dense"].shape == (4, 6)

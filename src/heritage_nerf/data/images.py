@@ -17,6 +17,7 @@ averaging), which is what a camera with an ``N``-times coarser sensor would see.
 from __future__ import annotations
 
 import os
+import threading
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Sequence
@@ -26,6 +27,12 @@ import torch
 from PIL import Image, ImageFile
 
 from heritage_nerf.data.scene import SceneError
+
+# numpy parses every .npy header with ``ast.literal_eval``; CPython 3.11 keeps the AST builder's
+# recursion counter in interpreter-wide state, so two loader threads parsing at once can fail with
+# "SystemError: AST constructor recursion depth mismatch" (seen in CI). Every .npy/.npz read on the
+# loader's thread pool holds this lock; the reads are small, the decode work stays parallel.
+NUMPY_READ_LOCK = threading.Lock()
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".JPG", ".JPEG", ".PNG", ".tif", ".tiff", ".bmp", ".webp")
 
@@ -203,7 +210,8 @@ def read_depth(path: Path, downscale: int = 1, png_scale: float = 1e-3, world_sc
         raise SceneError(f"depth file not found: {path}")
     if path.suffix.lower() == ".npy":
         try:
-            d = np.load(path, allow_pickle=False)
+            with NUMPY_READ_LOCK:
+                d = np.load(path, allow_pickle=False)
         except (OSError, ValueError) as e:
             raise SceneError(f"cannot read depth {path}: {e}") from e
         d = np.squeeze(d)

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from heritage_nerf.data.images import NUMPY_READ_LOCK
 from heritage_nerf.data.scene import SceneError
 
 REQUIRED = ("uv", "depth")
@@ -37,7 +38,7 @@ def read_sparse_depth(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         raise SceneError(f"sparse depth file not found: {path} (re-run hnerf process, or remove "
                          "'sparse_depth_path' from the frame)")
     try:
-        with np.load(path, allow_pickle=False) as z:
+        with NUMPY_READ_LOCK, np.load(path, allow_pickle=False) as z:
             missing = [k for k in REQUIRED if k not in z.files]
             if missing:
                 raise SceneError(f"{path}: sparse depth needs arrays {', '.join(REQUIRED)}; "
