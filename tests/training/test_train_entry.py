@@ -42,4 +42,7 @@ def test_train_entry_point_matches_a_hand_built_trainer(tmp_path):
     got, want = model.state_dict(), hand.model.state_dict()
     assert got.keys() == want.keys()
     for k in want:
+        if k == "_extra_state":  # the texel patch (plain values)
+            assert got[k] == want[k]
+            continue
         assert torch.equal(got[k].cpu(), want[k].cpu()), k

@@ -77,8 +77,9 @@ def bake_run(run_dir, out_dir, patch: int | None = None, page: int = 4096, progr
     Args:
         run_dir: a training run directory with a checkpoint.
         out_dir: asset directory to create; must not exist or be empty (unless ``force``).
-        patch: texels per quad side (default: the run's ``model.patch``, which the last training
-            stage was quantised for -- another value no longer matches the trained model exactly).
+        patch: texels per quad side (default: the one the run's last training stage was
+            quantised for, ``FeatureMesh.patch``: ``model.patch`` or what training/texels chose
+            from the photos -- another value no longer matches the trained model exactly).
         page: largest atlas page side, texels.
         progress: optional ``progress(phase, done, total)``, phases in order ``visibility``
             (rays traced of the total), ``textures`` (quads) and ``write`` (files encoded and
@@ -108,10 +109,10 @@ def bake_run(run_dir, out_dir, patch: int | None = None, page: int = 4096, progr
     except RunError as e:
         raise BakeError(str(e)) from None
     cfg = info.config
-    patch = int(patch or cfg.model.patch)
+    patch = int(patch or model.patch)
     notes = []
-    if patch != cfg.model.patch and cfg.quantize_final:
-        notes.append(f"patch {patch} differs from the trained {cfg.model.patch}: the asset will not match "
+    if patch != model.patch and cfg.quantize_final:
+        notes.append(f"patch {patch} differs from the trained {model.patch}: the asset will not match "
                      "the quantisation-aware model exactly")
     try:
         atlas.plan_pages(1, patch, page)  # argument errors before any work
@@ -170,7 +171,7 @@ def bake_run(run_dir, out_dir, patch: int | None = None, page: int = 4096, progr
         source = {"run": str(Path(run_dir).resolve()), "step": int(meta.get("step", 0)),
                   "stage": meta.get("stage"), "finished": meta.get("finished"), "preset": info.preset,
                   "data": str(Path(data).resolve()) if data else info.data, "downscale": info.downscale,
-                  "trained_patch": cfg.model.patch, "quantize_final": cfg.quantize_final,
+                  "trained_patch": model.patch, "quantize_final": cfg.quantize_final,
                   "baked": time.strftime("%Y-%m-%dT%H:%M:%S")}
         man = mf.build_manifest(pages=pages, grid=model.res, scene_box=scene.scene_box.tolist(),
                                 centre=model.centre.tolist(), half=float(model.half_size), patch=patch,

@@ -30,9 +30,9 @@ import math
 
 import torch
 
-from heritage_nerf.functional import quads
 from heritage_nerf.functional.rays import camera_rays
 from heritage_nerf.models.views import Camera
+from heritage_nerf.models.visible import projected_area, quad_world_corners  # noqa: F401  (public here too)
 
 PILOT_RAYS = 4096
 """Rays of a camera's pilot lattice (fewer when the image has fewer sub-pixels)."""
@@ -97,22 +97,6 @@ def pilot_stride(cam: Camera, supersample: int, rays: int = PILOT_RAYS) -> int:
     return max(1, math.ceil(math.sqrt(cam.width * cam.height * supersample ** 2 / rays)))
 
 
-def projected_area(world_corners: torch.Tensor, cam: Camera) -> torch.Tensor:
-    """``[M]`` area in pixels² of quads ``world_corners [M, 4, 3]`` (V00, V10, V11, V01) in the
-    pinhole image of ``cam`` (lens distortion ignored: a size estimate). Quads with a corner
-    behind the camera get ``inf`` (they fill the view)."""
-    c2w = cam.c2w.to(world_corners)
-    p = (world_corners - c2w[:3, 3]) @ c2w[:3, :3]  # camera frame, OpenGL axes (looks along -z)
-    depth = -p[..., 2]
-    fx, fy, _, _ = cam.intrinsics.to(world_corners).unbind(-1)
-    ok = (depth > 1e-9).all(-1)
-    d = depth.clamp(min=1e-9)
-    x, y = fx * p[..., 0] / d, fy * p[..., 1] / d  # [M, 4] pixels (offsets cancel in the area)
-    # half the cross product of the diagonals V11 - V00 and V01 - V10 (any planar quadrilateral)
-    a = 0.5 * ((x[:, 2] - x[:, 0]) * (y[:, 3] - y[:, 1]) - (y[:, 2] - y[:, 0]) * (x[:, 3] - x[:, 1])).abs()
-    return torch.where(ok, a, torch.full_like(a, float("inf")))
-
-
 def choose_stride(areas: torch.Tensor, supersample: int, max_stride: int) -> int:
     """Lattice stride (sub-pixels) for a view whose pilot rays' first opaque quads have projected
     areas ``areas [M]`` (pixels²): ``floor(s sqrt(A10) / 2)`` clamped to ``[1, max_stride]``
@@ -122,12 +106,6 @@ def choose_stride(areas: torch.Tensor, supersample: int, max_stride: int) -> int
     a = torch.quantile(areas.double().clamp(max=1e12), AREA_QUANTILE).item()
     k = math.floor(supersample * math.sqrt(max(a, 0.0)) / SAMPLES_PER_SIDE)
     return int(min(max(1, k), max_stride))
-
-
-def quad_world_corners(model, quad_ids: torch.Tensor) -> torch.Tensor:
-    """``[M, 4, 3]`` world corners V00, V10, V11, V01 of quads ``quad_ids [M]``."""
-    cells = quads.quad_corner_cells(quad_ids, model.res)
-    return model.to_world(model.vertices_of(cells))
 
 
 # ------------------------------------------------------------------ extra views of bounded objects

@@ -38,10 +38,7 @@ from heritage_nerf.bake.sampling import look_at, sphere_cameras  # noqa: F401  (
 from heritage_nerf.functional import quads
 from heritage_nerf.functional.quads import candidate_quads as candidate_mask  # noqa: F401  (public here too)
 from heritage_nerf.models.views import Camera
-
-MARGIN_ALPHA = 0.5 - 1e-3
-"""The tracer reports no hit clearer than this (a margin below the binary threshold 0.5, against
-float differences between its opacity and torch's, as ``stop_rule``'s 0.5 + 1e-3 above)."""
+from heritage_nerf.models.visible import MARGIN_ALPHA, first_opaque, search_grid  # noqa: F401  (public here too)
 
 
 @dataclass
@@ -82,11 +79,6 @@ class Visibility:
     image pixels (at the training downscale) per world unit of its side (0: none saw it)."""
 
 
-def search_grid(model) -> torch.Tensor:
-    """``[N^3]`` bool: the cells the shipped (binary) model searches."""
-    return model.occupancy_binary if model.occupancy_binary.numel() else model.occupancy
-
-
 @torch.no_grad()
 def opaque_grid(model, patch: int, chunk: int = 1 << 17) -> tuple[torch.Tensor, int]:
     """The search grid cut to what a binary ray can stop at: ``(grid [N^3] bool, quads)``.
@@ -108,44 +100,6 @@ def opaque_grid(model, patch: int, chunk: int = 1 << 17) -> tuple[torch.Tensor, 
     grid = torch.zeros_like(occ)
     grid[quads.quad_corner_cells(capable, model.res).reshape(-1)] = True
     return grid & occ, int(capable.shape[0])
-
-
-@torch.no_grad()
-def first_opaque(model, origins: torch.Tensor, dirs: torch.Tensor, terminate: bool = True,
-                 occupancy: torch.Tensor | None = None):
-    """First opaque hit of world rays ``origins, dirs [R, 3]`` (unit ``dirs``) on the binary model.
-
-    ``terminate``: the fast path. The trace uses the binary model's stop rule
-    (``model.stop_rule``): the compiled tracer ends a ray after the first hit whose opacity
-    exceeds ``0.5 + 1e-3`` and, with ``min_alpha = 0.5 - 1e-3``, does not even report the clearer
-    hits in front of it, so only a hit or two per ray reach torch. False traces and reports every
-    hit, the reference. Either way the hits reported are evaluated with
-    ``model.hit_fields(quantize=True)``, what the binary model shows, and the first with opacity
-    above 0.5 wins. Both agree: the tracer's opacity and torch's differ by float rounding only,
-    far less than the margins, so the true first opaque hit is always reported and is never
-    behind the tracer's stop.
-
-    ``occupancy``: the cells to search (default :func:`search_grid`).
-
-    Returns: ``(first [R] int64 quad id or -1, hit [M] int64 quad ids of the hits reported
-    (repeats), overflow)``.
-    """
-    dev = origins.device
-    R = origins.shape[0]
-    rule = model.stop_rule(continuous=False, binary=True, quantize=True, min_alpha=MARGIN_ALPHA) if terminate else None
-    occ = search_grid(model) if occupancy is None else occupancy
-    h = model.trace_rays(origins, dirs, occ, stop=rule, binary=True)
-    first = torch.full((R,), -1, dtype=torch.long, device=dev)
-    if h.qt.numel() == 0:
-        return first, h.qt // 2, h.overflow
-    _, _, alpha, _ = model.hit_fields(h.qt, h.cell, h.seg, h.segments, origins, dirs, True, False, world=True)
-    opaque = alpha > 0.5
-    pos = h.lin - h.ray * h.K  # depth rank of each hit in its ray
-    best = torch.full((R,), h.K, dtype=torch.long, device=dev)
-    best = best.scatter_reduce(0, h.ray[opaque], pos[opaque], reduce="amin")
-    win = (opaque & (pos == best.index_select(0, h.ray))).nonzero()[:, 0]
-    first[h.ray[win]] = h.qt[win] // 2
-    return first, h.qt // 2, h.overflow
 
 
 class _Tracer:
@@ -291,7 +245,7 @@ def find_visible(model, cameras: list[Camera], supersample: int = 2, *, extra: l
             opaque = _worth_opaque_grid(model, cand, pilot_cpu, tracer.rays, main)
         if opaque and main:
             t_grid = time.monotonic()
-            tracer.grid, info["opaque_quads"] = opaque_grid(model, model.cfg.patch)
+            tracer.grid, info["opaque_quads"] = opaque_grid(model, model.patch)
             info.update(opaque_grid=True, opaque_cells=int(tracer.grid.sum()),
                         opaque_grid_s=time.monotonic() - t_grid)
     t1 = time.monotonic()

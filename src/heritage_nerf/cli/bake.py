@@ -14,7 +14,7 @@ def register(sub) -> None:
     p.add_argument("--run", required=True, help="run directory (with a checkpoint)")
     p.add_argument("--out", required=True, help="asset directory to create (must not exist or be empty)")
     p.add_argument("--patch", type=int,
-                   help="texels per quad side (default: the run's model.patch: 5 for fast, 17 for quality)")
+                   help="texels per quad side (default: the one the run's last stage trained with)")
     p.add_argument("--page", type=int, default=4096, help="largest atlas page side in texels (default 4096)")
     p.add_argument("--data", help="scene directory for the training cameras (default: the run's)")
     p.add_argument("--extra-views", type=int,

@@ -116,6 +116,10 @@ class FeatureMesh(nn.Module):
                  space: SceneSpace | None = None):
         super().__init__()
         self.cfg = cfg
+        # Texels per quad side of the shipped model (quantised finishing, opacity at texels, the
+        # bake). Starts at cfg.patch; training may raise it for the last stage from the photos'
+        # pixel footprint (training/texels), so it is saved with the state, not the config.
+        self.patch = int(cfg.patch)
         if space is None:
             space = BoxSpace(centre, half, cfg.resolution)
         self.space = space
@@ -223,6 +227,19 @@ class FeatureMesh(nn.Module):
             pos = torch.arange(ray_h.shape[0], device=ray_h.device) - start.index_select(0, ray_h)
         return Hits(ph.qt, ph.cell, seg_h, ray_h, ray_h * K + pos, K, seg, over)
 
+    def get_extra_state(self) -> dict:
+        return {"patch": self.patch}
+
+    def set_extra_state(self, state: dict) -> None:
+        self.set_patch(int(state["patch"]))
+
+    def set_patch(self, patch: int) -> None:
+        """Texels per quad side from now on (the texture encoding keeps the layout it was
+        built with: only where the features are read changes)."""
+        if int(patch) < 2:
+            raise ValueError(f"patch must be at least 2 texels per side, got {patch}")
+        self.patch = int(patch)
+
     def stop_rule(self, continuous: bool, binary: bool, quantize: bool = False,
                   stop_T: float = 1e-4, min_alpha: float = 0.0) -> StopRule | None:
         """When a ray of :meth:`render` (same flags) is settled: the continuous model once its
@@ -238,7 +255,7 @@ class FeatureMesh(nn.Module):
             return None
         field = OpacityField(self.frozen_table if self.opacity_frozen else self.table, layers[0].weight,
                              layers[0].bias, layers[1].weight, layers[1].bias,
-                             self.cfg.patch if quantize else 0)
+                             self.patch if quantize else 0)
         trains_opacity = torch.is_grad_enabled() and not self.opacity_frozen and layers[1].weight.requires_grad
         return StopRule(field, 0.5 * stop_T if continuous else 0.0, 0.5 + 1e-3 if binary else 1.0,
                         2 if trains_opacity else 1, min_alpha)
@@ -422,7 +439,7 @@ class FeatureMesh(nn.Module):
         """``[Q]`` bool: quads ``quad_ids [Q]`` with a texel (``patch`` per side, default the
         model's; bake/textures' convention) whose opacity exceeds ``threshold`` -- the quads a
         binary ray can stop at."""
-        p = int(patch or self.cfg.patch)
+        p = int(patch or self.patch)
         m = max(1, p - 1)
         r = torch.arange(p, device=quad_ids.device, dtype=torch.float32) / m
         tt, ss = torch.meshgrid(r, r, indexing="ij")
@@ -686,7 +703,7 @@ class FeatureMesh(nn.Module):
 
     def _texel_points(self, qt_h, b1, b2):
         """Cell and in-cell position of the nearest texel centre of each hit's quad patch."""
-        return quads.texel_point(qt_h, b1, b2, self.offsets, self.res, self.cfg.patch)
+        return quads.texel_point(qt_h, b1, b2, self.offsets, self.res, self.patch)
 
 
 @dataclass

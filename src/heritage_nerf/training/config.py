@@ -119,6 +119,16 @@ class TrainConfig:
     """In the last stage, see what baking produces: nearest texel of the quad patch, 8-bit features."""
     supersample: int = 2
     """Sub-samples per pixel side in the last stage (and in the shipped model)."""
+    patch_from_photos: bool = True
+    """At the start of the last stage, raise the texels per quad side from ``model.patch`` to
+    one texel step per pixel of the median quad the training photos see (training/texels),
+    within ``max_patch`` and ``asset_mb``. Fern (quads 8.4 px wide): the final model read at
+    patch 5 / 9 / 17 gave 22.82 / 23.30 / 23.38 dB held out."""
+    max_patch: int = 17
+    """Largest patch ``patch_from_photos`` chooses (MobileNeRF's 17)."""
+    asset_mb: float = 16.0
+    """Estimated asset size ``patch_from_photos`` keeps within (megabytes; the estimate has run
+    up to 20 % below the baked size, which heritage pages want under 20 MB)."""
     offset_weight: float = 1.0
     """Scale of the vertex-offset penalty (0.01 inside / 1000 outside the cell)."""
     appearance: bool = True

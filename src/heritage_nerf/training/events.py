@@ -84,6 +84,23 @@ class Preview:
 
 
 @dataclass
+class PatchChosen:
+    """The texels per quad side of the last stage and the asset (training/texels)."""
+
+    step: int
+    patch: int
+    side_px: float
+    """Median side of the quads the training photos see, in training pixels."""
+    quads: int
+    """Distinct quads seen (estimate of the asset's)."""
+    asset_mb: float
+    """Estimated asset size at ``patch``."""
+    limit: str
+    """What set it: footprint, budget, max_patch or model.patch."""
+    seconds: float
+
+
+@dataclass
 class CheckpointSaved:
     step: int
     path: str
@@ -96,7 +113,7 @@ class Finished:
     interrupted: bool = False
 
 
-Event = Started | Progress | StageChanged | HeldOut | Preview | CheckpointSaved | Finished
+Event = Started | Progress | StageChanged | HeldOut | PatchChosen | Preview | CheckpointSaved | Finished
 
 
 class Sink(Protocol):
@@ -119,13 +136,13 @@ class MultiSink:
 
 
 class MetricsFile:
-    """Appends every :class:`Progress` (and start / stage / held-out / finish) event as one JSON line."""
+    """Appends every :class:`Progress` (and start / stage / held-out / patch / finish) event as one JSON line."""
 
     def __init__(self, path: str | os.PathLike):
         self.path = Path(path)
 
     def __call__(self, event: Event) -> None:
-        if isinstance(event, (Progress, StageChanged, HeldOut, Finished, Started)):
+        if isinstance(event, (Progress, StageChanged, HeldOut, PatchChosen, Finished, Started)):
             rec = {"event": type(event).__name__.lower(), **asdict(event)}
             with open(self.path, "a") as f:
                 f.write(json.dumps(rec) + "\n")

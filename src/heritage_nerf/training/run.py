@@ -204,6 +204,7 @@ def load_model(run_dir: str | Path, device: str = "auto") -> tuple[FeatureMesh, 
     model.carve = torch.empty_like(sd["carve"])
     model.occupancy_binary = torch.empty_like(sd["occupancy_binary"])
     sd.setdefault("quad_binary", torch.zeros(0, dtype=torch.bool))  # runs saved before it existed
+    sd.setdefault("_extra_state", {"patch": info.config.model.patch})  # saved before the patch moved
     model.quad_binary = torch.empty_like(sd["quad_binary"])
     for name in ("texture_mlp", "colour_mlp"):  # runs saved before the continuous snapshot existed
         if not any(k.startswith(f"snap_{name}.") for k in sd):

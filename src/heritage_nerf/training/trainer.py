@@ -28,6 +28,7 @@ from heritage_nerf.models.feature_mesh import FeatureMesh
 from heritage_nerf.models.space import space_for_scene
 from heritage_nerf.training import carve
 from heritage_nerf.training import events as ev
+from heritage_nerf.training import texels
 from heritage_nerf.training.config import TrainConfig
 from heritage_nerf.training.optim import RowSparseAdam
 
@@ -201,8 +202,27 @@ class Trainer:
             self.model.occ_value.zero_()
             self.model.update_occupancy(self.cfg.occ_threshold, decay=0.0, samples=8, generator=self.gen)
             self.occupied = self.model.set_binary_occupancy(self.cfg.occ_threshold_binary)
+            if self.cfg.patch_from_photos:
+                self._choose_patch()
         self.stage = stage
         self.sink(ev.StageChanged(stage, self.step, STAGE_NAMES[stage]))
+
+    def _choose_patch(self) -> None:
+        """Texels per quad side for the last stage and the asset, from the photos (training/texels)."""
+        from heritage_nerf.models.views import Camera
+
+        cfg = self.cfg
+        w, h = self._scene_size
+        cams = [Camera(self.c2w[i], self.intr[i], w, h, None if self.dist is None else self.dist[i])
+                for i in range(self.c2w.shape[0])]
+        choice = texels.choose_patch(self.model, cams, cfg.model.patch, max(cfg.max_patch, cfg.model.patch),
+                                     cfg.asset_mb)
+        if choice.patch != self.model.patch:
+            self.model.set_patch(choice.patch)
+            # which quads can be opaque is read at the texels: the binary quad set follows them
+            self.occupied = self.model.set_binary_occupancy(cfg.occ_threshold_binary)
+        self.sink(ev.PatchChosen(self.step, choice.patch, choice.side_px, choice.quads, choice.asset_mb,
+                                 choice.limit, choice.seconds))
 
     @torch.no_grad()
     def evaluate_held_out(self, stage: int) -> dict | None:
@@ -467,6 +487,7 @@ class Trainer:
         if sd.get("coarse") is None:
             self.coarse = self.coarse_opts = self.weight_max = None
         elif self.coarse is not None:
+            sd["coarse"]["model"].setdefault("_extra_state", {"patch": self.cfg.model.patch})
             self.coarse.load_state_dict(sd["coarse"]["model"])
             self.coarse_opts[1].load_state_dict(sd["coarse"]["opt"])
             self.coarse_opts[0].load_state_dict(sd["coarse"]["sparse_opt"])
@@ -474,6 +495,7 @@ class Trainer:
         self.model.carve = sd["model"]["carve"].to(self.device)
         self.model.occupancy_binary = sd["model"]["occupancy_binary"].to(self.device)
         sd["model"].setdefault("quad_binary", torch.zeros(0, dtype=torch.bool))
+        sd["model"].setdefault("_extra_state", {"patch": self.cfg.model.patch})
         self.model.quad_binary = sd["model"]["quad_binary"].to(self.device)
         frozen = sd["model"]["frozen_table"]
         if frozen.shape[0] > 0:
