@@ -70,8 +70,8 @@ def test_footprint_of_an_opaque_cube_seen_face_on():
 def test_the_chosen_patch_is_what_the_run_saves_loads_and_bakes(tmp_path):
     # lego at 100 px on an 8^3 grid: quads ~10 px wide, so the last stage gets more than 5 texels
     run = tmp_path / "run"
-    train(SAMPLE, run, preset="tiny", steps=40, downscale=1, device="cpu",
-          overrides={"model": {"resolution": 8, "patch": 5}, "max_rays": 512, "hits_per_step": 4096, "holdout_views": 0})
+    over = {"model": {"resolution": 8, "patch": 5}, "max_rays": 512, "hits_per_step": 4096, "holdout_views": 0}
+    train(SAMPLE, run, preset="tiny", steps=40, downscale=1, device="cpu", overrides=over)
     events = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()]
     chosen = [e for e in events if e["event"] == "patchchosen"]
     assert len(chosen) == 1 and chosen[0]["patch"] > 5 and chosen[0]["limit"] == "footprint"

@@ -37,7 +37,8 @@ class ProgressBar:
                            f"{cont}binary {event.binary:.2f} dB ({event.seconds:.0f} s, not training time)")
         elif isinstance(event, ev.PatchChosen) and self.bar is not None:
             self.bar.write(f"texels: {event.patch}x{event.patch} per quad (set by {event.limit}; quads "
-                           f"{event.side_px:.1f} px wide in the photos, ~{event.quads} seen, asset ~{event.asset_mb:.1f} MB)")
+                           f"{event.side_px:.1f} px wide in the photos, ~{event.quads} seen, "
+                           f"asset ~{event.asset_mb:.1f} MB)")
         elif isinstance(event, ev.Finished) and self.bar is not None:
             if not event.interrupted:
                 self.bar.n = 100

@@ -26,9 +26,8 @@ from heritage_nerf.functional.rowgrad import gather_rows
 from heritage_nerf.models.appearance import Appearance
 from heritage_nerf.models.feature_mesh import FeatureMesh
 from heritage_nerf.models.space import space_for_scene
-from heritage_nerf.training import carve
+from heritage_nerf.training import carve, texels
 from heritage_nerf.training import events as ev
-from heritage_nerf.training import texels
 from heritage_nerf.training.config import TrainConfig
 from heritage_nerf.training.optim import RowSparseAdam
 
