@@ -173,6 +173,19 @@ def run_one(scene: str, label: str, src: Path | None, timeout_min: float, keep: 
                    coverage=progress_coverage(events), plan=(job.get("params") or {}).get("plan"))
         train = (job.get("result") or {}).get("stages", {}).get("train", {})
         row["train_steps"] = train.get("step")
+        video_id = (job.get("result") or {}).get("video_job")
+        if video_id:  # the orbit video follows as a render job of its own: the viewer is already open
+            while time.monotonic() < deadline:
+                video = c.get(f"/api/jobs/{video_id}").json()
+                if video["state"] in ("done", "failed", "cancelled"):
+                    break
+                time.sleep(2)
+            v_end = time.time()
+            v_events = read_events(data / "jobs" / video_id / "events.jsonl")
+            row["stages"].update(stage_seconds(v_events, v_end))
+            row["video"] = {"state": video["state"], "ready_after_s": round(v_end - t0, 1),
+                            "planned_s": ((video.get("result") or {}).get("plan") or {}).get("estimates", {})
+                            .get("render")}
         row["held_out"] = held_out(data, job, src) if finished and job["state"] == "done" else None
         row["load_after"] = os.getloadavg()[0]
     finally:

@@ -107,22 +107,42 @@ def kill_workers_in_stages(pf: Platform, rng: random.Random, stages=STAGES, job:
     with pf.client() as c:
         pid = pid or lego_project(c, "kill worker")
         jid = c.post(f"/api/projects/{pid}/jobs", json=job or TINY_PIPELINE).json()["id"]
+        ids = [jid]
         for s in stages:
-            if not wait_stage(c, jid, s):
+            target = jid
+            if s == "render" and (job or TINY_PIPELINE)["kind"] == "pipeline":
+                target = _video_job(c, jid)  # a pipeline's video is a render job of its own
+                if target is None:
+                    missed.append(s)
+                    continue
+                ids.append(target)
+            if not wait_stage(c, target, s):
                 missed.append(s)
                 continue
-            attempts = c.get(f"/api/jobs/{jid}").json()["attempts"]
+            attempts = c.get(f"/api/jobs/{target}").json()["attempts"]
             time.sleep(rng.uniform(0.0, 1.5 if s in ("train", "bake") else 0.3))
             pf.kill9_worker(0)
             t.times += 1
-            wait_claimed(c, jid, attempts)  # the next kill hits the worker that took the job over
+            wait_claimed(c, target, attempts)  # the next kill hits the worker that took the job over
         if missed:
             t.notes.append(f"stages over before a kill: {missed}")
+        ids = list(dict.fromkeys(ids))
         if settle is None:
-            return t, [jid]
-        wait_settled(c, [jid], settle)
-        t.add(audit(pf.data_dir, c, [jid]), times=0)
-    return t, [jid]
+            return t, ids
+        wait_settled(c, ids, settle)
+        t.add(audit(pf.data_dir, c, ids), times=0)
+    return t, ids
+
+
+def _video_job(c: httpx.Client, jid: str, timeout: float = 400) -> str | None:
+    """The render job a pipeline queues for its video once it is done (None: it ended otherwise)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        job = c.get(f"/api/jobs/{jid}").json()
+        if job["state"] in ("done", "failed", "cancelled"):
+            return (job.get("result") or {}).get("video_job")
+        time.sleep(0.05)
+    return None
 
 
 def kill_server_during_upload(pf: Platform, rng: random.Random, photos: int = 30) -> Tried:

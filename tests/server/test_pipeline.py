@@ -1,6 +1,7 @@
 """API end to end: create a project, upload the statue photos, run a pipeline job (tiny preset),
-download the capture report, the asset, a 2-second MP4 and the export zip, and check each; the
-held-out evaluation, the views, and that every stage reported a fraction and an ETA."""
+download the capture report, the asset, the 2-second MP4 of the render job the pipeline queued
+when it was done, and the export zip, and check each; the held-out evaluation, the views, and
+that every stage reported a fraction and an ETA."""
 
 from __future__ import annotations
 
@@ -36,8 +37,20 @@ def test_photos_to_asset_video_and_export(platform, shared_datasets):
         assert job["state"] == "done", job["error"]
         assert job["progress"]["fraction"] == 1.0
         arts = job["artifacts"]
-        assert {"capture_report", "metrics", "asset", "video", "evaluation"} <= set(arts)
+        assert {"capture_report", "metrics", "asset", "evaluation"} <= set(arts) and "video" not in arts
         _check_progress_and_evaluation(platform, c, pid, job, len(photos))
+        # the video follows as a render job of its own, planned from this asset's measured render rate
+        video_job = wait_job(c, job["result"]["video_job"], timeout=300)
+        assert video_job["kind"] == "render" and video_job["state"] == "done", video_job["error"]
+        assert video_job["params"]["after"] == job["id"]
+        rate = job["result"]["stages"]["evaluate"]["render_s_per_mpix"]
+        assert rate > 0 and video_job["params"]["render_s_per_mpix"] == rate
+        frames = round(FPS * SECONDS)
+        want = frames * 64 * 64 / 1e6 * rate + 15.0  # server/plan.video_seconds, RATES["fixed"]
+        assert video_job["result"]["plan"]["estimates"]["render"] == pytest.approx(want, rel=1e-6)
+        assert video_job["id"] in [j["id"] for j in c.get(f"/api/projects/{pid}/jobs").json()]
+        _check_stage_events(platform, video_job, ("render",))
+        arts["video"] = video_job["artifacts"]["video"]
 
         r = c.get(arts["capture_report"])
         report = r.json()
@@ -97,17 +110,7 @@ def test_rgbd_zip_is_kept_as_one_capture_and_processed(platform, shared_datasets
 def _check_progress_and_evaluation(platform, c, pid: str, job: dict, n_photos: int) -> None:
     """Every stage sent fractions and ETAs (numbers, never NaN); the photos held out (1 in 8) were
     scored, each beside its render; the scene's views and the asset's views.json match."""
-    lines = (platform.data_dir / "jobs" / job["id"] / "events.jsonl").read_text()
-    assert "NaN" not in lines and "Infinity" not in lines
-    events = [json.loads(x) for x in lines.splitlines()]
-    progress = [e for e in events if e["type"] == "job_progress"]
-    for stage in ("process", "train", "bake", "evaluate", "render"):
-        mine = [e for e in progress if e["stage_name"] == stage]
-        assert any(0 < e["stage_fraction"] <= 1 for e in mine), stage
-        assert any(isinstance(e["stage_eta"], (int, float)) for e in mine), stage
-        assert all(isinstance(e["eta"], (int, float)) or e["eta"] is None for e in mine)
-    overall = [e["fraction"] for e in progress]
-    assert overall[-1] == 1.0 and max(overall) == 1.0
+    _check_stage_events(platform, job, ("process", "train", "bake", "evaluate"))
     plan = job["result"]["plan"]
     assert {c["name"] for c in plan["choices"]} >= {"budget", "preset", "downscale", "minutes"}
     assert all(c["why"] for c in plan["choices"])
@@ -127,3 +130,20 @@ def _check_progress_and_evaluation(platform, c, pid: str, job: dict, n_photos: i
     assert r.status_code == 200 and r.headers["content-type"] == "image/jpeg"
     asset_views = c.get(f"/api/projects/{pid}/asset/views.json").json()
     assert asset_views["views"][0]["c2w"] == views["views"][0]["c2w"]
+
+
+def _check_stage_events(platform, job: dict, stages: tuple[str, ...]) -> None:
+    """Each of the job's ``stages`` sent fractions and ETAs (numbers, never NaN); it ended at 1."""
+    lines = (platform.data_dir / "jobs" / job["id"] / "events.jsonl").read_text()
+    assert "NaN" not in lines and "Infinity" not in lines
+    events = [json.loads(x) for x in lines.splitlines()]
+    progress = [e for e in events if e["type"] == "job_progress"]
+    if "render" not in stages:  # a pipeline leaves the video to a job of its own
+        assert "render" not in {e["stage_name"] for e in progress}
+    for stage in stages:
+        mine = [e for e in progress if e["stage_name"] == stage]
+        assert any(0 < e["stage_fraction"] <= 1 for e in mine), stage
+        assert any(isinstance(e["stage_eta"], (int, float)) for e in mine), stage
+        assert all(isinstance(e["eta"], (int, float)) or e["eta"] is None for e in mine)
+    overall = [e["fraction"] for e in progress]
+    assert overall[-1] == 1.0 and max(overall) == 1.0

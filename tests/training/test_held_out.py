@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 import time
+from pathlib import Path
 
 import torch
 from test_backgrounds import _scene
@@ -42,6 +43,46 @@ def test_held_out_psnr_at_each_stage_end_is_not_training_time(monkeypatch):
     assert held[-1].continuous is None  # once opacity is frozen only the shipped model changes
     assert [e.step for e in held] == sorted(e.step for e in held)
     assert tr.elapsed < wall - 0.8  # the six held-out renders (>= 0.9 s) are not training time
+
+
+class _Spoiler(Trainer):
+    """A trainer whose last stage ruins the colour MLP: it must then ship the model as it began."""
+
+    def train_step(self):
+        out = super().train_step()
+        if self.stage == 3:
+            with torch.no_grad():
+                for p in self.model.colour_mlp.parameters():
+                    p.add_(torch.randn_like(p))
+        return out
+
+
+def test_a_last_stage_that_loses_held_out_ships_the_model_as_it_began():
+    from heritage_nerf.data import load_scene
+    from heritage_nerf.training.config import preset
+
+    sample = Path(__file__).resolve().parents[2] / "samples" / "lego_100"
+    train, test = load_scene(sample, "train", 4), load_scene(sample, "test", 4)
+    cfg = preset("tiny")
+    cfg.steps, cfg.minutes, cfg.max_rays, cfg.hits_per_step, cfg.holdout_views = 150, None, 512, 4096, 2
+    cfg.patch_from_photos = False
+    events = []
+    tr = _Spoiler(train, cfg, "cpu", sink=events.append, holdout=test)
+    summary = tr.run()
+    kept = [e for e in events if isinstance(e, ev.ModelKept)]
+    assert len(kept) == 1 and kept[0].last_psnr < kept[0].kept_psnr and kept[0].views == 2
+    assert summary["kept"] == {"kept_psnr": kept[0].kept_psnr, "last_psnr": kept[0].last_psnr, "views": 2}
+    assert tr._binary_held_out() == kept[0].kept_psnr  # the model now is the one measured then
+    # the same run without the spoiling keeps its own last stage (or says why not)
+    events.clear()
+    plain = Trainer(train, cfg, "cpu", sink=events.append, holdout=test)
+    summary = plain.run()
+    held = [e for e in events if isinstance(e, ev.HeldOut)][-1]
+    if summary["kept"] is None:
+        assert plain._binary_held_out() == held.binary
+    cfg.keep_better_model = False
+    off = _Spoiler(train, cfg, "cpu", holdout=test).run()
+    assert off["kept"] is None
 
 
 def test_no_holdout_no_events():

@@ -39,6 +39,9 @@ class ProgressBar:
             self.bar.write(f"texels: {event.patch}x{event.patch} per quad (set by {event.limit}; quads "
                            f"{event.side_px:.1f} px wide in the photos, ~{event.quads} seen, "
                            f"asset ~{event.asset_mb:.1f} MB)")
+        elif isinstance(event, ev.ModelKept) and self.bar is not None:
+            self.bar.write(f"the last stage lost on the held-out views ({event.last_psnr:.2f} dB against "
+                           f"{event.kept_psnr:.2f} when it began): the model as it began is kept")
         elif isinstance(event, ev.Finished) and self.bar is not None:
             if not event.interrupted:
                 self.bar.n = 100

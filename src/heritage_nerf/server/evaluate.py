@@ -12,6 +12,7 @@ verdict says the figures flatter the model.
 from __future__ import annotations
 
 import json
+import time
 from pathlib import Path
 
 import numpy as np
@@ -117,8 +118,11 @@ def run_evaluate(ctx) -> dict:
     picks = sorted(set(np.linspace(0, test.num_images - 1, min(MAX_VIEWS, test.num_images)).round().astype(int)))
     n = len(picks)
     ctx.phase("views", 0, n)
+    render_s = 0.0
     for k, i in enumerate(picks):
+        t0 = time.monotonic()
         rgb = render_asset(asset, scene_camera(test, i))["rgb"].clamp(0, 1)
+        render_s += time.monotonic() - t0
         gt = test.images[i]
         m = image_metrics(rgb, gt)
         rows.append({"name": labels.get(test.names[i], test.names[i]),
@@ -130,6 +134,8 @@ def run_evaluate(ctx) -> dict:
     mean = {k: round(float(np.mean([r[k] for r in rows])), 4) for k in ("psnr", "ssim", "lpips")}
     result = {"views": n, "metrics": mean, "per_view": rows, "held_out": held_out, "pairs": pairs,
               "width": int(test.width), "height": int(test.height), "downscale": downscale,
+              # the reference renderer on this asset, for the video's ETA (server/jobs._video_job)
+              "render_s_per_mpix": round(render_s / (n * test.width * test.height / 1e6), 3),
               "verdict": verdict(mean, report, train, held_out)}
     (out / "evaluation.json").write_text(json.dumps(result, indent=2))
     ctx.artifact("evaluation", out / "evaluation.json")

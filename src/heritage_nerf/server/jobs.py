@@ -2,11 +2,12 @@
 
 A job is idempotent per id. :meth:`JobRunner.run` claims it (skipped when it is not queued: done,
 cancelled, or running under someone's live lease), renews the lease from a thread, and runs its
-stages in order -- ``process`` -> ``train`` -> ``bake`` -> ``evaluate`` -> ``render`` for a
-pipeline, one of them otherwise -- at the settings of the job's plan (server/plan.py), each
-stage's progress turned into fractions and ETAs by server/progress.py. A finished stage is
-recorded in the job's ``result``; a re-run after a crash skips it, and training continues from
-its checkpoint (``train(resume=True)``). Outputs go to ``DATA/jobs/<job id>/``.
+stages in order -- ``process`` -> ``train`` -> ``bake`` -> ``evaluate`` for a pipeline (whose
+video then follows as a ``render`` job of its own), one of them otherwise -- at the settings of
+the job's plan (server/plan.py), each stage's progress turned into fractions and ETAs by
+server/progress.py. A finished stage is recorded in the job's ``result``; a re-run after a crash
+skips it, and training continues from its checkpoint (``train(resume=True)``). Outputs go to
+``DATA/jobs/<job id>/``.
 
 Stopping: the heartbeat thread sees a cancel or pause request (or a lost lease); the worker's
 signal handler sets ``shutdown``. Training stops through its sink (a ``KeyboardInterrupt`` the trainer
@@ -29,6 +30,7 @@ from pathlib import Path
 from heritage_nerf.server import stages
 from heritage_nerf.server.channel import job_dir
 from heritage_nerf.server.progress import StageClock, finite, job_progress
+from heritage_nerf.server.queue import queue_for
 from heritage_nerf.server.scrub import scrub_paths
 from heritage_nerf.server.stage_base import JobFailed, JobStopped
 from heritage_nerf.server.storage import Store, new_id
@@ -37,7 +39,12 @@ log = logging.getLogger("heritage_nerf.server")
 
 __all__ = ["JobContext", "JobFailed", "JobRunner", "JobStopped"]
 
-PIPELINE = ("process", "train", "bake", "evaluate", "render")
+PIPELINE = ("process", "train", "bake", "evaluate")
+"""A pipeline job's stages: done, and the viewer open, once the asset is baked and checked. Its
+orbit video follows as a job of its own (:meth:`JobRunner._video_job`): a user never waits for
+the video to see the model (issue 29: the video took 5 of a first capture's 14 minutes)."""
+VIDEO_PARAMS = ("video_size", "video_fps", "video_seconds", "camera_path", "device")
+"""What a pipeline job passes on to the video job it starts."""
 KINDS = ("pipeline", "process", "train", "bake", "render")
 PROGRESS_SECONDS = 0.5
 """Least time between two progress writes to the database (and ``job_progress`` events)."""
@@ -201,8 +208,10 @@ class JobRunner:
         beat.start()
         state, error = "failed", None
         ctx.publish({"type": "state", "state": "running", "attempt": job["attempts"], "worker": self.worker_id})
+        follow = None
         try:
             self._stages(ctx)
+            follow = self._video_job(ctx)
             state = "done"
         except JobStopped as e:
             state = {"cancel": "cancelled", "pause": "paused", "shutdown": "queued", "lost": None}[e.reason]
@@ -225,7 +234,35 @@ class JobRunner:
         ctx.publish({"type": "state", "state": state, "error": error})
         if self.store.finish_job(job_id, lease, state, error) and state == "queued" and self.queue is not None:
             self.queue.enqueue(self.store.job(job_id))  # hand it back for the next worker
+        if follow is not None and self.queue is not None:
+            self.queue.enqueue(follow)
         return state
+
+    def _video_job(self, ctx: JobContext) -> dict | None:
+        """After a pipeline job: its video as a ``render`` job of the project (queued; the caller
+        enqueues it once this job is finished), recorded in this job's result as ``video_job``.
+        The render's ETA comes from what this job measured: the reference renderer's seconds per
+        megapixel on this very asset in the evaluation (``render_s_per_mpix``). None: no video
+        (``"video": false``, or nothing baked)."""
+        p, stages_done = ctx.params, ctx.result["stages"]
+        asset = (stages_done.get("bake") or {}).get("asset")
+        if ctx.job["kind"] != "pipeline" or not p.get("video", True) or not asset:
+            return None
+        params = {k: p[k] for k in VIDEO_PARAMS if k in p}
+        inputs = {"asset": asset}
+        scene = (stages_done.get("process") or {}).get("scene")
+        if scene and not p.get("camera_path"):
+            inputs["scene"] = scene
+        params["inputs"] = inputs
+        params["after"] = ctx.job["id"]
+        rate = (stages_done.get("evaluate") or {}).get("render_s_per_mpix")
+        if rate:
+            params["render_s_per_mpix"] = rate
+        job = self.store.create_job(ctx.job["project_id"], "render", params, queue_for(params))
+        ctx.result["video_job"] = job["id"]
+        self.store.update_job(ctx.job["id"], ctx.lease, result=ctx.result)
+        ctx.publish({"type": "video_job", "id": job["id"]})
+        return job
 
     def _heartbeat(self, ctx: JobContext) -> None:
         while not ctx.ended.wait(self.cfg.heartbeat_seconds):

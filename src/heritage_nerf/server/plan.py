@@ -152,6 +152,13 @@ def after_training_seconds(train_s: float, n_test: int, width: int, height: int,
             "render": video + RATES["fixed"]}
 
 
+def video_seconds(frames: int, width: int, height: int, s_per_mpix: float) -> float:
+    """Estimated seconds of a video of ``frames`` frames of ``width x height`` on an asset whose
+    reference render measured ``s_per_mpix`` seconds per megapixel (the evaluation's own
+    renders of it), plus the fixed start-up and encoding."""
+    return frames * width * height / 1e6 * s_per_mpix + RATES["fixed"]
+
+
 def plan_training(n_train: int, n_test: int, width: int, height: int, remaining_s: float, machine: Machine, *,
                   frames: int, video_size: int, preset: str | None = None, downscale: int | None = None,
                   minutes: float | None = None, steps: int | None = None,

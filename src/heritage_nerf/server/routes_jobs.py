@@ -53,6 +53,8 @@ class JobCreate(BaseModel):
     video_seconds: float = Field(2.0, gt=0, le=600, allow_inf_nan=False)
     video_fps: float = Field(12.0, gt=0, le=120, allow_inf_nan=False)
     video_size: int = Field(256, ge=16, le=4096)
+    video: bool = Field(True, description="pipeline: render the orbit video afterwards, as a render job of its "
+                                          "own (the pipeline is done when the model is baked and checked)")
     checkpoint_minutes: float | None = Field(None, gt=0, le=1.0, allow_inf_nan=False,
                                              description="at most 1 (the platform's promise)")
 

@@ -109,6 +109,9 @@ def make_plan(ctx) -> None:
         if name in ctx.names:
             known = name != "bake" or plan["estimates"].get("train") is not None
             plan["estimates"][name] = rest[name] if known else None
+    if "render" in ctx.names and p.get("render_s_per_mpix"):  # measured on this asset (a pipeline's video)
+        w, h = _video_size(p)
+        plan["estimates"]["render"] = planning.video_seconds(_frames(p), w, h, float(p["render_s_per_mpix"]))
     ctx.set_plan(_plan_json(plan))
 
 
@@ -119,7 +122,16 @@ def _capture_phases(n: int, photos, capture: dict, machine) -> dict:
 
 
 def _frames(p: dict) -> int:
-    return 0 if p.get("camera_path") else int(round(float(p.get("video_seconds", 2.0)) * float(p.get("video_fps", 12))))
+    path = p.get("camera_path")
+    if path:
+        return int(round(float(path.get("duration", 0)) * float(path.get("fps", 0))))
+    return int(round(float(p.get("video_seconds", 2.0)) * float(p.get("video_fps", 12))))
+
+
+def _video_size(p: dict) -> tuple[int, int]:
+    """``(width, height)`` of the job's video: its camera path's, else ``video_size`` square."""
+    path, size = p.get("camera_path") or {}, int(p.get("video_size", 256)) // 2 * 2
+    return int(path.get("width") or size), int(path.get("height") or size)
 
 
 def _plan_json(plan: dict) -> dict:
@@ -281,6 +293,9 @@ def run_train(ctx) -> dict:
         elif type(e).__name__ == "HeldOut":  # held-out PSNR at a training stage's end (views never trained on)
             ctx.publish({"type": "held_out", "step": e.step, "stage": e.stage, "continuous": e.continuous,
                          "binary": e.binary, "views": e.views, "seconds": e.seconds})
+        elif isinstance(e, ev.ModelKept):  # the last stage lost on the held-out photos: the earlier model ships
+            ctx.publish({"type": "model_kept", "step": e.step, "kept_psnr": e.kept_psnr, "last_psnr": e.last_psnr,
+                         "views": e.views})
         elif isinstance(e, ev.CheckpointSaved):
             ctx.publish({"type": "checkpoint", "step": e.step})
         elif isinstance(e, ev.Finished):
@@ -310,7 +325,7 @@ def run_train(ctx) -> dict:
     ctx.artifact("run", run)
     return {"run": _rel(ctx, run), "scene": _rel(ctx, scene), "step": int(summary["step"]),
             "elapsed": float(summary["elapsed"]), "previews": live.stats(), "downscale": int(settings["downscale"]),
-            "preset": settings["preset"]}
+            "preset": settings["preset"], "kept": summary.get("kept")}
 
 
 # ---------------------------------------------------------------------------------- bake

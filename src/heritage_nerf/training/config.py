@@ -187,6 +187,12 @@ class TrainConfig:
     """Steps between occupancy updates."""
     occ_decay: float = 0.5
     """Per-update decay of a cell's remembered max opacity."""
+    keep_better_model: bool = True
+    """When the last stage began, the binary model is read on the held-out views as the asset
+    will be (nearest texel, 8 bits) and kept in memory; if the stage's fine-tuning ends lower
+    there, that model ships instead and a ``ModelKept`` event says so (issue 29: a castle job
+    fell from 20.98 dB at the end of stage 2 to 19.35). Needs held-out views; a run resumed
+    during the last stage has no earlier model to go back to."""
     holdout_views: int = 3
     """Held-out views (of the scene's test split, when it has one) rendered at the end of each
     stage, their mean PSNR emitted as a ``HeldOut`` event and logged (the evaluation time does

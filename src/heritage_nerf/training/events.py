@@ -101,6 +101,18 @@ class PatchChosen:
 
 
 @dataclass
+class ModelKept:
+    """The last stage lost on the held-out views: the model as it began ships instead."""
+
+    step: int
+    kept_psnr: float
+    """Held-out binary PSNR of the model kept (read as the asset will be, when the stage began)."""
+    last_psnr: float
+    """Held-out binary PSNR of the model the last stage ended with (not shipped)."""
+    views: int
+
+
+@dataclass
 class CheckpointSaved:
     step: int
     path: str
@@ -113,7 +125,7 @@ class Finished:
     interrupted: bool = False
 
 
-Event = Started | Progress | StageChanged | HeldOut | PatchChosen | Preview | CheckpointSaved | Finished
+Event = Started | Progress | StageChanged | HeldOut | PatchChosen | ModelKept | Preview | CheckpointSaved | Finished
 
 
 class Sink(Protocol):
@@ -142,7 +154,7 @@ class MetricsFile:
         self.path = Path(path)
 
     def __call__(self, event: Event) -> None:
-        if isinstance(event, (Progress, StageChanged, HeldOut, PatchChosen, Finished, Started)):
+        if isinstance(event, (Progress, StageChanged, HeldOut, PatchChosen, ModelKept, Finished, Started)):
             rec = {"event": type(event).__name__.lower(), **asdict(event)}
             with open(self.path, "a") as f:
                 f.write(json.dumps(rec) + "\n")

@@ -104,6 +104,8 @@ class Trainer:
         self.occupied = 1.0
         self.holdout = holdout if holdout is not None and holdout.num_images > 0 and cfg.holdout_views > 0 else None
         self.untimed = 0.0  # seconds of the current step spent on held-out evaluation
+        self.stage3_start = None  # (held-out binary PSNR, model state) when the last stage began
+        self.kept = None  # set when that model shipped instead of the last stage's (keep_better_model)
         self.held_out: list[dict] = []
 
     def _cull_unseen(self, model: FeatureMesh) -> None:
@@ -203,8 +205,27 @@ class Trainer:
             self.occupied = self.model.set_binary_occupancy(self.cfg.occ_threshold_binary)
             if self.cfg.patch_from_photos:
                 self._choose_patch()
+            if self.cfg.keep_better_model and self.holdout is not None:
+                state = {k: v.detach().clone() for k, v in self.model.state_dict().items() if torch.is_tensor(v)}
+                self.stage3_start = (self._binary_held_out(), state)
         self.stage = stage
         self.sink(ev.StageChanged(stage, self.step, STAGE_NAMES[stage]))
+
+    @torch.no_grad()
+    def _binary_held_out(self) -> float:
+        """Mean held-out PSNR of the binary model as the asset shows it (frozen opacity: nearest
+        texel and 8 bits with ``quantize_final``), on the views :meth:`evaluate_held_out` uses;
+        not training time."""
+        from heritage_nerf.models.views import render_view, scene_camera
+
+        t0 = time.monotonic()
+        cfg, sc = self.cfg, self.holdout
+        bg = sc.background.to(self.device) if sc.background is not None else self.background
+        n = min(cfg.holdout_views, sc.num_images)
+        vals = [_psnr(render_view(self.model, scene_camera(sc, i), bg, binary=True, supersample=cfg.supersample,
+                                  quantize=cfg.quantize_final)["rgb_binary"], sc.images[i]) for i in range(n)]
+        self.untimed += time.monotonic() - t0
+        return sum(vals) / len(vals)
 
     def _choose_patch(self) -> None:
         """Texels per quad side for the last stage and the asset, from the photos (training/texels)."""
@@ -452,13 +473,18 @@ class Trainer:
             if not self.model.opacity_frozen and not interrupted:
                 self._enter_stage(3)  # a run cut short by --steps still ships a finished model
             if not interrupted:
-                self.evaluate_held_out(3)
+                last = self.evaluate_held_out(3)
+                if last is not None and self.stage3_start is not None and last["binary"] < self.stage3_start[0]:
+                    self.model.load_state_dict(self.stage3_start[1], strict=False)  # the patch stays
+                    self.kept = {"kept_psnr": self.stage3_start[0], "last_psnr": last["binary"], "views": last["views"]}
+                    self.sink(ev.ModelKept(self.step, **self.kept))
+                self.stage3_start = None
                 self.untimed = 0.0
         if self.save:
             self.save(self)
         self.sink(ev.Finished(self.step, self.elapsed, interrupted))
         return {"step": self.step, "elapsed": self.elapsed, "interrupted": interrupted, "kind": self.kind,
-                "space": {**self.model.space.to_dict(), "res": self.model.res}, **stats}
+                "space": {**self.model.space.to_dict(), "res": self.model.res}, "kept": self.kept, **stats}
 
     def _progress(self, stats: dict) -> None:
         f = self.fraction()

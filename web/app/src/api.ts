@@ -88,7 +88,9 @@ export interface Job {
   error: string | null;
   artifacts: Record<string, string>;
   params: Record<string, unknown>;
-  result?: { plan?: Plan; stages?: Record<string, Record<string, unknown>>; seconds?: Record<string, number> };
+  result?: { plan?: Plan; stages?: Record<string, Record<string, unknown>>; seconds?: Record<string, number>;
+    /** A pipeline's video, rendered afterwards as a job of its own. */
+    video_job?: string };
   created: number;
   started: number | null;
   finished: number | null;

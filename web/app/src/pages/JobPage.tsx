@@ -174,6 +174,8 @@ export function JobPage({ jid }: { jid: string }) {
   const active = job.state === 'queued' || job.state === 'running';
   const resumable = job.state === 'paused' || job.state === 'cancelled' || job.state === 'failed';
   const evaluation = evaluationOf(job);
+  // the training stage's result says when the last stage lost on the held-out photos (keep_better_model)
+  const kept = (job.result?.stages?.train?.kept ?? null) as { kept_psnr: number; last_psnr: number; views: number } | null;
   const failedStage = (p.stage_name ?? p.stage ?? job.kind).split(':')[0];
   return (
     <section className="job-page">
@@ -201,6 +203,8 @@ export function JobPage({ jid }: { jid: string }) {
         <div className="notice done" role="status">
           Done. {job.artifacts.asset ? <a className="button primary" href={`#/projects/${job.project_id}/viewer`}>Open the viewer</a> : null}
           {job.artifacts.video ? <> <a className="button" href={job.artifacts.video} download>Download the video (MP4)</a></> : null}
+          {job.result?.video_job ? <> <a href={`#/jobs/${job.result.video_job}`} data-testid="video-job">The orbit video is
+            rendering as its own job</a> (its progress is on the <a href={`#/projects/${job.project_id}`}>project page</a>).</> : null}
           {opening !== null && opening > 0 ? <> <span data-testid="opening">Opening the viewer in {opening} s…</span>{' '}
             <button onClick={() => setOpening(null)}>Stay here</button></> : null}
         </div>
@@ -211,6 +215,13 @@ export function JobPage({ jid }: { jid: string }) {
           Held-out PSNR at step {heldOut.step} (the end of training stage {heldOut.stage}), on {heldOut.views} photo{heldOut.views === 1 ? '' : 's'} the
           model never trains on: <strong>{heldOut.binary == null ? '–' : `${heldOut.binary.toFixed(2)} dB`}</strong> for the
           model that ships{heldOut.continuous == null ? '' : ` (${heldOut.continuous.toFixed(2)} dB before binarisation)`}.
+        </p>
+      ) : null}
+      {kept ? (
+        <p className="notice small" data-testid="model-kept">
+          The last training stage (binary fine-tuning) lost on the {kept.views} held-out photo{kept.views === 1 ? '' : 's'}:
+          {' '}{kept.last_psnr.toFixed(2)} dB against {kept.kept_psnr.toFixed(2)} dB when it began, so the model as it
+          began is the one baked and shipped.
         </p>
       ) : null}
       <Results evaluation={evaluation} jobId={job.id} />

@@ -69,7 +69,8 @@ export function ProjectPage({ pid }: { pid: string }) {
                 <td><Bar fraction={j.progress.fraction ?? 0} label={`${j.kind} job progress`} /> {j.progress.stage ?? ''}
                   {j.state === 'running' && j.progress.eta != null ? <span className="muted small"> · {formatEta(j.progress.eta)} left</span> : null}</td>
                 <td>{when(j.started ?? j.created)}</td>
-                <td><a href={`#/jobs/${j.id}`}>Open {j.kind} job</a></td>
+                <td><a href={`#/jobs/${j.id}`}>Open {j.kind} job</a>
+                  {j.artifacts.video ? <> · <a href={j.artifacts.video} download className="video-download">Download the video (MP4)</a></> : null}</td>
               </tr>
             ))}
           </tbody>
