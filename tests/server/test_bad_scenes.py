@@ -72,3 +72,25 @@ def test_a_scene_file_of_the_wrong_shape_is_refused_with_422(client, case, tmp_p
     assert r.status_code == 422 and "does not load" in r.json()["detail"], r.text
     with sqlite3.connect(d / "heritage.db") as db:
         assert db.execute("SELECT COUNT(*) FROM uploads WHERE project_id = ?", (pid,)).fetchone()[0] == 0
+
+
+def test_a_scene_with_the_sparse_depth_hnerf_process_writes_is_kept_whole(client):
+    """A posed scene as ``hnerf process`` writes it: each frame's ``sparse_depth_path`` .npz rides
+    along (the upload dropped .npz files, and the scene then failed to load)."""
+    c, d = client
+    frames = [{**fr, "sparse_depth_path": f"sparse_depth/{i}.npz"} for i, fr in enumerate(FRAMES)]
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w") as z:
+        for i, fr in enumerate(FRAMES):
+            z.write(LEGO / (fr["file_path"][2:] + ".png"), "s/" + fr["file_path"][2:] + ".png")
+            npz = io.BytesIO()
+            np.savez(npz, uv=np.array([[10.0, 20.0]], np.float32), depth=np.array([3.5], np.float32))
+            z.writestr(f"s/sparse_depth/{i}.npz", npz.getvalue())
+        z.writestr("s/transforms.json", json.dumps({**GOOD, "frames": frames}))
+    pid = c.post("/api/projects", json={"title": "sparse depth"}).json()["id"]
+    r = c.post(f"/api/projects/{pid}/uploads", files=[("files", ("scene.zip", buf.getvalue(), "application/zip"))])
+    assert r.status_code == 200 and [f["kind"] for f in r.json()["files"]] == ["scene"], r.text
+    kept = list((d / "projects" / pid / "uploads").rglob("*.npz"))
+    assert len(kept) == 2
+    scene = load_scene(kept[0].parents[1], "train", 1)
+    assert scene.depths is not None and float(scene.depths.max()) > 0  # the sparse samples were read

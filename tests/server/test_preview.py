@@ -14,7 +14,7 @@ def test_request_is_checked_and_c2w_read_column_major():
                          "ratio": 0.5})
     assert [row[3] for row in req["c2w"][:3]] == [0.5, -1.0, 3.0]
     assert (req["width"], req["height"], req["output"], req["model"], req["ratio"]) == (64, 64, "depth", "binary", 0.5)
-    assert parse_request({"preview": {"c2w": C2W}})["ratio"] == 0.8  # the default
+    assert parse_request({"preview": {"c2w": C2W}})["ratio"] == 0.9  # the default
     bad = [({"preview": {"c2w": C2W[:15]}}, "16"), ({"preview": {"c2w": C2W, "width": 5000}}, "width"),
            ({"preview": {"c2w": C2W, "output": "normals"}}, "output"), ({"preview": {"c2w": C2W}, "ratio": 0}, "ratio"),
            ({"nothing": 1}, "preview"), ({"preview": {"c2w": C2W, "fovY": 0}}, "fovY")]

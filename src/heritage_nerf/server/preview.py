@@ -31,7 +31,9 @@ import numpy as np
 
 from heritage_nerf.files import png_bytes, to_uint8
 
-DEFAULT_RATIO = 0.8
+DEFAULT_RATIO = 0.9
+"""Share of the worker's time kept for training while a page asks for previews (0.8 before: the
+castle job trained at 0.59 of the same job unwatched, 20 % of it spent on previews)."""
 LOG_EVERY = 5
 """Training steps between sink calls in platform jobs (the preview grain)."""
 MAX_SIDE = 1024
@@ -72,7 +74,7 @@ def parse_request(msg: dict) -> dict:
         raise PreviewError(f"preview.model: one of {', '.join(MODELS)}")
     ratio = msg.get("ratio", DEFAULT_RATIO)
     if not isinstance(ratio, (int, float)) or not 0.0 < ratio <= 1.0:
-        raise PreviewError("ratio: the share of time kept for training, a number in (0, 1] (default 0.8)")
+        raise PreviewError("ratio: the share of time kept for training, a number in (0, 1] (default 0.9)")
     view = p.get("view")
     if view is not None:
         if not (isinstance(view, dict) and view.get("split", "train") in SPLITS and isinstance(view.get("index"), int)

@@ -22,7 +22,9 @@ from heritage_nerf.server.storage import new_id
 
 CHUNK = 1 << 20
 IMAGE_EXT = {"JPEG": ".jpg", "PNG": ".png", "WEBP": ".webp", "TIFF": ".tif", "BMP": ".bmp", "MPO": ".jpg"}
-SCENE_SUFFIXES = {".json", ".npy", ".txt"}
+SCENE_SUFFIXES = {".json", ".npy", ".npz", ".txt"}
+"""Files of a posed scene kept besides its images: transforms, depth maps (.npy), the sparse depth
+`hnerf process` writes (.npz, read without pickles), RGB-D intrinsics and poses (.txt)."""
 SKIP_PARTS = ("__MACOSX",)
 
 

@@ -49,7 +49,7 @@ export function PreviewPanel({ ref, socket, frame, active, renderShare, renderSh
   const [size, setSize] = useState(DEFAULT_PREVIEW_SIZE);
   const [output, setOutput] = useState<Output>('rgb');
   const [model, setModel] = useState<Model>('continuous');
-  const [ratio, setRatio] = useState(0.8);
+  const [ratio, setRatio] = useState(0.9);
   const [showFrustums, setShowFrustums] = useState(true);
   const state = useRef({ orbit, view, size, output, model, ratio, active, views });
   state.current = { orbit, view, size, output, model, ratio, active, views };

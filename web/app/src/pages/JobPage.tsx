@@ -39,6 +39,7 @@ const ADVICE: Record<string, string> = {
   render: 'The video could not be rendered. Open the viewer and render a video from there.',
 };
 const OPEN_VIEWER_SECONDS = 4;
+const LIVE_MS = 500;
 
 export function JobPage({ jid }: { jid: string }) {
   const [job, setJob] = useState<Job | null>(null);
@@ -60,6 +61,20 @@ export function JobPage({ jid }: { jid: string }) {
     const s = new JobSocket(jid);
     sock.current = s;
     let frames = 0;
+    // Live training events come several times a second; the page (charts, bars, the whole job view)
+    // re-renders at most every LIVE_MS with the latest of them, so that a browser on the same
+    // machine leaves the CPU to the training it watches (issue 29).
+    const latest: { progress?: Job['progress']; live?: (l: Live) => Live; curves?: boolean } = {};
+    let timer: number | undefined;
+    const flush = () => {
+      timer = undefined;
+      const { progress, live: update, curves: grew } = latest;
+      latest.progress = undefined; latest.live = undefined; latest.curves = undefined;
+      if (progress) setJob((j) => (j ? { ...j, progress } : j));
+      if (update) setLive(update);
+      if (grew) setVersion((v) => v + 1);
+    };
+    const schedule = () => { if (timer === undefined) timer = window.setTimeout(flush, LIVE_MS); };
     s.onStatus = setStatus;
     s.onOpen = () => controls.current?.requestNow();
     s.onEvent = (ev) => {
@@ -74,7 +89,8 @@ export function JobPage({ jid }: { jid: string }) {
         if (ev.state !== 'running') void reload();
       } else if (t === 'job_progress') {
         const { type: _t, seq: _s, time: _time, ...progress } = ev;
-        setJob((j) => (j ? { ...j, progress: progress as Job['progress'] } : j));
+        latest.progress = progress as Job['progress'];
+        schedule();
       } else if (t === 'plan') {
         setJob((j) => (j ? { ...j, result: { ...(j.result ?? {}), plan: ev.plan as never } } : j));
       } else if (t === 'stage') {
@@ -92,9 +108,10 @@ export function JobPage({ jid }: { jid: string }) {
         if (t === 'progress' && typeof ev.step === 'number') {
           if (typeof ev.loss === 'number') { c.ls.push(ev.step); c.loss.push(ev.loss); }
           if (typeof ev.psnr === 'number') { c.ps.push(ev.step); c.psnr.push(ev.psnr); }
-          setVersion((v) => v + 1);
+          latest.curves = true;
         }
-        setLive((l) => ({
+        const prev = latest.live; // updates not yet shown apply first, in order
+        latest.live = (l0) => { const l = prev ? prev(l0) : l0; return {
           ...l,
           step: typeof ev.step === 'number' ? ev.step : l.step,
           totalSteps: typeof ev.total_steps === 'number' ? ev.total_steps : l.totalSteps,
@@ -102,7 +119,8 @@ export function JobPage({ jid }: { jid: string }) {
           budget: typeof ev.budget_seconds === 'number' ? ev.budget_seconds : l.budget,
           renderShare: typeof ev.render_share === 'number' ? ev.render_share : l.renderShare,
           renderShareTotal: typeof ev.render_share_total === 'number' ? ev.render_share_total : l.renderShareTotal,
-        }));
+        }; };
+        schedule();
       }
     };
     s.onFrame = (png, ev) => {
@@ -116,7 +134,7 @@ export function JobPage({ jid }: { jid: string }) {
     };
     s.connect();
     (window as unknown as { hnerfJobSocket: JobSocket }).hnerfJobSocket = s;
-    return () => s.close();
+    return () => { window.clearTimeout(timer); s.close(); };
   }, [jid]); // eslint-disable-line react-hooks/exhaustive-deps
 
   // the processed scene: sparse points and cameras (the report's point view), and its views (the preview's cameras)
