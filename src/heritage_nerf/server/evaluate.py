@@ -48,7 +48,8 @@ def verdict(metrics: dict | None, report: dict | None, train: dict | None, held_
         if n_in and n_in < 20:
             advice.append(f"Take more photos: {n_in} is few; 30-60 from all around (or across a facade) "
                           "give the model far more to go on.")
-        if n_in and n_reg < n_in:
+        # a posed scene (or RGB-D frames) came with its cameras: nothing was left to place
+        if n_in and report.get("images_registered") is not None and n_reg < n_in:
             advice.append(f"{n_in - n_reg} of {n_in} photos could not be placed: keep 60-80 % overlap between "
                           "neighbouring photos and move 10-20 degrees between them.")
         err = report.get("mean_reprojection_error")
@@ -58,9 +59,10 @@ def verdict(metrics: dict | None, report: dict | None, train: dict | None, held_
         if (report.get("points") or 0) and report["points"] < 2000:
             advice.append("Few matching features were found: plain or shiny surfaces need textured surroundings "
                           "in the frame.")
-        minutes = (train.get("elapsed") or 0) / 60
-        if minutes and minutes < 8:
-            advice.append(f"Training had {minutes:.0f} minutes: a larger budget gives it more steps.")
+        seconds = train.get("elapsed") or 0
+        if seconds and seconds < 8 * 60:
+            took = f"{seconds / 60:.0f} minutes" if seconds >= 90 else f"{seconds:.0f} seconds"
+            advice.append(f"Training had {took}: a larger budget gives it more steps.")
     return {"label": label, "text": text, "advice": advice}
 
 

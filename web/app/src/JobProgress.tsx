@@ -87,7 +87,7 @@ export function PlanPanel({ plan }: { plan: Plan | null }) {
   const t = plan.training;
   return (
     <details className="plan" open>
-      <summary>What was chosen, and why{t ? `: ${t.preset}, ${t.width}×${t.height} px, ${value(t.minutes)} min of training` : ''}</summary>
+      <summary>What was chosen, and why{t ? `: ${t.preset}, ${t.width}×${t.height} px, ${t.minutes == null ? 'a step count' : `${value(t.minutes)} min`} of training` : ''}</summary>
       <dl data-testid="plan">
         {plan.choices.map((c) => (
           <div key={c.name} className="choice">
