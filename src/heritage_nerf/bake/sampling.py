@@ -30,9 +30,14 @@ import math
 
 import torch
 
-from heritage_nerf.functional.rays import camera_rays
 from heritage_nerf.models.views import Camera
-from heritage_nerf.models.visible import projected_area, quad_world_corners  # noqa: F401  (public here too)
+from heritage_nerf.models.visible import (  # noqa: F401  (public here too)
+    _offset,
+    lattice_rays,
+    lattice_uv,
+    projected_area,
+    quad_world_corners,
+)
 
 PILOT_RAYS = 4096
 """Rays of a camera's pilot lattice (fewer when the image has fewer sub-pixels)."""
@@ -42,38 +47,6 @@ SAMPLES_PER_SIDE = 2.0
 """Lattice points along the side of a quad of that area."""
 MIN_PILOT_HITS = 32
 """Fewer opaque pilot hits than this: too little to judge, the camera traces every sub-pixel."""
-
-
-def lattice_uv(cam: Camera, supersample: int, stride: int, device=None, skip: int | None = None) -> torch.Tensor:
-    """``[M, 2]`` pixel positions of the sub-pixel centres on a lattice of ``stride`` sub-pixels.
-
-    Sub-pixel column ``i`` (of ``W s``) is at ``x = (i + 0.5) / s``, as ``pixel_grid`` places
-    the sub-samples; the lattice takes ``i = o, o + stride, ...`` with ``o = (stride - 1) // 2``
-    (the middle of each ``stride``-wide block; the middle sub-pixel when the image is narrower
-    than one block), rows alike. ``stride = 1``: every sub-pixel. ``skip``: leave out the points
-    of the lattice of that stride (already traced by the pilot).
-    """
-    s = int(supersample)
-    nx, ny = cam.width * s, cam.height * s
-    ix = torch.arange(_offset(stride, nx), nx, stride, device=device)
-    iy = torch.arange(_offset(stride, ny), ny, stride, device=device)
-    gy, gx = torch.meshgrid(iy, ix, indexing="ij")
-    gx, gy = gx.reshape(-1), gy.reshape(-1)
-    if skip is not None:
-        on = ((gx - _offset(skip, nx)) % skip == 0) & ((gy - _offset(skip, ny)) % skip == 0)
-        on &= (gx >= _offset(skip, nx)) & (gy >= _offset(skip, ny))
-        gx, gy = gx[~on], gy[~on]
-    return (torch.stack([gx, gy], dim=-1).float() + 0.5) / s
-
-
-def lattice_rays(cam: Camera, supersample: int, stride: int, device=None, skip: int | None = None):
-    """``(origins, dirs)`` ``[M, 3]`` world rays through :func:`lattice_uv` (distortion included)."""
-    uv = lattice_uv(cam, supersample, stride, device, skip)
-    n = uv.shape[0]
-    c2w = cam.c2w.to(device).float()[None].expand(n, 4, 4)
-    k = cam.intrinsics.to(device).float()[None].expand(n, 4)
-    dist = None if cam.distortion is None else cam.distortion.to(device).float()[None].expand(n, 4)
-    return camera_rays(c2w, k, uv, dist)
 
 
 def lattice_size(cam: Camera, supersample: int, stride: int, skip: int | None = None) -> int:
@@ -86,10 +59,6 @@ def lattice_size(cam: Camera, supersample: int, stride: int, skip: int | None = 
         py = sum(1 for i in ys if i >= _offset(skip, ny) and (i - _offset(skip, ny)) % skip == 0)
         n -= px * py
     return n
-
-
-def _offset(stride: int, n: int) -> int:
-    return (stride - 1) // 2 if stride <= n else (n - 1) // 2
 
 
 def pilot_stride(cam: Camera, supersample: int, rays: int = PILOT_RAYS) -> int:

@@ -1,5 +1,5 @@
 """What the shipped (binary) model shows a ray: the search grid, the first opaque quad, and the
-size of a quad in a camera's image.
+size of a quad in a camera's image, and the lattice of pixels both callers trace.
 
 Used by the bake (which quads to keep, bake/visibility; how densely to sample, bake/sampling) and
 by training (how many texels a quad needs, training/texels), so it sits with the model.
@@ -10,6 +10,7 @@ from __future__ import annotations
 import torch
 
 from heritage_nerf.functional import quads
+from heritage_nerf.functional.rays import camera_rays
 from heritage_nerf.models.views import Camera
 
 MARGIN_ALPHA = 0.5 - 1e-3
@@ -80,3 +81,39 @@ def projected_area(world_corners: torch.Tensor, cam: Camera) -> torch.Tensor:
     # half the cross product of the diagonals V11 - V00 and V01 - V10 (any planar quadrilateral)
     a = 0.5 * ((x[:, 2] - x[:, 0]) * (y[:, 3] - y[:, 1]) - (y[:, 2] - y[:, 0]) * (x[:, 3] - x[:, 1])).abs()
     return torch.where(ok, a, torch.full_like(a, float("inf")))
+
+
+def lattice_uv(cam: Camera, supersample: int, stride: int, device=None, skip: int | None = None) -> torch.Tensor:
+    """``[M, 2]`` pixel positions of the sub-pixel centres on a lattice of ``stride`` sub-pixels.
+
+    Sub-pixel column ``i`` (of ``W s``) is at ``x = (i + 0.5) / s``, as ``pixel_grid`` places
+    the sub-samples; the lattice takes ``i = o, o + stride, ...`` with ``o = (stride - 1) // 2``
+    (the middle of each ``stride``-wide block; the middle sub-pixel when the image is narrower
+    than one block), rows alike. ``stride = 1``: every sub-pixel. ``skip``: leave out the points
+    of the lattice of that stride (already traced by the pilot).
+    """
+    s = int(supersample)
+    nx, ny = cam.width * s, cam.height * s
+    ix = torch.arange(_offset(stride, nx), nx, stride, device=device)
+    iy = torch.arange(_offset(stride, ny), ny, stride, device=device)
+    gy, gx = torch.meshgrid(iy, ix, indexing="ij")
+    gx, gy = gx.reshape(-1), gy.reshape(-1)
+    if skip is not None:
+        on = ((gx - _offset(skip, nx)) % skip == 0) & ((gy - _offset(skip, ny)) % skip == 0)
+        on &= (gx >= _offset(skip, nx)) & (gy >= _offset(skip, ny))
+        gx, gy = gx[~on], gy[~on]
+    return (torch.stack([gx, gy], dim=-1).float() + 0.5) / s
+
+
+def lattice_rays(cam: Camera, supersample: int, stride: int, device=None, skip: int | None = None):
+    """``(origins, dirs)`` ``[M, 3]`` world rays through :func:`lattice_uv` (distortion included)."""
+    uv = lattice_uv(cam, supersample, stride, device, skip)
+    n = uv.shape[0]
+    c2w = cam.c2w.to(device).float()[None].expand(n, 4, 4)
+    k = cam.intrinsics.to(device).float()[None].expand(n, 4)
+    dist = None if cam.distortion is None else cam.distortion.to(device).float()[None].expand(n, 4)
+    return camera_rays(c2w, k, uv, dist)
+
+
+def _offset(stride: int, n: int) -> int:
+    return (stride - 1) // 2 if stride <= n else (n - 1) // 2

@@ -23,9 +23,8 @@ from dataclasses import asdict, dataclass
 
 import torch
 
-from heritage_nerf.functional.rays import camera_rays
 from heritage_nerf.models.views import Camera
-from heritage_nerf.models.visible import first_opaque, projected_area, quad_world_corners
+from heritage_nerf.models.visible import first_opaque, lattice_rays, projected_area, quad_world_corners
 
 BYTES_PER_TEXEL = 3.7
 """Asset bytes per texel: the two RGBA feature PNGs as the bake writes them (3.4 to 3.7 on the
@@ -79,14 +78,6 @@ def patch_for(side_px: float, quads: int, lo: int, hi: int, budget_mb: float) ->
     return int(p), limit
 
 
-def lattice_uv(width: int, height: int, stride: int, device=None) -> torch.Tensor:
-    """``[M, 2]`` pixel centres every ``stride`` pixels (the first at ``(stride - 1) // 2``)."""
-    o = (stride - 1) // 2
-    ys, xs = torch.meshgrid(torch.arange(min(o, height - 1), height, stride, device=device),
-                            torch.arange(min(o, width - 1), width, stride, device=device), indexing="ij")
-    return torch.stack([xs.reshape(-1), ys.reshape(-1)], 1).float() + 0.5
-
-
 @torch.no_grad()
 def choose_patch(model, cameras: list[Camera], lo: int, hi: int, budget_mb: float, stride: int = 2,
                  chunk: int = 1 << 16) -> TexelChoice:
@@ -102,12 +93,8 @@ def choose_patch(model, cameras: list[Camera], lo: int, hi: int, budget_mb: floa
     stride = max(int(stride), math.ceil(math.sqrt(total / MAX_RAYS)))
     sides, ids, rays = [], [], 0
     for cam in cameras:
-        uv = lattice_uv(cam.width, cam.height, stride, dev)
-        n = uv.shape[0]
-        c2w = cam.c2w.to(dev).float()[None].expand(n, 4, 4)
-        k = cam.intrinsics.to(dev).float()[None].expand(n, 4)
-        dist = None if cam.distortion is None else cam.distortion.to(dev).float()[None].expand(n, 4)
-        o, d = camera_rays(c2w, k, uv, dist)
+        o, d = lattice_rays(cam, 1, stride, dev)  # the bake's lattice rule, one ray per pixel
+        n = o.shape[0]
         rays += n
         for a in range(0, n, chunk):
             first, _, _ = first_opaque(model, o[a:a + chunk], d[a:a + chunk])

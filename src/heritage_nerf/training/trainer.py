@@ -212,20 +212,34 @@ class Trainer:
         self.sink(ev.StageChanged(stage, self.step, STAGE_NAMES[stage]))
 
     @torch.no_grad()
-    def _binary_held_out(self) -> float:
-        """Mean held-out PSNR of the binary model as the asset shows it (frozen opacity: nearest
-        texel and 8 bits with ``quantize_final``), on the views :meth:`evaluate_held_out` uses;
-        not training time."""
+    def _held_out_psnrs(self) -> tuple[list[float], list[float], float]:
+        """PSNRs of the continuous (while opacity trains) and binary models on the first
+        ``holdout_views`` held-out views -- once opacity is frozen the binary model as the asset
+        shows it (nearest texel, 8 bits with ``quantize_final``) -- and the seconds it took (not
+        training time: added to ``untimed``)."""
         from heritage_nerf.models.views import render_view, scene_camera
 
         t0 = time.monotonic()
         cfg, sc = self.cfg, self.holdout
         bg = sc.background.to(self.device) if sc.background is not None else self.background
-        n = min(cfg.holdout_views, sc.num_images)
-        vals = [_psnr(render_view(self.model, scene_camera(sc, i), bg, binary=True, supersample=cfg.supersample,
-                                  quantize=cfg.quantize_final)["rgb_binary"], sc.images[i]) for i in range(n)]
-        self.untimed += time.monotonic() - t0
-        return sum(vals) / len(vals)
+        frozen = self.model.opacity_frozen
+        cont, binary = [], []
+        for i in range(min(cfg.holdout_views, sc.num_images)):
+            out = render_view(self.model, scene_camera(sc, i), bg, binary=True, continuous=not frozen,
+                              supersample=cfg.supersample, quantize=frozen and cfg.quantize_final,
+                              colour_eps=cfg.stop_transmittance, min_alpha=cfg.min_hit_alpha)
+            gt = sc.images[i]
+            if not frozen:
+                cont.append(_psnr(out["rgb"], gt))
+            binary.append(_psnr(out["rgb_binary"], gt))
+        dt = time.monotonic() - t0
+        self.untimed += dt
+        return cont, binary, dt
+
+    def _binary_held_out(self) -> float:
+        """Mean held-out PSNR of the frozen binary model as the asset shows it."""
+        binary = self._held_out_psnrs()[1]
+        return sum(binary) / len(binary)
 
     def _choose_patch(self) -> None:
         """Texels per quad side for the last stage and the asset, from the photos (training/texels)."""
@@ -250,24 +264,8 @@ class Trainer:
         views, emitted as a ``HeldOut`` event (``stage``: the stage that just ended)."""
         if self.holdout is None:
             return None
-        from heritage_nerf.models.views import render_view, scene_camera
-
-        t0 = time.monotonic()
-        cfg, sc = self.cfg, self.holdout
-        bg = sc.background.to(self.device) if sc.background is not None else self.background
-        frozen = self.model.opacity_frozen
-        n = min(cfg.holdout_views, sc.num_images)
-        cont, binary = [], []
-        for i in range(n):
-            out = render_view(self.model, scene_camera(sc, i), bg, binary=True, continuous=not frozen,
-                              supersample=cfg.supersample, quantize=frozen and cfg.quantize_final,
-                              colour_eps=cfg.stop_transmittance, min_alpha=cfg.min_hit_alpha)
-            gt = sc.images[i]
-            if not frozen:
-                cont.append(_psnr(out["rgb"], gt))
-            binary.append(_psnr(out["rgb_binary"], gt))
-        dt = time.monotonic() - t0
-        self.untimed += dt
+        cont, binary, dt = self._held_out_psnrs()
+        n = len(binary)
         rec = {"step": self.step, "stage": stage, "elapsed": self.elapsed,
                "continuous": sum(cont) / len(cont) if cont else None, "binary": sum(binary) / len(binary),
                "views": n, "seconds": dt}
