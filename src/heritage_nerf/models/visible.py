@@ -1,4 +1,4 @@
-"""What the shipped (binary) model shows a ray: the search grid, the first opaque quad, and the
+"""What the shipped (binary) model shows a ray: the search grid, the first opaque quad, the
 size of a quad in a camera's image, and the lattice of pixels both callers trace.
 
 Used by the bake (which quads to keep, bake/visibility; how densely to sample, bake/sampling) and
