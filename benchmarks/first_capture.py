@@ -8,6 +8,14 @@ cancelled and the row says how far it got). Seconds per stage come from the job'
 and ``state`` events. Held-out PSNR / SSIM / LPIPS: the job's ``evaluate`` stage when it has one,
 else ``hnerf eval --asset`` on the scene's test split (1 in 8 photos, never trained on).
 
+With ``--browser`` (the default) headless Chromium has the job page open for the whole job, as
+a new user's browser would. With ``--cli`` (the default) the same processed scene is then
+trained by ``hnerf train`` with the job's preset, minutes and downscale, baked by ``hnerf bake``,
+and both assets are scored by the same ``hnerf eval --asset --split test``: the row pair has
+the platform's and the command line's steps per second and held-out PSNR side by side, from
+one run (each alone on the machine: the command line starts once the job and its video are
+done and the server is stopped).
+
 ``--src DIR`` runs another checkout's code (its ``src`` on ``PYTHONPATH``): that is how the
 "before" rows were measured, on the commit before this work. Each run is stored in
 ``benchmarks/first_capture.json`` (by scene and label) and the ``first-capture`` section of
@@ -119,6 +127,29 @@ def held_out(data: Path, job: dict, src: Path | None) -> dict | None:
     asset = data / "jobs" / job["id"] / "asset"
     if not (asset / "manifest.json").is_file():
         return None
+    return eval_asset(asset, src)
+
+
+def open_browser(url: str):
+    """Headless Chromium on ``url`` (the job page); returns a closer, or None without playwright."""
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError:
+        return None
+    pw = sync_playwright().start()
+    br = pw.chromium.launch(executable_path=os.environ.get("HNERF_CHROMIUM", "/usr/bin/chromium"),
+                            args=["--use-angle=swiftshader", "--enable-unsafe-swiftshader"])
+    page = br.new_page(viewport={"width": 1280, "height": 800})
+    page.goto(url)
+
+    def close() -> None:
+        br.close()
+        pw.stop()
+    return close
+
+
+def eval_asset(asset: Path, src: Path | None) -> dict:
+    """``hnerf eval --asset ASSET --split test --json``: the baked asset on the held-out photos."""
     env = dict(os.environ)
     if src is not None:
         env["PYTHONPATH"] = str(src)
@@ -132,7 +163,29 @@ def held_out(data: Path, job: dict, src: Path | None) -> dict | None:
             "source": "hnerf eval --asset"}
 
 
-def run_one(scene: str, label: str, src: Path | None, timeout_min: float, keep: bool) -> dict:
+def run_cli(scene_dir: Path, train: dict, minutes: float, tmp: Path, src: Path | None) -> dict:
+    """``hnerf train`` + ``hnerf bake`` on the job's processed scene with the job's settings."""
+    env = dict(os.environ)
+    if src is not None:
+        env["PYTHONPATH"] = str(src)
+    run, asset = tmp / "cli-run", tmp / "cli-asset"
+    hnerf = [sys.executable, "-m", "heritage_nerf.cli.main"]
+    t0 = time.time()
+    subprocess.run([*hnerf, "train", "--data", str(scene_dir), "--out", str(run), "--preset", str(train["preset"]),
+                    "--minutes", str(minutes), "--downscale", str(train["downscale"])], check=True, env=env,
+                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    t_train = time.time() - t0
+    rows = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()]
+    fin = [r for r in rows if r.get("event") == "finished"][-1]
+    t1 = time.time()
+    subprocess.run([*hnerf, "bake", "--run", str(run), "--out", str(asset)], check=True, env=env,
+                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    return {"steps": int(fin["step"]), "train_elapsed": float(fin["elapsed"]), "train_wall_s": round(t_train, 1),
+            "bake_s": round(time.time() - t1, 1), "held_out": eval_asset(asset, src)}
+
+
+def run_one(scene: str, label: str, src: Path | None, timeout_min: float, keep: bool, browser: bool = True,
+            cli: bool = True) -> dict:
     import httpx
 
     folder, pattern, _ = SCENES[scene]
@@ -142,6 +195,7 @@ def run_one(scene: str, label: str, src: Path | None, timeout_min: float, keep: 
     tmp = Path(tempfile.mkdtemp(prefix=f"first-capture-{scene}-"))
     data = tmp / "data"
     proc, url = start_server(data, src, tmp / "serve.log")
+    done, train = False, {}
     row = {"scene": scene, "label": label, "photos": len(photos), "date": time.strftime("%Y-%m-%d %H:%M"),
            "commit": _commit(src), "load_before": os.getloadavg()[0]}
     try:
@@ -157,11 +211,17 @@ def run_one(scene: str, label: str, src: Path | None, timeout_min: float, keep: 
         events_path = data / "jobs" / job["id"] / "events.jsonl"
         t0 = time.time()
         deadline = time.monotonic() + 60 * timeout_min
-        while time.monotonic() < deadline:
-            job = c.get(f"/api/jobs/{job['id']}").json()
-            if job["state"] in ("done", "failed", "cancelled"):
-                break
-            time.sleep(2)
+        close = open_browser(f"{url}/#/jobs/{job['id']}") if browser else None
+        row["browser"] = close is not None
+        try:
+            while time.monotonic() < deadline:
+                job = c.get(f"/api/jobs/{job['id']}").json()
+                if job["state"] in ("done", "failed", "cancelled"):
+                    break
+                time.sleep(2)
+        finally:
+            if close is not None:
+                close()
         finished = job["state"] in ("done", "failed", "cancelled")
         t_end = time.time()
         if not finished:
@@ -173,6 +233,9 @@ def run_one(scene: str, label: str, src: Path | None, timeout_min: float, keep: 
                    coverage=progress_coverage(events), plan=(job.get("params") or {}).get("plan"))
         train = (job.get("result") or {}).get("stages", {}).get("train", {})
         row["train_steps"] = train.get("step")
+        row["train_elapsed"] = train.get("elapsed")
+        row["train_preset"], row["train_downscale"] = train.get("preset"), train.get("downscale")
+        row["train_minutes"] = ((row.get("plan") or {}).get("training") or {}).get("minutes")
         video_id = (job.get("result") or {}).get("video_job")
         if video_id:  # the orbit video follows as a render job of its own: the viewer is already open
             while time.monotonic() < deadline:
@@ -187,6 +250,9 @@ def run_one(scene: str, label: str, src: Path | None, timeout_min: float, keep: 
                             "planned_s": ((video.get("result") or {}).get("plan") or {}).get("estimates", {})
                             .get("render")}
         row["held_out"] = held_out(data, job, src) if finished and job["state"] == "done" else None
+        done = finished and job["state"] == "done"
+        if done:  # the same scoring as the command line's asset below
+            row["held_out_all"] = eval_asset(data / "jobs" / job["id"] / "asset", src)
         row["load_after"] = os.getloadavg()[0]
     finally:
         proc.send_signal(2)
@@ -194,6 +260,10 @@ def run_one(scene: str, label: str, src: Path | None, timeout_min: float, keep: 
             proc.wait(60)
         except subprocess.TimeoutExpired:
             proc.kill()
+    try:
+        if cli and done and train.get("scene") and row["train_minutes"]:
+            row["cli"] = run_cli(data / train["scene"], train, float(row["train_minutes"]), tmp, src)
+    finally:
         if not keep:
             shutil.rmtree(tmp, ignore_errors=True)
     return row
@@ -228,6 +298,22 @@ def fmt_row(r: dict) -> str:
             + f" | {total} | {r.get('train_steps') or '–'} | {metrics} | {r.get('load_before', 0):.1f} |")
 
 
+def side_row(r: dict) -> str:
+    """The platform's and the command line's training speed and asset, side by side."""
+    c = r["cli"]
+    job_rate = (r.get("train_steps") or 0) / max(r.get("train_elapsed") or 1e-9, 1e-9)
+    cli_rate = c["steps"] / max(c["train_elapsed"], 1e-9)
+    pj, pc = (r.get("held_out_all") or {}).get("psnr"), (c.get("held_out") or {}).get("psnr")
+    diff = "–" if pj is None or pc is None else f"{pj - pc:+.2f} dB"
+    video = (r.get("video") or {}).get("ready_after_s")
+    watched = ", browser" if r.get("browser") else ""
+    video_s = "–" if video is None else f"{video:.0f}"
+    return (f"| {r['scene']} ({r['photos']}) | {r['label']} ({r.get('commit')}){watched} "
+            f"| {r.get('total_s', 0):.0f} | {video_s} | {job_rate:.2f} | {cli_rate:.2f} "
+            f"| {job_rate / max(cli_rate, 1e-9):.2f} | {'–' if pj is None else f'{pj:.2f}'} "
+            f"| {'–' if pc is None else f'{pc:.2f}'} | {diff} |")
+
+
 def write_section(runs: list[dict]) -> None:
     head = ("| scene (photos) | code | chosen | capture s | training s | bake s | evaluation s | video s | total s "
             "| steps | held-out PSNR / SSIM / LPIPS | load at start |\n|---|---|---|---|---|---|---|---|---|---|---|---|")
@@ -243,7 +329,19 @@ def write_section(runs: list[dict]) -> None:
         "column), every process at `nice -n 19`: stage times that do not have a wall-clock budget "
         "(capture, bake, evaluation, video) are pessimistic.",
     ]
-    update_section("first-capture", head + "\n" + "\n".join(rows) + "\n\n" + "\n".join(f"- {n}" for n in notes),
+    side = [side_row(r) for r in runs if r.get("cli")]
+    if side:
+        notes.append("Platform against the command line (`--cli`, the default): after the job, its video and the "
+                     "server are done, the job's processed scene is trained by `hnerf train` with the job's preset, "
+                     "minutes and downscale and baked by `hnerf bake`; both assets are scored by the same `hnerf eval "
+                     "--asset --split test`. Steps per second are the trainer's own (steps / its elapsed seconds). "
+                     "`browser`: headless Chromium had the job page open for the whole job.")
+    body = head + "\n" + "\n".join(rows)
+    if side:
+        body += ("\n\n| scene | code | job: done after s | video ready after s | job steps / s | CLI steps / s "
+                 "| job of CLI | job asset PSNR | CLI asset PSNR | difference |\n"
+                 "|---|---|---|---|---|---|---|---|---|---|\n" + "\n".join(side))
+    update_section("first-capture", body + "\n\n" + "\n".join(f"- {n}" for n in notes),
                    "First capture: the pipeline at its defaults, per stage")
 
 
@@ -254,8 +352,11 @@ def main(argv=None) -> int:
     ap.add_argument("--src", type=Path, help="another checkout's src/ to run (PYTHONPATH)")
     ap.add_argument("--timeout-min", type=float, default=45.0, help="cancel the job after this many minutes")
     ap.add_argument("--keep", action="store_true", help="keep the data dir (printed)")
+    ap.add_argument("--no-browser", action="store_true", help="nobody watches the job page")
+    ap.add_argument("--no-cli", action="store_true", help="skip the command-line comparison")
     args = ap.parse_args(argv)
-    row = run_one(args.scene, args.label, args.src, args.timeout_min, args.keep)
+    row = run_one(args.scene, args.label, args.src, args.timeout_min, args.keep, browser=not args.no_browser,
+                  cli=not args.no_cli)
     runs = json.loads(STORE.read_text()) if STORE.is_file() else []
     runs = [r for r in runs if not (r["scene"] == row["scene"] and r["label"] == row["label"])] + [row]
     STORE.write_text(json.dumps(runs, indent=2) + "\n")

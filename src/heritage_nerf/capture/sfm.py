@@ -130,8 +130,11 @@ def image_pairs(n: int, matcher: str, overlap: int = SEQUENTIAL_OVERLAP,
 
 
 def extract(pycolmap, db: Path, images_dir: Path, images: list[SfmImage], options: CaptureOptions,
-            progress=None) -> int:
-    """SIFT features of every image into ``db``; returns the number of cameras made."""
+            progress=None, existing: dict[tuple, int] | None = None) -> int:
+    """SIFT features of every image into ``db``; returns the number of cameras made.
+
+    ``existing``: device key -> camera id already in ``db`` (photos added to a reconstruction:
+    a group of the same device joins that camera instead of making its own)."""
     ext = pycolmap.FeatureExtractionOptions()
     ext.num_threads = options.threads()
     ext.sift.max_num_features = options.max_features
@@ -139,7 +142,7 @@ def extract(pycolmap, db: Path, images_dir: Path, images: list[SfmImage], option
     groups = camera_groups(images, options.camera_sharing)
     done = 0
     for group in groups:
-        camera_id = -1
+        camera_id = (existing or {}).get(images[group[0]].device, -1)
         for i in group:
             im = images[i]
             ro = pycolmap.ImageReaderOptions()
@@ -164,9 +167,10 @@ def extract(pycolmap, db: Path, images_dir: Path, images: list[SfmImage], option
 
 
 def match(pycolmap, db: Path, work: Path, names: list[str], matcher: str, options: CaptureOptions,
-          progress=None) -> int:
-    """Match and geometrically verify the pairs of :func:`image_pairs`; returns the number of pairs."""
-    pairs = image_pairs(len(names), matcher)
+          progress=None, pairs: list[tuple[int, int]] | None = None) -> int:
+    """Match and geometrically verify the pairs of :func:`image_pairs` (or ``pairs``, indices into
+    ``names``); returns the number of pairs."""
+    pairs = image_pairs(len(names), matcher) if pairs is None else pairs
     mo = pycolmap.FeatureMatchingOptions()
     mo.num_threads = options.threads()
     device = _device(pycolmap, options.device)
@@ -185,8 +189,9 @@ def match(pycolmap, db: Path, work: Path, names: list[str], matcher: str, option
 
 
 def map_images(pycolmap, db: Path, images_dir: Path, work: Path, names: list[str], options: CaptureOptions,
-               progress=None):
-    """Incremental mapping; returns ``(largest reconstruction or None, number of models)``."""
+               progress=None, input_path: Path | None = None):
+    """Incremental mapping; returns ``(largest reconstruction or None, number of models)``.
+    ``input_path``: a reconstruction to continue (its images stay, new ones are registered into it)."""
     opts = pycolmap.IncrementalPipelineOptions()
     opts.num_threads = options.threads()
     opts.random_seed = options.seed
@@ -200,7 +205,8 @@ def map_images(pycolmap, db: Path, images_dir: Path, work: Path, names: list[str
         if progress:
             progress("mapping", min(count[0], len(names)), len(names))
 
-    models = pycolmap.incremental_mapping(db, images_dir, out, options=opts, next_image_callback=tick)
+    extra = {"input_path": str(input_path)} if input_path is not None else {}
+    models = pycolmap.incremental_mapping(db, images_dir, out, options=opts, next_image_callback=tick, **extra)
     if not models:
         return None, 0
     best_key = max(models, key=lambda k: (models[k].num_reg_images(), models[k].num_points3D()))
@@ -243,6 +249,61 @@ def run_sfm(images_dir: Path, images: list[SfmImage], work: Path, options: Captu
             f"SfM could not relate the {len(images)} images to each other (no model); no scene was written",
             advice, report,
         )
+    return _result(rec, names, n_models, work / "sparse" / "0")
+
+
+def extend_sfm(images_dir: Path, images: list[SfmImage], previous: list[str], work: Path, old_colmap: Path,
+               options: CaptureOptions, matcher: str, report=None, progress=None) -> SfmResult:
+    """Register new images into a previous reconstruction (``old_colmap``: its ``database.db`` and
+    ``sparse/0``); ``images`` are all of them, ``previous`` the names already in it.
+
+    The new images' features join the previous database (a new image of a device the previous
+    ones came from -- same size -- shares their camera), only pairs with a new image are
+    matched, and COLMAP's mapper continues the previous model. Raises :class:`CaptureError`
+    when the previous workspace is incomplete (the caller then runs :func:`run_sfm` on all).
+    """
+    db_old, model_old = old_colmap / "database.db", old_colmap / "sparse" / "0"
+    if not db_old.is_file() or not (model_old / "images.bin").is_file():
+        raise CaptureError(f"{old_colmap} has no database and model to continue")
+    pycolmap = _pycolmap(options)
+    work.mkdir(parents=True, exist_ok=True)
+    db = work / "database.db"
+    shutil.copyfile(db_old, db)
+    seed = work / "previous"
+    shutil.copytree(model_old, seed)
+    prev = set(previous)
+    new = [im for im in images if im.name not in prev]
+    names = [im.name for im in images]
+    database = pycolmap.Database.open(str(db))
+    try:
+        known = {im.name for im in database.read_all_images()}
+        if not prev <= known:
+            raise CaptureError(f"{old_colmap}: the previous database lacks {len(prev - known)} of its images")
+        cams = {c.camera_id: (c.width, c.height) for c in database.read_all_cameras()}
+        by_size = {}
+        for im in database.read_all_images():
+            if im.name in prev:
+                by_size.setdefault(cams[im.camera_id], im.camera_id)
+    finally:
+        database.close()
+    existing = {im.device: by_size[(im.width, im.height)] for im in new if (im.width, im.height) in by_size}
+    timer = report.step if report is not None else _no_timer
+    with timer("features"):
+        n_cameras = extract(pycolmap, db, images_dir, new, options, progress, existing=existing)
+    index = {n: i for i, n in enumerate(names)}
+    fresh = {index[im.name] for im in new}
+    pairs = [(i, j) for i, j in image_pairs(len(names), matcher) if i in fresh or j in fresh]
+    with timer("matching"):
+        match(pycolmap, db, work, names, matcher, options, progress, pairs=pairs)
+    with timer("mapping"):
+        rec, n_models = map_images(pycolmap, db, images_dir, work, names, options, progress, input_path=seed)
+    shutil.rmtree(seed, ignore_errors=True)
+    if report is not None:
+        report.cameras, report.models = n_cameras, n_models
+    if not options.keep_database:
+        db.unlink(missing_ok=True)
+    if rec is None or rec.num_reg_images() == 0:
+        raise CaptureError("COLMAP could not continue the previous reconstruction with the new photos")
     return _result(rec, names, n_models, work / "sparse" / "0")
 
 

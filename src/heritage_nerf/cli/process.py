@@ -25,6 +25,10 @@ def register(subparsers) -> None:
     src.add_argument("--video", metavar="FILE", help="video file (decoded with PyAV)")
     src.add_argument("--rgbd", metavar="DIR", help="RGB-D frames with poses (7-Scenes or ScanNet layout)")
     p.add_argument("--out", metavar="SCENE_DIR", required=True, help="scene directory to write")
+    p.add_argument("--add-to", metavar="PREVIOUS_SCENE",
+                   help="with --images: add these photos to a scene processed before, in its coordinate frame "
+                        "(registered into its reconstruction when it was processed with --keep-database); the "
+                        "new scene is written to --out, the previous one is left as it is")
     p.add_argument("--frames", type=int, metavar="N",
                    help="video: frames to keep (default 100); rgbd: frames to keep (default all)")
     p.add_argument("--max-size", type=int, default=1600, metavar="PX", help="longest image side written (default 1600)")
@@ -94,7 +98,13 @@ def run(args: argparse.Namespace) -> int:
     options = options_from_args(args)
     progress = TqdmProgress(enabled=not args.quiet)
     try:
-        if args.images:
+        if args.add_to:
+            if not args.images:
+                raise CaptureError("--add-to takes new photos: pass them with --images DIR")
+            from heritage_nerf.capture.extend import add_images
+
+            report = add_images(args.add_to, args.images, args.out, options, progress)
+        elif args.images:
             report = capture.process_images(args.images, args.out, options, progress)
         elif args.video:
             report = capture.process_video(args.video, args.out, options, progress)

@@ -21,6 +21,9 @@ def register(sub) -> None:
     p.add_argument("--steps", type=int, help="optimiser steps of the whole schedule")
     p.add_argument("--device", default="auto", help="auto | cpu | cuda")
     p.add_argument("--resume", action="store_true", help="continue the run in --out")
+    p.add_argument("--init-from", metavar="RUN",
+                   help="start from the model of a previous run of the same capture (photos added with "
+                        "hnerf process --add-to); its model shape is kept")
     p.add_argument("--kind", choices=("object", "unbounded", "forward", "room"),
                    help="override the scene kind (default: the scene's own, written by hnerf process): "
                         "object = bounded cube, unbounded = cube + contracted surroundings, "
@@ -46,7 +49,7 @@ def run(args) -> int:
     try:
         result = train(args.data, args.out, preset=preset, minutes=args.minutes, steps=args.steps,
                        downscale=downscale, device=args.device, resume=args.resume,
-                       sink=ProgressBar(), kind=args.kind)
+                       sink=ProgressBar(), kind=args.kind, init_from=args.init_from)
     except RunError as e:
         raise UsageError(str(e))
     if result["interrupted"]:

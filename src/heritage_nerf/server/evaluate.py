@@ -30,8 +30,11 @@ MAX_VIEWS = 16
 """Most held-out views scored (evenly spread over them): a posed scene may hold out many."""
 
 
-def verdict(metrics: dict | None, report: dict | None, train: dict | None, held_out: bool) -> dict:
-    """``{"label", "text", "advice": [...]}`` for held-out ``metrics`` (None: none measured)."""
+def verdict(metrics: dict | None, report: dict | None, train: dict | None, held_out: bool,
+            previous: dict | None = None) -> dict:
+    """``{"label", "text", "advice": [...]}`` for held-out ``metrics`` (None: none measured);
+    ``previous``: photos were added, the previous asset scored on the same views
+    (server/extend.compare_previous)."""
     report, train = report or {}, train or {}
     advice = []
     n_in, n_reg = report.get("images_in") or 0, report.get("images_registered") or 0
@@ -63,6 +66,14 @@ def verdict(metrics: dict | None, report: dict | None, train: dict | None, held_
         if seconds and seconds < 8 * 60:
             took = f"{seconds / 60:.0f} minutes" if seconds >= 90 else f"{seconds:.0f} seconds"
             advice.append(f"Training had {took}: a larger budget gives it more steps.")
+    if previous is not None:
+        new, old = previous["new_psnr"], previous["previous_psnr"]
+        if previous["kept"] == "previous":
+            text += (f" With the added photos the model scored {new:.2f} dB on these held-out photos, the previous "
+                     f"one {old:.2f} dB: the previous model stays the project's (train longer, or add photos "
+                     "that overlap the first ones more).")
+        else:
+            text += f" The added photos helped: {old:.2f} dB before, {new:.2f} dB now, on the same held-out photos."
     return {"label": label, "text": text, "advice": advice}
 
 
@@ -134,11 +145,16 @@ def run_evaluate(ctx) -> dict:
         pairs.append({**rows[-1], "file": path.name})
         ctx.phase("views", k + 1, n)
     mean = {k: round(float(np.mean([r[k] for r in rows])), 4) for k in ("psnr", "ssim", "lpips")}
+    from heritage_nerf.server.extend import compare_previous
+
+    # photos added to an earlier capture: the previous asset ships until the new one beats it
+    previous = compare_previous(ctx, mean, test, picks,
+                                lambda a, i: render_asset(a, scene_camera(test, i))["rgb"].clamp(0, 1))
     result = {"views": n, "metrics": mean, "per_view": rows, "held_out": held_out, "pairs": pairs,
               "width": int(test.width), "height": int(test.height), "downscale": downscale,
               # the reference renderer on this asset, for the video's ETA (server/jobs._video_job)
               "render_s_per_mpix": round(render_s / (n * test.width * test.height / 1e6), 3),
-              "verdict": verdict(mean, report, train, held_out)}
+              "verdict": verdict(mean, report, train, held_out, previous), "previous": previous}
     (out / "evaluation.json").write_text(json.dumps(result, indent=2))
     ctx.artifact("evaluation", out / "evaluation.json")
     return {**result, "dir": _rel(ctx, out)}

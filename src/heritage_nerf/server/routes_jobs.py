@@ -53,6 +53,9 @@ class JobCreate(BaseModel):
     video_seconds: float = Field(2.0, gt=0, le=600, allow_inf_nan=False)
     video_fps: float = Field(12.0, gt=0, le=120, allow_inf_nan=False)
     video_size: int = Field(256, ge=16, le=4096)
+    add_photos: bool = Field(False, description="pipeline: register the photos uploaded since the project's last "
+                             "capture into it (same coordinate frame) and train on from its last model; the "
+                             "previous asset stays until the new one scores higher on the held-out photos")
     video: bool = Field(True, description="pipeline: render the orbit video afterwards, as a render job of its "
                                           "own (the pipeline is done when the model is baked and checked)")
     checkpoint_minutes: float | None = Field(None, gt=0, le=1.0, allow_inf_nan=False,
@@ -93,6 +96,10 @@ def _inputs(pf, pid: str, kind: str, body: JobCreate) -> dict:
         return a["path"]
 
     what_job = {"scene": "process", "run": "train", "asset": "bake"}
+    if kind == "pipeline" and body.add_photos:
+        from heritage_nerf.server.extend import previous_inputs
+
+        return previous_inputs(store, pid, pf.cfg.data_dir)
     if kind in ("pipeline", "process"):
         ups = store.uploads(pid)
         if not ups:

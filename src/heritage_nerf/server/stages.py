@@ -19,6 +19,7 @@ import json
 import math
 import shutil
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -228,6 +229,10 @@ def run_process(ctx) -> dict:
         if len(videos) > 1:
             raise JobFailed(f"the project has {len(videos)} videos: a capture is one video (or photos)")
         process_video(ctx.path(videos[0]["path"]), out, opts, progress)
+    elif (p.get("inputs") or {}).get("previous"):  # photos added to the last capture (server/extend)
+        from heritage_nerf.server.extend import process_more
+
+        labels = process_more(ctx, uploads, out, replace(opts, keep_database=True), progress)
     else:
         images = work / "images"
         images.mkdir(parents=True)
@@ -242,7 +247,8 @@ def run_process(ctx) -> dict:
                 (images / f"{stem}{src.suffix}").hardlink_to(src)
             except OSError:
                 shutil.copy2(src, images / f"{stem}{src.suffix}")
-        process_images(images, out, opts, progress)
+        # the COLMAP database stays with the scene: photos added later are registered into it
+        process_images(images, out, replace(opts, keep_database=True), progress)
     shutil.rmtree(work, ignore_errors=True)
     if (out / SCENE_REPORT).is_file():
         ctx.artifact("capture_report", out / SCENE_REPORT)
@@ -314,8 +320,10 @@ def run_train(ctx) -> dict:
                              "from the start"})
             shutil.rmtree(run)
     if summary is None:
+        previous = ((p.get("inputs") or {}).get("previous") or {}).get("run")
+        init_from = ctx.path(previous) if previous and ctx.path(previous).is_dir() else None  # photos added
         summary = train(scene, run, preset=settings["preset"], minutes=settings["minutes"], steps=p.get("steps"),
-                        downscale=int(settings["downscale"]), overrides=overrides, **kw)
+                        downscale=int(settings["downscale"]), overrides=overrides, init_from=init_from, **kw)
     if summary.get("interrupted"):
         ctx.check()  # cancel / pause / shutdown: JobStopped
 
@@ -325,7 +333,19 @@ def run_train(ctx) -> dict:
     ctx.artifact("run", run)
     return {"run": _rel(ctx, run), "scene": _rel(ctx, scene), "step": int(summary["step"]),
             "elapsed": float(summary["elapsed"]), "previews": live.stats(), "downscale": int(settings["downscale"]),
-            "preset": settings["preset"], "kept": summary.get("kept")}
+            "preset": settings["preset"], "kept": summary.get("kept"),
+            "started_from": _started_from(ctx, run)}
+
+
+def _started_from(ctx, run: Path) -> str | None:
+    """The previous run this one started from (photos added), as its config records it."""
+    rec = json.loads((run / "config.json").read_text()).get("init_from") if (run / "config.json").is_file() else None
+    if not rec:
+        return None
+    try:
+        return _rel(ctx, Path(rec["run"]))
+    except ValueError:
+        return rec["run"]
 
 
 # ---------------------------------------------------------------------------------- bake

@@ -89,7 +89,8 @@ def read_run(run_dir: str | Path) -> RunInfo:
 
 def train(data: str | Path, out: str | Path, *, preset: str = "fast", minutes: float | None = None,
           steps: int | None = None, downscale: int = 1, device: str = "auto", resume: bool = False,
-          sink=None, overrides: dict | None = None, on_trainer=None, kind: str | None = None) -> dict:
+          sink=None, overrides: dict | None = None, on_trainer=None, kind: str | None = None,
+          init_from: str | Path | None = None) -> dict:
     """Train a feature mesh on the scene at ``data``, writing the run to ``out``.
 
     Args:
@@ -107,6 +108,9 @@ def train(data: str | Path, out: str | Path, *, preset: str = "fast", minutes: f
         on_trainer: called once with the :class:`Trainer` (built, and resumed if asked) before the
             loop starts, so that a caller's sink can render previews of the live model between
             steps (the platform server does); None = nothing.
+        init_from: a previous run of the same capture (photos added with ``hnerf process
+            --add-to``) whose model this run starts from (training/warm); its model shape is
+            used, so its preset's. Ignored on resume (the checkpoint has the model).
 
     Returns: the trainer's summary (step, elapsed seconds, interrupted, last stats).
     """
@@ -140,16 +144,32 @@ def train(data: str | Path, out: str | Path, *, preset: str = "fast", minutes: f
         kind = info.kind
     elif kind is not None and kind not in SCENE_KINDS:
         raise RunError(f"unknown scene kind {kind!r}: use one of {', '.join(SCENE_KINDS)}")
+    prev = None
+    if init_from is not None and not resume:
+        prev_model, prev_info, prev_meta, prev_extra = load_model(init_from, str(dev))
+        cfg.model = prev_info.config.model  # the weights decide the shape
+        prev = (prev_model, prev_extra["background"],
+                {"run": str(Path(init_from).resolve()), "steps": int(prev_meta.get("step", 0))})
     scene = load_scene(data, "train", downscale)  # raises SceneError before anything is written
     if scene.num_images == 0:
         raise SceneError(f"{data}: no training images")
     if kind:
         scene.kind = kind
+    if prev is not None:  # checked before anything is written
+        from heritage_nerf.models.space import space_for_scene
+        from heritage_nerf.training.warm import same_space
+
+        if not same_space(prev[0].space.to_dict(), space_for_scene(scene, cfg.model).to_dict()):
+            raise RunError(f"cannot start from {init_from}: its model was trained in another scene box or grid "
+                           "than this scene's (photos can only continue a model of the same capture: hnerf "
+                           "process --add-to)")
     out.mkdir(parents=True, exist_ok=True)
     if not resume:
         record = {"format": RUN_FORMAT, "preset": preset, "created": time.strftime("%Y-%m-%dT%H:%M:%S"),
                   "data": {"path": str(Path(data).resolve()), "downscale": downscale, "kind": kind},
                   "train": json.loads(cfg.to_json()), "machine": machine_info(dev)}
+        if prev is not None:
+            record["init_from"] = prev[2]
         write_atomic(out / "config.json", json.dumps(record, indent=2).encode())
     metrics = ev.MetricsFile(out / "metrics.jsonl")
     sinks = ev.MultiSink(metrics, sink)
@@ -171,6 +191,10 @@ def train(data: str | Path, out: str | Path, *, preset: str = "fast", minutes: f
         if holdout is not None and holdout.num_images == 0:
             holdout = None
     trainer = Trainer(scene, cfg, dev, sinks, save, holdout=holdout)
+    if prev is not None:
+        from heritage_nerf.training.warm import warm_start
+
+        warm_start(trainer, prev[0], prev[1])
     if resume:
         try:
             state, _ = checkpoint.load(out / "checkpoint", map_location=dev)
