@@ -208,6 +208,7 @@ def run_one(scene: str, label: str, src: Path | None, timeout_min: float, keep: 
             r.raise_for_status()
         row["upload_s"] = round(time.monotonic() - t_up, 1)
         job = c.post(f"/api/projects/{pid}/jobs", json={"kind": "pipeline"}).json()
+        row["job_id"] = job["id"]
         events_path = data / "jobs" / job["id"] / "events.jsonl"
         t0 = time.time()
         deadline = time.monotonic() + 60 * timeout_min
@@ -230,12 +231,13 @@ def run_one(scene: str, label: str, src: Path | None, timeout_min: float, keep: 
         events = read_events(events_path)
         row.update(state=job["state"] if finished else "timeout", error=job.get("error"),
                    total_s=round(t_end - t0, 1), stages=stage_seconds(events, t_end),
-                   coverage=progress_coverage(events), plan=(job.get("params") or {}).get("plan"))
+                   coverage=progress_coverage(events), plan=(job.get("result") or {}).get("plan"))
         train = (job.get("result") or {}).get("stages", {}).get("train", {})
         row["train_steps"] = train.get("step")
         row["train_elapsed"] = train.get("elapsed")
         row["train_preset"], row["train_downscale"] = train.get("preset"), train.get("downscale")
         row["train_minutes"] = ((row.get("plan") or {}).get("training") or {}).get("minutes")
+        row["train_scene"] = train.get("scene")
         video_id = (job.get("result") or {}).get("video_job")
         if video_id:  # the orbit video follows as a render job of its own: the viewer is already open
             while time.monotonic() < deadline:
@@ -354,7 +356,23 @@ def main(argv=None) -> int:
     ap.add_argument("--keep", action="store_true", help="keep the data dir (printed)")
     ap.add_argument("--no-browser", action="store_true", help="nobody watches the job page")
     ap.add_argument("--no-cli", action="store_true", help="skip the command-line comparison")
+    ap.add_argument("--cli-after", type=Path, metavar="DATA_DIR",
+                    help="only the command-line side, for the stored row of --scene/--label whose job data "
+                         "dir was kept (--keep)")
     args = ap.parse_args(argv)
+    if args.cli_after is not None:
+        runs = json.loads(STORE.read_text())
+        row = next(r for r in runs if r["scene"] == args.scene and r["label"] == args.label)
+        plan = row.get("plan") or {}
+        minutes = row.get("train_minutes") or (plan.get("training") or {}).get("minutes")
+        train = {"preset": row["train_preset"], "downscale": row["train_downscale"]}
+        scene = args.cli_after / (row.get("train_scene") or f"jobs/{row['job_id']}/scene")
+        row["cli"] = run_cli(scene, train, float(minutes), Path(tempfile.mkdtemp(prefix="first-capture-cli-")),
+                             args.src)
+        STORE.write_text(json.dumps(runs, indent=2) + "\n")
+        write_section(runs)
+        print(json.dumps(row["cli"], indent=2))
+        return 0
     row = run_one(args.scene, args.label, args.src, args.timeout_min, args.keep, browser=not args.no_browser,
                   cli=not args.no_cli)
     runs = json.loads(STORE.read_text()) if STORE.is_file() else []

@@ -159,6 +159,16 @@ def test_first_capture_at_the_defaults(browser, user_server, shots, shared_datas
     assert video["params"]["after"] == jid
     page.goto(srv.url + f"/#/projects/{pid}")
     page.locator(".video-download").wait_for()
+    # the finished job page, at a desktop width and on a phone: the stage list one line per stage
+    for width, height, name in ((1280, 800, "first-capture-job.png"), (390, 844, "first-capture-job-phone.png")):
+        page.set_viewport_size({"width": width, "height": height})
+        page.goto(srv.url + f"/#/jobs/{jid}")
+        page.get_by_test_id("verdict").wait_for()
+        rows = page.locator(".stage-list li")
+        tops = [rows.nth(i).bounding_box()["y"] for i in range(rows.count())]
+        assert len(tops) >= 4 and all(b > a for a, b in zip(tops, tops[1:])), (width, tops)
+        page.screenshot(path=shots / name, full_page=True)
+    page.set_viewport_size({"width": 1280, "height": 800})
     print(f"\nfirst capture: {spent:.1f} min of stages ({minutes:.1f} min wall), held-out PSNR "
           f"{ev['metrics']['psnr']:.2f} dB, SSIM {ev['metrics']['ssim']:.3f}, LPIPS {ev['metrics']['lpips']:.3f}; "
           f"seconds per stage {job['result']['seconds']}")

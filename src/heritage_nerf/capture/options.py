@@ -104,6 +104,13 @@ class CaptureOptions:
     """Train on the held-out images too (``train_filenames`` lists every image): the final model
     sees every photo, and an evaluation on ``test_filenames`` is no longer on unseen views."""
 
+    color_focal: float | None = None
+    """RGB-D: the colour camera's focal length in pixels of its own images, when it is not the
+    depth camera's (the depth maps are then reprojected into the colour camera, capture/rgbd).
+    None: the layout's own rule (7-Scenes with its published depth intrinsics, 585 px: the colour
+    camera's 525 px -- COLMAP's self-calibration of the redkitchen colour frames gives 523.6 /
+    522.4 -- otherwise the intrinsics file for both); 0: the intrinsics file for both."""
+
     def threads(self) -> int:
         return self.num_threads if self.num_threads > 0 else (os.cpu_count() or 1)
 
@@ -113,6 +120,9 @@ class CaptureOptions:
             raise CaptureError(f"--max-size {self.max_size} is too small (use at least 64 px)")
         if self.holdout < 0 or self.holdout == 1:
             raise CaptureError(f"holdout {self.holdout}: give 0 (none) or N >= 2 (every N-th image held out)")
+        if self.color_focal is not None and not (self.color_focal == 0 or 10 <= self.color_focal <= 1e5):
+            raise CaptureError(f"--color-focal {self.color_focal}: give the colour camera's focal length in "
+                               "pixels (0: the same as the depth camera's)")
         if self.frames is not None and self.frames < 1:
             raise CaptureError(f"--frames {self.frames}: need at least 1 frame")
         if self.matcher is not None and self.matcher not in MATCHERS:

@@ -156,7 +156,12 @@ def process_rgbd(src_dir: str | Path, out_dir: str | Path, options: CaptureOptio
     stage = SceneStaging(out_dir, options.overwrite)
     report = CaptureReport("rgbd", str(src_dir), extra=dict(options.extra))
     found, skipped, layout = rgbd.find_frames(Path(src_dir))
+    found = rgbd.with_color_focal(found, options.color_focal)
     report.skipped, report.extra["layout"] = skipped, layout
+    if found and found[0].k_color is not None:
+        report.extra["color_camera"] = {"focal_px": float(found[0].k_color[0, 0]),
+                                        "depth_focal_px": float(found[0].k[0, 0]),
+                                        "depth": "reprojected into the colour camera"}
     if options.frames and options.frames < len(found):
         keep = np.unique(np.round(np.linspace(0, len(found) - 1, options.frames)).astype(int))
         found = [found[i] for i in keep]

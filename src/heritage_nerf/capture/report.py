@@ -88,6 +88,17 @@ class CaptureReport:
                          f"(median {sd['median']:.0f})")
         if self.models > 1:
             lines.append(f"  models           {self.models} (kept the largest)")
+        ext = self.extra.get("extended")
+        if ext:
+            shift = ext["camera_shift"]
+            lines.append(f"  added            {ext['added_registered']} of {ext['added']} new photos to "
+                         f"{ext['previous_images']} ({self.extra.get('registration', '')})")
+            lines.append(f"  same frame       the previous photos' cameras moved {100 * shift['max_of_extent']:.3f} % "
+                         "of the scene's extent at most")
+        cc = self.extra.get("color_camera")
+        if cc:
+            lines.append(f"  colour camera    {cc['focal_px']:.1f} px focal (depth camera {cc['depth_focal_px']:.1f}); "
+                         f"depth {cc['depth']}")
         if self.cameras:
             lines.append(f"  cameras          {self.cameras} x {self.camera_model}")
         if self.skipped:

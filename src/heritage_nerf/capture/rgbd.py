@@ -4,7 +4,15 @@ Two layouts are recognised:
 
 - 7-Scenes / tsdf-fusion: ``frame-XXXXXX.color.(jpg|png)``, ``frame-XXXXXX.depth.png`` (uint16 mm),
   ``frame-XXXXXX.pose.txt`` (4x4 camera-to-world, OpenCV axes, metres) and ``camera-intrinsics.txt``
-  (3x3 K, used for colour and depth) in one folder.
+  (3x3 K of the depth camera) in one folder. 7-Scenes' colour and depth cameras are not
+  registered: its published K (585 px) is the depth camera's, while the colour frames come from
+  the Kinect's colour camera, about 525 px (COLMAP's self-calibration of the redkitchen colour
+  frames: 523.6 / 522.4 px). Taking 585 for the colour frames too misplaces their rays by up to
+  ~10 % of the way to the image edge (the kitchen trained to 17.3 dB held out instead of 18.7,
+  docs/real-captures.md). So colour keeps its own K (``camera-intrinsics-color.txt`` when there
+  is one, else 525 px when the file holds 7-Scenes' depth K, or ``CaptureOptions.color_focal``),
+  and each depth map is reprojected into the colour camera (same centre: the two lenses' ~2.5 cm
+  baseline is not known and is ignored).
 - ScanNet export: ``color/N.jpg``, ``depth/N.png``, ``pose/N.txt`` and ``intrinsic/intrinsic_depth.txt``
   (4x4 or 3x3). ScanNet's colour (1296x968) is larger than its depth (640x480): colour is resized to
   the depth size and the depth intrinsics are used for both.
@@ -26,6 +34,8 @@ from PIL import Image
 from heritage_nerf.capture.options import CaptureError
 
 POINT_STRIDE = 16  # back-project every 16th pixel of every frame for the scene's point cloud
+SEVEN_SCENES_DEPTH_K = np.array([[585.0, 0, 320], [0, 585, 240], [0, 0, 1]])  # 7-Scenes' published K
+SEVEN_SCENES_COLOR_K = np.array([[525.0, 0, 320], [0, 525, 240], [0, 0, 1]])  # its colour camera's
 
 
 @dataclass
@@ -37,6 +47,7 @@ class RgbdFrame:
     depth: Path
     c2w: np.ndarray
     k: np.ndarray  # [3, 3] intrinsics of the depth image (colour is brought to the same size)
+    k_color: np.ndarray | None = None  # [3, 3] of the colour image at the depth size; None: ``k``
 
 
 def read_matrix(path: Path) -> np.ndarray:
@@ -87,6 +98,11 @@ def _seven_scenes(folder: Path) -> tuple[list[RgbdFrame], list[dict]]:
             ["Write the 3x3 K into camera-intrinsics.txt (7-Scenes: 585 0 320 / 0 585 240 / 0 0 1)."],
         )
     k = read_matrix(k_file)[:3, :3]
+    k_color = None
+    if (folder / "camera-intrinsics-color.txt").is_file():
+        k_color = read_matrix(folder / "camera-intrinsics-color.txt")[:3, :3]
+    elif np.allclose(k, SEVEN_SCENES_DEPTH_K):
+        k_color = SEVEN_SCENES_COLOR_K.copy()
     frames, skipped = [], []
     for depth in sorted(folder.glob("frame-*.depth.png"), key=lambda p: _natural(p.name)):
         stem = depth.name[: -len(".depth.png")]
@@ -100,7 +116,7 @@ def _seven_scenes(folder: Path) -> tuple[list[RgbdFrame], list[dict]]:
         if pose is None:
             skipped.append({"file": pose_file.name, "reason": "pose is not a finite rigid 4x4 matrix"})
             continue
-        frames.append(RgbdFrame(stem, color, depth, pose, k))
+        frames.append(RgbdFrame(stem, color, depth, pose, k, k_color))
     return frames, skipped
 
 
@@ -128,8 +144,42 @@ def _scannet(folder: Path) -> tuple[list[RgbdFrame], list[dict]]:
     return frames, skipped
 
 
+def with_color_focal(frames: list[RgbdFrame], focal: float | None) -> list[RgbdFrame]:
+    """``frames`` with the colour camera's focal set (``CaptureOptions.color_focal``: None keeps
+    the layout's rule, 0 the depth camera's K for colour)."""
+    if focal is None:
+        return frames
+    out = []
+    for f in frames:
+        kc = None
+        if focal > 0:
+            kc = f.k.copy()
+            kc[0, 0] = kc[1, 1] = float(focal)
+        out.append(RgbdFrame(f.name, f.color, f.depth, f.c2w, f.k, kc))
+    return out
+
+
+def reproject_depth(depth_mm: np.ndarray, k_from: np.ndarray, k_to: np.ndarray) -> np.ndarray:
+    """A depth map ``[H, W]`` (uint16 mm, 0 invalid) of a camera with ``k_from`` as seen by one
+    with ``k_to`` at the same centre and orientation (nearest pixel, nearest depth wins)."""
+    h, w = depth_mm.shape
+    v, u = np.nonzero(depth_mm)
+    z = depth_mm[v, u].astype(np.float64)
+    x = (u + 0.5 - k_from[0, 2]) / k_from[0, 0]
+    y = (v + 0.5 - k_from[1, 2]) / k_from[1, 1]
+    u2 = np.floor(x * k_to[0, 0] + k_to[0, 2]).astype(np.int64)
+    v2 = np.floor(y * k_to[1, 1] + k_to[1, 2]).astype(np.int64)
+    ok = (u2 >= 0) & (u2 < w) & (v2 >= 0) & (v2 < h)
+    flat, z = v2[ok] * w + u2[ok], z[ok]
+    order = np.argsort(-z)  # far first: nearer depths written later win
+    out = np.zeros(h * w, np.uint16)
+    out[flat[order]] = z[order].astype(np.uint16)
+    return out.reshape(h, w)
+
+
 def load_frame(frame: RgbdFrame, max_size: int) -> tuple[Image.Image, np.ndarray, np.ndarray]:
-    """``(colour RGB, depth uint16 mm with 0 = invalid, K [3, 3])`` at depth resolution, capped at ``max_size``."""
+    """``(colour RGB, depth uint16 mm with 0 = invalid, K [3, 3])`` at depth resolution, capped at
+    ``max_size``; K is the colour camera's, and the depth is in its pixels."""
     with Image.open(frame.depth) as d:
         depth = np.array(d)
     if depth.ndim != 2 or depth.dtype not in (np.uint16, np.int32, np.uint8):
@@ -144,6 +194,9 @@ def load_frame(frame: RgbdFrame, max_size: int) -> tuple[Image.Image, np.ndarray
     if color.size != (w, h):
         color = color.resize((w, h), Image.Resampling.LANCZOS)
     k = frame.k.copy()
+    if frame.k_color is not None and not np.allclose(frame.k_color, frame.k):
+        depth = reproject_depth(depth, frame.k, frame.k_color)
+        k = frame.k_color.copy()
     s = min(1.0, max_size / max(w, h))
     if s < 1.0:
         size = (max(1, round(w * s)), max(1, round(h * s)))

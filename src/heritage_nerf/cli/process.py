@@ -47,6 +47,10 @@ def register(subparsers) -> None:
     p.add_argument("--train-on-all", action="store_true",
                    help="list the held-out images for training too (the final model sees every photo; an "
                         "evaluation on them is then not on unseen views)")
+    p.add_argument("--color-focal", type=float, metavar="PX",
+                   help="rgbd: the colour camera's focal length in pixels when it is not the depth camera's "
+                        "(default: 525 for 7-Scenes, whose published 585 is its depth camera's; 0: the "
+                        "intrinsics file for both)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing SCENE_DIR")
     p.add_argument("--keep-database", action="store_true", help="keep COLMAP's database.db in SCENE_DIR/colmap")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
@@ -59,7 +63,7 @@ def options_from_args(args: argparse.Namespace) -> CaptureOptions:
         max_size=args.max_size, frames=args.frames, matcher=args.matcher, camera_model=args.camera_model,
         camera_sharing=args.camera_sharing, kind=args.kind, device=args.device, num_threads=args.threads,
         max_features=args.max_features, overwrite=args.overwrite, keep_database=args.keep_database,
-        verbose=args.verbose, holdout=args.holdout, train_on_all=args.train_on_all,
+        verbose=args.verbose, holdout=args.holdout, train_on_all=args.train_on_all, color_focal=args.color_focal,
     )
 
 

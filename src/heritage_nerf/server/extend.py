@@ -22,6 +22,25 @@ from pathlib import Path
 from fastapi import HTTPException
 
 
+def _used_uploads(store, scene: dict) -> tuple[dict, set[str]]:
+    """The job that made ``scene`` (an artifact row) and every upload it and its predecessors used."""
+    job = store.job(scene["job_id"]) or {}
+    inputs = (job.get("params") or {}).get("inputs") or {}
+    used = set(inputs.get("uploads") or [])
+    used |= set((inputs.get("previous") or {}).get("used") or [])  # that job added photos itself
+    return job, used
+
+
+def new_photos(store, pid: str) -> int | None:
+    """Photos uploaded since the project's last scene (None: no scene yet) -- what the app offers
+    to add."""
+    scene = store.latest_artifact(pid, "scene")
+    if scene is None:
+        return None
+    _, used = _used_uploads(store, scene)
+    return sum(1 for u in store.uploads(pid) if u["id"] not in used and u["kind"] == "image")
+
+
 def previous_inputs(store, pid: str, data_dir: Path) -> dict:
     """What an ``add_photos`` pipeline continues: ``{"uploads": new photo ids, "previous": {scene,
     run, asset, labels}}`` (data-dir paths). 422 with a sentence when there is nothing to add to
@@ -30,12 +49,8 @@ def previous_inputs(store, pid: str, data_dir: Path) -> dict:
     if scene is None:
         raise HTTPException(422, "this project has no scene to add photos to yet: run a pipeline job on the first "
                                  "photos, then add more")
-    job = store.job(scene["job_id"]) or {}
+    job, used = _used_uploads(store, scene)
     stages = (job.get("result") or {}).get("stages") or {}
-    used = set((job.get("params") or {}).get("inputs", {}).get("uploads") or [])
-    prev_inputs = ((job.get("params") or {}).get("inputs") or {}).get("previous")
-    if prev_inputs:  # that job added photos itself: everything it or its predecessors used
-        used |= set(prev_inputs.get("used") or [])
     new = [u for u in store.uploads(pid) if u["id"] not in used]
     if any(u["kind"] != "image" for u in new):
         raise HTTPException(422, "only photos can be added to a capture; the new uploads include a "

@@ -63,11 +63,15 @@ def list_projects(request: Request):
 
 @router.get("/projects/{pid}", tags=["projects"])
 def get_project(pid: str, request: Request):
+    from heritage_nerf.server.extend import new_photos
+
     p = project_or_404(request, pid)
     store = platform_of(request).store
     return {**public_project(p), "uploads": len(store.uploads(pid)),
             "jobs": [j["id"] for j in store.jobs(pid)],
-            "asset": store.latest_artifact(pid, "asset") is not None}
+            "asset": store.latest_artifact(pid, "asset") is not None,
+            # photos uploaded since the last capture (null: none yet): a pipeline with add_photos adds them
+            "new_photos": new_photos(store, pid)}
 
 
 @router.put("/projects/{pid}", tags=["projects"])

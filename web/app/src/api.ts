@@ -25,6 +25,8 @@ export interface Project extends Meta {
   uploads?: number;
   jobs?: string[];
   asset?: boolean;
+  /** photos uploaded since the last capture (null: no capture yet) */
+  new_photos?: number | null;
 }
 
 /** One stage of a job as its progress lists it: done (seconds), running (seconds so far, ETA) or

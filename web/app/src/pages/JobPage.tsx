@@ -39,7 +39,7 @@ const ADVICE: Record<string, string> = {
   render: 'The video could not be rendered. Open the viewer and render a video from there.',
 };
 const OPEN_VIEWER_SECONDS = 4;
-const LIVE_MS = 500;
+const LIVE_MS = 1000;
 
 export function JobPage({ jid }: { jid: string }) {
   const [job, setJob] = useState<Job | null>(null);

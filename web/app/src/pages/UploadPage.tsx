@@ -6,7 +6,7 @@
 
 import { useRef, useState, type DragEvent, type FormEvent } from 'react';
 
-import { api, thumbnailUrl, uploadFile, type Job, type UploadRow } from '../api';
+import { api, thumbnailUrl, uploadFile, type Job, type Project, type UploadRow } from '../api';
 import { Bar, ErrorBox, useAsync } from '../components';
 import { go } from '../router';
 
@@ -23,6 +23,7 @@ let nextKey = 1;
 
 export function UploadPage({ pid }: { pid: string }) {
   const stored = useAsync(() => api<{ files: UploadRow[] }>(`/api/projects/${pid}/uploads`), [pid]);
+  const project = useAsync(() => api<Project>(`/api/projects/${pid}`), [pid]);
   const [items, setItems] = useState<Item[]>([]);
   const [over, setOver] = useState(false);
   const picker = useRef<HTMLInputElement>(null);
@@ -45,7 +46,10 @@ export function UploadPage({ pid }: { pid: string }) {
         .catch((e: Error) => update(it.key, { status: 'error', message: e.message }))
         .finally(() => {
           running.current--;
-          if (!itemsRef.current.some((x) => x.status === 'waiting' || x.status === 'uploading')) stored.reload();
+          if (!itemsRef.current.some((x) => x.status === 'waiting' || x.status === 'uploading')) {
+            stored.reload();
+            project.reload();
+          }
           pump();
         });
     }
@@ -106,7 +110,7 @@ export function UploadPage({ pid }: { pid: string }) {
           ))}
         </ul>
       ) : null}
-      <ProcessForm pid={pid} disabled={busy || count === 0} />
+      <ProcessForm pid={pid} disabled={busy || count === 0} newPhotos={project.data?.new_photos ?? null} />
     </section>
   );
 }
@@ -150,8 +154,10 @@ function NumberField({ f, value, onChange }: { f: Field; value: string; onChange
   );
 }
 
-function ProcessForm({ pid, disabled }: { pid: string; disabled: boolean }) {
+function ProcessForm({ pid, disabled, newPhotos }: { pid: string; disabled: boolean; newPhotos: number | null }) {
   const [preset, setPreset] = useState('');
+  const [addPhotos, setAddPhotos] = useState(true);
+  const adding = newPhotos !== null && newPhotos > 0 && addPhotos;
   const [trainOnAll, setTrainOnAll] = useState(false);
   const [values, setValues] = useState<Record<string, string>>(Object.fromEntries(FIELDS.map((f) => [f.name, f.initial])));
   const [error, setError] = useState<string | null>(null);
@@ -161,6 +167,7 @@ function ProcessForm({ pid, disabled }: { pid: string; disabled: boolean }) {
     const body: Record<string, unknown> = { kind: 'pipeline' };
     if (preset) body.preset = preset;
     if (trainOnAll) body.train_on_all = true;
+    if (adding) body.add_photos = true;
     for (const f of FIELDS) if (values[f.name] !== '') body[f.name] = Number(values[f.name]);
     try {
       const job = await api<Job>(`/api/projects/${pid}/jobs`, { method: 'POST', json: body });
@@ -175,6 +182,14 @@ function ProcessForm({ pid, disabled }: { pid: string; disabled: boolean }) {
       <h2 id="process-title">Process</h2>
       <p className="muted">Capture (camera poses) → training → bake → a check on held-out photos → an orbit video,
         as one job. Everything left empty is chosen from the photos and this machine; the job page says what and why.</p>
+      {newPhotos !== null && newPhotos > 0 ? (
+        <label className="inline add-photos">
+          <input type="checkbox" name="add_photos" checked={addPhotos} onChange={(e) => setAddPhotos(e.target.checked)} />
+          Add the {newPhotos} new photo{newPhotos === 1 ? '' : 's'} to the last capture: same coordinates (annotations and
+          measurements stay put), training goes on from the last model, and the last model stays until the new one is
+          better on the held-out photos. Unticked: everything from scratch.
+        </label>
+      ) : null}
       <div className="grid">
         {MAIN.map((f) => <NumberField key={f.name} f={f} value={values[f.name]} onChange={set(f.name)} />)}
       </div>
