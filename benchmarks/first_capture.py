@@ -293,9 +293,10 @@ def fmt_row(r: dict) -> str:
     h = r.get("held_out") or {}
     metrics = "–" if h.get("psnr") is None else f"{h['psnr']:.2f} / {h.get('ssim') or 0:.3f} / {h.get('lpips') or 0:.3f}"
     plan = r.get("plan") or {}
+    tr, cap = plan.get("training") or {}, plan.get("capture") or {}
     chosen = "form defaults (fast, 5 min, downscale 1, 1600 px)" if not plan else (
-        f"{plan.get('preset')}, {plan.get('train_minutes', 0):.1f} min, downscale {plan.get('downscale')}, "
-        f"{plan.get('max_size')} px, budget {plan.get('budget_minutes', 0):.0f} min")
+        f"{tr.get('preset')}, {tr.get('minutes') or 0:.1f} min, downscale {tr.get('downscale')}, "
+        f"{cap.get('max_size')} px, budget {plan.get('budget_minutes') or 0:.1f} min")
     return (f"| {r['scene']} ({r['photos']}) | {r['label']} ({r.get('commit')}) | {chosen} | " + " | ".join(cells)
             + f" | {total} | {r.get('train_steps') or '–'} | {metrics} | {r.get('load_before', 0):.1f} |")
 
@@ -327,9 +328,9 @@ def write_section(runs: list[dict]) -> None:
         "Seconds per stage from the job's `stage` / `state` events. Held-out metrics on the photos the "
         "capture held out (1 in 8, sorted by name), never trained on; for `before` runs with "
         "`hnerf eval --asset --split test` when the bake finished.",
-        "Measured on the project's 2-core CPU while other engineers' training benchmarks ran (the load "
-        "column), every process at `nice -n 19`: stage times that do not have a wall-clock budget "
-        "(capture, bake, evaluation, video) are pessimistic.",
+        "`before` was measured on the project's 2-core CPU while other engineers' training benchmarks ran "
+        "(the load column), every process at `nice -n 19`: its stage times that have no wall-clock budget "
+        "(capture, bake, evaluation, video) are pessimistic. `after` rows ran alone on the machine.",
     ]
     side = [side_row(r) for r in runs if r.get("cli")]
     if side:

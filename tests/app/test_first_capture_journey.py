@@ -167,6 +167,8 @@ def test_first_capture_at_the_defaults(browser, user_server, shots, shared_datas
         rows = page.locator(".stage-list li")
         tops = [rows.nth(i).bounding_box()["y"] for i in range(rows.count())]
         assert len(tops) >= 4 and all(b > a for a, b in zip(tops, tops[1:])), (width, tops)
+        overflow = page.evaluate("document.documentElement.scrollWidth")
+        assert overflow <= width, f"the job page is {overflow} px wide at a {width} px viewport"
         page.screenshot(path=shots / name, full_page=True)
     page.set_viewport_size({"width": 1280, "height": 800})
     print(f"\nfirst capture: {spent:.1f} min of stages ({minutes:.1f} min wall), held-out PSNR "
