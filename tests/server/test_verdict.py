@@ -19,3 +19,13 @@ def test_advice_follows_the_capture_report_and_the_training_time():
     good = verdict({"psnr": 30.0, "ssim": 0.9, "lpips": 0.05}, {"images_in": 11, "images_registered": 9},
                    {"elapsed": 30.0}, True)
     assert good["label"] == "good" and good["advice"] == []
+
+
+def test_a_held_out_photo_far_below_the_others_is_named():
+    views = [{"name": "100_7100.JPG", "psnr": 8.78}, {"name": "100_7108.JPG", "psnr": 17.99}]
+    v = verdict({"psnr": 13.38, "ssim": 0.47}, {"images_in": 11, "images_registered": 11}, {"elapsed": 520.0},
+                True, per_view=views)
+    named = [a for a in v["advice"] if a.startswith("100_7100.JPG scored 8.8 dB against 18.0 dB")]
+    assert len(named) == 1 and "Take more photos around where it was taken" in named[0]
+    close = [{"name": "a", "psnr": 20.0}, {"name": "b", "psnr": 24.0}]  # 4 dB apart: no outlier
+    assert not any("scored" in a for a in verdict(FAIR, {}, {}, True, per_view=close)["advice"])

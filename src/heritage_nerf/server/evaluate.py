@@ -26,15 +26,18 @@ VERDICTS = (
 """(least PSNR, least SSIM, label, sentence), best first."""
 STRIP_HEIGHT = 240
 """Height of each saved photo / render pair (px)."""
+OUTLIER_DB = 6.0
+"""A held-out view this many dB below the mean of the others is named in the advice."""
 MAX_VIEWS = 16
 """Most held-out views scored (evenly spread over them): a posed scene may hold out many."""
 
 
 def verdict(metrics: dict | None, report: dict | None, train: dict | None, held_out: bool,
-            previous: dict | None = None) -> dict:
+            previous: dict | None = None, per_view: list[dict] | None = None) -> dict:
     """``{"label", "text", "advice": [...]}`` for held-out ``metrics`` (None: none measured);
     ``previous``: photos were added, the previous asset scored on the same views
-    (server/extend.compare_previous)."""
+    (server/extend.compare_previous); ``per_view``: ``[{"name", "psnr"}]`` of the held-out views
+    (one far below the others is named: it shows what the training photos do not)."""
     report, train = report or {}, train or {}
     advice = []
     n_in, n_reg = report.get("images_in") or 0, report.get("images_registered") or 0
@@ -66,6 +69,15 @@ def verdict(metrics: dict | None, report: dict | None, train: dict | None, held_
         if seconds and seconds < 8 * 60:
             took = f"{seconds / 60:.0f} minutes" if seconds >= 90 else f"{seconds:.0f} seconds"
             advice.append(f"Training had {took}: a larger budget gives it more steps.")
+    if metrics is not None and per_view and len(per_view) >= 2:
+        worst = min(per_view, key=lambda r: r["psnr"])
+        rest = [r["psnr"] for r in per_view if r is not worst]
+        others = float(np.mean(rest))
+        if others - worst["psnr"] >= OUTLIER_DB:
+            advice.append(f"{worst['name']} scored {worst['psnr']:.1f} dB against {others:.1f} dB for the other "
+                          "held-out photos: it shows parts of the scene the training photos do not (something "
+                          "near that camera, or a side nobody photographed). Take more photos around where it "
+                          "was taken.")
     if previous is not None:
         new, old = previous["new_psnr"], previous["previous_psnr"]
         if previous["kept"] == "previous":
@@ -154,7 +166,7 @@ def run_evaluate(ctx) -> dict:
               "width": int(test.width), "height": int(test.height), "downscale": downscale,
               # the reference renderer on this asset, for the video's ETA (server/jobs._video_job)
               "render_s_per_mpix": round(render_s / (n * test.width * test.height / 1e6), 3),
-              "verdict": verdict(mean, report, train, held_out, previous), "previous": previous}
+              "verdict": verdict(mean, report, train, held_out, previous, rows), "previous": previous}
     (out / "evaluation.json").write_text(json.dumps(result, indent=2))
     ctx.artifact("evaluation", out / "evaluation.json")
     return {**result, "dir": _rel(ctx, out)}
