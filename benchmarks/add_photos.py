@@ -34,6 +34,7 @@ REPO = HERE.parent
 sys.path.insert(0, str(HERE))
 
 from first_capture import SHARED, _commit, start_server  # noqa: E402
+from first_capture import eval_asset as _eval_asset  # noqa: E402
 from results import update_section  # noqa: E402
 
 STORE = HERE / "add_photos.json"
@@ -68,6 +69,11 @@ def run_job(c, pid: str, body: dict, timeout_s: float) -> dict:
             "views": st["evaluate"]["views"], "previous": st["evaluate"].get("previous"),
             "started_from": st["train"].get("started_from"), "scene": st["process"]["scene"],
             "budget_min": (job["result"].get("plan") or {}).get("budget_minutes")}
+
+
+def eval_asset(asset: Path, scene: Path, src: Path | None) -> float:
+    """Held-out PSNR of ``asset`` on ``scene``'s test photos (``hnerf eval --asset``)."""
+    return _eval_asset(asset, src, data=scene)["psnr"]
 
 
 def project(point: np.ndarray, frame: dict, t: dict) -> np.ndarray:
@@ -121,6 +127,9 @@ def main(argv=None) -> int:
         row["camera_shift"] = report["extra"]["extended"]["camera_shift"]
         row["anchor_moved_px"] = anchor_moved_px(data, row["first"]["scene"], row["second"]["scene"], anchor)
         row["anchor_kept"] = c.get(f"/api/projects/{pid}/annotations").json()[0]["anchor"] == anchor.tolist()
+        # both assets on the first job's own held-out photos (the frames are the same)
+        row["on_first_views"] = {k: eval_asset(data / "jobs" / row[k]["id"] / "asset", data / row["first"]["scene"],
+                                               args.src) for k in ("first", "second")}
         pid2 = c.post("/api/projects", json={"title": "fox, all at once"}).json()["id"]
         upload(c, pid2, photos)
         row["scratch"] = run_job(c, pid2, {"kind": "pipeline", "video": False}, timeout)
@@ -143,7 +152,7 @@ def write_section(r: dict) -> None:
         return (f"| {name} | {j['budget_min']:.1f} | {j['seconds']:.0f} | {j['steps']} | {j['train_s']:.0f} "
                 f"| {j['psnr']:.2f} ({j['views']} views) | {note} |")
 
-    s, p = r["second"], r["second"]["previous"] or {}
+    s, p, o = r["second"], r["second"]["previous"] or {}, r.get("on_first_views") or {}
     body = [
         "| job | budget (min) | done after s | steps | training s | held-out PSNR of its asset | |",
         "|---|---|---|---|---|---|---|",
@@ -152,6 +161,9 @@ def write_section(r: dict) -> None:
              f"{p.get('previous_psnr', float('nan')):.2f} dB, shipped: {p.get('kept')}"),
         line("all 50 at once", r["scratch"], "from scratch, a project of its own"),
         "",
+        f"- On the first job's own {r['first']['views']} held-out photos: the first asset "
+        f"{o.get('first', float('nan')):.2f} dB, the second {o.get('second', float('nan')):.2f} dB "
+        "(`hnerf eval --asset ... --data FIRST_SCENE`: the two scenes share one frame).",
         f"- Second job's capture: {r['registration']}; the first 25 photos' camera centres moved by "
         f"{100 * r['camera_shift']['median_of_extent']:.3f} % (median) / {100 * r['camera_shift']['max_of_extent']:.3f} % "
         f"(max) of the scene's extent; the annotation placed after the first job (the middle of the object box) "

@@ -148,13 +148,15 @@ def open_browser(url: str):
     return close
 
 
-def eval_asset(asset: Path, src: Path | None) -> dict:
-    """``hnerf eval --asset ASSET --split test --json``: the baked asset on the held-out photos."""
+def eval_asset(asset: Path, src: Path | None, data: Path | None = None) -> dict:
+    """``hnerf eval --asset ASSET --split test --json``: the baked asset on the held-out photos
+    (of ``data``; default the scene it was baked from)."""
     env = dict(os.environ)
     if src is not None:
         env["PYTHONPATH"] = str(src)
+    extra = ["--data", str(data)] if data is not None else []
     r = subprocess.run([sys.executable, "-m", "heritage_nerf.cli.main", "eval", "--asset", str(asset),
-                        "--split", "test", "--json"], capture_output=True, text=True, env=env)
+                        "--split", "test", "--json", *extra], capture_output=True, text=True, env=env)
     if r.returncode != 0:
         return {"error": r.stderr.strip()[-300:]}
     d = json.loads(r.stdout)
