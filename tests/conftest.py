@@ -3,7 +3,14 @@
 from __future__ import annotations
 
 import os
+import signal
 from pathlib import Path
+
+# A test run started in the background (``nohup make test &``) inherits SIGINT ignored, and an
+# ignored signal stays ignored across exec: every server or training a test starts and stops with
+# Ctrl-C would then never stop. A handler (unlike SIG_IGN) is reset to the default at exec.
+if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 # Before anything imports torch (see heritage_nerf/__init__.py: spinning OpenMP waits are
 # catastrophic on a shared machine).
