@@ -81,20 +81,25 @@ def test_rgbd_subset_has_metric_depth(datasets, tmp_path):
     out = tmp_path / "kitchen"
     assert main(["process", "--rgbd", str(src), "--out", str(out), "--frames", "12", "--quiet"]) == 0
     t = _check_scene(out, 12)
-    assert t["hnerf_kind"] == "room" and t["fl_x"] == 585.0 and t["cx"] == 320.0
+    # 7-Scenes' published K (585 px) is its depth camera's: the colour frames get the colour camera's
+    assert t["hnerf_kind"] == "room" and t["fl_x"] == 525.0 and t["cx"] == 320.0
     assert t["depth_scale"] == pytest.approx(t["normalization"]["scale"])
     f0 = t["frames"][0]
     from PIL import Image
 
+    from heritage_nerf.capture.rgbd import SEVEN_SCENES_COLOR_K, SEVEN_SCENES_DEPTH_K, reproject_depth
+
     written = np.array(Image.open(out / f0["depth_file_path"]))
     original = np.array(Image.open(src / "frame-000000.depth.png"))
     assert written.dtype == np.uint16
-    np.testing.assert_array_equal(written, original)  # millimetres, 0 = invalid, kept as they are
-    # a valid depth pixel back-projects to the same world point as in the source (metres -> normalised)
+    # millimetres, 0 = invalid, seen from the colour camera
+    np.testing.assert_array_equal(written, reproject_depth(original, SEVEN_SCENES_DEPTH_K, SEVEN_SCENES_COLOR_K))
+    # a valid depth pixel back-projects to the same world point as in the source (metres -> normalised);
+    # the centre pixel is the same pixel in both cameras
     pose = np.loadtxt(src / "frame-000000.pose.txt")
     v, u = 240, 320
     z = original[v, u] / 1000.0
-    assert z > 0
+    assert z > 0 and written[v, u] == original[v, u]
     cam_cv = np.array([(u + 0.5 - 320) / 585 * z, (v + 0.5 - 240) / 585 * z, z])
     world_src = pose[:3, :3] @ cam_cv + pose[:3, 3]
     n = t["normalization"]

@@ -41,6 +41,8 @@ def test_photos_added_to_a_project_continue_its_capture_and_model(platform, shar
         pytest.skip("the castle photos are missing from the shared datasets")
     with platform.client() as c:
         pid = make_project(c, "Castle, in two visits")
+        r = c.post(f"/api/projects/{pid}/jobs", json={"kind": "process", "add_photos": True})
+        assert r.status_code == 422 and "use kind pipeline" in r.json()["detail"]
         # nothing to add to before a first capture
         r = c.post(f"/api/projects/{pid}/jobs", json={"kind": "pipeline", "add_photos": True})
         assert r.status_code == 422 and "no scene to add photos to" in r.json()["detail"]

@@ -126,6 +126,8 @@ def create_job(pid: str, body: JobCreate, request: Request):
     pf = platform_of(request)
     if body.preset is not None and body.preset not in PRESETS:
         raise HTTPException(422, f"unknown preset {body.preset!r}: use one of {', '.join(PRESETS)}")
+    if body.add_photos and body.kind != "pipeline":
+        raise HTTPException(422, "add_photos continues a capture through a whole pipeline: use kind pipeline")
     if body.holdout == 1:
         raise HTTPException(422, "holdout 1 would hold out every photo: give 0 (none) or N >= 2 (every N-th)")
     if body.camera_path is not None:
