@@ -33,7 +33,7 @@ HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
 sys.path.insert(0, str(HERE))
 
-from first_capture import SHARED, _commit, start_server  # noqa: E402
+from first_capture import SHARED, _commit, start_server, wait_job  # noqa: E402
 from first_capture import eval_asset as _eval_asset  # noqa: E402
 from results import update_section  # noqa: E402
 
@@ -52,13 +52,8 @@ def run_job(c, pid: str, body: dict, timeout_s: float) -> dict:
     if r.status_code != 200:
         raise SystemExit(f"job refused: {r.text}")
     jid = r.json()["id"]
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        job = c.get(f"/api/jobs/{jid}").json()
-        if job["state"] in ("done", "failed", "cancelled"):
-            break
-        time.sleep(2)
-    else:
+    job, ended = wait_job(c, jid, time.monotonic() + timeout_s)
+    if not ended:
         c.post(f"/api/jobs/{jid}/cancel")
         raise SystemExit(f"job {jid} ran past {timeout_s} s")
     if job["state"] != "done":

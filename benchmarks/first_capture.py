@@ -130,6 +130,18 @@ def held_out(data: Path, job: dict, src: Path | None) -> dict | None:
     return eval_asset(asset, src)
 
 
+def wait_job(c, jid: str, deadline: float) -> tuple[dict, bool]:
+    """Poll ``/api/jobs/{jid}`` every 2 s until it ends or ``time.monotonic()`` passes
+    ``deadline``; returns ``(job, ended)``."""
+    while True:
+        job = c.get(f"/api/jobs/{jid}").json()
+        if job["state"] in ("done", "failed", "cancelled"):
+            return job, True
+        if time.monotonic() >= deadline:
+            return job, False
+        time.sleep(2)
+
+
 def open_browser(url: str):
     """Headless Chromium on ``url`` (the job page); returns a closer, or None without playwright."""
     try:
@@ -217,11 +229,7 @@ def run_one(scene: str, label: str, src: Path | None, timeout_min: float, keep: 
         close = open_browser(f"{url}/#/jobs/{job['id']}") if browser else None
         row["browser"] = close is not None
         try:
-            while time.monotonic() < deadline:
-                job = c.get(f"/api/jobs/{job['id']}").json()
-                if job["state"] in ("done", "failed", "cancelled"):
-                    break
-                time.sleep(2)
+            job, _ = wait_job(c, job["id"], deadline)
         finally:
             if close is not None:
                 close()
@@ -242,11 +250,7 @@ def run_one(scene: str, label: str, src: Path | None, timeout_min: float, keep: 
         row["train_scene"] = train.get("scene")
         video_id = (job.get("result") or {}).get("video_job")
         if video_id:  # the orbit video follows as a render job of its own: the viewer is already open
-            while time.monotonic() < deadline:
-                video = c.get(f"/api/jobs/{video_id}").json()
-                if video["state"] in ("done", "failed", "cancelled"):
-                    break
-                time.sleep(2)
+            video, _ = wait_job(c, video_id, deadline)
             v_end = time.time()
             v_events = read_events(data / "jobs" / video_id / "events.jsonl")
             row["stages"].update(stage_seconds(v_events, v_end))

@@ -16,7 +16,6 @@ the same project and starts a pipeline with ``add_photos``; then
 from __future__ import annotations
 
 import json
-import shutil
 from pathlib import Path
 
 from fastapi import HTTPException
@@ -79,17 +78,11 @@ def process_more(ctx, uploads: list[dict], out: Path, opts, progress) -> dict:
     prev = ctx.params["inputs"]["previous"]
     work = ctx.dir / "work" / "new-photos"
     work.mkdir(parents=True)
+    from heritage_nerf.server.stage_base import link_photos
+
     labels = dict(prev.get("labels") or {})
     first = len(labels) or len(list((ctx.path(prev["scene"]) / "images").glob("*.png")))
-    photos = sorted(uploads, key=lambda u: (u["name"], u["id"]))
-    for rank, u in enumerate(photos):  # numbered after the previous photos, in the user's order
-        src = ctx.path(u["path"])
-        stem = f"{first + rank:04d}-{u['id']}"
-        labels[stem] = u["name"]
-        try:
-            (work / f"{stem}{src.suffix}").hardlink_to(src)
-        except OSError:
-            shutil.copy2(src, work / f"{stem}{src.suffix}")
+    labels.update(link_photos(ctx, uploads, work, first))  # numbered after the previous photos
     add_images(ctx.path(prev["scene"]), work, out, opts, progress)
     return labels
 

@@ -6,6 +6,7 @@ It imports nothing of the server, so the layer goes one way: jobs -> stages -> e
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 SCENE_REPORT = "capture_report.json"
@@ -43,3 +44,21 @@ def scene_labels(store, pid: str) -> dict[str, str]:
     art = store.latest_artifact(pid, "scene")
     job = store.job(art["job_id"]) if art else None
     return dict(((job or {}).get("result") or {}).get("stages", {}).get("process", {}).get("labels") or {})
+
+
+def link_photos(ctx, uploads: list[dict], folder: Path, first: int = 0) -> dict[str, str]:
+    """Photo uploads into ``folder`` (hard links, else copies) named ``NNNN-<upload id>`` in the
+    order of the user's file names (a camera numbers its photos in the order taken: the held-out
+    1 in 8 and "the first training photo" follow that order), numbered from ``first``; returns
+    ``{scene image stem: the photo's name as uploaded}``."""
+    labels = {}
+    photos = sorted((u for u in uploads if u["kind"] == "image"), key=lambda u: (u["name"], u["id"]))
+    for rank, u in enumerate(photos):
+        src = ctx.path(u["path"])
+        stem = f"{first + rank:04d}-{u['id']}"
+        labels[stem] = u["name"]
+        try:
+            (folder / f"{stem}{src.suffix}").hardlink_to(src)
+        except OSError:
+            shutil.copy2(src, folder / f"{stem}{src.suffix}")
+    return labels

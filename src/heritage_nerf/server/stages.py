@@ -27,7 +27,7 @@ import numpy as np
 from heritage_nerf.server import plan as planning
 from heritage_nerf.server.evaluate import run_evaluate  # noqa: F401  (a stage: ``run_evaluate``)
 from heritage_nerf.server.scrub import scrub_paths
-from heritage_nerf.server.stage_base import SCENE_REPORT, JobFailed, JobStopped, scene_labels
+from heritage_nerf.server.stage_base import SCENE_REPORT, JobFailed, JobStopped, link_photos, scene_labels
 from heritage_nerf.server.stage_base import data_rel as _rel
 from heritage_nerf.server.stage_base import stage_input as _input
 
@@ -236,17 +236,7 @@ def run_process(ctx) -> dict:
     else:
         images = work / "images"
         images.mkdir(parents=True)
-        # named in the order of the user's file names (a camera numbers its photos in the order
-        # taken): the held-out 1 in 8 and "the first training photo" follow that order
-        photos = sorted((u for u in uploads if u["kind"] == "image"), key=lambda u: (u["name"], u["id"]))
-        for rank, u in enumerate(photos):
-            src = ctx.path(u["path"])
-            stem = f"{rank:04d}-{u['id']}"
-            labels[stem] = u["name"]
-            try:
-                (images / f"{stem}{src.suffix}").hardlink_to(src)
-            except OSError:
-                shutil.copy2(src, images / f"{stem}{src.suffix}")
+        labels = link_photos(ctx, uploads, images)
         # the COLMAP database stays with the scene: photos added later are registered into it
         process_images(images, out, replace(opts, keep_database=True), progress)
     shutil.rmtree(work, ignore_errors=True)
