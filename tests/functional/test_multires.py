@@ -45,3 +45,34 @@ def test_native_matches_reference_values_and_gradients():
     t3 = table.clone().requires_grad_(True)
     multires.encode(t3, x, lv).backward(g)  # no sink: a dense gradient
     assert torch.allclose(t1.grad, t3.grad, atol=1e-4)
+
+
+@pytest.mark.skipif(not native.available(), reason="no C compiler: the compiled path is not built")
+def test_point_gradients_native_match_reference():
+    """The points' gradient (camera-pose refinement): native = autograd of the reference."""
+    torch.manual_seed(1)
+    lv = multires.levels(4, 2, base=4, finest=64, log2_size=10)
+    table = torch.randn(lv.rows, 2)
+    x = torch.rand(500, 3) * 0.98 + 0.01
+    g = torch.randn(500, lv.dim)
+    grads = []
+    for fn in (multires.encode_reference, multires.encode):
+        p = x.clone().requires_grad_(True)
+        (gp,) = torch.autograd.grad((fn(table, p, lv) * g).sum(), p)
+        grads.append(gp)
+    assert float(grads[0].abs().sum()) > 0
+    assert torch.allclose(grads[0], grads[1], atol=1e-3, rtol=1e-3), (grads[0] - grads[1]).abs().max()
+
+
+def test_point_gradient_hand_case():
+    """One level of 2 cells, one feature, direct rows: the encoding is trilinear in the corner
+    values; with value = x-index of the corner (0, 1, 2) it is 2 x, so d/dx = 2, d/dy = d/dz = 0."""
+    lv = multires.levels(1, 1, base=2, finest=2, log2_size=10)
+    rows = torch.arange(27)
+    table = (rows % 3).float()[:, None]  # slot = vx + 3 (vy + 3 vz): vx = slot mod 3
+    p = torch.tensor([[0.3, 0.6, 0.2]], requires_grad=True)
+    for fn in (multires.encode_reference, multires.encode):
+        out = fn(table, p, lv)
+        assert float(out.detach()) == pytest.approx(0.6)
+        (gp,) = torch.autograd.grad(out.sum(), p)
+        assert gp[0].tolist() == pytest.approx([2.0, 0.0, 0.0], abs=1e-5)

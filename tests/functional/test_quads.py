@@ -311,6 +311,51 @@ def test_hit_geometry_native_matches_reference_values_and_offset_gradients():
 
 
 @pytest.mark.skipif(not native.available(), reason="native kernels unavailable")
+def test_hit_geometry_ray_gradients_match_reference():
+    """The rays' gradient (camera-pose refinement): native = plain-torch autograd."""
+    torch.manual_seed(6)
+    N = 8
+    off = (torch.rand(N ** 3, 3) - 0.5) * 0.8
+    o = torch.rand(64, 3) * N * 3 - N
+    d = torch.rand(64, 3) * N - o
+    d = d / d.norm(dim=1, keepdim=True)
+    tn, tf = ray_box(o, d, torch.zeros(3), torch.full((3,), float(N)))
+    qt, cell, _, valid, _ = quads.trace(o, d, tn, tf, off, torch.ones(N ** 3, dtype=torch.bool), N)
+    r, k = valid.nonzero(as_tuple=True)
+    grads = []
+    for fn in (quads.hit_geometry, quads.hit_geometry_reference):
+        og, dg = o.clone().requires_grad_(True), d.clone().requires_grad_(True)
+        t, _, _, frac = fn(qt[r, k], cell[r, k], r, og, dg, off, N)
+        g_t = torch.linspace(-1, 1, t.shape[0])
+        g_f = torch.stack([g_t.flip(0), g_t * 0.5, -g_t], 1)
+        grads.append(torch.autograd.grad((t * g_t).sum() + (frac * g_f).sum(), (og, dg)))
+    for a, b in zip(*grads):
+        assert float(b.abs().sum()) > 0
+        assert torch.allclose(a, b, atol=1e-3, rtol=1e-3), (a - b).abs().max()
+
+
+def test_hit_geometry_ray_gradient_hand_case():
+    """A ray along z onto the flat quad z = 1.5 of cell row 1: t = 1.5 - o_z, so dt/do = (0, 0, -1);
+    the hit's x, y follow the origin's (dfrac/do_x = e_x) and its z stays on the plane."""
+    N = 4
+    off = torch.zeros(N ** 3, 3)
+    ijk = torch.tensor([[1, 1, 1]])
+    quad = 2 * N ** 3 + quads.flat_index(ijk, N)  # axis 2: the quad joining cells (1,1,1) (2,1,1) (2,2,1) (1,2,1)
+    qt = quad * 2  # its first triangle (V00 V10 V11)
+    o = torch.tensor([[1.9, 1.6, 0.0]], requires_grad=True)
+    d = torch.tensor([[0.0, 0.0, 1.0]], requires_grad=True)
+    cell = quads.flat_index(torch.tensor([[1, 1, 1]]), N)
+    t, b1, b2, frac = quads.hit_geometry(qt, cell, torch.zeros(1, dtype=torch.long), o, d, off, N)
+    assert float(t.detach()) == pytest.approx(1.5)
+    (g_o,) = torch.autograd.grad(t.sum(), o, retain_graph=True)
+    assert g_o[0].tolist() == pytest.approx([0.0, 0.0, -1.0])
+    (g_o,) = torch.autograd.grad(frac[:, 0].sum(), o, retain_graph=True)
+    assert g_o[0].tolist() == pytest.approx([1.0, 0.0, 0.0])
+    (g_o,) = torch.autograd.grad(frac[:, 2].sum(), o)
+    assert g_o[0].tolist() == pytest.approx([0.0, 0.0, 0.0], abs=1e-6)
+
+
+@pytest.mark.skipif(not native.available(), reason="native kernels unavailable")
 @pytest.mark.parametrize("N", [16, 20])
 def test_macro_block_skipping_finds_the_same_hits(N):
     """Jumping over empty blocks must not change the hits (sparse clusters of occupied cells)."""

@@ -113,7 +113,8 @@ def encode_reference(table: torch.Tensor, points: torch.Tensor, lv: Levels,
     M, F = points.shape[0], lv.features
     out = []
     for level in range(len(lv.res)):
-        rows, w = _level_rows(points.detach(), lv, level)
+        # the rows come from the detached points, the trilinear weights carry their gradient
+        rows, w = _level_rows(points, lv, level)
         vals = gather_rows(table, rows.reshape(-1), sink).reshape(M, 8, F)
         out.append((w[..., None] * vals).sum(1))
     return torch.cat(out, 1) if out else points.new_zeros(M, 0)
@@ -123,18 +124,21 @@ class _Encode(torch.autograd.Function):
     @staticmethod
     def forward(ctx, table, points, lv, sink):
         p = points.detach().contiguous().float()
-        ctx.save_for_backward(p)
+        tab = table.detach().contiguous()
+        ctx.save_for_backward(p, tab)
         ctx.lv, ctx.sink, ctx.shape = lv, sink, table.shape
-        return native.multires_forward(table.detach().contiguous(), p, lv)
+        return native.multires_forward(tab, p, lv)
 
     @staticmethod
     def backward(ctx, gout):
-        (p,) = ctx.saved_tensors
+        p, tab = ctx.saved_tensors
+        # the points' gradient (camera-pose refinement moves the points along their rays)
+        g_pts = native.multires_backward_points(tab, p, ctx.lv, gout) if ctx.needs_input_grad[1] else None
         if not ctx.needs_input_grad[0]:
-            return None, None, None, None
+            return None, g_pts, None, None
         if ctx.sink is not None:
             native.multires_backward(p, ctx.lv, gout, ctx.sink.grad, ctx.sink.touched)
-            return None, None, None, None
+            return None, g_pts, None, None
         g = torch.zeros(ctx.shape, dtype=torch.float32)
         native.multires_backward(p, ctx.lv, gout, g, torch.zeros(ctx.shape[0], dtype=torch.uint8))
-        return g, None, None, None
+        return g, g_pts, None, None

@@ -94,6 +94,8 @@ def _load() -> ctypes.CDLL | None:
         lib.hnerf_hits_fwd.argtypes = [i64, i32, p, f32, p, p, p, p, p, p, p, p]
         lib.hnerf_hits_bwd.restype = None
         lib.hnerf_hits_bwd.argtypes = [i64, i32, p, f32, p, p, p, p, p, p, p, p, p, p, p]
+        lib.hnerf_hits_bwd_rays.restype = None
+        lib.hnerf_hits_bwd_rays.argtypes = [i64, i32, p, f32, p, p, p, p, p, p, p, p, p]
         lib.hnerf_row_adam.restype = i64
         lib.hnerf_row_adam.argtypes = [i64, i32, p, p, p, p, p, f32, f32, f32, f32, f32, f32, i32]
         lib.hnerf_trilerp_fwd.restype = i64
@@ -110,6 +112,8 @@ def _load() -> ctypes.CDLL | None:
         lib.hnerf_multires_fwd.argtypes = [i64, i32, i32, p, p, p, p, p, p, p]
         lib.hnerf_multires_bwd.restype = None
         lib.hnerf_multires_bwd.argtypes = [i64, i32, i32, p, p, p, p, p, p, p, p]
+        lib.hnerf_multires_bwd_points.restype = None
+        lib.hnerf_multires_bwd_points.argtypes = [i64, i32, i32, p, p, p, p, p, p, p, p]
         lib.hnerf_trilerp_bwd.restype = None
         lib.hnerf_trilerp_bwd.argtypes = [i64, i32, p, i64, i32, i32, p, p, p, p, p, p]
         _lib = lib
@@ -320,6 +324,19 @@ def hits_backward(offsets, limit, qt, cell, ray, og, dg, res, t, b, g_t, g_frac,
                        None if g_frac is None else _ptr(g_frac), _ptr(grad), _ptr(touched))
 
 
+def hits_backward_rays(offsets, limit, qt, cell, ray, og, dg, res, t, g_t, g_frac) -> torch.Tensor:
+    """``[M, 3]`` gradient of :func:`hits_forward`'s outputs with respect to each hit's ray
+    origin (its direction's is ``t`` times it; csrc/hits.c). The caller sums the rows of a ray."""
+    lib = _load()
+    g_t = None if g_t is None else g_t.to(torch.float32).contiguous()
+    g_frac = None if g_frac is None else g_frac.to(torch.float32).contiguous()
+    g_o = torch.empty(qt.shape[0], 3, dtype=torch.float32)
+    lib.hnerf_hits_bwd_rays(qt.shape[0], res, _ptr(offsets), limit, _ptr(qt), _ptr(cell), _ptr(ray), _ptr(og),
+                            _ptr(dg), _ptr(t), None if g_t is None else _ptr(g_t),
+                            None if g_frac is None else _ptr(g_frac), _ptr(g_o))
+    return g_o
+
+
 def row_adam(param, grad, m, v, touched, lr, b1, b2, bc1, bc2, eps, update=True) -> int:
     """In-place lazy Adam on the rows marked in ``touched`` (then cleared, with their grad).
     All tensors float32 contiguous ``[T, C]`` (``touched``: uint8 ``[T]``)."""
@@ -392,6 +409,18 @@ def multires_backward(points: torch.Tensor, lv, gout: torch.Tensor, gtable: torc
     g = gout.detach().to(torch.float32).contiguous()
     lib.hnerf_multires_bwd(points.shape[0], len(lv.res), lv.features, _ptr(res), _ptr(off), _ptr(size),
                            _ptr(direct), _ptr(points), _ptr(g), _ptr(gtable), _ptr(touched))
+
+
+def multires_backward_points(table: torch.Tensor, points: torch.Tensor, lv, gout: torch.Tensor) -> torch.Tensor:
+    """``[M, 3]`` gradient of ``<multires_forward(table, points), gout>`` with respect to the
+    points (zero on an axis where a point lies outside ``[0, 1]``)."""
+    lib = _load()
+    res, off, size, direct = _levels_arrays(lv)
+    g = gout.detach().to(torch.float32).contiguous()
+    out = torch.empty(points.shape[0], 3, dtype=torch.float32)
+    lib.hnerf_multires_bwd_points(points.shape[0], len(lv.res), lv.features, _ptr(table), _ptr(res), _ptr(off),
+                                  _ptr(size), _ptr(direct), _ptr(points), _ptr(g), _ptr(out))
+    return out
 
 
 def _main(argv: list[str]) -> int:

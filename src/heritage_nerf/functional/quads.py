@@ -187,7 +187,8 @@ def candidate_quads(occupancy: torch.Tensor, res: int) -> torch.Tensor:
 
 def hit_geometry(qt: torch.Tensor, cell: torch.Tensor, ray: torch.Tensor, og: torch.Tensor,
                  dg: torch.Tensor, offsets: torch.Tensor, res: int, sink=None):
-    """Exact geometry of found hits, differentiable in the vertex offsets.
+    """Exact geometry of found hits, differentiable in the vertex offsets and in the rays
+    (``og``, ``dg``: camera-pose refinement).
 
     Args:
         qt, cell, ray: ``[M]`` int64 hit code, flat cell holding the hit, and ray index.
@@ -200,8 +201,7 @@ def hit_geometry(qt: torch.Tensor, cell: torch.Tensor, ray: torch.Tensor, og: to
     """
     if offsets.device.type == "cpu" and native.available():
         t, b, frac = _HitGeometry.apply(offsets, qt.contiguous(), cell.contiguous(), ray.contiguous(),
-                                        og.detach().float().contiguous(), dg.detach().float().contiguous(),
-                                        res, sink)
+                                        og.float().contiguous(), dg.float().contiguous(), res, sink)
         return t, b[:, 0], b[:, 1], frac
     return hit_geometry_reference(qt, cell, ray, og, dg, offsets, res, sink)
 
@@ -225,6 +225,7 @@ class _HitGeometry(torch.autograd.Function):
     @staticmethod
     def forward(ctx, offsets, qt, cell, ray, og, dg, res, sink):
         off = offsets.detach().contiguous()
+        og, dg = og.detach(), dg.detach()
         t, b, frac = native.hits_forward(off, OFFSET_LIMIT, qt, cell, ray, og, dg, res)
         ctx.save_for_backward(off, qt, cell, ray, og, dg, t, b)
         ctx.res, ctx.sink = res, sink
@@ -234,15 +235,23 @@ class _HitGeometry(torch.autograd.Function):
     @staticmethod
     def backward(ctx, g_t, g_b, g_frac):
         off, qt, cell, ray, og, dg, t, b = ctx.saved_tensors
+        g_og = g_dg = None
+        if ctx.needs_input_grad[4] or ctx.needs_input_grad[5]:
+            g_o = native.hits_backward_rays(off, OFFSET_LIMIT, qt, cell, ray, og, dg, ctx.res, t, g_t, g_frac)
+            g_o = torch.nan_to_num(g_o)
+            if ctx.needs_input_grad[4]:
+                g_og = torch.zeros_like(og).index_add_(0, ray, g_o)
+            if ctx.needs_input_grad[5]:
+                g_dg = torch.zeros_like(dg).index_add_(0, ray, torch.nan_to_num(t, posinf=0.0)[:, None] * g_o)
         if not ctx.needs_input_grad[0]:
-            return (None,) * 8
+            return None, None, None, None, g_og, g_dg, None, None
         if ctx.sink is not None:
             grad, touched, dense = ctx.sink.grad, ctx.sink.touched, None
         else:
             dense = torch.zeros_like(off)
             grad, touched = dense, torch.zeros(off.shape[0], dtype=torch.uint8)
         native.hits_backward(off, OFFSET_LIMIT, qt, cell, ray, og, dg, ctx.res, t, b, g_t, g_frac, grad, touched)
-        return dense, None, None, None, None, None, None, None
+        return dense, None, None, None, g_og, g_dg, None, None
 
 
 def macro_occupancy(occupancy: torch.Tensor, res: int, block: int) -> torch.Tensor:

@@ -142,6 +142,9 @@ class FeatureMesh(nn.Module):
                                out_bias=math.log(cfg.init_opacity / (1 - cfg.init_opacity)))
         self.texture_mlp = MLP([tex_in, cfg.hidden, TEXTURE_DIM])
         self.colour_mlp = ColourMLP(TEXTURE_DIM, cfg.colour_hidden, cfg.colour_layers)
+        # Set by training with camera-pose refinement: the texture encoding passes the gradient
+        # of its points on to the rays (hit_fields), not only the table's.
+        self.ray_gradients = False
         # The continuous model as it was when opacity froze (with frozen_table): the last stage
         # fine-tunes texture and colour for the binary model only, so it would drift otherwise.
         self.snap_texture_mlp = MLP([tex_in, cfg.hidden, TEXTURE_DIM]).requires_grad_(False)
@@ -310,7 +313,7 @@ class FeatureMesh(nn.Module):
             raise ValueError("this model's texture reads a multi-resolution encoding: pass the points (pos)")
         table = self.frozen_fine if snap and self.frozen_fine.numel() else self.fine
         sink = None if table is not self.fine else self.sinks.get("fine")
-        enc = multires.encode(table, pos.detach() / self.res, lv, sink)
+        enc = multires.encode(table, (pos if self.ray_gradients else pos.detach()) / self.res, lv, sink)
         return torch.cat([h, enc.to(h.dtype)], 1)
 
     def texture_at(self, h: torch.Tensor, quantize: bool = False, snap: bool = False,
@@ -608,6 +611,7 @@ class FeatureMesh(nn.Module):
         t_s, b1, b2, frac = quads.hit_geometry(qt_h, cell_h, seg_h, seg.og, seg.dg, self.offsets, self.res,
                                                self.sinks.get("offsets"))
         t_h = self.space.hit_distance(seg, seg_h, t_s, origins, dirs)
+        qt_grid = qt_h
         miss = None
         curved = self._curved_cells() if world else None
         if curved is not None and qt_h.numel():
@@ -623,7 +627,14 @@ class FeatureMesh(nn.Module):
         alpha = self.alpha_at(cijk, frac, h)
         if miss is not None:
             alpha = torch.where(miss, torch.zeros_like(alpha), alpha)
-        return t_h, h, alpha, cijk.to(frac.dtype) + frac.detach()
+        pos = cijk.to(frac.dtype) + frac.detach()
+        if self.ray_gradients and not quantize and torch.is_grad_enabled() and seg.og.requires_grad:
+            # the texture encoding's gradient with respect to the hit point goes to the rays
+            # only (camera-pose refinement); the offsets learn from it no more than without
+            fr = quads.hit_geometry(qt_grid, cell_h, seg_h, seg.og, seg.dg, self.offsets.detach(), self.res)[3]
+            d = fr - fr.detach()
+            pos = pos + torch.where(torch.isfinite(d), d, torch.zeros_like(d))
+        return t_h, h, alpha, pos
 
     def _curved_cells(self) -> torch.Tensor | None:
         """``[G^3]`` bool: cells where the warp is not affine (a contracted shell), cached."""

@@ -139,6 +139,13 @@ class TrainConfig:
     """Weight of the L2 penalty that keeps each image's correction near identity."""
     lr_appearance: float = 1e-3
     """Adam learning rate of the colour corrections."""
+    pose_refine: bool = False
+    """Refine each training camera's pose (an SO(3) x R^3 correction about its centre, relative
+    to the mean correction; models/poses) while the continuous model trains (stages 1 and 2),
+    on photos of a real scene; held-out views and the asset keep the given poses."""
+    lr_pose: float = 1e-3
+    """Adam learning rate of the pose corrections (radians; translations in half-sizes of the
+    training cube), decayed with the others by ``lr_final`` (nerfstudio's 1e-3 -> 1e-4)."""
     distortion_weight: float = 0.0
     """Weight of the distortion loss (functional/losses.distortion_loss) while the continuous
     model trains (stages 1 and 2, never while carving), on distances in grid space (contracted

@@ -24,6 +24,7 @@ from heritage_nerf.functional import losses, quads
 from heritage_nerf.functional.rays import camera_rays, subpixel_offsets
 from heritage_nerf.functional.rowgrad import gather_rows
 from heritage_nerf.models.appearance import Appearance
+from heritage_nerf.models.poses import PoseOffsets
 from heritage_nerf.models.feature_mesh import FeatureMesh
 from heritage_nerf.models.space import space_for_scene
 from heritage_nerf.training import carve, texels
@@ -81,6 +82,11 @@ class Trainer:
         self.appearance = None
         if cfg.appearance and scene.background is None:
             self.appearance = Appearance(scene.num_images).to(dev)
+        # Photos of a real scene: each camera's pose refined (models/poses), if asked for.
+        self.poses = None
+        if cfg.pose_refine and scene.background is None:
+            self.poses = PoseOffsets(scene.num_images, float(scene.cube()[1])).to(dev)
+            self.model.ray_gradients = True
         self.sparse_opt, self.opt = self._optimizers(self.model)
         self.coarse = None  # the carving stage's model, while it lasts
         self.weight_max = None
@@ -167,6 +173,8 @@ class Trainer:
         if self.appearance is not None:
             groups.append({"params": list(self.appearance.parameters()), "lr": cfg.lr_appearance,
                            "base_lr": cfg.lr_appearance})
+        if self.poses is not None and model is self.model:  # not while carving (a coarse grid)
+            groups.append({"params": list(self.poses.parameters()), "lr": cfg.lr_pose, "base_lr": cfg.lr_pose})
         return sparse, torch.optim.Adam(groups, betas=(0.9, 0.99), eps=1e-15)
 
     # ------------------------------------------------------------------ schedule
@@ -345,6 +353,9 @@ class Trainer:
         # last stage fits the background the asset is shown on.
         random_bg = stage < 3 or cfg.random_background_binary
         o, d, target, depth, bg, img, depth_w = self._sample(n_pix, s, random_bg=random_bg)
+        if self.poses is not None:  # refined while opacity trains; the last stage keeps them as they are
+            with torch.set_grad_enabled(stage in (1, 2)):
+                o, d = self.poses(o, d, img if s == 1 else img.repeat_interleave(s * s))
         if bg is None:
             bg = self.fixed_bg if self.fixed_bg is not None else torch.sigmoid(self.bg_logit)
         out = m.render(o, d, bg, continuous=stage < 3, binary=stage >= 2,
@@ -482,7 +493,8 @@ class Trainer:
             self.save(self)
         self.sink(ev.Finished(self.step, self.elapsed, interrupted))
         return {"step": self.step, "elapsed": self.elapsed, "interrupted": interrupted, "kind": self.kind,
-                "space": {**self.model.space.to_dict(), "res": self.model.res}, "kept": self.kept, **stats}
+                "space": {**self.model.space.to_dict(), "res": self.model.res}, "kept": self.kept,
+                "poses": None if self.poses is None else self.poses.summary(), **stats}
 
     def _progress(self, stats: dict) -> None:
         f = self.fraction()
@@ -497,6 +509,7 @@ class Trainer:
     def state_dict(self) -> dict:
         return {"model": self.model.state_dict(), "space": self.model.space.to_dict(),
                 "appearance": None if self.appearance is None else self.appearance.state_dict(),
+                "poses": None if self.poses is None else self.poses.state_dict(),
                 "opt": self.opt.state_dict(),
                 "sparse_opt": self.sparse_opt.state_dict(), "bg_logit": self.bg_logit.detach(),
                 "step": self.step, "elapsed": self.elapsed, "stage": self.stage, "n_rays": self.n_rays,
@@ -533,6 +546,8 @@ class Trainer:
             self.bg_logit.copy_(sd["bg_logit"])
         if self.appearance is not None and sd.get("appearance") is not None:
             self.appearance.load_state_dict(sd["appearance"])
+        if self.poses is not None and sd.get("poses") is not None:
+            self.poses.load_state_dict(sd["poses"])
         self.step, self.elapsed, self.stage = int(sd["step"]), float(sd["elapsed"]), int(sd["stage"])
         self.seen = None  # a run saved without it (or after stage 1) is not re-carved
         if sd.get("seen") is not None:

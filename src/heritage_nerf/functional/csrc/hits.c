@@ -195,3 +195,43 @@ void hnerf_hits_bwd(int64_t M, int N, const float *offsets, float lim, const int
     }
   }
 }
+
+/* The rays' side of the backward: g_o[m] = dL/d(ray origin) of hit m (the ray direction's is
+ * t * g_o). With n = e1 x e2, t = n.(p0 - o) / (n.d): dt/do = -n / (n.d), dt/dd = t dt/do; and
+ * frac_k = o_k + t d_k - c_k (unclamped components only). So dL/do = g_frac + gt n' with
+ * gt = g_t + sum_k g_frac_k d_k and n' = -n / (n.d); dL/dd = t dL/do. Parallel over hits (each
+ * writes its own row; the caller sums the rows of a ray). */
+void hnerf_hits_bwd_rays(int64_t M, int N, const float *offsets, float lim, const int64_t *qt,
+                         const int64_t *cell, const int64_t *ray, const float *og, const float *dg,
+                         const float *t_in, const float *g_t, const float *g_frac, float *g_o) {
+#pragma omp parallel for schedule(static)
+  for (int64_t m = 0; m < M; ++m) {
+    float *go = g_o + 3 * m;
+    go[0] = go[1] = go[2] = 0.0f;
+    if (qt[m] < 0 || !quad_ok(N, qt[m] / 2) || !isfinite(t_in[m])) continue;
+    int64_t vc[3];
+    tri_cells(N, qt[m], vc);
+    float p[3][3];
+    for (int j = 0; j < 3; ++j) vert(N, offsets, lim, vc[j], p[j]);
+    const float *o = og + 3 * ray[m], *d = dg + 3 * ray[m];
+    float e1[3] = {p[1][0] - p[0][0], p[1][1] - p[0][1], p[1][2] - p[0][2]};
+    float e2[3] = {p[2][0] - p[0][0], p[2][1] - p[0][1], p[2][2] - p[0][2]};
+    float n[3];
+    cross(e1, e2, n);
+    float nd = dot(n, d);
+    if (!(fabsf(nd) > 1e-12f)) continue;
+    float gt = g_t ? g_t[m] : 0.0f;
+    if (g_frac) {
+      int64_t c = cell[m];
+      int ijk[3] = {(int)(c / ((int64_t)N * N)), (int)((c / N) % N), (int)(c % N)};
+      for (int k = 0; k < 3; ++k) {
+        float f = o[k] + t_in[m] * d[k] - (float)ijk[k];
+        if (f > 0.0f && f < 1.0f) {
+          gt += g_frac[3 * m + k] * d[k];
+          go[k] += g_frac[3 * m + k];
+        }
+      }
+    }
+    for (int k = 0; k < 3; ++k) go[k] -= gt * n[k] / nd;
+  }
+}

@@ -78,3 +78,44 @@ void hnerf_multires_bwd(int64_t M, int L, int F, const int32_t *res, const int64
     }
   }
 }
+
+/* The points' gradient: gpts[m, a] = sum_l sum_j gout[m, l, j] d out[m, l, j] / d p_a, with
+ * d w_k / d p_a = res * (+-1) * (the other two axes' factors of w_k); zero where the point is
+ * clamped (outside [0, 1] on that axis). Parallel over points. */
+void hnerf_multires_bwd_points(int64_t M, int L, int F, const float *table, const int32_t *res,
+                               const int64_t *off, const int64_t *size, const int32_t *direct,
+                               const float *pts, const float *gout, float *gpts) {
+#pragma omp parallel for schedule(static)
+  for (int64_t m = 0; m < M; ++m) {
+    const float *p = pts + 3 * m;
+    float acc[3] = {0.0f, 0.0f, 0.0f};
+    for (int l = 0; l < L; ++l) {
+      int64_t rows[8];
+      float w[8];
+      mr_corners(p, res[l], off[l], size[l], direct[l], rows, w);
+      float f[3];
+      for (int a = 0; a < 3; ++a) {
+        float u = p[a] < 0.0f ? 0.0f : (p[a] > 1.0f ? 1.0f : p[a]);
+        float x = u * (float)res[l];
+        int64_t i = (int64_t)floorf(x);
+        if (i > res[l] - 1) i = res[l] - 1;
+        if (i < 0) i = 0;
+        f[a] = x - (float)i;
+      }
+      const float *g = gout + (m * L + l) * F;
+      for (int k = 0; k < 8; ++k) {
+        int b[3] = {(k >> 2) & 1, (k >> 1) & 1, k & 1};
+        float gv = 0.0f; /* <gout, table row k> */
+        const float *row = table + rows[k] * F;
+        for (int j = 0; j < F; ++j) gv += g[j] * row[j];
+        for (int a = 0; a < 3; ++a) {
+          float dw = b[a] ? 1.0f : -1.0f;
+          for (int c = 0; c < 3; ++c)
+            if (c != a) dw *= b[c] ? f[c] : 1.0f - f[c];
+          acc[a] += gv * dw * (float)res[l];
+        }
+      }
+    }
+    for (int a = 0; a < 3; ++a) gpts[3 * m + a] = (p[a] > 0.0f && p[a] < 1.0f) ? acc[a] : 0.0f;
+  }
+}
