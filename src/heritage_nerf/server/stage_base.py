@@ -62,3 +62,25 @@ def link_photos(ctx, uploads: list[dict], folder: Path, first: int = 0) -> dict[
         except OSError:
             shutil.copy2(src, folder / f"{stem}{src.suffix}")
     return labels
+
+
+def default_path(scene_dir: Path, asset_dir: Path, seconds: float, fps: float, size: int):
+    """An orbit around the asset's cube at the training cameras' typical height and distance."""
+    import math
+
+    import numpy as np
+
+    from heritage_nerf.bake.manifest import read_manifest
+    from heritage_nerf.data import load_scene
+    from heritage_nerf.render.camera_path import orbit_path
+
+    centre = np.asarray(read_manifest(asset_dir)["cube"]["centre"], np.float64)
+    scene = load_scene(scene_dir, "train", 8)  # the cameras only: the smallest images will do
+    pos = scene.c2w[:, :3, 3].double().numpy() - centre
+    up = np.array([0.0, 0.0, 1.0])
+    elevation = float(np.median(pos @ up))
+    radius = float(np.median(np.linalg.norm(pos - np.outer(pos @ up, up), axis=1)))
+    fy = float(scene.intrinsics[0, 1])
+    fov = math.degrees(2 * math.atan(scene.height / (2 * fy)))
+    return orbit_path(centre, max(radius, 1e-3), elevation, seconds=seconds, fps=fps, fov_y=fov,
+                      width=size, height=size)

@@ -22,12 +22,10 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-import numpy as np
-
 from heritage_nerf.server import plan as planning
 from heritage_nerf.server.evaluate import run_evaluate  # noqa: F401  (a stage: ``run_evaluate``)
 from heritage_nerf.server.scrub import scrub_paths
-from heritage_nerf.server.stage_base import SCENE_REPORT, JobFailed, JobStopped, link_photos, scene_labels
+from heritage_nerf.server.stage_base import SCENE_REPORT, JobFailed, JobStopped, default_path, link_photos, scene_labels
 from heritage_nerf.server.stage_base import data_rel as _rel
 from heritage_nerf.server.stage_base import stage_input as _input
 
@@ -368,24 +366,6 @@ def run_bake(ctx) -> dict:
 
 
 # ---------------------------------------------------------------------------------- render
-def default_path(scene_dir: Path, asset_dir: Path, seconds: float, fps: float, size: int):
-    """An orbit around the asset's cube at the training cameras' typical height and distance."""
-    from heritage_nerf.bake.manifest import read_manifest
-    from heritage_nerf.data import load_scene
-    from heritage_nerf.render.camera_path import orbit_path
-
-    centre = np.asarray(read_manifest(asset_dir)["cube"]["centre"], np.float64)
-    scene = load_scene(scene_dir, "train", 8)  # the cameras only: the smallest images will do
-    pos = scene.c2w[:, :3, 3].double().numpy() - centre
-    up = np.array([0.0, 0.0, 1.0])
-    elevation = float(np.median(pos @ up))
-    radius = float(np.median(np.linalg.norm(pos - np.outer(pos @ up, up), axis=1)))
-    fy = float(scene.intrinsics[0, 1])
-    fov = math.degrees(2 * math.atan(scene.height / (2 * fy)))
-    return orbit_path(centre, max(radius, 1e-3), elevation, seconds=seconds, fps=fps, fov_y=fov,
-                      width=size, height=size)
-
-
 def run_render(ctx) -> dict:
     """Asset + camera path (the job's ``camera_path``, or an orbit) -> ``video.mp4``."""
     from heritage_nerf.render.video import render_path_video
