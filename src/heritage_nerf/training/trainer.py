@@ -24,8 +24,8 @@ from heritage_nerf.functional import losses, quads
 from heritage_nerf.functional.rays import camera_rays, subpixel_offsets
 from heritage_nerf.functional.rowgrad import gather_rows
 from heritage_nerf.models.appearance import Appearance
-from heritage_nerf.models.poses import PoseOffsets
 from heritage_nerf.models.feature_mesh import FeatureMesh
+from heritage_nerf.models.poses import PoseOffsets
 from heritage_nerf.models.space import space_for_scene
 from heritage_nerf.training import carve, texels
 from heritage_nerf.training import events as ev
