@@ -86,6 +86,28 @@ def test_mp4_has_the_frames_size_and_content(quad_asset, tmp_path):
     assert np.abs(frames[0].astype(float) - frames[-1]).mean() > 5
 
 
+def test_spread_order_by_hand():
+    from heritage_nerf.render.video import spread_order
+
+    assert spread_order(8) == [0, 4, 2, 6, 1, 5, 3, 7]
+    assert spread_order(1) == [0] and spread_order(0) == []
+    assert all(sorted(spread_order(n)) == list(range(n)) for n in range(1, 100))
+    assert sorted(spread_order(24)[:4]) == [0, 6, 12, 18]  # the first four: a quarter of the path apart
+
+
+def test_frames_rendered_spread_are_encoded_in_order(quad_asset, tmp_path, monkeypatch):
+    from heritage_nerf.render import video
+
+    path = _path(32, 24)
+    render_path_video(quad_asset, path.to_json(), tmp_path / "spread.mp4")
+    monkeypatch.setattr(video, "SPREAD_BYTES", 0)  # too little memory: frames in path order
+    render_path_video(quad_asset, path.to_json(), tmp_path / "seq.mp4")
+    a, _, _ = _decode(tmp_path / "spread.mp4")
+    b, _, _ = _decode(tmp_path / "seq.mp4")
+    assert len(a) == len(b) == 12
+    assert all(np.abs(x.astype(int) - y).max() <= 1 for x, y in zip(a, b))
+
+
 def test_size_from_arguments_and_rules(quad_asset, tmp_path):
     info = render_path_video(quad_asset, _path(), tmp_path / "a.mp4", width=16, height=10)
     frames, _, _ = _decode(tmp_path / "a.mp4")

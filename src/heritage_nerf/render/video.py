@@ -46,6 +46,28 @@ def _as_path(path_json) -> CameraPath:
     return load_camera_path(path_json)
 
 
+SPREAD_BYTES = 256 << 20
+"""Rendered frames a video may hold before encoding them (see :func:`render_path_video`)."""
+
+
+def spread_order(n: int) -> list[int]:
+    """The frames ``0 .. n-1`` in an order whose every prefix is spread evenly along the path
+    (the van der Corput sequence, base 2): 8 -> 0 4 2 6 1 5 3 7."""
+    order, seen, k = [], set(), 0
+    while len(order) < n:
+        x, f, j = 0.0, 0.5, k
+        while j:
+            x += f * (j & 1)
+            j >>= 1
+            f /= 2
+        i = int(x * n)
+        if i not in seen:
+            seen.add(i)
+            order.append(i)
+        k += 1
+    return order
+
+
 def render_path_video(asset_dir, path_json, out_mp4, width: int | None = None, height: int | None = None,
                       progress=None, *, device="cpu", crf: int = 18, asset=None) -> dict:
     """Render every frame of a camera path and write them as an MP4.
@@ -88,15 +110,27 @@ def render_path_video(asset_dir, path_json, out_mp4, width: int | None = None, h
             stream.pix_fmt = "yuv420p"
             stream.options = {"crf": str(int(crf)), "preset": "medium"}
             stream.codec_context.time_base = 1 / rate
-            for i, cam in enumerate(cams):
-                rgb = to_uint8(render_asset(asset, cam)["rgb"].clamp(0, 1))
+            def encode(i: int, rgb) -> None:
                 frame = av.VideoFrame.from_ndarray(np.ascontiguousarray(rgb), format="rgb24")
                 frame.pts = i
                 frame.time_base = stream.codec_context.time_base
                 for packet in stream.encode(frame):
                     container.mux(packet)
+
+            # A frame's cost varies tenfold along a path (an orbit of a capture taken from one
+            # side passes behind its shell); frames rendered spread along the path first make
+            # the progress, and the ETA read from it, true from the first few. They are held
+            # until encoded in order, so only where they fit in SPREAD_BYTES.
+            spread = len(cams) * w * h * 3 <= SPREAD_BYTES
+            held: dict[int, object] = {}
+            nxt = 0
+            for k, i in enumerate(spread_order(len(cams)) if spread else range(len(cams))):
+                held[i] = to_uint8(render_asset(asset, cams[i])["rgb"].clamp(0, 1))
+                while nxt in held:
+                    encode(nxt, held.pop(nxt))
+                    nxt += 1
                 if progress is not None:
-                    progress(i + 1, len(cams))
+                    progress(k + 1, len(cams))
             for packet in stream.encode(None):
                 container.mux(packet)
         os.chmod(tmp, 0o666 & ~_umask())
