@@ -152,6 +152,12 @@ def test_removing_the_scale_of_an_rgbd_capture_goes_back_to_the_sensor(client):
     client.post(url, json={"points": [[0, 0, 0], [1, 0, 0]], "distance_m": 3.0})
     s = client.delete(url).json()
     assert s["method"] == "sensor" and s["metres_per_unit"] == pytest.approx(2.0)
+    # the sensor's own scale is not offered for removal: it would come straight back
+    d = client.data / "projects" / pid
+    before = (d / "asset" / "manifest.json").read_bytes()
+    r = client.delete(url)
+    assert r.status_code == 409 and "depth sensor" in r.json()["detail"]
+    assert (d / "asset" / "manifest.json").read_bytes() == before
 
 
 @pytest.mark.parametrize("body, status, words", [

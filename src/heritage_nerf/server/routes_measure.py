@@ -207,9 +207,13 @@ def set_scale(pid: str, body: ScaleRequest, request: Request):
 @router.delete("/projects/{pid}/scale", tags=["scale"])
 def remove_scale(pid: str, request: Request):
     """Forget a set scale: back to what the capture gives (the depth sensor's metres for an RGB-D
-    capture, else unscaled)."""
+    capture, else unscaled). 409 when the scale is the sensor's own (nothing to remove)."""
     project_or_404(request, pid)
     assets, scene = _targets(request, pid)
+    if project_scale(request, pid).method == "sensor":
+        raise HTTPException(409, "this scale comes from the depth sensor (the capture measured in metres), so "
+                                 "removing it would bring it straight back: set a scale from a known length to "
+                                 "replace it")
     base = sensor_scale(json.loads((scene / "transforms.json").read_text())) if scene is not None else None
     scale = base or UNSCALED
     _write(assets, scene, scale)

@@ -159,7 +159,10 @@ function ScaleForm({ pid, embedded, scale, onScale, onPick }: {
       {scale.metres_per_unit === null ? <p><span className="badge unscaled">unscaled</span> lengths are in scene units</p> : (
         <p className="scale-now">1 unit = {formatLength(1, { ...scale, residual: null })} · method {scale.method}
           {scale.residual ? ` · ± ${(scale.residual * 100).toPrecision(2)} %` : ''}{' '}
-          <button type="button" onClick={() => void unset()}>Remove scale</button></p>
+          {scale.method === 'sensor'
+            // the sensor's scale cannot be removed (it would come straight back): say where it is from
+            ? <span className="muted small scale-source">{scale.note || 'from the depth sensor'}; set a known length below to replace it</span>
+            : <button type="button" onClick={() => void unset()}>Remove scale</button>}</p>
       )}
       <div className="row">
         <label><input type="radio" name="scale-how" checked={how === 'points'} onChange={() => setHow('points')} /> two points on the model</label>
