@@ -230,3 +230,45 @@ def test_without_an_evidence_map_the_control_says_why(browser, tmp_path):
         page.mouse.click(*to_pixel(1.0, 0.0))
         assert page.locator(".hv-measure-readout").inner_text().endswith("units (unscaled)")
         page.close()
+
+
+def test_hnerf_view_saves_a_measurement_that_a_reload_shows(browser, strip, tmp_path):
+    """issue 31, item 4: the stand-alone viewer saves to the asset's measurements.json."""
+    import json
+    import shutil
+
+    from playwright.sync_api import expect
+
+    from heritage_nerf.viewer import serve
+
+    asset = tmp_path / "asset"
+    shutil.copytree(strip, asset)
+    with serve(asset, "127.0.0.1", 0) as s:
+        page = browser.new_page(viewport={"width": W, "height": H}, device_scale_factor=1)
+        errors: list[str] = []
+        page.on("pageerror", lambda e: errors.append(str(e)))
+        page.goto(s.url)
+        page.evaluate("window.heritageViewer.ready")
+        page.evaluate("([c, f]) => heritageViewer.setCamera({c2w: c, fovY: f})", [look_down(EYE), FOV])
+        page.get_by_role("button", name="Inspect").click()
+        assert "none saved yet" in page.locator(".hv-saved-list").inner_text()
+        page.get_by_role("button", name="Measure", exact=True).click()
+        page.mouse.click(*to_pixel(-0.8, -0.3))
+        page.mouse.click(*to_pixel(0.9, 0.2))
+        res = page.evaluate("heritageViewer.measure.result")
+        page.get_by_label("label of the measurement").fill("plinth width")
+        page.get_by_role("button", name="Save measurement").click()
+        expect(page.locator(".hv-saved-status")).to_contain_text("saved to measurements.json")
+        stored = json.loads((asset / "measurements.json").read_text())
+        assert len(stored) == 1 and stored[0]["label"] == "plinth width" and stored[0]["kind"] == "distance"
+        assert stored[0]["points"] == res["points"] and stored[0]["value"] == pytest.approx(res["value"], rel=1e-9)
+        page.reload()
+        page.evaluate("window.heritageViewer.ready")
+        page.get_by_role("button", name="Inspect").click()
+        listed = page.locator(".hv-saved-list").inner_text()
+        assert "plinth width" in listed and stored[0]["text"] in listed
+        page.get_by_role("button", name="delete plinth width").click()
+        expect(page.locator(".hv-saved-list")).to_contain_text("none saved yet")
+        assert json.loads((asset / "measurements.json").read_text()) == []
+        assert not errors, errors
+        page.close()

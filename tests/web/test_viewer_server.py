@@ -132,3 +132,69 @@ def test_built_viewer_is_in_the_package():
     assert (STATIC / "index.html").is_file() and (STATIC / "app" / "viewer.js").is_file()
     assert (STATIC / "build-info.json").is_file()
     assert Path(STATIC).parent.name == "viewer"
+
+
+def _send(server, method, path, body=None, headers=None):
+    c = http.client.HTTPConnection(server.host, server.port, timeout=10)
+    try:
+        data = None if body is None else (body if isinstance(body, bytes) else json.dumps(body).encode())
+        h = {"Content-Type": "application/json", **(headers or {})}
+        c.request(method, path, body=data, headers=h)
+        r = c.getresponse()
+        return r.status, json.loads(r.read() or b"null")
+    finally:
+        c.close()
+
+
+def test_measurements_are_saved_beside_the_asset(server, quad_asset):
+    st, got = _send(server, "GET", "/api/measurements")
+    assert st == 200 and got["writable"] and got["measurements"] == [] and got["scale"]["method"] == "none"
+    assert not (quad_asset / "measurements.json").exists()
+    st, m = _send(server, "POST", "/api/measurements",
+                  {"kind": "distance", "points": [[0, 0, 0], [3, 4, 0]], "label": "plinth", "value": 99})
+    assert st == 201 and m["value"] == 5.0 and m["label"] == "plinth" and m["text"] and m["id"]
+    st, m2 = _send(server, "POST", "/api/measurements", {"kind": "angle", "points": [[1, 0, 0], [0, 0, 0], [0, 1, 0]]})
+    assert st == 201 and abs(m2["value"] - 90.0) < 1e-9 and m2["unit"] == "degrees"
+    stored = json.loads((quad_asset / "measurements.json").read_text())
+    assert [s["kind"] for s in stored] == ["distance", "angle"] and stored[0]["points"] == [[0, 0, 0], [3, 4, 0]]
+    assert set(stored[0]) >= {"kind", "points", "plane", "label", "value", "unit", "text", "created", "id"}
+    st, got = _send(server, "GET", "/api/measurements")
+    assert [g["id"] for g in got["measurements"]] == [m["id"], m2["id"]]
+    st, _ = _send(server, "DELETE", f"/api/measurements/{m['id']}")
+    assert st == 200
+    assert [s["id"] for s in json.loads((quad_asset / "measurements.json").read_text())] == [m2["id"]]
+    assert _send(server, "DELETE", f"/api/measurements/{m['id']}")[0] == 404
+
+
+@pytest.mark.parametrize("body, status, words", [
+    ({"kind": "distance", "points": [[0, 0, 0]]}, 422, "exactly 2"),
+    ({"kind": "distance", "points": [[0, 0, 0], [1, None, 0]]}, 422, "point 2"),
+    ({"kind": "volume", "points": []}, 422, "kind must be one of"),
+    ({"kind": "distance", "points": [[0, 0, 0], [1, 0, 0]], "label": 5}, 422, "label"),
+    ([1, 2], 422, "JSON object"),
+    (b"{oops", 400, "not valid JSON"),
+])
+def test_bad_measurements_are_refused_and_nothing_is_written(server, quad_asset, body, status, words):
+    st, got = _send(server, "POST", "/api/measurements", body)
+    assert st == status and words in got["detail"], got
+    assert not (quad_asset / "measurements.json").exists()
+
+
+def test_writes_refused_read_only_from_other_sites_and_over_a_damaged_file(quad_asset):
+    m = {"kind": "distance", "points": [[0, 0, 0], [1, 0, 0]]}
+    with serve(quad_asset, "127.0.0.1", 0, writable=False) as s:
+        assert _send(s, "GET", "/api/measurements")[1]["writable"] is False
+        st, got = _send(s, "POST", "/api/measurements", m)
+        assert st == 403 and "--read-only" in got["detail"]
+    with serve(quad_asset, "127.0.0.1", 0) as s:
+        st, got = _send(s, "POST", "/api/measurements", m, {"Origin": "https://evil.example"})
+        assert st == 403 and "own page" in got["detail"]
+        assert _send(s, "POST", "/api/measurements", m, {"Content-Type": "text/plain"})[0] == 415
+        assert not (quad_asset / "measurements.json").exists()
+        assert _send(s, "POST", "/api/measurements", m, {"Origin": f"http://127.0.0.1:{s.port}"})[0] == 201
+        (quad_asset / "measurements.json").write_text("{damaged")
+        st, got = _send(s, "POST", "/api/measurements", m)
+        assert st == 409 and "move it aside" in got["detail"]
+        assert (quad_asset / "measurements.json").read_text() == "{damaged"
+        listing = _send(s, "GET", "/api/measurements")[1]
+        assert listing["writable"] is False and "cannot be read" in listing["problem"]

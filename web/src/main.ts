@@ -18,6 +18,7 @@ import { LoadingOverlay, PathPanel, SettingsPanel, StatsOverlay, ViewsPanel, sho
 import { Viewer, type CameraSpec, type OutputMode, type ViewerStats } from './viewer';
 import { loadViews, type OrbitLimits, type SceneView } from './views';
 import { MeasureTool } from './measure';
+import { SavedMeasurements } from './saved';
 import { EvidenceOverlay, EvidencePanel } from './overlay';
 import { pickSurface, type Picked } from './pick';
 import { SectionPanel, orthoView, setLight, setSection, type OrthoView, type SectionSpec } from './section';
@@ -54,6 +55,8 @@ export interface HeritageViewerApi {
   scale(): ScaleInfo;
   /** The measuring tool (null before the asset is open). */
   measure: MeasureTool | null;
+  /** Saved measurements (`hnerf view`: the asset's measurements.json), or null where the page's server keeps none. */
+  saved: SavedMeasurements | null;
   setSection(spec: SectionSpec): void;
   orthoView(view: OrthoView): void;
   setLight(azimuthDeg: number, elevationDeg: number): void;
@@ -135,6 +138,7 @@ const api: HeritageViewerApi = {
   pick: (x, y) => pickSurface(viewer, x, y),
   scale: () => scaleOf(viewer.asset?.manifest ?? {}),
   measure: null,
+  saved: null,
   setSection: (spec) => setSection(viewer, spec),
   orthoView: (v) => orthoView(viewer, v),
   setLight: (a, e) => { setLight(viewer, a, e); },
@@ -197,6 +201,7 @@ async function boot(): Promise<void> {
       left.className = 'hv-tools-left';
       app.appendChild(left);
       api.measure = new MeasureTool(app, viewer, metric, left);
+      api.saved = await SavedMeasurements.attach(api.measure.root, api.measure);
       const tools = [api.measure.root, new SectionPanel(app, viewer, metric).root, new EvidencePanel(left, viewer, api.evidence, metric).root];
       // the inspection panels take the camera-path editor's place while shown (small windows)
       api.showTools = (on) => {

@@ -5,7 +5,8 @@ from __future__ import annotations
 
 from fastapi import Request
 
-from heritage_nerf.measure.scale import UNSCALED, Scale, ScaleError, format_length, read_scale
+from heritage_nerf.measure.records import listed
+from heritage_nerf.measure.scale import UNSCALED, Scale, ScaleError, read_scale
 from heritage_nerf.server.deps import platform_of
 
 
@@ -23,10 +24,7 @@ def project_scale(request: Request, pid: str) -> Scale:
 
 
 def public_measurement(m: dict, scale: Scale) -> dict:
-    b = m["body"]
-    text = f"{b['value']:.1f}°" if b["kind"] == "angle" else format_length(b["value"], scale)
-    return {"id": m["id"], **b, "unit": "degrees" if b["kind"] == "angle" else "units", "text": text,
-            "created": m["created"]}
+    return {"id": m["id"], **listed(m["body"], scale), "created": m["created"]}
 
 
 def export_measurements(store, pid: str, scale: Scale) -> list[dict]:

@@ -20,6 +20,8 @@ import numpy as np
 from fastapi import APIRouter, HTTPException, Request
 from pydantic import BaseModel, Field
 
+from heritage_nerf.measure.geometry import MeasureError
+from heritage_nerf.measure.records import MAX_POINTS, check_point, evaluate
 from heritage_nerf.measure.scale import (
     UNSCALED,
     Scale,
@@ -33,8 +35,6 @@ from heritage_nerf.server.deps import platform_of, project_or_404
 from heritage_nerf.server.measurements import project_scale, public_measurement
 
 router = APIRouter(prefix="/api")
-
-MAX_POINTS = 1000
 
 
 class Plane(BaseModel):
@@ -57,40 +57,17 @@ class Measurement(BaseModel):
 
 
 def _point(v, where: str) -> np.ndarray:
-    ok = isinstance(v, (list, tuple)) and len(v) == 3 and all(
-        isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)
-    if not ok or not all(math.isfinite(float(x)) for x in v):
-        raise HTTPException(422, f"{where} must be three finite numbers [x, y, z] in scene units (got "
-                                 f"{json.dumps(v)[:60]}); a click on empty sky gives no point: pick on the model")
-    return np.asarray(v, np.float64)
+    try:
+        return check_point(v, where)
+    except MeasureError as e:
+        raise HTTPException(422, str(e)) from None
 
 
 def measure(kind: str, pts: list[np.ndarray], plane: dict | None) -> tuple[float, dict | None]:
-    """``(value, plane used)`` of a measurement, with heritage_nerf.measure.geometry (the
-    reference of web/src/units.ts): a length in scene units (distance, polyline; height signed,
-    positive on the side the normal points to) or an angle in degrees. ``pts`` for a height are
-    the ground (1 point, up from ``plane.normal`` or +z; or 3 points) then the measured point.
-    Raises HTTPException(422) for a wrong count, coincident points or a degenerate ground."""
-    from heritage_nerf.measure.geometry import MeasureError, height, plane_from_points
-    from heritage_nerf.measure.geometry import measure as value_of
-
-    need = {"distance": "exactly 2", "polyline": "2 or more", "height": "2 (ground point + point, up from "
-            "plane.normal or +z) or 4 (3 ground points + point)", "angle": "exactly 3 (the vertex second)"}[kind]
-    n = len(pts)
-    if not ((kind == "distance" and n == 2) or (kind == "polyline" and n >= 2) or (kind == "height" and n in (2, 4))
-            or (kind == "angle" and n == 3)):
-        raise HTTPException(422, f"a {kind} measurement needs {need} points, got {n}")
+    """``(value, plane used)``: :func:`heritage_nerf.measure.records.evaluate`, 422 for a wrong
+    count, coincident points or a degenerate ground."""
     try:
-        if kind != "height":
-            return value_of(kind, np.stack(pts)), None
-        if n == 4:  # three ground points define the plane (normal turned to +z's side)
-            origin, normal = plane_from_points(np.stack(pts[:3]))
-        else:
-            up = _point((plane or {}).get("normal", [0.0, 0.0, 1.0]), "plane.normal")
-            if not np.linalg.norm(up) > 0:
-                raise MeasureError("plane.normal is the zero vector: give the ground's up direction")
-            origin, normal = pts[0], up / np.linalg.norm(up)
-        return height(pts[-1], origin, normal), {"point": np.asarray(origin).tolist(), "normal": normal.tolist()}
+        return evaluate(kind, pts, plane)
     except MeasureError as e:
         raise HTTPException(422, str(e)) from None
 

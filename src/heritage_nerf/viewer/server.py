@@ -1,14 +1,21 @@
-"""A small read-only HTTP server for the web viewer and one baked asset (``hnerf view``).
+"""A small HTTP server for the web viewer and one baked asset (``hnerf view``).
 
 Routes: ``/`` and ``/app/...`` are the built viewer (``viewer/static``, made by ``npm run build`` in
-``web/``); ``/asset/NAME`` are the regular files directly inside the asset directory. Only GET and
-HEAD; no directory listings; names with a path separator, ``..`` or a leading dot are refused, and
-symbolic links that leave the directory are not followed. Standard library only.
+``web/``); ``/asset/NAME`` are the regular files directly inside the asset directory. No
+directory listings; names with a path separator, ``..`` or a leading dot are refused, and
+symbolic links that leave the directory are not followed. Standard library only (and the
+project's own measuring maths).
+
+The one thing it writes is the asset's ``measurements.json`` (viewer/saved.py): ``GET
+/api/measurements`` lists them, ``POST`` saves one, ``DELETE /api/measurements/ID`` removes one,
+so a user without the platform keeps what they measured. ``writable=False`` (``hnerf view
+--read-only``) refuses the writes; so does any request from another origin.
 """
 
 from __future__ import annotations
 
 import errno
+import json
 import os
 import sys
 import threading
@@ -16,6 +23,8 @@ from http import HTTPStatus
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
 from urllib.parse import unquote, urlsplit
+
+from heritage_nerf.viewer import saved
 
 STATIC = Path(__file__).with_name("static")
 
@@ -94,6 +103,9 @@ class _Handler(BaseHTTPRequestHandler):
         return None
 
     def _serve(self, body: bool) -> None:
+        if body and urlsplit(self.path).path == saved.ROUTE:
+            self._measurements("GET")
+            return
         f = self._resolve(self.path)
         if f is None:
             self._error(HTTPStatus.NOT_FOUND, "not found")
@@ -124,10 +136,65 @@ class _Handler(BaseHTTPRequestHandler):
         if self.command != "HEAD":
             self.wfile.write(data)
 
-    def do_POST(self) -> None:  # noqa: N802
-        self._error(HTTPStatus.METHOD_NOT_ALLOWED, "read-only server")
+    def _json(self, status: HTTPStatus, obj) -> None:
+        data = (json.dumps(obj) + "\n").encode()
+        self.send_response(status)
+        self.send_header("Content-Type", "application/json")
+        self.send_header("Content-Length", str(len(data)))
+        self.send_header("Cache-Control", "no-store")
+        self.send_header("X-Content-Type-Options", "nosniff")
+        self.end_headers()
+        self.wfile.write(data)
 
-    do_PUT = do_DELETE = do_PATCH = do_POST  # noqa: N815
+    def _measurements(self, method: str) -> None:
+        """``/api/measurements[/ID]``: list, save, delete (viewer/saved.py does the work)."""
+        srv: ViewerServer = self.server.owner  # type: ignore[attr-defined]
+        path = urlsplit(self.path).path
+        mid = path[len(saved.ROUTE) + 1:] if path.startswith(saved.ROUTE + "/") else None
+        try:
+            if method == "GET" and mid is None:
+                self._json(HTTPStatus.OK, saved.listing(srv.asset_dir, srv.writable))
+                return
+            if method not in ("POST", "DELETE") or (method == "POST") != (mid is None):
+                raise saved.Refused(HTTPStatus.METHOD_NOT_ALLOWED, f"{method} {path}: use GET or POST "
+                                    f"{saved.ROUTE}, or DELETE {saved.ROUTE}/ID")
+            saved.check_write(srv.writable, self.headers)
+            if method == "POST":
+                self._json(HTTPStatus.CREATED, saved.add(srv.asset_dir, self._body()))
+            else:
+                saved.delete(srv.asset_dir, mid)
+                self._json(HTTPStatus.OK, {"deleted": mid})
+        except saved.Refused as e:
+            self._json(e.status, {"detail": str(e)})
+
+    def _body(self):
+        ctype = self.headers.get("Content-Type", "").split(";")[0].strip().lower()
+        if ctype != "application/json":
+            raise saved.Refused(HTTPStatus.UNSUPPORTED_MEDIA_TYPE, "send the measurement as application/json")
+        try:
+            n = int(self.headers.get("Content-Length", "0"))
+        except ValueError:
+            n = -1
+        if not 0 < n <= saved.MAX_BODY:
+            raise saved.Refused(HTTPStatus.BAD_REQUEST, f"a measurement is a JSON body of 1 to {saved.MAX_BODY} bytes")
+        try:
+            return json.loads(self.rfile.read(n))
+        except (ValueError, UnicodeDecodeError):
+            raise saved.Refused(HTTPStatus.BAD_REQUEST, "the body is not valid JSON") from None
+
+    def do_POST(self) -> None:  # noqa: N802
+        if urlsplit(self.path).path.startswith(saved.ROUTE):
+            self._measurements("POST")
+            return
+        self._error(HTTPStatus.METHOD_NOT_ALLOWED, "this server only saves measurements (POST /api/measurements)")
+
+    def do_DELETE(self) -> None:  # noqa: N802
+        if urlsplit(self.path).path.startswith(saved.ROUTE + "/"):
+            self._measurements("DELETE")
+            return
+        self._error(HTTPStatus.METHOD_NOT_ALLOWED, "this server only deletes measurements")
+
+    do_PUT = do_PATCH = do_POST  # noqa: N815
 
     def log_message(self, format, *args) -> None:  # noqa: A002
         if self.server.owner.verbose:  # type: ignore[attr-defined]
@@ -156,8 +223,9 @@ class ViewerServer:
     """
 
     def __init__(self, asset_dir, host: str = "127.0.0.1", port: int = 8000, *, check: bool = True,
-                 verbose: bool = False, static: Path = STATIC):
+                 verbose: bool = False, static: Path = STATIC, writable: bool = True):
         self.asset_dir = Path(asset_dir).resolve()
+        self.writable = writable  # measurements.json may be written (hnerf view --read-only: not)
         self.static = Path(static)
         self.verbose = verbose
         if not (self.static / "index.html").is_file():
