@@ -129,7 +129,7 @@ def test_colmap_text_of_given_poses_reads_back_in_pycolmap(tmp_path):
 def test_web_export_carries_tours_paradata_jsonld_iiif_and_oembed(small_run):
     from iiif_schema import v4_errors
 
-    from heritage_nerf.export.web import web_bundle_files
+    from heritage_nerf.publish.export import site_files as web_bundle_files
     from heritage_nerf.publish.metadata import expand_offline
 
     meta = {"id": "0123456789abcdef", "title": "Lego", "licence": "CC BY 4.0", "creator": "tests"}

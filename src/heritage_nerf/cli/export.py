@@ -113,16 +113,16 @@ def run(args) -> int:
                                    copy_photos=not args.no_photos, up=up)
             written = _write(out, files, args.force)
         else:
-            from heritage_nerf.export.web import web_bundle_files, web_bundle_zip
+            from heritage_nerf.publish.export import site_files, site_zip
 
             meta = metadata if metadata is not None else {"title": Path(args.asset).resolve().name}
             tours = _json_file(args.tours, "tours", list)
             if out.suffix.lower() == ".zip":
-                written = write_file(out, web_bundle_zip(args.asset, meta, annotations or [], up=args.up,
-                                                          tours=tours, base_url=args.base_url), args.force)
+                written = write_file(out, site_zip(args.asset, meta, annotations or [], up=args.up,
+                                                    tours=tours, base_url=args.base_url), args.force)
             else:
-                written = write_tree(out, web_bundle_files(args.asset, meta, annotations or [], up=args.up,
-                                                             tours=tours, base_url=args.base_url), args.force)
+                written = write_tree(out, site_files(args.asset, meta, annotations or [], up=args.up,
+                                                       tours=tours, base_url=args.base_url), args.force)
     except (ExportError, PublishError) as e:
         raise UsageError(str(e)) from None
     size = sum(p.stat().st_size for p in written.rglob("*") if p.is_file()) if written.is_dir() \

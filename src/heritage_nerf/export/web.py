@@ -154,8 +154,7 @@ def index_html(metadata: dict, annotations: list[dict], *, up: str = "z") -> str
         viewer=e(viewer), data=_script_json(annotations), count=len(annotations))
 
 
-def web_bundle_files(asset_dir, metadata: dict, annotations: list[dict], *, up: str = "z",
-                     tours: list | None = None, base_url: str | None = None) -> dict[str, bytes]:
+def web_bundle_files(asset_dir, metadata: dict, annotations: list[dict], *, up: str = "z") -> dict[str, bytes]:
     """The static site of the asset in ``asset_dir`` as ``{relative POSIX path: bytes}``.
 
     Args:
@@ -165,8 +164,8 @@ def web_bundle_files(asset_dir, metadata: dict, annotations: list[dict], *, up: 
         annotations: ``[{"title": str, "text": str, "anchor": [x, y, z] world point,
             "camera": optional viewer camera}]`` (see :func:`check_annotations`).
         up: the viewer's orbit up axis (its ``up`` URL option: ``z``, ``y`` or ``X,Y,Z``).
-        tours, base_url: guided tours, and where the site will be published (see
-            :func:`heritage_nerf.publish.export.web_publish_files`, which adds the publishing files).
+    The publishing files (tours, paradata, JSON-LD, IIIF, oEmbed) are added on top of this by
+    :func:`heritage_nerf.publish.export.site_files`: publish sits above export, never the reverse.
     Raises: :class:`ExportError` for an unreadable asset, an unbuilt viewer or bad input.
     """
     if not isinstance(metadata, dict):
@@ -181,38 +180,24 @@ def web_bundle_files(asset_dir, metadata: dict, annotations: list[dict], *, up: 
     files["annotations.json"] = _json_bytes(notes, "annotations")
     files["index.html"] = index_html(metadata, notes, up=up).encode()
     files["README.txt"] = _README.encode()
-    # --- publishing (issue 22): tours, paradata, JSON-LD, IIIF + glb, oEmbed; built in heritage_nerf.publish
-    from heritage_nerf.publish import PublishError
-    from heritage_nerf.publish.export import OEMBED_LINK, web_publish_files
-
-    try:
-        files.update(web_publish_files(asset_dir, metadata, notes, tours, base_url=base_url, up=_up_vector(up)))
-    except PublishError as e:
-        raise ExportError(str(e)) from None
-    files["index.html"] = files["index.html"].replace(b"</head>", OEMBED_LINK + b"</head>", 1)
-    files["README.txt"] += _README_PUBLISH.encode()
     return files
 
 
-def _up_vector(up: str) -> tuple[float, float, float]:
+def up_vector(up: str) -> tuple[float, float, float]:
+    """The ``up`` option (``x``, ``y``, ``z`` or ``X,Y,Z``) as a vector."""
     axes = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
     return axes[up] if up in axes else tuple(float(v) for v in up.split(","))
 
 
-_README_PUBLISH = """tours.json        the guided tours (the viewer plays them: asset/tours.json)
-paradata.json     how the model was made (inputs, capture, software, training, evaluation, ...)
-metadata.jsonld   Dublin Core + Europeana EDM (JSON-LD, inline @context)
-iiif-manifest.json  IIIF manifest with a 3D Scene painting model.glb (ids under --base-url)
-oembed.json       the oEmbed answer for this page (linked from index.html)
-"""
+def web_bundle_zip(asset_dir, metadata: dict, annotations: list[dict], *, up: str = "z") -> bytes:
+    """:func:`web_bundle_files` as zip bytes (:func:`site_zip`)."""
+    return site_zip(web_bundle_files(asset_dir, metadata, annotations, up=up))
 
 
-def web_bundle_zip(asset_dir, metadata: dict, annotations: list[dict], *, up: str = "z",
-                   tours: list | None = None, base_url: str | None = None) -> bytes:
-    """:func:`web_bundle_files` as zip bytes, entries at the top level of the archive (unzip into
-    a folder of its own). Deterministic: sorted entries, fixed timestamps; PNGs stored, as they
-    are compressed already."""
-    files = web_bundle_files(asset_dir, metadata, annotations, up=up, tours=tours, base_url=base_url)
+def site_zip(files: dict[str, bytes]) -> bytes:
+    """A site's files as zip bytes, entries at the top level of the archive (unzip into a folder
+    of its own). Deterministic: sorted entries, fixed timestamps; PNGs stored, as they are
+    compressed already."""
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w") as z:
         for name in sorted(files):

@@ -1,6 +1,8 @@
 """The publishing files of the two exports that carry them, built here so the exporters stay
-small: the archive (:func:`archive_export`) and the web export's additions
-(:func:`web_publish_files`: tours, paradata, JSON-LD, IIIF manifest with its glb, oEmbed)."""
+small: the archive (:func:`archive_export`) and the published static site (:func:`site_files`:
+the web export of heritage_nerf.export.web plus :func:`web_publish_files`: tours, paradata,
+JSON-LD, IIIF manifest with its glb, oEmbed). The arrows run one way: publish imports export,
+export never imports publish."""
 
 from __future__ import annotations
 
@@ -118,3 +120,39 @@ def web_publish_files(asset_dir, metadata: dict, annotations: list[dict], tours:
 
 
 OEMBED_LINK = b'<link rel="alternate" type="application/json+oembed" href="oembed.json" title="oEmbed">\n'
+
+
+_README_PUBLISH = """tours.json        the guided tours (the viewer plays them: asset/tours.json)
+paradata.json     how the model was made (inputs, capture, software, training, evaluation, ...)
+metadata.jsonld   Dublin Core + Europeana EDM (JSON-LD, inline @context)
+iiif-manifest.json  IIIF manifest with a 3D Scene painting model.glb (ids under --base-url)
+oembed.json       the oEmbed answer for this page (linked from index.html)
+"""
+
+
+def site_files(asset_dir, metadata: dict, annotations: list[dict], *, up: str = "z",
+               tours: list | None = None, base_url: str | None = None) -> dict[str, bytes]:
+    """The published static site of an asset (``hnerf export --format web``, the platform's
+    export): :func:`heritage_nerf.export.web.web_bundle_files` plus :func:`web_publish_files`,
+    the page linking its oEmbed answer. ``tours``, ``base_url``: guided tours, and where the
+    site will be published. Raises ExportError for bad input (as the web export does)."""
+    from heritage_nerf.export.source import ExportError
+    from heritage_nerf.export.web import check_annotations, up_vector, web_bundle_files
+
+    files = web_bundle_files(asset_dir, metadata, annotations, up=up)
+    try:
+        files.update(web_publish_files(asset_dir, metadata, check_annotations(annotations), tours,
+                                       base_url=base_url, up=up_vector(up)))
+    except PublishError as e:
+        raise ExportError(str(e)) from None
+    files["index.html"] = files["index.html"].replace(b"</head>", OEMBED_LINK + b"</head>", 1)
+    files["README.txt"] += _README_PUBLISH.encode()
+    return files
+
+
+def site_zip(asset_dir, metadata: dict, annotations: list[dict], *, up: str = "z",
+             tours: list | None = None, base_url: str | None = None) -> bytes:
+    """:func:`site_files` as deterministic zip bytes (heritage_nerf.export.web.site_zip)."""
+    from heritage_nerf.export.web import site_zip as zip_site
+
+    return zip_site(site_files(asset_dir, metadata, annotations, up=up, tours=tours, base_url=base_url))

@@ -277,9 +277,9 @@ def export(pid: str, request: Request):
     p = project_or_404(request, pid)
     d = asset_dir(request, pid)
     try:
-        from heritage_nerf.export.web import web_bundle_zip
+        from heritage_nerf.publish.export import site_zip
     except ImportError:
-        raise HTTPException(501, "this hnerf has no web export (heritage_nerf.export.web): update hnerf") from None
+        raise HTTPException(501, "this hnerf has no web export (heritage_nerf.publish.export): update hnerf") from None
     meta = {"id": pid, **p["meta"]}
     notes = [{k: v for k, v in public_annotation(a).items() if k not in ("created", "updated")}
              for a in platform_of(request).store.annotations(pid)]
@@ -288,7 +288,7 @@ def export(pid: str, request: Request):
     meta = {**meta, **{k: v for k, v in project_meta(platform_of(request).store, pid).items() if v}}
     tours = [{k: v for k, v in t.items() if k != "id"}
              for t in project_records(platform_of(request).store, pid)["tours"]]
-    data = web_bundle_zip(d, meta, notes, tours=tours, base_url=str(request.base_url))
+    data = site_zip(d, meta, notes, tours=tours, base_url=str(request.base_url))
     if (d / "views.json").is_file():  # the capture's cameras: the exported viewer opens where the photos were taken
         import io
         import zipfile
