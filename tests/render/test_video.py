@@ -175,3 +175,20 @@ def test_hnerf_render_camera_path(quad_asset, tmp_path):
     assert len(frames) == 12 and frames[0].shape == (14, 20, 3)
     assert main(["render", "--asset", str(quad_asset), "--camera-path", str(pj), "--out", str(out),
                  "--width", "21"]) == 2
+
+
+def test_a_damaged_page_is_named_without_its_path(quad_asset, tmp_path):
+    """A render of a damaged asset says which file, never where it lives (issue 30, item 4)."""
+    import shutil
+
+    from heritage_nerf.render.asset import AssetError
+
+    bad = tmp_path / "somewhere" / "secret-folder" / "asset"
+    shutil.copytree(quad_asset, bad)
+    page = next(p for p in sorted(bad.iterdir()) if p.name.endswith("feat1.png"))
+    page.write_bytes(page.read_bytes()[:40])
+    with pytest.raises(AssetError) as e:
+        load_asset(bad)
+    msg = str(e.value)
+    assert page.name in msg and "unreadable PNG" in msg and "bake the asset again" in msg
+    assert "secret-folder" not in msg and str(tmp_path) not in msg

@@ -164,7 +164,9 @@ def _read_png(path: Path, width: int, height: int) -> np.ndarray:
                 raise AssetError(f"{path.name}: expected an RGBA PNG, got mode {im.mode}")
             arr = np.asarray(im)
     except OSError as e:
-        raise AssetError(f"{path.name}: unreadable PNG ({e})") from None
+        # PIL's message names the whole path: say what is wrong with the file by its name only
+        what = "truncated" if "truncated" in str(e) else "damaged or not a PNG"
+        raise AssetError(f"{path.name}: unreadable PNG ({what}): bake the asset again") from None
     if arr.shape != (height, width, 4):
         raise AssetError(f"{path.name} is {arr.shape[1]}x{arr.shape[0]}, the manifest says {width}x{height}")
     return arr
