@@ -96,3 +96,30 @@ def test_exif_camera_is_read(tmp_path):
     rec = describe_image(tmp_path / "p.jpg", "p.jpg")
     assert rec["exif"]["make"] == "Canon" and rec["exif"]["model"] == "EOS 5D"
     assert rec["exif"]["focal_length_mm"] == 35.0 and (rec["width"], rec["height"]) == (16, 12)
+
+
+def test_paradata_is_rebuilt_only_when_an_input_changes(tmp_path, monkeypatch):
+    """issue 30, item 4: the same inputs answer from the cache; a changed photo, a new
+    evaluation or a new checkpoint rebuild it (and only the changed photo is hashed again)."""
+    import heritage_nerf.publish.paradata as pd
+
+    photos = []
+    for i in range(3):
+        p = tmp_path / f"p{i}.png"
+        Image.fromarray(np.full((4, 4, 3), 40 * i, np.uint8)).save(p)
+        photos.append((p.name, p))
+    builds, hashed = [], []
+    real_build, real_open = pd._build, open
+    monkeypatch.setattr(pd, "_build", lambda *a: builds.append(1) or real_build(*a))
+    monkeypatch.setattr(pd, "open", lambda f, *a, **k: hashed.append(str(f)) or real_open(f, *a, **k), raising=False)
+    a = build_paradata(inputs=photos)
+    b = build_paradata(inputs=photos)
+    assert a == b and len(builds) == 1 and len(hashed) == 3
+    b["inputs"][0]["name"] = "changed by the caller"  # a copy: the cache is not shared
+    assert build_paradata(inputs=photos)["inputs"][0]["name"] == "p0.png" and len(builds) == 1
+    build_paradata(inputs=photos, evaluation={"psnr": 20.0})
+    assert len(builds) == 2 and len(hashed) == 3  # rebuilt, nothing hashed again
+    Image.fromarray(np.full((5, 4, 3), 7, np.uint8)).save(photos[1][1])  # a photo replaced
+    c = build_paradata(inputs=photos)
+    assert len(builds) == 3 and hashed[3:] == [str(photos[1][1])]
+    assert c["inputs"][1]["sha256"] == hashlib.sha256(photos[1][1].read_bytes()).hexdigest() != a["inputs"][1]["sha256"]

@@ -24,9 +24,11 @@ asset without a scale) are recorded as such (``null`` / ``"none"``), never guess
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import json
 import platform
+import threading
 import time
 from importlib import metadata as importlib_metadata
 from pathlib import Path
@@ -40,12 +42,37 @@ _EXIF_IFD = {37386: "focal_length_mm", 41989: "focal_length_35mm", 36867: "datet
              33434: "exposure_s", 33437: "f_number"}
 
 
+def _stat_key(path: Path):
+    """``(path, bytes, mtime_ns)`` of a file, or ``(path, None, None)`` when it is not there."""
+    try:
+        st = Path(path).stat()
+    except OSError:
+        return (str(path), None, None)
+    return (str(path), st.st_size, st.st_mtime_ns)
+
+
+_SHA_CACHE: dict[tuple, str] = {}
+_CACHE_LOCK = threading.Lock()
+
+
 def sha256_file(path: Path, chunk: int = 1 << 20) -> str:
+    """The file's SHA-256, remembered by (path, size, modification time): a photo is hashed once
+    however often its project's paradata is asked for."""
+    key = _stat_key(path)
+    with _CACHE_LOCK:
+        got = _SHA_CACHE.get(key)
+    if got is not None:
+        return got
     h = hashlib.sha256()
     with open(path, "rb") as f:
         while b := f.read(chunk):
             h.update(b)
-    return h.hexdigest()
+    digest = h.hexdigest()
+    with _CACHE_LOCK:
+        if len(_SHA_CACHE) > 100_000:
+            _SHA_CACHE.clear()
+        _SHA_CACHE[key] = digest
+    return digest
 
 
 def _num(v):
@@ -210,6 +237,38 @@ def build_paradata(*, scene_dir=None, run_dir=None, asset_dir=None, inputs: list
     scene_dir, run_dir, asset_dir = (Path(p) if p else None for p in (scene_dir, run_dir, asset_dir))
     if inputs is None:
         inputs = _scene_images(scene_dir) if scene_dir else []
+    # rebuilt only when something it reads has changed (every file by size and time)
+    key = _fingerprint(scene_dir, run_dir, asset_dir, inputs, evaluation, up)
+    with _CACHE_LOCK:
+        got = _PARADATA_CACHE.get(key)
+    if got is not None:
+        return copy.deepcopy(got)
+    rec = _build(scene_dir, run_dir, asset_dir, inputs, evaluation, up)
+    with _CACHE_LOCK:
+        while len(_PARADATA_CACHE) >= 64:
+            _PARADATA_CACHE.pop(next(iter(_PARADATA_CACHE)))
+        _PARADATA_CACHE[key] = copy.deepcopy(rec)
+    return rec
+
+
+_PARADATA_CACHE: dict[tuple, dict] = {}
+
+
+def _fingerprint(scene_dir, run_dir, asset_dir, inputs, evaluation, up) -> tuple:
+    """What :func:`build_paradata` reads, as stat keys (and the evaluation and up as given)."""
+    files = [Path(p) for _, p in inputs]
+    if scene_dir is not None:
+        files += sorted(scene_dir.glob("transforms*.json"))
+        files += [scene_dir / "capture_report.json", scene_dir / "sparse_points.npy"]
+    if run_dir is not None:
+        files += [run_dir / "config.json", run_dir / "checkpoint" / "meta.json"]
+    if asset_dir is not None:
+        files.append(asset_dir / "manifest.json")
+    return (tuple(n for n, _ in inputs), tuple(_stat_key(f) for f in files),
+            json.dumps(evaluation, sort_keys=True, default=str), tuple(float(v) for v in up))
+
+
+def _build(scene_dir, run_dir, asset_dir, inputs, evaluation, up) -> dict:
     scale = dict(NO_SCALE)
     manifest = {}
     if asset_dir is not None and (asset_dir / "manifest.json").is_file():
