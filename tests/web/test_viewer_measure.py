@@ -56,18 +56,24 @@ def strip(tmp_path_factory):
                             scale={"metres_per_unit": 0.5, "method": "length", "residual": 0.01, "note": "test"})
 
 
+def _open(browser, url: str):
+    """``(page, errors)``: the viewer at ``url``, looking down on the strip, tools shown."""
+    page = browser.new_page(viewport={"width": W, "height": H}, device_scale_factor=1)
+    errors: list[str] = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.goto(url)
+    page.evaluate("window.heritageViewer.ready")
+    page.evaluate("([c, f]) => heritageViewer.setCamera({c2w: c, fovY: f})", [look_down(EYE), FOV])
+    page.get_by_role("button", name="Inspect").click()
+    return page, errors
+
+
 @pytest.fixture
 def viewer_page(browser, strip):
     from heritage_nerf.viewer import serve
 
     with serve(strip, "127.0.0.1", 0) as s:
-        page = browser.new_page(viewport={"width": W, "height": H}, device_scale_factor=1)
-        errors: list[str] = []
-        page.on("pageerror", lambda e: errors.append(str(e)))
-        page.goto(s.url)
-        page.evaluate("window.heritageViewer.ready")
-        page.evaluate("([c, f]) => heritageViewer.setCamera({c2w: c, fovY: f})", [look_down(EYE), FOV])
-        page.get_by_role("button", name="Inspect").click()
+        page, errors = _open(browser, s.url)
         yield page
         assert not errors, errors
         page.close()
@@ -244,13 +250,7 @@ def test_hnerf_view_saves_a_measurement_that_a_reload_shows(browser, strip, tmp_
     asset = tmp_path / "asset"
     shutil.copytree(strip, asset)
     with serve(asset, "127.0.0.1", 0) as s:
-        page = browser.new_page(viewport={"width": W, "height": H}, device_scale_factor=1)
-        errors: list[str] = []
-        page.on("pageerror", lambda e: errors.append(str(e)))
-        page.goto(s.url)
-        page.evaluate("window.heritageViewer.ready")
-        page.evaluate("([c, f]) => heritageViewer.setCamera({c2w: c, fovY: f})", [look_down(EYE), FOV])
-        page.get_by_role("button", name="Inspect").click()
+        page, errors = _open(browser, s.url)
         assert "none saved yet" in page.locator(".hv-saved-list").inner_text()
         page.get_by_role("button", name="Measure", exact=True).click()
         page.mouse.click(*to_pixel(-0.8, -0.3))

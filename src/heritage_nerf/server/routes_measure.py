@@ -21,7 +21,7 @@ from fastapi import APIRouter, HTTPException, Request
 from pydantic import BaseModel, Field
 
 from heritage_nerf.measure.geometry import MeasureError
-from heritage_nerf.measure.records import MAX_POINTS, check_point, evaluate
+from heritage_nerf.measure.records import MAX_POINTS, check_point, make_record
 from heritage_nerf.measure.scale import (
     UNSCALED,
     Scale,
@@ -63,24 +63,14 @@ def _point(v, where: str) -> np.ndarray:
         raise HTTPException(422, str(e)) from None
 
 
-def measure(kind: str, pts: list[np.ndarray], plane: dict | None) -> tuple[float, dict | None]:
-    """``(value, plane used)``: :func:`heritage_nerf.measure.records.evaluate`, 422 for a wrong
-    count, coincident points or a degenerate ground."""
-    try:
-        return evaluate(kind, pts, plane)
-    except MeasureError as e:
-        raise HTTPException(422, str(e)) from None
-
-
 @router.post("/projects/{pid}/measurements", tags=["measurements"])
 def add_measurement(pid: str, body: Measurement, request: Request):
     """Save a measurement; the answer has the value the server computed and its readout."""
     project_or_404(request, pid)
-    pts = [_point(p, f"point {i + 1}") for i, p in enumerate(body.points)]
-    plane = body.plane.model_dump() if body.plane else None
-    value, used = measure(body.kind, pts, plane)
-    stored = {"kind": body.kind, "points": [p.tolist() for p in pts], "plane": used, "label": body.label,
-              "value": value}
+    try:
+        stored = make_record(body.model_dump(exclude={"value"}))
+    except MeasureError as e:
+        raise HTTPException(422, str(e)) from None
     m = platform_of(request).store.add_measurement(pid, stored)
     return public_measurement(m, project_scale(request, pid))
 

@@ -110,6 +110,16 @@ static inline void cross(const float *a, const float *b, float *c) {
 
 static inline float dot(const float *a, const float *b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
 
+/* The hit triangle's corner cells vc and its (unnormalised) normal n = e1 x e2. */
+static inline void tri_normal(int N, const float *offsets, float lim, int64_t qt, int64_t *vc, float *n) {
+  tri_cells(N, qt, vc);
+  float p[3][3];
+  for (int j = 0; j < 3; ++j) vert(N, offsets, lim, vc[j], p[j]);
+  float e1[3] = {p[1][0] - p[0][0], p[1][1] - p[0][1], p[1][2] - p[0][2]};
+  float e2[3] = {p[2][0] - p[0][0], p[2][1] - p[0][1], p[2][2] - p[0][2]};
+  cross(e1, e2, n);
+}
+
 /* Returns the number of invalid hit codes (quads outside the grid, cells out of range): their
  * outputs are NaN, and nothing is read for them. */
 int64_t hnerf_hits_fwd(int64_t M, int N, const float *offsets, float lim, const int64_t *qt,
@@ -163,14 +173,9 @@ void hnerf_hits_bwd(int64_t M, int N, const float *offsets, float lim, const int
   for (int64_t m = 0; m < M; ++m) {
     if (qt[m] < 0 || !quad_ok(N, qt[m] / 2)) continue; /* refused by the forward already */
     int64_t vc[3];
-    tri_cells(N, qt[m], vc);
-    float p[3][3];
-    for (int j = 0; j < 3; ++j) vert(N, offsets, lim, vc[j], p[j]);
-    const float *o = og + 3 * ray[m], *d = dg + 3 * ray[m];
-    float e1[3] = {p[1][0] - p[0][0], p[1][1] - p[0][1], p[1][2] - p[0][2]};
-    float e2[3] = {p[2][0] - p[0][0], p[2][1] - p[0][1], p[2][2] - p[0][2]};
     float n[3];
-    cross(e1, e2, n);
+    tri_normal(N, offsets, lim, qt[m], vc, n);
+    const float *o = og + 3 * ray[m], *d = dg + 3 * ray[m];
     float nd = dot(n, d);
     if (!(fabsf(nd) > 1e-12f) || !isfinite(t_in[m])) continue;
     float gt = g_t ? g_t[m] : 0.0f;
@@ -210,14 +215,9 @@ void hnerf_hits_bwd_rays(int64_t M, int N, const float *offsets, float lim, cons
     go[0] = go[1] = go[2] = 0.0f;
     if (qt[m] < 0 || !quad_ok(N, qt[m] / 2) || !isfinite(t_in[m])) continue;
     int64_t vc[3];
-    tri_cells(N, qt[m], vc);
-    float p[3][3];
-    for (int j = 0; j < 3; ++j) vert(N, offsets, lim, vc[j], p[j]);
-    const float *o = og + 3 * ray[m], *d = dg + 3 * ray[m];
-    float e1[3] = {p[1][0] - p[0][0], p[1][1] - p[0][1], p[1][2] - p[0][2]};
-    float e2[3] = {p[2][0] - p[0][0], p[2][1] - p[0][1], p[2][2] - p[0][2]};
     float n[3];
-    cross(e1, e2, n);
+    tri_normal(N, offsets, lim, qt[m], vc, n);
+    const float *o = og + 3 * ray[m], *d = dg + 3 * ray[m];
     float nd = dot(n, d);
     if (!(fabsf(nd) > 1e-12f)) continue;
     float gt = g_t ? g_t[m] : 0.0f;
