@@ -105,7 +105,11 @@ def test_frames_rendered_spread_are_encoded_in_order(quad_asset, tmp_path, monke
     a, _, _ = _decode(tmp_path / "spread.mp4")
     b, _, _ = _decode(tmp_path / "seq.mp4")
     assert len(a) == len(b) == 12
-    assert all(np.abs(x.astype(int) - y).max() <= 1 for x, y in zip(a, b))
+    # the same frames in the same order (x264 may round a few pixels differently between two
+    # encodes): each frame is near its counterpart and nearer to it than to any other frame
+    d = np.array([[np.abs(x.astype(float) - y).mean() for y in b] for x in a])
+    assert np.diag(d).max() <= 2.0, np.diag(d)
+    assert all(int(np.argmin(row)) == i for i, row in enumerate(d)), d.round(1)
 
 
 def test_size_from_arguments_and_rules(quad_asset, tmp_path):
