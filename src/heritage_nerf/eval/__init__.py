@@ -12,9 +12,9 @@ called ``lpips_distance`` so that ``heritage_nerf.eval.lpips`` stays the module.
 from __future__ import annotations
 
 from heritage_nerf.eval.lpips import LPIPS, lpips_distance, shared_lpips
-from heritage_nerf.eval.metrics import image_metrics, mean_metrics, psnr
+from heritage_nerf.eval.metrics import exposure_matched_psnr, image_metrics, mean_metrics, psnr
 from heritage_nerf.eval.ssim import ssim
 
 __all__ = [
-    "LPIPS", "image_metrics", "lpips_distance", "mean_metrics", "psnr", "shared_lpips", "ssim",
+    "LPIPS", "exposure_matched_psnr", "image_metrics", "lpips_distance", "mean_metrics", "psnr", "shared_lpips", "ssim",
 ]

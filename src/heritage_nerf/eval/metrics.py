@@ -62,3 +62,35 @@ def mean_metrics(preds: Sequence[Tensor], gts: Sequence[Tensor], lpips=None) -> 
         for k, v in image_metrics(pred, gt, lpips=lpips).items():
             sums[k] += v
     return {k: v / len(preds) for k, v in sums.items()}
+
+
+def exposure_matched_psnr(pred: Tensor, gt: Tensor, ridge: float = 1e-4) -> dict[str, float]:
+    """PSNR after matching each view's exposure, NeRF-W's protocol for photos whose camera
+    exposed each shot on its own (7-Scenes' Kinect, phones): a ``3 x 4`` affine colour map
+    ``gt ~ [pred, 1] A`` is fitted by least squares on the **left half** of the view and the PSNR
+    is taken on the **right half** only, so no pixel that is scored was used to fit. A model can
+    show one consistent appearance; this says how far it is from the photo apart from exposure.
+
+    Args:
+        pred, gt: ``[H, W, 3]`` images in [0, 1] (``W >= 2``).
+        ridge: weight (per fitted pixel) pulling ``A`` towards the identity map, so that a flat
+            left half (a wall, the sky) gives a map near identity instead of an arbitrary one.
+    Returns: ``{"psnr_matched": PSNR of the mapped right half (clamped to [0, 1]),
+    "psnr_right": PSNR of the unmapped right half}`` (the pair compares like with like).
+    """
+    _check_pair(pred, gt)
+    w = pred.shape[1]
+    if w < 2:
+        raise ValueError(f"exposure matching needs images at least 2 pixels wide, got {w}")
+    half = w // 2
+    p = pred.to(torch.float64)
+    g = gt.to(torch.float64)
+    x = torch.cat([p[:, :half].reshape(-1, 3), torch.ones(p[:, :half].shape[0] * half, 1, dtype=p.dtype)], 1)
+    y = g[:, :half].reshape(-1, 3)
+    eye = torch.cat([torch.eye(3, dtype=p.dtype), torch.zeros(1, 3, dtype=p.dtype)], 0)  # [4, 3]
+    lam = ridge * x.shape[0]
+    a = torch.linalg.solve(x.T @ x + lam * torch.eye(4, dtype=p.dtype), x.T @ y + lam * eye)
+    right = p[:, half:].reshape(-1, 3)
+    mapped = (torch.cat([right, torch.ones(right.shape[0], 1, dtype=p.dtype)], 1) @ a).clamp(0, 1)
+    shape = p[:, half:].shape
+    return {"psnr_matched": psnr(mapped.reshape(shape), g[:, half:]), "psnr_right": psnr(p[:, half:], g[:, half:])}

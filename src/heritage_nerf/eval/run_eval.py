@@ -7,7 +7,7 @@ import math
 import torch
 
 from heritage_nerf.data import load_scene
-from heritage_nerf.eval.metrics import image_metrics
+from heritage_nerf.eval.metrics import exposure_matched_psnr, image_metrics
 from heritage_nerf.models.views import render_view, scene_camera
 from heritage_nerf.training.run import load_model
 
@@ -33,8 +33,8 @@ def evaluate_run(run_dir, data: str | None = None, split: str = "test", downscal
         max_views: evaluate only the first N views (quick checks).
         progress: optional callable ``progress(done, total)``.
 
-    Returns: ``{"continuous": {psnr, ssim, lpips}, "binary": {...}, "train_seconds", "steps",
-    "views", "split", "data"}``; scenes with depth maps add ``depth_rmse`` (world units) per model.
+    Returns: ``{"continuous": {psnr, ssim, lpips, psnr_matched, psnr_right}, "binary": {...}, "train_seconds", "steps",
+    "views", "split", "data"}`` (``psnr_matched``: eval/metrics.exposure_matched_psnr); scenes with depth maps add ``depth_rmse`` (world units) per model.
     """
     model, info, meta, extra = load_model(run_dir, device)
     data = data or info.data
@@ -63,6 +63,7 @@ def evaluate_run(run_dir, data: str | None = None, split: str = "test", downscal
                 from heritage_nerf.eval.ssim import ssim
 
                 mets = {"psnr": psnr(out[key].clamp(0, 1), gt), "ssim": ssim(out[key].clamp(0, 1), gt)}
+            mets.update(exposure_matched_psnr(out[key].clamp(0, 1), gt))
             if scene.depths is not None:
                 mets["depth_rmse"] = _depth_rmse(out[dkey], scene, i)
             for k, v in mets.items():

@@ -35,10 +35,10 @@ def evaluate_asset(asset_dir, data=None, split: str = "test", downscale: int | N
         with_lpips: also compute LPIPS-Alex.
         max_views: only the first N views.
         progress: optional ``progress(done, total)``.
-    Returns: ``{"baked": {psnr, ssim, lpips}, "asset_mb", "views", "split", "data", "counts"}``.
+    Returns: ``{"baked": {psnr, ssim, lpips, psnr_matched, psnr_right}, "asset_mb", "views", "split", "data", "counts"}``.
     """
     from heritage_nerf.data import load_scene
-    from heritage_nerf.eval.metrics import image_metrics, psnr
+    from heritage_nerf.eval.metrics import exposure_matched_psnr, image_metrics, psnr
     from heritage_nerf.eval.ssim import ssim
     from heritage_nerf.models.views import scene_camera
     from heritage_nerf.render.asset import load_asset
@@ -59,6 +59,7 @@ def evaluate_asset(asset_dir, data=None, split: str = "test", downscale: int | N
         rgb = render_asset(asset, scene_camera(scene, i))["rgb"].clamp(0, 1)
         gt = scene.images[i]
         mets = image_metrics(rgb, gt, lp) if with_lpips else {"psnr": psnr(rgb, gt), "ssim": ssim(rgb, gt)}
+        mets.update(exposure_matched_psnr(rgb, gt))
         for k, v in mets.items():
             sums.setdefault(k, []).append(float(v))
         if progress:
