@@ -22,24 +22,19 @@ def grey(b: int) -> float:
     return 1.0 / (1.0 + math.exp(-b / 255.0))
 
 
-def make_strip_asset(root, scale=None, evidence=True):
-    """Four quads: three on z = 0 (x in [-1.5, -0.5], [-0.5, 0.5], [0.5, 1.5], y in [-0.5, 0.5])
-    and one at z = 0.5 over the middle one (x in [-0.1, 0.4]); optional scale and evidence map (the manifest's
-    ``evidence``: one RGBA8 texel per patch, R views, G,B px/unit x 4, A 255)."""
+def _asset_files(quads, feature_bytes, scale):
+    """``(files, manifest, page)`` of an asset of ``quads`` (each 4 corners V00, V10, V11, V01)
+    whose quad i has feat0 byte ``feature_bytes[i]`` (so it renders ``grey(byte)``)."""
     from heritage_nerf.bake import atlas
     from heritage_nerf.bake import manifest as mf
-    from heritage_nerf.bake.bundle import write_asset
     from heritage_nerf.bake.mesh import mesh_bytes
     from heritage_nerf.bake.textures import rgba_png
 
-    quads = [[[x0, -0.5, z], [x1, -0.5, z], [x1, 0.5, z], [x0, 0.5, z]]
-             for x0, x1, z in ((-1.5, -0.5, 0.0), (-0.5, 0.5, 0.0), (0.5, 1.5, 0.0), (-0.1, 0.4, 0.5))]
     pg = atlas.plan_pages(len(quads), P, 64)[0]
-    f0 = np.full((len(quads), P, P, 4), LOW, np.uint8)
-    f0[3] = TOP_F
+    f0 = np.array(feature_bytes, np.uint8)[:, None, None, None] * np.ones((1, P, P, 4), np.uint8)
     f1 = np.full((len(quads), P, P, 4), 50, np.uint8)
     mlp = {"0_weights": np.eye(11, 3).tolist(), "0_bias": [0.0, 0.0, 0.0], "obj_num": 1}
-    mesh, n_vertices = mesh_bytes(np.array(quads))
+    mesh, n_vertices = mesh_bytes(np.array(quads, float))
     pages = [{**mf.page_files(0), "quads": len(quads), "vertices": n_vertices, "width": pg.width, "height": pg.height}]
     files = {"shape0.mesh.bin": mesh,
              "shape0.pngfeat0.png": rgba_png(atlas.page_image(pg, f0)),
@@ -47,9 +42,22 @@ def make_strip_asset(root, scale=None, evidence=True):
              "mlp.json": json.dumps(mlp).encode()}
     man = mf.build_manifest(pages=pages, grid=1, scene_box=[[-2, -2, -2], [2, 2, 2]], centre=[0, 0, 0],
                             half=2.0, patch=P, mlp={"file": "mlp.json", "layers": [11, 3]},
-                            background=[1.0, 1.0, 1.0], supersample=2, counts={"kept": 4, "triangles": 8},
-                            source={}, sizes={k: len(v) for k, v in files.items()},
-                            scale=scale)
+                            background=[1.0, 1.0, 1.0], supersample=2,
+                            counts={"kept": len(quads), "triangles": 2 * len(quads)},
+                            source={}, sizes={k: len(v) for k, v in files.items()}, scale=scale)
+    return files, man, pg
+
+
+def make_strip_asset(root, scale=None, evidence=True):
+    """Four quads: three on z = 0 (x in [-1.5, -0.5], [-0.5, 0.5], [0.5, 1.5], y in [-0.5, 0.5])
+    and one at z = 0.5 over the middle one (x in [-0.1, 0.4]); optional scale and evidence map (the manifest's
+    ``evidence``: one RGBA8 texel per patch, R views, G,B px/unit x 4, A 255)."""
+    from heritage_nerf.bake.bundle import write_asset
+    from heritage_nerf.bake.textures import rgba_png
+
+    quads = [[[x0, -0.5, z], [x1, -0.5, z], [x1, 0.5, z], [x0, 0.5, z]]
+             for x0, x1, z in ((-1.5, -0.5, 0.0), (-0.5, 0.5, 0.0), (0.5, 1.5, 0.0), (-0.1, 0.4, 0.5))]
+    files, man, pg = _asset_files(quads, [LOW, LOW, LOW, TOP_F], scale)
     if evidence:
         ev = np.zeros((pg.rows, pg.cols, 4), np.uint8)  # cols x rows = (W/P) x (H/P), row 0 at the top
         for j, (v, pxu) in enumerate(zip(VIEWS, PXU)):
@@ -58,6 +66,22 @@ def make_strip_asset(root, scale=None, evidence=True):
         files["shape0.evidence.png"] = rgba_png(ev)
         man["evidence"] = {"pages": ["shape0.evidence.png"], "views_channel": "r", "px_per_unit": "(g*256+b)/4",
                            "train_views": 12, "downscale": 1}
+    files["manifest.json"] = json.dumps(man).encode()
+    return write_asset(root, files)
+
+
+FACADE = ((-1.2, -0.8, -0.8, 100), (0.8, 1.2, 0.8, 200))
+"""Two upright panels (x0, x1, y, feature byte), z in [-0.5, 0.5]: the near one (y = -0.8) on the
+left, the far one (y = 0.8) on the right; their left edges are 2 units (1.000 m at 0.5 m per
+unit) apart across the view and 1.6 units apart in depth seen from the front (along +y)."""
+
+
+def make_facade_asset(root, scale=None):
+    """The two panels of :data:`FACADE` (no evidence map), for the orthographic views' tests."""
+    from heritage_nerf.bake.bundle import write_asset
+
+    quads = [[[x0, y, -0.5], [x1, y, -0.5], [x1, y, 0.5], [x0, y, 0.5]] for x0, x1, y, _ in FACADE]
+    files, man, _ = _asset_files(quads, [b for *_, b in FACADE], scale)
     files["manifest.json"] = json.dumps(man).encode()
     return write_asset(root, files)
 

@@ -8,7 +8,7 @@ quads side by side on z = 0 and a fourth above the middle one at z = 0.5.
 - surface shading follows the light;
 - the evidence overlay tints each quad as its evidence texel says (pixels), the hover readout;
   without an evidence map the control is disabled with the reason;
-- the near-orthographic top view and its scale bar.
+- the orthographic top view and its scale bar.
 """
 
 from __future__ import annotations
@@ -174,14 +174,12 @@ def test_surface_shading_follows_the_light_and_the_top_view_has_a_scale_bar(view
     assert np.allclose(pixels(page, [to_pixel(-1.0, 0.1)]), [[255 * (0.12 + 0.88 * 0.5)] * 3], atol=3)
     page.locator(".hv-surface").uncheck()
     page.locator(".hv-ortho-top").click()
-    assert page.evaluate("heritageViewer.getCamera().fovY") == pytest.approx(0.5)
+    assert page.evaluate("() => heritageViewer.viewer.viewCamera.isOrthographicCamera") is True
     page.evaluate("heritageViewer.renderFrame()")
     label = page.locator(".hv-scalebar span").inner_text()
     width = page.evaluate("document.querySelector('.hv-scalebar-bar').getBoundingClientRect().width")
-    # the bar's length in world units from the camera: H px span 2 d tan(fov/2) units at the centre
-    cam = page.evaluate("heritageViewer.getCamera()")
-    d = cam["c2w"][14]
-    ppu = H / (2 * d * math.tan(math.radians(0.25)))
+    # orthographic: H px span the 2.2 radii of the view at every depth (radius |(3, 1, 0.5)| / 2)
+    ppu = H / (2 * 1.1 * math.sqrt(3 ** 2 + 1 + 0.5 ** 2) / 2)
     value, unit = label.split()
     metres = float(value) * {"mm": 1e-3, "cm": 1e-2, "m": 1.0}[unit]
     assert width == pytest.approx(metres / 0.5 * ppu, rel=0.02) and 60 < width < 200

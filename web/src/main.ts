@@ -22,6 +22,7 @@ import { SavedMeasurements } from './saved';
 import { EvidenceOverlay, EvidencePanel } from './overlay';
 import { pickSurface, type Picked } from './pick';
 import { SectionPanel, orthoView, setLight, setSection, type OrthoView, type SectionSpec } from './section';
+import { orthoSnapshot } from './snapshot';
 import { scaleOf, type ScaleInfo } from './units';
 import { TourPanel, TourPlayer, loadTours } from './tour';
 
@@ -58,7 +59,11 @@ export interface HeritageViewerApi {
   /** Saved measurements (`hnerf view`: the asset's measurements.json), or null where the page's server keeps none. */
   saved: SavedMeasurements | null;
   setSection(spec: SectionSpec): void;
-  orthoView(view: OrthoView): void;
+  /** An orthographic axis view (null: back to perspective). */
+  orthoView(view: OrthoView | null): void;
+  /** Download the orthographic view as a PNG with its scale (snapshot.ts); throws, downloading
+   *  nothing, for a perspective view or a size under 1 px. */
+  exportView(size?: { width: number; height: number }): { name: string; width: number; height: number; pxPerUnit: number; pxPerMetre: number | null };
   setLight(azimuthDeg: number, elevationDeg: number): void;
   /** The evidence overlay (null before the asset is open). */
   evidence: EvidenceOverlay | null;
@@ -106,6 +111,8 @@ const probe = document.createElement('canvas').getContext('webgl2');
 const viewer = probe ? new Viewer(app, { up: parseUp(params.get('up')) }) : (null as unknown as Viewer);
 const player = probe ? new PathPlayer(viewer) : (null as unknown as PathPlayer);
 
+let sectionPanel: SectionPanel | null = null;
+
 const api: HeritageViewerApi = {
   ready,
   error: null,
@@ -140,7 +147,17 @@ const api: HeritageViewerApi = {
   measure: null,
   saved: null,
   setSection: (spec) => setSection(viewer, spec),
-  orthoView: (v) => orthoView(viewer, v),
+  orthoView: (v) => {
+    if (sectionPanel) sectionPanel.setOrtho(v);
+    else if (v) orthoView(viewer, v);
+    else viewer.setOrthographic(false);
+  },
+  exportView: (size) => {
+    const snap = orthoSnapshot(viewer, api.scale(), sectionPanel?.ortho ?? 'view', size);
+    download(snap.blob, snap.name);
+    const { blob: _, ...info } = snap;
+    return info;
+  },
   setLight: (a, e) => { setLight(viewer, a, e); },
   evidence: null,
   showTools: () => {},
@@ -202,7 +219,7 @@ async function boot(): Promise<void> {
       app.appendChild(left);
       api.measure = new MeasureTool(app, viewer, metric, left);
       api.saved = await SavedMeasurements.attach(api.measure.root, api.measure);
-      const tools = [api.measure.root, new SectionPanel(app, viewer, metric).root, new EvidencePanel(left, viewer, api.evidence, metric).root];
+      const tools = [api.measure.root, (sectionPanel = new SectionPanel(app, viewer, metric)).root, new EvidencePanel(left, viewer, api.evidence, metric).root];
       // the inspection panels take the camera-path editor's place while shown (small windows)
       api.showTools = (on) => {
         tools.forEach((t) => t.classList.toggle('hv-hidden', !on));

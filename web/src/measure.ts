@@ -219,7 +219,7 @@ export class MeasureTool {
     const h = this.viewer.canvas.clientHeight;
     this.svg.setAttribute('viewBox', `0 0 ${w} ${h}`);
     const xy = pts.map((p) => {
-      const v = new THREE.Vector3(...p).project(this.viewer.camera);
+      const v = new THREE.Vector3(...p).project(this.viewer.viewCamera);
       return [((v.x + 1) / 2) * w, ((1 - v.y) / 2) * h, v.z];
     });
     const kind = this.points.length ? this.kind : this.result?.kind;

@@ -207,7 +207,7 @@ export class EvidenceOverlay {
     r.setRenderTarget(this.target);
     r.setClearColor(0x000000, 0);
     r.clear(true, true, false);
-    r.render(this.scene, this.viewer.camera);
+    r.render(this.scene, this.viewer.viewCamera);
     this.viewer.shadeUniforms.ev.value = this.target.texture;
   }
 

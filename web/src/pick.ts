@@ -39,6 +39,6 @@ export function pickSurface(viewer: Viewer, x: number, y: number): Picked | null
   viewer.renderer.readRenderTargetPixels(gb, gx, gy, 1, 1, px, undefined, 2);
   const dist = px[3];
   if (!(dist > 0) || !Number.isFinite(dist)) return null; // cleared texel: nothing was drawn there
-  const eye = viewer.camera.position;
+  const eye = viewer.viewCamera.position; // the G-buffer's eye (the orthographic one far behind, in that mode)
   return { point: [eye.x + px[0] * dist, eye.y + px[1] * dist, eye.z + px[2] * dist], distance: dist, texel: [gx, gy] };
 }

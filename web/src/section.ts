@@ -1,27 +1,27 @@
 /**
  * Inspecting the shape: a section plane (and a thin slab of two planes) that hides what is in
- * front, near-orthographic front / side / top views with a scale bar, and the "surface" shading
- * mode's raking light (shaders.ts: normals from the G-buffer's positions).
+ * front, orthographic front / side / top views with a scale bar and a PNG export at a known scale,
+ * and the "surface" shading mode's raking light (shaders.ts: normals from the G-buffer's positions).
  *
  * The section is an axis-aligned plane (x, y or z, optionally flipped) at an offset given as a
  * fraction of the asset's bounding sphere, or any normal + offset through `setSection`. Fragments
  * on the side the normal points to are discarded in the G-buffer pass (shaders.ts, CLIP_GLSL), so
  * they are neither drawn nor picked.
  *
- * The views are "orthographic" through a long lens: a 0.5° field of view from 250 radii away,
- * so the image scale varies by under 0.5 % across the asset's depth and picking, shading and the
- * G-buffer stay exactly as in perspective.
+ * The views are true orthographic projections (ortho.ts: a three.js OrthographicCamera on the
+ * perspective camera's axis), so the scale bar holds at every depth.
  */
 
 import * as THREE from 'three';
 
+import { download } from './player';
+import { orthoSnapshot } from './snapshot';
 import { formatBar, type ScaleInfo } from './units';
 import type { OrbitLimits } from './views';
 import type { Viewer } from './viewer';
 
 export type SectionMode = 'off' | 'plane' | 'slab';
 export type OrthoView = 'front' | 'side' | 'top';
-export const ORTHO_FOV = 0.5;
 
 export interface SectionSpec {
   mode: SectionMode;
@@ -60,25 +60,30 @@ export function setLight(viewer: Viewer, azimuth: number, elevation: number): TH
   return viewer.shadeUniforms.light.value.set(Math.cos(e) * Math.cos(a), Math.cos(e) * Math.sin(a), Math.sin(e)).normalize();
 }
 
-/** Look at the asset along an axis through a long lens (front: along +y, side: along -x, top: down -z). */
+/** Look at the whole asset along an axis, orthographically (front: along +y, side: along -x,
+ *  top: down -z, image up +y); the view is 2.2 radii high. */
 export function orthoView(viewer: Viewer, view: OrthoView): void {
   const [centre, radius] = viewer.bounds();
   const dir = { front: new THREE.Vector3(0, 1, 0), side: new THREE.Vector3(-1, 0, 0), top: new THREE.Vector3(0, 0, -1) }[view];
   const up = view === 'top' ? new THREE.Vector3(0, 1, 0) : new THREE.Vector3(0, 0, 1);
-  const d = (1.1 * radius) / Math.tan(THREE.MathUtils.degToRad(ORTHO_FOV / 2));
   const cam = viewer.camera;
+  // the perspective pose the orthographic camera follows: its depth to the target sets the scale
+  const d = (1.1 * radius) / Math.tan(THREE.MathUtils.degToRad(cam.fov / 2));
   viewer.setOrbitLimits(null);
   cam.position.copy(centre).addScaledVector(dir, -d);
   cam.up.copy(up);
-  cam.fov = ORTHO_FOV;
   cam.lookAt(centre);
   cam.updateProjectionMatrix();
   viewer.controls.target.copy(centre);
   viewer.controls.update();
+  viewer.setOrthographic(true);
 }
 
-/** CSS pixels per world unit at the orbit target's depth (what the scale bar is drawn with). */
+/** CSS pixels per world unit: exact at every depth in an orthographic view; in perspective, at
+ *  the orbit target's depth. */
 export function pixelsPerUnit(viewer: Viewer): number {
+  const half = viewer.orthoHalfHeight();
+  if (half !== null) return viewer.canvas.clientHeight / (2 * half);
   const cam = viewer.camera;
   const fwd = new THREE.Vector3(0, 0, -1).applyQuaternion(cam.quaternion);
   const depth = Math.max(viewer.controls.target.clone().sub(cam.position).dot(fwd), 1e-9);
@@ -100,6 +105,8 @@ export class SectionPanel {
   spec: SectionSpec = { mode: 'off', normal: [0, 0, 1], offset: 0, thickness: 0.1 };
   ortho: OrthoView | null = null;
   private readonly bar: HTMLElement;
+  private readonly exportButton: HTMLButtonElement;
+  private readonly status: HTMLElement;
   private saved: { fov: number; up: THREE.Vector3; limits: OrbitLimits } | null = null;
 
   /** `parent`: the viewer's box (the scale bar goes there); `panelParent`: where the panel goes. */
@@ -130,6 +137,10 @@ export class SectionPanel {
     const persp = el('button', { class: 'hv-ortho-off' }, 'perspective');
     persp.addEventListener('click', () => this.setOrtho(null));
     views.appendChild(persp);
+    this.exportButton = el('button', { class: 'hv-ortho-export', title: 'the orthographic view as a PNG, its px per metre in the name and the PNG' }, 'Export PNG');
+    this.exportButton.disabled = true;
+    this.exportButton.addEventListener('click', () => this.exportPng());
+    this.status = el('div', { class: 'hv-section-status', role: 'status' });
     const az = el('input', { type: 'range', min: '0', max: '360', step: '1', value: '315', 'aria-label': 'light azimuth', class: 'hv-light-az' });
     const elev = el('input', { type: 'range', min: '0', max: '90', step: '1', value: '20', 'aria-label': 'light elevation', class: 'hv-light-el' });
     const light = () => setLight(viewer, Number(az.value), Number(elev.value));
@@ -146,6 +157,7 @@ export class SectionPanel {
       el('div', { class: 'hv-title' }, 'Section and views'),
       el('div', { class: 'hv-row' }, mode, axis), el('label', { class: 'hv-row' }, 'offset ', offset),
       el('label', { class: 'hv-row' }, 'slab ', thick), views,
+      el('div', { class: 'hv-row' }, this.exportButton), this.status,
       el('label', { class: 'hv-row' }, surface, ' surface shading (raking light)'),
       el('label', { class: 'hv-row' }, 'light ↻ ', az), el('label', { class: 'hv-row' }, 'light ↑ ', elev),
       el('label', { class: 'hv-row', title: 'pixels between the depth samples of a normal: more smooths the facets of the quads' }, 'smooth ', smooth));
@@ -158,10 +170,13 @@ export class SectionPanel {
     const cam = this.viewer.camera;
     if (v && !this.saved) this.saved = { fov: cam.fov, up: cam.up.clone(), limits: this.viewer.orbitLimits() };
     this.ortho = v;
+    this.exportButton.disabled = v === null;
+    this.status.textContent = '';
     if (v) {
       orthoView(this.viewer, v);
       return;
     }
+    this.viewer.setOrthographic(false);
     if (!this.saved) return;
     const [centre, radius] = this.viewer.bounds();
     const dir = cam.position.clone().sub(centre).normalize();
@@ -173,6 +188,19 @@ export class SectionPanel {
     this.viewer.controls.update();
     this.viewer.setOrbitLimits(this.saved.limits);
     this.saved = null;
+  }
+
+  /** Download the orthographic view as a PNG (snapshot.ts); a refusal is said in the panel. */
+  exportPng(size?: { width: number; height: number }): ReturnType<typeof orthoSnapshot> | null {
+    try {
+      const snap = orthoSnapshot(this.viewer, this.scale, this.ortho ?? 'view', size);
+      download(snap.blob, snap.name);
+      this.status.textContent = `exported ${snap.name} (${snap.width} × ${snap.height} px)`;
+      return snap;
+    } catch (e) {
+      this.status.textContent = (e as Error).message;
+      return null;
+    }
   }
 
   private drawBar(): void {

@@ -16,6 +16,7 @@ import { OrbitControls } from 'three/examples/jsm/controls/OrbitControls.js';
 
 import type { LoadedAsset } from './asset';
 import type { Pose } from './camera-path';
+import { orthoHalfHeight, syncOrtho } from './ortho';
 import { GBUFFER_FRAG, GBUFFER_VERT, QUAD_VERT, resolveFrag } from './shaders';
 import { orbitLimits, orderedViews, pivotFor, type OrbitLimits, type SceneView, type ViewsJSON } from './views';
 
@@ -45,7 +46,12 @@ THREE.ColorManagement.enabled = false;
 export class Viewer {
   readonly canvas: HTMLCanvasElement;
   readonly renderer: THREE.WebGLRenderer;
+  /** The pose every tool moves (orbit, tours, paths, `getCamera`); drawn through unless orthographic. */
   readonly camera: THREE.PerspectiveCamera;
+  /** The camera of the orthographic mode (ortho.ts): follows `camera`'s axis, drawn through while on. */
+  readonly orthoCamera = new THREE.OrthographicCamera(-1, 1, 1, -1, 0.01, 100);
+  /** Draw through `orthoCamera` (true orthographic projection) instead of `camera`. */
+  orthographic = false;
   readonly controls: OrbitControls;
   asset: LoadedAsset | null = null;
   output: OutputMode = 'rgb';
@@ -96,6 +102,8 @@ export class Viewer {
   private readonly frameStamps: number[] = [];
   private lastTriangles = 0;
   private lastCalls = 0;
+  /** A drawing-buffer size that overrides the container's (PNG export), or null. */
+  private fixedSize: [number, number] | null = null;
 
   constructor(container: HTMLElement, opts: { up?: [number, number, number] } = {}) {
     this.container = container;
@@ -305,9 +313,9 @@ export class Viewer {
 
   /** Match the drawing buffer to the container (times devicePixelRatio and the scale). */
   resize(force = false): void {
-    const w = Math.max(1, this.container.clientWidth);
-    const h = Math.max(1, this.container.clientHeight);
-    const ratio = (window.devicePixelRatio || 1) * this.resolutionScale;
+    const w = this.fixedSize ? this.fixedSize[0] : Math.max(1, this.container.clientWidth);
+    const h = this.fixedSize ? this.fixedSize[1] : Math.max(1, this.container.clientHeight);
+    const ratio = this.fixedSize ? 1 : (window.devicePixelRatio || 1) * this.resolutionScale;
     const size = this.renderer.getSize(new THREE.Vector2());
     if (!force && size.x === w && size.y === h && this.renderer.getPixelRatio() === ratio) return;
     this.renderer.setPixelRatio(ratio);
@@ -329,8 +337,52 @@ export class Viewer {
     }
   }
 
-  /** Near/far planes hugging the asset's bounding sphere, for depth precision. */
+  /** Switch the orthographic mode on or off (the perspective pose is kept either way). */
+  setOrthographic(on: boolean): void {
+    this.orthographic = on;
+  }
+
+  /** The camera frames are drawn through: `camera`, or `orthoCamera` put on its axis (ortho.ts). */
+  get viewCamera(): THREE.PerspectiveCamera | THREE.OrthographicCamera {
+    if (!this.orthographic) return this.camera;
+    this.camera.updateMatrixWorld(true);
+    syncOrtho(this.orthoCamera, this.camera, this.controls.target, this.centre, this.radius, this.camera.aspect);
+    return this.orthoCamera;
+  }
+
+  /** World units per half the view height of the orthographic view (its exact scale), or null
+   *  when the view is perspective. */
+  orthoHalfHeight(): number | null {
+    return this.orthographic ? orthoHalfHeight(this.camera, this.controls.target, this.radius) : null;
+  }
+
+  /** Draw at a drawing buffer of `w × h` pixels (device pixel ratio 1), call `read` while that frame
+   *  is in the buffer, then go back to the container's size. */
+  renderAt<T>(w: number, h: number, read: () => T): T {
+    this.fixedSize = [w, h];
+    try {
+      this.resize(true);
+      this.renderFrame();
+      return read();
+    } finally {
+      this.fixedSize = null;
+      this.resize(true);
+    }
+  }
+
+  /** The container's drawing-buffer size before the 1-pixel floor (0 × 0 when it is hidden). */
+  naturalBufferSize(): [number, number] {
+    const ratio = (window.devicePixelRatio || 1) * this.resolutionScale;
+    return [Math.round(this.container.clientWidth * ratio), Math.round(this.container.clientHeight * ratio)];
+  }
+
+  /** Near/far planes hugging the asset's bounding sphere, for depth precision (the orthographic
+   *  camera gets its own from syncOrtho). */
   private fitClipPlanes(): [number, number] {
+    if (this.orthographic) {
+      const d = this.viewCamera.position.distanceTo(this.centre);
+      return [Math.max(d - this.radius, 0), d + this.radius];
+    }
     const d = this.camera.position.distanceTo(this.centre);
     const near = Math.max(d - 1.02 * this.radius, 1e-3 * this.radius);
     const far = Math.max(d + 1.02 * this.radius, near * 2);
@@ -355,16 +407,17 @@ export class Viewer {
     }
     const depthRange = this.fitClipPlanes();
     this.camera.updateMatrixWorld(true);
+    const cam = this.viewCamera;
     if (this.output === 'plain') {
       r.setRenderTarget(null);
-      r.render(this.plainScene, this.camera);
+      r.render(this.plainScene, cam);
       this.lastTriangles = r.info.render.triangles;
     } else {
-      for (const m of this.pageMaterials) m.uniforms.eye.value.copy(this.camera.position);
+      for (const m of this.pageMaterials) m.uniforms.eye.value.copy(cam.position);
       r.setRenderTarget(this.gbuffer);
       r.setClearColor(0x000000, 0);
       r.clear(true, true, false);
-      r.render(this.gScene, this.camera);
+      r.render(this.gScene, cam);
       this.lastTriangles = r.info.render.triangles;
       for (const f of this.beforeResolve) f(r);
       const u = this.resolve.uniforms;

@@ -47,7 +47,7 @@ export function Annotations({ pid, embedded, box }: { pid: string; embedded: Emb
       notesRef.current.forEach((a, i) => {
         const el = kids[i];
         if (!el) return;
-        const p = new THREE.Vector3(...a.anchor).project(v.camera);
+        const p = new THREE.Vector3(...a.anchor).project(v.viewCamera);
         const visible = p.z > -1 && p.z < 1 && Math.abs(p.x) <= 1 && Math.abs(p.y) <= 1;
         el.style.display = visible ? '' : 'none';
         el.style.transform = `translate(${((p.x + 1) / 2) * w}px, ${((1 - p.y) / 2) * h}px)`;

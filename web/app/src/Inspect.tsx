@@ -1,5 +1,5 @@
 /**
- * "Inspect" on the viewer page: the viewer core's section plane / slab, near-orthographic views
+ * "Inspect" on the viewer page: the viewer core's section plane / slab, orthographic views
  * with their scale bar, surface shading with its raking light (web/src/section.ts) and the
  * evidence overlay (web/src/overlay.ts; disabled, with the reason, when the asset has no evidence
  * map). The panels sit in the side bar; the scale bar on the model.
