@@ -7,7 +7,9 @@ A tour as stored, exported (``tours.json``) and played::
     {"title": str, "lang": "en", "steps": [
         {"title": str, "text": "Markdown", "camera": {"c2w": [16 numbers, column-major], "fovY": deg},
          "image": "https://... or a relative path" | null, "lang": "fr" | null,
-         "state": {"measurement": id?, "section": {...}?, "overlay": str?} | null}]}
+         "state": {"measurement": {...} | null, "section": {...} | null, "overlay": "evidence" | null} | null}]}
+
+(``state``: :mod:`.tour_state`, what the step shows besides its camera.)
 
 :func:`check_tour` is the one gate: the server, the CLI and the web export all pass tours through
 it, so a tour without a camera or in an unknown language never gets stored or exported.
@@ -17,10 +19,10 @@ from __future__ import annotations
 
 from heritage_nerf.publish import PublishError
 from heritage_nerf.publish.languages import check_language
+from heritage_nerf.publish.tour_state import check_state
 
 MAX_STEPS = 200
 MAX_TEXT = 20000
-STATE_KEYS = ("measurement", "section", "overlay")
 
 
 def _camera(cam, where: str) -> dict:
@@ -60,25 +62,22 @@ def _image(v, where: str) -> str | None:
     return v.strip()
 
 
-def check_step(step, where: str, default_lang: str) -> dict:
-    """One checked step (see the module docstring); raises :class:`PublishError`."""
+def check_step(step, where: str, default_lang: str, measurements: dict[str, dict] | None = None) -> dict:
+    """One checked step (see the module docstring); raises :class:`PublishError`.
+    ``measurements``: the project's saved measurements (id -> listed record), which a step's
+    ``state.measurement`` may name by id (:func:`.tour_state.check_measurement`)."""
     if not isinstance(step, dict):
         raise PublishError(f"{where} must be an object with title, text and camera")
     out = {"title": _string(step, "title", where, 500, True), "text": _string(step, "text", where, MAX_TEXT, False),
            "camera": _camera(step.get("camera"), f"{where}.camera"), "image": _image(step.get("image"), where),
            "lang": check_language(step["lang"], f"{where}.lang") if step.get("lang") else default_lang}
-    state = step.get("state")
-    if state is not None:
-        if not isinstance(state, dict) or set(state) - set(STATE_KEYS):
-            raise PublishError(f"{where}.state: an object with only {', '.join(STATE_KEYS)}")
-        out["state"] = dict(state)
-    else:
-        out["state"] = None
+    out["state"] = check_state(step.get("state"), f"{where}.state", measurements)
     return out
 
 
-def check_tour(tour) -> dict:
-    """A checked, normalised copy of ``tour``; raises :class:`PublishError` naming the first bad field."""
+def check_tour(tour, measurements: dict[str, dict] | None = None) -> dict:
+    """A checked, normalised copy of ``tour``; raises :class:`PublishError` naming the first bad
+    field. ``measurements``: as for :func:`check_step`."""
     if not isinstance(tour, dict):
         raise PublishError("a tour must be an object with title, lang and steps")
     lang = check_language(tour.get("lang", "en"), "lang")
@@ -88,7 +87,7 @@ def check_tour(tour) -> dict:
     if len(steps) > MAX_STEPS:
         raise PublishError(f"steps: at most {MAX_STEPS} steps")
     return {"title": _string(tour, "title", "tour", 500, True), "lang": lang,
-            "steps": [check_step(s, f"steps[{i}]", lang) for i, s in enumerate(steps)]}
+            "steps": [check_step(s, f"steps[{i}]", lang, measurements) for i, s in enumerate(steps)]}
 
 
 def check_tours(tours) -> list[dict]:

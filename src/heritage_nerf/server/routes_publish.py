@@ -121,11 +121,17 @@ def _public_tour(t: dict) -> dict:
     return {"id": t["id"], **t["body"], "created": t["created"], "updated": t["updated"]}
 
 
-def _checked(body) -> dict:
+def _checked(request: Request, pid: str, body) -> dict:
+    """``body`` through check_tour, a step's ``state.measurement`` id resolved against the
+    project's saved measurements (the measurement itself is stored: what the step showed)."""
     from heritage_nerf.publish.tours import check_tour
+    from heritage_nerf.server.measurements import project_scale, public_measurement
 
+    scale = project_scale(request, pid)
+    saved = {m["id"]: {k: v for k, v in public_measurement(m, scale).items() if k not in ("id", "created")}
+             for m in platform_of(request).store.measurements(pid)}
     try:
-        return check_tour(body)
+        return check_tour(body, saved)
     except PublishError as e:
         raise _err(e) from None
 
@@ -140,13 +146,13 @@ def list_tours(pid: str, request: Request):
 def add_tour(pid: str, request: Request, body: dict = Body(...)):
     """A tour ``{title, lang, steps: [{title, text, camera: {c2w, fovY}, image?, lang?, state?}]}``."""
     project_or_404(request, pid)
-    return _public_tour(platform_of(request).store.add_tour(pid, _checked(body)))
+    return _public_tour(platform_of(request).store.add_tour(pid, _checked(request, pid, body)))
 
 
 @router.put("/api/projects/{pid}/tours/{tid}", tags=["tours"])
 def update_tour(pid: str, tid: str, request: Request, body: dict = Body(...)):
     _tour_or_404(request, pid, tid)
-    return _public_tour(platform_of(request).store.update_tour(tid, _checked(body)))
+    return _public_tour(platform_of(request).store.update_tour(tid, _checked(request, pid, body)))
 
 
 @router.delete("/api/projects/{pid}/tours/{tid}", tags=["tours"])
