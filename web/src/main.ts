@@ -25,6 +25,7 @@ import { SectionPanel, orthoView, setLight, setSection, type OrthoView, type Sec
 import { orthoSnapshot } from './snapshot';
 import { scaleOf, type ScaleInfo } from './units';
 import { TourPanel, TourPlayer, loadTours } from './tour';
+import { StepStateHost } from './tour-state';
 
 export interface HeritageViewerApi {
   ready: Promise<void>;
@@ -194,7 +195,9 @@ async function boot(): Promise<void> {
     }
     // guided tours: ?tours=URL or tours.json beside the asset; shown with ui=0 too (docs/publish.md)
     const tours = await loadTours(params.get('tours') ?? `${assetUrl.replace(/\/?$/, '/')}tours.json`).catch(() => []);
+    api.evidence = new EvidenceOverlay(viewer);
     if (tours.length && api.tour) {
+      api.tour.host = new StepStateHost(app, viewer, api.evidence); // each step's measurement, section, overlay
       api.tour.setTour(tours[0]);
       new TourPanel(app, api.tour);
     }
@@ -212,7 +215,6 @@ async function boot(): Promise<void> {
     // with ui=0 too; the panels (shown from the settings panel's "Inspect" button, hidden at
     // first so they cover nothing) and the measuring tool only with the overlays
     const metric = api.scale();
-    api.evidence = new EvidenceOverlay(viewer);
     if (showUi) {
       const left = document.createElement('div'); // measure above evidence, however tall each grows
       left.className = 'hv-tools-left';

@@ -27,6 +27,8 @@ export interface MeasureResult {
   /** Scene units, or degrees for an angle. */
   value: number;
   text: string;
+  /** The saved measurement's id when it was shown from the saved ones (`show`); a tour step refers to it. */
+  id?: string;
 }
 
 export const SKY_MESSAGE = 'No surface under the cursor (empty sky): click on the model itself. No point was added.';
@@ -155,10 +157,10 @@ export class MeasureTool {
   }
 
   /** Draw a (saved) measurement on the model and show its readout. */
-  show(m: { kind: MeasureKind; points: Vec3[]; plane: Plane | null; value: number }): void {
+  show(m: { kind: MeasureKind; points: Vec3[]; plane: Plane | null; value: number; id?: string }): void {
     this.points = [];
     if (m.kind === 'height') this.ground = m.points.length === 4 ? 'three' : 'up';
-    this.result = { ...m, text: this.text(m.kind, m.value) };
+    this.result = { kind: m.kind, points: m.points, plane: m.plane, value: m.value, id: m.id, text: this.text(m.kind, m.value) };
     this.readout.textContent = `${m.kind}: ${this.result.text}`;
   }
 

@@ -69,6 +69,8 @@ export function evidenceOf(manifest: Record<string, unknown>, pages: number): Ev
 export class EvidenceOverlay {
   readonly info: EvidenceInfo | null;
   on = false;
+  /** Called after every setOn (a tour step turns it on or off too: the panel's switch follows). */
+  readonly onChange: Array<(on: boolean) => void> = [];
   private readonly scene = new THREE.Scene();
   private target: THREE.WebGLRenderTarget | null = null;
   private loaded: Promise<void> | null = null;
@@ -90,6 +92,7 @@ export class EvidenceOverlay {
     if (on) await (this.loaded ??= this.load());
     this.on = on;
     this.viewer.shadeUniforms.evidence.value = on ? 1 : 0;
+    for (const f of this.onChange) f(on);
   }
 
   private async load(): Promise<void> {
@@ -278,6 +281,7 @@ export class EvidencePanel {
     this.root.append(label, legend, this.readout, find, list);
     if (!overlay.available) this.readout.textContent = NO_EVIDENCE;
     parent.appendChild(this.root);
+    overlay.onChange.push((on) => { box.checked = on; });
     box.addEventListener('change', () => {
       overlay.setOn(box.checked).catch((e) => { box.checked = false; this.readout.textContent = (e as Error).message; });
     });

@@ -53,6 +53,14 @@ export function setSection(viewer: Viewer, s: SectionSpec): void {
   u.clipSlab.value = Math.max(0, s.thickness);
 }
 
+/** The section `viewer` draws now (read back from its clip uniforms). */
+export function currentSection(viewer: Viewer): SectionSpec {
+  const u = viewer.clipUniforms;
+  const p = u.clipPlane.value;
+  const mode: SectionMode = u.clipMode.value === 0 ? 'off' : u.clipMode.value === 1 ? 'plane' : 'slab';
+  return { mode, normal: [p.x, p.y, p.z], offset: p.w, thickness: u.clipSlab.value };
+}
+
 /** The light of surface mode from azimuth and elevation (degrees, world +z up). */
 export function setLight(viewer: Viewer, azimuth: number, elevation: number): THREE.Vector3 {
   const a = THREE.MathUtils.degToRad(azimuth);

@@ -1,13 +1,15 @@
 /**
  * Guided tours (docs/publish.md): an ordered list of steps, each a saved camera with a title,
- * Markdown text, an optional image and language. `TourPlayer` moves the viewer's camera smoothly
- * from step to step (position lerp, orientation slerp, fov lerp, eased) and lands exactly on the
- * saved camera; `TourPanel` shows the step's text with previous / play / next. The panel is not a
+ * Markdown text, an optional image and language, and what it shows (a measurement, a section, an
+ * overlay: tour-state.ts). `TourPlayer` moves the viewer's camera smoothly from step to step
+ * (position lerp, orientation slerp, fov lerp, eased), lands exactly on the saved camera and shows
+ * the step's state through its host; `TourPanel` shows the step's text with previous / play / next. The panel is not a
  * `hv-overlay`, so it stays with `?ui=0` (the web export's page and the oEmbed iframe).
  */
 
 import * as THREE from 'three';
 
+import type { StepState, StepStateHost } from './tour-state';
 import type { CameraSpec, Viewer } from './viewer';
 
 export interface TourStep {
@@ -16,7 +18,8 @@ export interface TourStep {
   camera: CameraSpec;
   image?: string | null;
   lang?: string | null;
-  state?: Record<string, unknown> | null;
+  /** What the step shows besides its camera (tour-state.ts); null: the view is left as it is. */
+  state?: StepState | null;
 }
 
 export interface Tour {
@@ -44,8 +47,11 @@ export class TourPlayer {
   dwellMs = 2500;
   private token = 0;
   onStep: ((i: number) => void) | null = null;
+  /** What the current step's state could not show (for the panel). */
+  notes: string[] = [];
 
-  constructor(private viewer: Viewer) {}
+  /** `host`: applies each step's measurement, section and overlay (null: the camera only). */
+  constructor(private viewer: Viewer, public host: StepStateHost | null = null) {}
 
   setTour(t: Tour | null): void {
     this.stop();
@@ -61,6 +67,9 @@ export class TourPlayer {
     const to = this.tour.steps[i].camera;
     const from = this.viewer.getCamera();
     this.index = i;
+    this.notes = [];
+    // the section, overlay and measurement show from the start of the move (the overlay may load)
+    const applied = this.host ? this.host.apply(this.tour.steps[i].state) : Promise.resolve([]);
     this.onStep?.(i);
     const a = decompose(from);
     const b = decompose(to);
@@ -81,6 +90,11 @@ export class TourPlayer {
       };
       requestAnimationFrame(frame);
     });
+    const notes = await applied;
+    if (token === this.token) {
+      this.notes = notes;
+      if (notes.length) this.onStep?.(i);
+    }
   }
 
   next(): Promise<void> { return this.goto(this.index + 1); }
@@ -171,6 +185,12 @@ export class TourPanel {
         + (s.image && /^(https?:\/\/|[^:]*$)/.test(s.image) ? `<img src="${escape(s.image)}" alt="" style="max-width:100%">` : '')
       : `<strong class="hv-tour-title">${escape(t.title)}</strong><p>${t.steps.length} steps: press Play.</p>`;
     this.counter.textContent = s ? `${i + 1} / ${t.steps.length}` : '';
+    if (s && this.player.notes.length) {
+      const note = document.createElement('p');
+      note.className = 'hv-tour-note';
+      note.textContent = this.player.notes.join(' ');
+      this.body.appendChild(note);
+    }
   }
 }
 

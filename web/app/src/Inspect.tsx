@@ -7,7 +7,7 @@
 
 import { useEffect, useRef, type RefObject } from 'react';
 
-import { EvidenceOverlay, EvidencePanel } from '../../src/overlay';
+import { EvidencePanel } from '../../src/overlay';
 import { SectionPanel } from '../../src/section';
 import type { ScaleInfo } from '../../src/units';
 import type { Embedded } from './pages/ViewerPage';
@@ -20,7 +20,7 @@ export function Inspect({ embedded, box, scale }: { embedded: Embedded; box: Ref
     if (!box.current || !holder.current) return;
     const v = embedded.viewer;
     const section = new SectionPanel(box.current, v, scale, holder.current);
-    const overlay = new EvidenceOverlay(v);
+    const overlay = embedded.evidence;
     const evidence = new EvidencePanel(holder.current, v, overlay, scale);
     panels.current = { section, evidence };
     (window as unknown as { hnerfInspect?: unknown }).hnerfInspect = { section, overlay };

@@ -47,8 +47,9 @@ export function Measurements({ pid, embedded, box, scale, onScale }: {
     const t = new MeasureTool(box.current, embedded.viewer, scale, panel.current);
     t.onMeasure.push((r) => { setPending(r); setLabel(''); });
     tool.current = t;
+    embedded.tools.measure = t;
     window.hnerfApp = { ...window.hnerfApp, measure: t };
-    return () => { t.setActive(false); t.root.remove(); box.current?.querySelector('.hv-measure-layer')?.remove(); };
+    return () => { embedded.tools.measure = null; t.setActive(false); t.root.remove(); box.current?.querySelector('.hv-measure-layer')?.remove(); };
   }, [embedded]); // eslint-disable-line react-hooks/exhaustive-deps
   useEffect(() => { tool.current?.setScale(scale); }, [scale]);
 
@@ -56,7 +57,8 @@ export function Measurements({ pid, embedded, box, scale, onScale }: {
     e.preventDefault();
     if (!pending) return;
     try {
-      await api(`/api/projects/${pid}/measurements`, { method: 'POST', json: { kind: pending.kind, points: pending.points, plane: pending.plane, label } });
+      const m = await api<SavedMeasurement>(`/api/projects/${pid}/measurements`, { method: 'POST', json: { kind: pending.kind, points: pending.points, plane: pending.plane, label } });
+      tool.current?.show(m); // shown as the saved one (with its id): a tour step added now includes it
       setPending(null);
       setError(null);
       await reload();

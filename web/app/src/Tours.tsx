@@ -2,12 +2,16 @@
  * Guided tours on the viewer page (docs/publish.md): author a tour by saving views as steps (each
  * the current camera, a title and Markdown text, optional language), save it to the project, and
  * play it here with the viewer's tour player (web/src/tour.ts: smooth moves, previous / next).
- * The server checks every tour (a step without a camera, an unknown language: refused, nothing saved).
+ * A step also keeps what the view shows (web/src/tour-state.ts): the section plane, the evidence
+ * map, and the saved measurement shown, which the player shows again.
+ * The server checks every tour (a step without a camera, an unknown language, a measurement deleted
+ * since the step was added: refused, nothing saved).
  */
 
 import { useEffect, useRef, useState } from 'react';
 
 import { TourPanel, TourPlayer, type Tour, type TourStep } from '../../src/tour';
+import { StepStateHost, captureState, type StepStateInput } from '../../src/tour-state';
 import { api } from './api';
 import { ErrorBox } from './components';
 import type { Embedded } from './pages/ViewerPage';
@@ -18,11 +22,18 @@ declare global {
   }
 }
 
+/** " (section, evidence map, measurement)": what a new step will show besides its camera. */
+function shows(st: StepStateInput): string {
+  const parts = [st.section ? 'section' : '', st.overlay === 'evidence' ? 'evidence map' : '', st.measurement ? 'measurement' : ''];
+  const list = parts.filter(Boolean);
+  return list.length ? ` (${list.join(', ')})` : '';
+}
+
 export function Tours({ pid, embedded, box }: { pid: string; embedded: Embedded; box: React.RefObject<HTMLDivElement | null> }) {
   const [tours, setTours] = useState<Tour[]>([]);
   const [title, setTitle] = useState('');
   const [lang, setLang] = useState('en');
-  const [steps, setSteps] = useState<TourStep[]>([]);
+  const [steps, setSteps] = useState<Array<Omit<TourStep, 'state'> & { state: StepStateInput }>>([]);
   const [stepTitle, setStepTitle] = useState('');
   const [stepText, setStepText] = useState('');
   const [stepImage, setStepImage] = useState('');
@@ -33,15 +44,18 @@ export function Tours({ pid, embedded, box }: { pid: string; embedded: Embedded;
   const reload = () => api<Tour[]>(`/api/projects/${pid}/tours`).then(setTours).catch((e) => setError(e.message));
   useEffect(() => { void reload(); }, [pid]); // eslint-disable-line react-hooks/exhaustive-deps
   useEffect(() => {
-    player.current = new TourPlayer(embedded.viewer);
+    if (!box.current) return;
+    const host = new StepStateHost(box.current, embedded.viewer, embedded.evidence);
+    player.current = new TourPlayer(embedded.viewer, host);
     window.hnerfTour = player.current;
-    return () => { player.current?.stop(); panel.current?.root.remove(); panel.current = null; };
-  }, [embedded]);
+    return () => { player.current?.stop(); host.remove(); panel.current?.root.remove(); panel.current = null; };
+  }, [embedded]); // eslint-disable-line react-hooks/exhaustive-deps
 
   const addStep = () => {
     if (!stepTitle.trim()) { setError('Give the step a title.'); return; }
+    const shown = embedded.tools.measure?.result?.id ?? null; // only a saved measurement can be replayed
     setSteps([...steps, { title: stepTitle.trim(), text: stepText, camera: embedded.viewer.getCamera(),
-      image: stepImage.trim() || null }]);
+      image: stepImage.trim() || null, state: captureState(embedded.viewer, embedded.evidence, shown) }]);
     setStepTitle('');
     setStepText('');
     setStepImage('');
@@ -93,7 +107,8 @@ export function Tours({ pid, embedded, box }: { pid: string; embedded: Embedded;
         <label>Text (Markdown) <textarea className="step-text" value={stepText} onChange={(e) => setStepText(e.target.value)} /></label>
         <label>Image URL (optional) <input className="step-image" value={stepImage} onChange={(e) => setStepImage(e.target.value)} /></label>
         <button type="button" className="step-add" onClick={addStep}>Add this view as step {steps.length + 1}</button>
-        <ol>{steps.map((s, i) => <li key={i}>{s.title}</li>)}</ol>
+        <p className="muted">A step keeps the section plane, the evidence map and the saved measurement shown.</p>
+        <ol className="step-list">{steps.map((s, i) => <li key={i}>{s.title}{shows(s.state)}</li>)}</ol>
         <button type="button" className="tour-save" disabled={!steps.length || !title.trim()} onClick={() => void save()}>
           Save tour ({steps.length} steps)
         </button>

@@ -12,6 +12,7 @@ import { useEffect, useRef, useState } from 'react';
 
 import { loadAsset } from '../../../src/asset';
 import type { MeasureTool } from '../../../src/measure';
+import { EvidenceOverlay } from '../../../src/overlay';
 import { pickSurface } from '../../../src/pick';
 import { scaleOf, UNSCALED, type ScaleInfo } from '../../../src/units';
 import { PathPlayer } from '../../../src/player';
@@ -38,6 +39,10 @@ type Phase =
 export interface Embedded {
   viewer: Viewer;
   player: PathPlayer;
+  /** The one evidence overlay of the viewer (the Inspect panel's switch and the tours share it). */
+  evidence: EvidenceOverlay;
+  /** The measuring tool, once the Measurements panel has made it (a tour step reads what it shows). */
+  tools: { measure: MeasureTool | null };
   /** The world point under CSS pixel (x, y) of the canvas, or null over the background. */
   pick(x: number, y: number): [number, number, number] | null;
 }
@@ -111,7 +116,7 @@ export function ViewerPage({ pid }: { pid: string }) {
         ro = new ResizeObserver(() => viewer?.resize());
         ro.observe(box.current);
         viewer.start();
-        const emb = { viewer, player, pick: makePick(viewer) };
+        const emb: Embedded = { viewer, player, pick: makePick(viewer), evidence: new EvidenceOverlay(viewer), tools: { measure: null } };
         window.hnerfApp = { viewer: emb, ready: true };
         setEmbedded(emb);
         setPhase({ kind: 'ready' });
