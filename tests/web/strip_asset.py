@@ -106,3 +106,26 @@ def to_pixel_in(rect: dict, x: float, y: float) -> tuple[float, float]:
     t = math.tan(math.radians(FOV / 2)) * EYE[2]
     w, h = rect["width"], rect["height"]
     return round(rect["x"] + w / 2 + x / (t * w / h) * w / 2), round(rect["y"] + h / 2 - y / t * h / 2)
+
+
+PHOTOS = (("IMG_A.JPG", (-1.0, 0.0, 3.0)), ("IMG_B.JPG", (1.0, 0.0, 3.0)))
+"""Two training photos over the strip (name, eye), both looking straight down."""
+
+
+def write_strip_regions(asset_dir):
+    """The strip's weak-region list and thumbnails (measure/weak_list.py, as the bake stage writes
+    them) from :data:`PHOTOS`: quads with at most 1 view, single quads count. Returns the list."""
+    import torch
+
+    from heritage_nerf.files import write_atomic
+    from heritage_nerf.measure.weak_list import WEAK_REGIONS, region_files
+    from heritage_nerf.models.views import Camera
+    from heritage_nerf.render import load_asset
+
+    f = 30 / math.tan(math.radians(FOV / 2))
+    cams = [Camera(torch.tensor(np.array(look_down(eye)).reshape(4, 4).T, dtype=torch.float32),
+                   torch.tensor([f, f, 45.0, 30.0]), 90, 60) for _, eye in PHOTOS]
+    files = region_files(load_asset(asset_dir), cams, [n for n, _ in PHOTOS], max_views=1, min_quads=1)
+    for name in sorted(files, key=lambda n: n == WEAK_REGIONS):
+        write_atomic(asset_dir / name, files[name])
+    return json.loads(files[WEAK_REGIONS])

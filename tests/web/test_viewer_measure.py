@@ -13,11 +13,12 @@ quads side by side on z = 0 and a fourth above the middle one at z = 0.5.
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
 import pytest
-from strip_asset import EYE, FOV, LOW, TOP_F, H, W, grey, look_down, make_strip_asset, to_pixel
+from strip_asset import EYE, FOV, LOW, TOP_F, H, W, grey, look_down, make_strip_asset, to_pixel, write_strip_regions
 
 from heritage_nerf.viewer.browser import unavailable
 
@@ -52,8 +53,10 @@ def pixels(page, pts) -> np.ndarray:
 
 @pytest.fixture(scope="module")
 def strip(tmp_path_factory):
-    return make_strip_asset(tmp_path_factory.mktemp("strip") / "asset",
+    root = make_strip_asset(tmp_path_factory.mktemp("strip") / "asset",
                             scale={"metres_per_unit": 0.5, "method": "length", "residual": 0.01, "note": "test"})
+    write_strip_regions(root)
+    return root
 
 
 def _open(browser, url: str):
@@ -203,16 +206,40 @@ def test_evidence_overlay_draws_the_colours_of_its_texels(viewer_page):
     page.locator(".hv-evidence-toggle").uncheck()
     page.wait_for_function("() => !heritageViewer.evidence.on")
     assert np.allclose(pixels(page, pts[:1]), [[255 * lo] * 3], atol=2)
-    # the weakly seen regions: the raised quad (0 views) and the left one (1 view), a camera to each
+    # the weakly seen regions, as the bake's list has them (Python grouped them: write_strip_regions):
+    # the raised quad (0 views) and the left one (1 view), each with a camera that sees it
     page.get_by_role("button", name="Weakly seen regions").click()
     page.wait_for_selector(".hv-weak-list li >> nth=1")
     regions = page.evaluate("heritageViewer.evidence.weakRegions()")
-    assert [(r["quads"], r["meanViews"]) for r in regions] == [(1, 0), (1, 1)]
+    assert [(r["quads"], r["views"]) for r in regions] == [(1, 0), (1, 1)]
     assert np.allclose(regions[0]["centre"], [0.15, 0, 0.5], atol=1e-6)
     assert np.allclose(regions[1]["centre"], [-1, 0, 0], atol=1e-6)
+    assert "near IMG_A.JPG" in page.locator(".hv-weak-list li >> nth=1").inner_text()
     page.get_by_role("button", name="Fly to weak region 2").click()
     hit = page.evaluate(f"heritageViewer.pick({W / 2}, {H / 2})")
     assert np.allclose(hit["point"], [-1, 0, 0], atol=0.01)  # it is in the middle of the view
+
+
+def test_a_region_list_of_another_asset_is_refused(browser, strip, tmp_path):
+    """A weak_regions.json copied from another bake: a message, no region listed."""
+    import shutil
+
+    from heritage_nerf.viewer import serve
+
+    from playwright.sync_api import expect
+
+    asset = tmp_path / "asset"
+    shutil.copytree(strip, asset)
+    doc = json.loads((asset / "weak_regions.json").read_text())
+    doc["asset"]["bytes"]["shape0.mesh.bin"] += 24  # another bake: one more quad's worth of mesh
+    (asset / "weak_regions.json").write_text(json.dumps(doc))
+    with serve(asset, "127.0.0.1", 0) as s:
+        page, errors = _open(browser, s.url)
+        page.get_by_role("button", name="Weakly seen regions").click()
+        expect(page.locator(".hv-evidence-readout")).to_contain_text("belongs to another asset")
+        assert page.locator(".hv-weak-list li").count() == 0
+        assert not errors, errors
+        page.close()
 
 
 def test_without_an_evidence_map_the_control_says_why(browser, tmp_path):

@@ -5,7 +5,8 @@
  * second geometry pass draws each fragment's evidence texel (NEAREST at its own UV, the feature
  * textures' row rule) into a target at output resolution, with the same section cut; the resolve
  * then tints red below 2 views and yellow at 2-4 (shaders.ts, `tint`). Hovering reads the texel
- * back for the views and px/cm readout.
+ * back for the views and px/cm readout. The weakly seen regions are read from the bake's
+ * `weak_regions.json` (grouped once, in Python), never regrouped here.
  */
 
 import * as THREE from 'three';
@@ -22,14 +23,39 @@ export interface EvidenceInfo {
   downscale?: number;
 }
 
-/** A part of the model few training photos saw: where, how big, and a camera to look at it from. */
+/** A part of the model few training photos saw, as the bake's `weak_regions.json` lists it
+ *  (grouped once, in Python: heritage_nerf/measure/weak_list.py). */
 export interface WeakRegion {
   centre: [number, number, number];
-  /** Quads in it with fewer than 2 views. */
+  /** Quads in it seen by at most `max_views` photos. */
   quads: number;
-  meanViews: number;
-  /** The capture's view (viewer.views index) that looks most straight at it, or -1 without views. */
-  view: number;
+  /** Mean training photos per quad. */
+  views: number;
+  /** A camera that sees it: eye, the point it looks at, vertical fov (degrees). */
+  camera: { position: [number, number, number]; look_at: [number, number, number]; fov_y?: number };
+  /** The nearest training photo, and what to do there. */
+  photo?: string;
+  advice?: string;
+  /** Its thumbnail (a PNG beside the asset), weak quads tinted. */
+  thumbnail?: string;
+}
+
+export const WEAK_FORMAT = 'heritage-nerf-weak-regions';
+export const NO_WEAK_LIST = 'This asset has no list of weakly seen regions (weak_regions.json): the platform writes one after each bake; process the photos again to get it.';
+
+/** `doc` (a parsed weak_regions.json) if it is `manifest`'s; throws saying what to do. */
+export function checkRegionList(doc: unknown, manifest: Record<string, unknown>): WeakRegion[] {
+  const d = doc as { format?: string; version?: number; asset?: { bytes?: Record<string, number>; quads?: number }; regions?: unknown } | null;
+  if (!d || d.format !== WEAK_FORMAT) throw new Error(`weak_regions.json is not a ${WEAK_FORMAT} file: process the photos again to rewrite it.`);
+  if (d.version !== 1) throw new Error(`weak_regions.json is version ${String(d.version)}; this viewer reads version 1.`);
+  const bytes = (manifest.bytes ?? {}) as Record<string, number>;
+  const quads = ((manifest.pages ?? []) as Array<{ quads: number }>).reduce((a, p) => a + Number(p.quads), 0);
+  const theirs = d.asset?.bytes ?? {};
+  const same = d.asset?.quads === quads && Object.keys(bytes).length === Object.keys(theirs).length
+    && Object.entries(bytes).every(([k, v]) => theirs[k] === v);
+  if (!same) throw new Error('weak_regions.json belongs to another asset (its file sizes or quad count differ from manifest.json\'s): it was copied from another bake. Bake this asset again to list its own regions. No region is shown.');
+  if (!Array.isArray(d.regions)) throw new Error('weak_regions.json has no regions list: process the photos again.');
+  return d.regions as WeakRegion[];
 }
 
 export interface EvidenceTexel {
@@ -74,7 +100,6 @@ export class EvidenceOverlay {
   private readonly scene = new THREE.Scene();
   private target: THREE.WebGLRenderTarget | null = null;
   private loaded: Promise<void> | null = null;
-  private readonly bitmaps: ImageBitmap[] = [];
 
   constructor(private readonly viewer: Viewer) {
     const asset = viewer.asset;
@@ -108,7 +133,6 @@ export class EvidenceOverlay {
       if (bmp.width !== cols || bmp.height !== rows) {
         throw new Error(`${name} is ${bmp.width}x${bmp.height}; page ${i} needs ${cols}x${rows} (one texel per patch)`);
       }
-      this.bitmaps[i] = bmp;
       const tex = new THREE.Texture(bmp as unknown as HTMLImageElement);
       Object.assign(tex, { flipY: false, premultiplyAlpha: false, colorSpace: THREE.NoColorSpace, generateMipmaps: false,
         magFilter: THREE.NearestFilter, minFilter: THREE.NearestFilter, needsUpdate: true });
@@ -125,77 +149,27 @@ export class EvidenceOverlay {
   }
 
   /**
-   * The weakly seen regions: used quads with fewer than 2 views, grouped in cells of a quarter of
-   * the asset's radius, the `max` largest first (then the fewest views), each with the view of the
-   * capture whose axis points most nearly at it.
+   * The weakly seen regions as the bake listed them (`weak_regions.json` beside the asset, biggest
+   * first), the first `max`. Throws, with what to do, without a list or with another asset's.
    */
-  async weakRegions(max = 5): Promise<WeakRegion[]> {
-    if (!this.info) throw new Error(NO_EVIDENCE);
-    await (this.loaded ??= this.load());
-    const v = this.viewer;
-    const [, radius] = v.bounds();
-    const cell = radius / 4;
-    const cells = new Map<string, { sum: THREE.Vector3; n: number; views: number }>();
-    v.asset!.pages.forEach((page, i) => {
-      const bmp = this.bitmaps[i];
-      const c = document.createElement('canvas');
-      c.width = bmp.width;
-      c.height = bmp.height;
-      const g = c.getContext('2d', { willReadFrequently: true })!;
-      g.drawImage(bmp, 0, 0);
-      const px = g.getImageData(0, 0, bmp.width, bmp.height).data;
-      const corner = (t: number, k: number) => (page.index ? page.index[3 * t + k] : 3 * t + k);
-      for (let j = 0; j < page.info.quads; j++) {
-        const o = 4 * ((Math.floor(j / bmp.width) * bmp.width) + (j % bmp.width)); // texel (j mod cols, j div cols)
-        if (px[o + 3] === 0 || px[o] >= 2) continue;
-        const centre = new THREE.Vector3();
-        for (const t of [2 * j, 2 * j + 1]) {
-          for (let k = 0; k < 3; k++) centre.add(new THREE.Vector3().fromArray(page.positions, 3 * corner(t, k)));
-        }
-        centre.divideScalar(6);
-        const key = [centre.x, centre.y, centre.z].map((x) => Math.floor(x / cell)).join(',');
-        const e = cells.get(key) ?? { sum: new THREE.Vector3(), n: 0, views: 0 };
-        e.sum.add(centre);
-        e.n += 1;
-        e.views += px[o];
-        cells.set(key, e);
-      }
-    });
-    const regions = [...cells.values()].map((e) => {
-      const centre = e.sum.divideScalar(e.n);
-      return { centre: centre.toArray() as [number, number, number], quads: e.n, meanViews: e.views / e.n, view: this.bestView(centre) };
-    });
-    regions.sort((a, b) => b.quads - a.quads || a.meanViews - b.meanViews);
-    return regions.slice(0, max);
+  async weakRegions(max = 8): Promise<WeakRegion[]> {
+    const asset = this.viewer.asset;
+    if (!asset) throw new Error('no asset is open');
+    const res = await fetch(`${asset.base}weak_regions.json`);
+    if (res.status === 404) throw new Error(NO_WEAK_LIST);
+    if (!res.ok) throw new Error(`weak_regions.json: ${res.status} ${res.statusText}`);
+    return checkRegionList(await res.json(), asset.manifest as unknown as Record<string, unknown>).slice(0, max);
   }
 
-  private bestView(p: THREE.Vector3): number {
-    let best = -1;
-    let cos = -Infinity;
-    this.viewer.views.forEach((view, i) => {
-      const m = new THREE.Matrix4().fromArray(view.c2w);
-      const eye = new THREE.Vector3().setFromMatrixPosition(m);
-      const fwd = new THREE.Vector3(-m.elements[8], -m.elements[9], -m.elements[10]).normalize();
-      const c = fwd.dot(p.clone().sub(eye).normalize());
-      if (c > cos) { cos = c; best = i; }
-    });
-    return best;
-  }
-
-  /** Look at a weak region: from its view (the orbit then pivots on it), else from where the
-   *  camera is, at half the asset's radius. */
+  /** Look at a weak region from its camera (one that sees it); the orbit then pivots on it. */
   flyTo(r: WeakRegion): void {
     const v = this.viewer;
     const centre = new THREE.Vector3(...r.centre);
-    if (r.view >= 0) v.goToView(r.view);
-    else {
-      const [, radius] = v.bounds();
-      const dir = v.camera.position.clone().sub(centre).normalize();
-      v.camera.position.copy(centre).addScaledVector(dir, radius);
-      v.camera.lookAt(centre);
-    }
+    v.camera.position.fromArray(r.camera.position);
+    if (r.camera.fov_y && r.camera.fov_y > 0 && r.camera.fov_y < 180) v.camera.fov = r.camera.fov_y;
+    v.camera.updateProjectionMatrix();
     v.controls.target.copy(centre);
-    v.camera.lookAt(centre);
+    v.camera.lookAt(new THREE.Vector3(...r.camera.look_at));
     v.camera.updateMatrixWorld(true);
   }
 
@@ -272,7 +246,8 @@ export class EvidencePanel {
           go.textContent = 'Fly to';
           go.setAttribute('aria-label', `Fly to weak region ${i + 1}`);
           go.addEventListener('click', () => overlay.flyTo(r));
-          li.append(`${r.quads} quad${r.quads === 1 ? '' : 's'}, ${r.meanViews.toFixed(1)} views `, go);
+          li.append(`${r.quads} quad${r.quads === 1 ? '' : 's'}, ${r.views.toFixed(1)} views `, go);
+          if (r.advice) li.append(Object.assign(document.createElement('div'), { className: 'hv-weak-advice', textContent: r.advice }));
           return li;
         }));
         if (!regions.length) list.replaceChildren(Object.assign(document.createElement('li'), { textContent: 'none: every part was seen by 2 photos or more' }));

@@ -122,6 +122,10 @@ class WeakRegion:
     camera: dict
     """``{"position", "look_at"}``: a viewpoint to fly to (from the direction of the training
     photos that saw it best, at the median training distance)."""
+    nearest: int = -1
+    """Index (in ``train_centres``) of the training camera nearest the region."""
+    members: np.ndarray | None = None
+    """Indices (into the evidence's quads) of the region's quads."""
 
 
 def weak_regions(ev: QuadEvidence, train_centres: np.ndarray, max_views: int = 1, cell: float | None = None,
@@ -132,8 +136,8 @@ def weak_regions(ev: QuadEvidence, train_centres: np.ndarray, max_views: int = 1
     object, not a contracted scene's background shell, which no second visit will cover).
     Quads are binned on a coarse world grid (``cell``: default 1/16 of the box side, or of the
     quads' extent) and face-adjacent occupied bins are joined; clusters under ``min_quads`` quads
-    are dropped. Each region's camera is the nearest training camera's position, looking at the
-    region's centre.
+    are dropped. Biggest first, then the fewest views. Each region's camera is the nearest
+    training camera's position, looking at the region's centre.
     """
     weak = ev.views <= max_views
     if box is not None:
@@ -166,14 +170,17 @@ def weak_regions(ev: QuadEvidence, train_centres: np.ndarray, max_views: int = 1
     roots = np.array([find(i) for i in range(len(uniq))])[inv]
     out = []
     views_weak = ev.views[weak]
+    index_weak = np.flatnonzero(weak)
     for r in np.unique(roots):
         m = roots == r
         if m.sum() < min_quads:
             continue
         c = pts[m].mean(0)
         d = np.linalg.norm(train_centres - c, axis=1)
-        near = train_centres[int(np.argmin(d))]
+        k = int(np.argmin(d))
+        near = train_centres[k]
         out.append(WeakRegion([float(x) for x in c], int(m.sum()), float(views_weak[m].mean()),
-                              {"position": [float(x) for x in near], "look_at": [float(x) for x in c]}))
-    out.sort(key=lambda w: -w.quads)
+                              {"position": [float(x) for x in near], "look_at": [float(x) for x in c]},
+                              nearest=k, members=index_weak[m]))
+    out.sort(key=lambda w: (-w.quads, w.views))  # the biggest first, then the least seen
     return out[:limit]

@@ -185,3 +185,26 @@ def remove_scale(pid: str, request: Request):
     scale = base or UNSCALED
     _write(assets, scene, scale)
     return scale.to_json()
+
+
+@router.get("/projects/{pid}/weak-regions", tags=["measurements"])
+def weak_regions(pid: str, request: Request):
+    """The weakly seen regions of the project's asset (``weak_regions.json``, written after the
+    bake: measure/weak_list.py), each with its thumbnail's URL; 404 when the asset has none, 409
+    when the list belongs to another asset."""
+    from heritage_nerf.measure.evidence import EvidenceError
+    from heritage_nerf.measure.weak_list import WEAK_REGIONS, check_region_list
+    from heritage_nerf.server.deps import asset_dir
+
+    d = asset_dir(request, pid)
+    path = d / WEAK_REGIONS
+    if not path.is_file():
+        raise HTTPException(404, "this asset has no weak-region list: it is written after each bake (one with an "
+                                 "evidence map); run the processing again")
+    try:
+        doc = check_region_list(json.loads(path.read_text()), json.loads((d / "manifest.json").read_text()))
+    except (EvidenceError, ValueError) as e:
+        raise HTTPException(409, str(e)) from None
+    base = f"/api/projects/{pid}/asset/"
+    regions = [{**r, "thumbnail_url": base + r["thumbnail"] if r.get("thumbnail") else None} for r in doc["regions"]]
+    return {**doc, "regions": regions}

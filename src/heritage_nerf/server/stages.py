@@ -360,9 +360,37 @@ def run_bake(ctx) -> dict:
         write_views(out, info.data, info.downscale, kind=info.kind, labels=labels)
     except (OSError, ValueError) as e:  # the asset works without: the viewer frames it instead
         ctx.publish({"type": "warning", "message": f"no views.json for the viewer: {scrub_paths(str(e))}"})
+    weak = _write_weak_regions(ctx, out, info, labels)
     ctx.phase("write", 1, 1)
     ctx.artifact("asset", out)
-    return {"asset": _rel(ctx, out), "bytes": int(sum(report.bytes.values())), "pages": report.pages}
+    return {"asset": _rel(ctx, out), "bytes": int(sum(report.bytes.values())), "pages": report.pages,
+            "weak_regions": weak}
+
+
+def _write_weak_regions(ctx, out: Path, info, labels: dict | None) -> int | None:
+    """The asset's weakly seen regions (measure/weak_list.py: the list and a thumbnail each)
+    written beside it, the list last; their number, or None (with a warning) when there are none
+    to compute (no evidence map, no training cameras)."""
+    from heritage_nerf.data import load_scene
+    from heritage_nerf.files import write_atomic
+    from heritage_nerf.measure.evidence import EvidenceError
+    from heritage_nerf.measure.weak_list import WEAK_REGIONS, check_region_list, region_files
+    from heritage_nerf.models.views import scene_camera
+    from heritage_nerf.render import load_asset
+
+    try:
+        scene = load_scene(info.data, "train", int(info.downscale))
+        cams = [scene_camera(scene, i) for i in range(scene.num_images)]
+        names = [str((labels or {}).get(n, n)) for n in scene.names]
+        asset = load_asset(out)
+        files = region_files(asset, cams, names)
+        check_region_list(json.loads(files[WEAK_REGIONS]), asset.manifest)
+    except (EvidenceError, OSError, ValueError) as e:
+        ctx.publish({"type": "warning", "message": f"no weak-region list: {scrub_paths(str(e))}"})
+        return None
+    for name in sorted(files, key=lambda n: n == WEAK_REGIONS):  # the list last: it names the thumbnails
+        write_atomic(out / name, files[name])
+    return len(json.loads(files[WEAK_REGIONS])["regions"])
 
 
 # ---------------------------------------------------------------------------------- render
