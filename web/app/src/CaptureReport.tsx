@@ -1,9 +1,10 @@
 /** The capture report (artifact capture_report): registered N of M, the unregistered photos,
- *  the reprojection error and the capture's advice. */
+ *  the reprojection error and the capture's advice; once baked, where to take more photos. */
 
 import { api, thumbnailUrl, type SceneSummary } from './api';
 import { ErrorBox, useAsync } from './components';
 import { PointView } from './PointView';
+import { WeakRegions } from './WeakRegions';
 
 interface Report {
   ok?: boolean;
@@ -44,6 +45,7 @@ export function CaptureReport({ url, pid, scene }: { url: string; pid: string; s
           {data.advice && data.advice.length ? (
             <ul className="advice-list">{data.advice.map((a, i) => <li key={i}>{a}</li>)}</ul>
           ) : null}
+          <WeakRegions pid={pid} />
         </>
       ) : null}
     </section>

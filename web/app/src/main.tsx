@@ -24,7 +24,7 @@ function Page({ route }: { route: Route }) {
     case 'project': return <ProjectPage key={route.pid} pid={route.pid} />;
     case 'upload': return <UploadPage key={route.pid} pid={route.pid} />;
     case 'job': return <JobPage key={route.jid} jid={route.jid} />;
-    case 'viewer': return <ViewerPage key={route.pid} pid={route.pid} />;
+    case 'viewer': return <ViewerPage key={`${route.pid}/${route.region ?? ''}`} pid={route.pid} region={route.region} />;
     case 'paradata': return <ParadataPage key={route.pid} pid={route.pid} />;
     default:
       return (

@@ -8,7 +8,7 @@ export type Route =
   | { page: 'project'; pid: string }
   | { page: 'upload'; pid: string }
   | { page: 'job'; jid: string }
-  | { page: 'viewer'; pid: string }
+  | { page: 'viewer'; pid: string; region?: number }
   | { page: 'paradata'; pid: string }
   | { page: 'missing'; path: string };
 
@@ -20,6 +20,9 @@ export function parseRoute(hash: string): Route {
   if (parts[0] === 'projects' && parts.length === 2) return { page: 'project', pid: parts[1] };
   if (parts[0] === 'projects' && parts.length === 3 && parts[2] === 'upload') return { page: 'upload', pid: parts[1] };
   if (parts[0] === 'projects' && parts.length === 3 && parts[2] === 'viewer') return { page: 'viewer', pid: parts[1] };
+  if (parts[0] === 'projects' && parts.length === 5 && parts[2] === 'viewer' && parts[3] === 'region' && /^\d+$/.test(parts[4])) {
+    return { page: 'viewer', pid: parts[1], region: Number(parts[4]) }; // the viewer at a weak region's camera
+  }
   if (parts[0] === 'projects' && parts.length === 3 && parts[2] === 'paradata') return { page: 'paradata', pid: parts[1] };
   if (parts[0] === 'jobs' && parts.length === 2) return { page: 'job', jid: parts[1] };
   return { page: 'missing', path };

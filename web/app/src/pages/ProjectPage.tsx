@@ -6,6 +6,7 @@ import { useEffect, useRef } from 'react';
 import { api, formatEta, META_FIELDS, type Job, type Meta, type Project } from '../api';
 import { Bar, ErrorBox, MetaForm, StateBadge, useAsync, when } from '../components';
 import { Publish } from '../Publish';
+import { WeakRegions } from '../WeakRegions';
 import { go } from '../router';
 
 export function ProjectPage({ pid }: { pid: string }) {
@@ -55,6 +56,7 @@ export function ProjectPage({ pid }: { pid: string }) {
           : <span className="muted">No model yet: upload photos and process them.</span>}
         <span className="muted">{p.uploads ?? 0} file{p.uploads === 1 ? '' : 's'} uploaded</span>
       </div>
+      {p.asset ? <WeakRegions pid={pid} /> : null}
       <h2>Jobs</h2>
       <ErrorBox message={jobs.error} />
       {jobs.data && jobs.data.length === 0 ? <p className="muted">No jobs yet.</p> : null}

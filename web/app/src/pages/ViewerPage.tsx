@@ -58,7 +58,8 @@ function makePick(viewer: Viewer) {
   return (x: number, y: number): [number, number, number] | null => pickSurface(viewer, x, y)?.point ?? null;
 }
 
-export function ViewerPage({ pid }: { pid: string }) {
+/** `region`: open at that weak region's camera (the project page's "Fly to"). */
+export function ViewerPage({ pid, region }: { pid: string; region?: number }) {
   const box = useRef<HTMLDivElement>(null);
   const [phase, setPhase] = useState<Phase>({ kind: 'checking' });
   const [project, setProject] = useState<Project | null>(null);
@@ -117,6 +118,15 @@ export function ViewerPage({ pid }: { pid: string }) {
         ro.observe(box.current);
         viewer.start();
         const emb: Embedded = { viewer, player, pick: makePick(viewer), evidence: new EvidenceOverlay(viewer), tools: { measure: null } };
+        if (region !== undefined) { // "Fly to" from the project page: the region's camera, once open
+          try {
+            const regions = await emb.evidence.weakRegions(Number.MAX_SAFE_INTEGER);
+            if (!regions[region]) throw new Error(`there is no weak region ${region + 1} (the list has ${regions.length})`);
+            emb.evidence.flyTo(regions[region]);
+          } catch (e) {
+            console.warn(`weak region not shown: ${(e as Error).message}`);
+          }
+        }
         window.hnerfApp = { viewer: emb, ready: true };
         setEmbedded(emb);
         setPhase({ kind: 'ready' });
