@@ -39,6 +39,12 @@ def test_photos_to_asset_video_and_export(platform, shared_datasets):
         arts = job["artifacts"]
         assert {"capture_report", "metrics", "asset", "evaluation"} <= set(arts) and "video" not in arts
         _check_progress_and_evaluation(platform, c, pid, job, len(photos))
+        # the bake's weak regions (issue 31): counted in the result, listed by the route, thumbnails served
+        weak = job["result"]["stages"]["bake"]["weak_regions"]
+        listed = c.get(f"/api/projects/{pid}/weak-regions").json()
+        assert isinstance(weak, int) and listed["count"] == weak == len(listed["regions"])
+        for reg in listed["regions"]:
+            assert c.get(reg["thumbnail_url"]).content[:8] == b"\x89PNG\r\n\x1a\n" and reg["advice"].startswith("Take more")
         # the video follows as a render job of its own, planned from this asset's measured render rate
         video_job = wait_job(c, job["result"]["video_job"], timeout=300)
         assert video_job["kind"] == "render" and video_job["state"] == "done", video_job["error"]
