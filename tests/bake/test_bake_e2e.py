@@ -207,6 +207,10 @@ def test_cli_bake_eval_and_render(tiny_run, tiny_asset, tmp_path, capsys):
                  "--min-component", "0", "--device", "cpu"]) == 0
     text = capsys.readouterr().out
     assert "kept" in text and "MB" in text and "rays" in text and not (out / "old").exists()
+    # the weakly seen regions beside it (measure/weak_list.py), counted in the output
+    weak = json.loads((out / "weak_regions.json").read_text())
+    assert f"weak regions: {weak['count']} (" in text and len(weak["regions"]) == weak["count"]
+    assert all((out / r["thumbnail"]).is_file() for r in weak["regions"])
     c = _manifest(out)["counts"]
     assert c["extra_views"] == 0 and c["min_component"] == 0 and c["pruned_small"] == 0 == c["pruned_unseen"]
     assert main(["bake", "--run", str(tiny_run), "--out", str(tmp_path / "b"), "--min-component", "-1"]) == 2

@@ -61,6 +61,7 @@ def run(args) -> int:
         for bar in bars.values():
             bar.close()
     _write_views(args, rep.out)
+    _write_weak_regions(args, rep.out)
     c = rep.counts
     for note in rep.notes:
         print(f"note: {note}", file=sys.stderr)
@@ -88,3 +89,20 @@ def _write_views(args, out) -> None:
         write_views(out, args.data or info.data, info.downscale, kind=info.kind)
     except (SceneError, OSError, ValueError) as e:
         print(f"note: no views.json (the viewer frames the whole asset instead): {e}", file=sys.stderr)
+
+
+def _write_weak_regions(args, out) -> None:
+    """The weakly seen regions beside the asset (weak_regions.json and thumbnails): the viewer's
+    "Weakly seen regions" list reads them."""
+    from heritage_nerf.data import SceneError
+    from heritage_nerf.measure.evidence import EvidenceError
+    from heritage_nerf.measure.weak_list import write_weak_regions
+    from heritage_nerf.training import read_run
+
+    try:
+        info = read_run(args.run)
+        doc = write_weak_regions(out, args.data or info.data, info.downscale)
+        print(f"weak regions: {doc['count']} ({100 * doc['weak_share']:.1f} % of the quads seen by at most "
+              f"{doc['max_views']} photo) in weak_regions.json")
+    except (EvidenceError, SceneError, OSError, ValueError) as e:
+        print(f"note: no weak_regions.json (the viewer lists no weak regions): {e}", file=sys.stderr)

@@ -56,3 +56,28 @@ def check_region_list(doc, manifest: dict, where: str = WEAK_REGIONS) -> dict:
     if not isinstance(doc.get("regions"), list):
         raise EvidenceError(f"{where} has no regions list: bake the asset again")
     return doc
+
+
+def write_weak_regions(asset_dir, scene_dir, downscale: int = 1, labels: dict | None = None) -> dict:
+    """Compute and write the region list and thumbnails beside the asset in ``asset_dir`` from the
+    training cameras of ``scene_dir`` (``labels``: ``{image name: upload name}``, for the advice),
+    the thumbnails first and the list last (it names them), each atomically; the list is checked
+    against the asset first, so a wrong one is never written. Returns the list. Raises
+    ``EvidenceError`` (no evidence map) or the scene's errors (``SceneError``, ``OSError``)."""
+    from pathlib import Path
+
+    from heritage_nerf.data import load_scene
+    from heritage_nerf.files import write_atomic
+    from heritage_nerf.models.views import scene_camera
+    from heritage_nerf.render import load_asset
+
+    asset_dir = Path(asset_dir)
+    scene = load_scene(scene_dir, "train", int(downscale))
+    cams = [scene_camera(scene, i) for i in range(scene.num_images)]
+    names = [str((labels or {}).get(n, n)) for n in scene.names]
+    asset = load_asset(asset_dir)
+    files = region_files(asset, cams, names)
+    doc = check_region_list(json.loads(files[WEAK_REGIONS]), asset.manifest)
+    for name in sorted(files, key=lambda n: n == WEAK_REGIONS):
+        write_atomic(asset_dir / name, files[name])
+    return doc

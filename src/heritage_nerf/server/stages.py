@@ -368,29 +368,18 @@ def run_bake(ctx) -> dict:
 
 
 def _write_weak_regions(ctx, out: Path, info, labels: dict | None) -> int | None:
-    """The asset's weakly seen regions (measure/weak_list.py: the list and a thumbnail each)
-    written beside it, the list last; their number, or None (with a warning) when there are none
-    to compute (no evidence map, no training cameras)."""
-    from heritage_nerf.data import load_scene
-    from heritage_nerf.files import write_atomic
+    """The asset's weakly seen regions written beside it (measure/weak_list.py: the list and a
+    thumbnail each); their number, or None (with a warning) when there is nothing to compute them
+    from (no evidence map, no training cameras)."""
+    from heritage_nerf.data import SceneError
     from heritage_nerf.measure.evidence import EvidenceError
-    from heritage_nerf.measure.weak_list import WEAK_REGIONS, check_region_list, region_files
-    from heritage_nerf.models.views import scene_camera
-    from heritage_nerf.render import load_asset
+    from heritage_nerf.measure.weak_list import write_weak_regions
 
     try:
-        scene = load_scene(info.data, "train", int(info.downscale))
-        cams = [scene_camera(scene, i) for i in range(scene.num_images)]
-        names = [str((labels or {}).get(n, n)) for n in scene.names]
-        asset = load_asset(out)
-        files = region_files(asset, cams, names)
-        check_region_list(json.loads(files[WEAK_REGIONS]), asset.manifest)
-    except (EvidenceError, OSError, ValueError) as e:
+        return len(write_weak_regions(out, info.data, info.downscale, labels)["regions"])
+    except (EvidenceError, SceneError, OSError, ValueError) as e:
         ctx.publish({"type": "warning", "message": f"no weak-region list: {scrub_paths(str(e))}"})
         return None
-    for name in sorted(files, key=lambda n: n == WEAK_REGIONS):  # the list last: it names the thumbnails
-        write_atomic(out / name, files[name])
-    return len(json.loads(files[WEAK_REGIONS])["regions"])
 
 
 # ---------------------------------------------------------------------------------- render
