@@ -41,7 +41,7 @@ export interface WeakRegion {
 }
 
 export const WEAK_FORMAT = 'heritage-nerf-weak-regions';
-export const NO_WEAK_LIST = 'This asset has no list of weakly seen regions (weak_regions.json): the platform writes one after each bake; process the photos again to get it.';
+export const NO_WEAK_LIST = 'This asset has no list of weakly seen regions (weak_regions.json): hnerf bake and the platform write one with every bake; bake it again to get it.';
 
 /** `doc` (a parsed weak_regions.json) if it is `manifest`'s; throws saying what to do. */
 export function checkRegionList(doc: unknown, manifest: Record<string, unknown>): WeakRegion[] {
