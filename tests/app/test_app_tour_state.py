@@ -4,8 +4,9 @@ added with a section plane (normal +x: x > 0 hidden), the evidence map on and a 
 shown, and a second step with none of them; played after a reload, the first step hides the right
 half (white) and tints the left quad red (1 view), its measurement drawn with its label, the second
 shows the plain strip -- and the same in the embed and in the exported site served by
-``python -m http.server``. A
-tour naming a measurement deleted since is refused by the server and nothing is stored."""
+``python -m http.server`` (the stored step holds the measurement itself, so it still shows after
+the measurement is deleted). A new tour whose step names a measurement deleted since is refused:
+the app shows the server's message and nothing is stored."""
 
 from __future__ import annotations
 
@@ -122,6 +123,21 @@ def test_a_step_replays_its_section_overlay_and_measurement_in_the_app_and_the_e
     page.wait_for_function("() => window.hnerfTour.index === 0")
     check_steps(page, "app", "plinth")
     assert page.locator(".hv-evidence-toggle").is_checked() is False  # the switch follows the tour's overlay
+    # a new step showing the saved measurement, which is then deleted: "Save tour" shows the
+    # server's refusal and nothing is stored
+    from playwright.sync_api import expect
+
+    page.get_by_role("button", name="Show measurement plinth").click()
+    page.click(".tours summary")
+    page.fill(".tour-title", "Stale")
+    page.fill(".step-title", "Gone")
+    page.click(".step-add")
+    assert "(measurement)" in page.locator(".step-list").inner_text()
+    mid = st["measurement"]["id"]
+    assert c.delete(f"/api/projects/{pid}/measurements/{mid}").status_code == 200
+    page.click(".tour-save")
+    expect(page.locator(".tours [role=alert]")).to_contain_text(f"this project has no measurement '{mid}'")
+    assert len(c.get(f"/api/projects/{pid}/tours").json()) == 1
     assert not page.errors, page.errors  # type: ignore[attr-defined]
     page.close()
     # the embed (the viewer on the project's asset and tours, as other sites frame it)
@@ -131,9 +147,7 @@ def test_a_step_replays_its_section_overlay_and_measurement_in_the_app_and_the_e
     check_steps(page, "site", "plinth")
     assert not page.errors, page.errors  # type: ignore[attr-defined]
     page.close()
-    # a tour naming a measurement deleted since: refused, nothing stored
-    mid = st["measurement"]["id"]
-    assert c.delete(f"/api/projects/{pid}/measurements/{mid}").status_code == 200
+    # the API too: a tour naming the deleted measurement is refused, nothing stored
     bad = {k: tour[k] for k in ("title", "lang", "steps")}
     bad["steps"] = [dict(bad["steps"][0], state={**st, "measurement": mid})]
     r = c.post(f"/api/projects/{pid}/tours", json=bad)
