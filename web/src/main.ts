@@ -22,8 +22,10 @@ import { SavedMeasurements } from './saved';
 import { EvidenceOverlay, EvidencePanel } from './overlay';
 import { pickSurface, type Picked } from './pick';
 import { SectionPanel, orthoView, setLight, setSection, type OrthoView, type SectionSpec } from './section';
+import { orthoSnapshot } from './snapshot';
 import { scaleOf, type ScaleInfo } from './units';
 import { TourPanel, TourPlayer, loadTours } from './tour';
+import { StepStateHost } from './tour-state';
 
 export interface HeritageViewerApi {
   ready: Promise<void>;
@@ -58,7 +60,11 @@ export interface HeritageViewerApi {
   /** Saved measurements (`hnerf view`: the asset's measurements.json), or null where the page's server keeps none. */
   saved: SavedMeasurements | null;
   setSection(spec: SectionSpec): void;
-  orthoView(view: OrthoView): void;
+  /** An orthographic axis view (null: back to perspective). */
+  orthoView(view: OrthoView | null): void;
+  /** Download the orthographic view as a PNG with its scale (snapshot.ts); throws, downloading
+   *  nothing, for a perspective view or a size under 1 px. */
+  exportView(size?: { width: number; height: number }): { name: string; width: number; height: number; pxPerUnit: number; pxPerMetre: number | null };
   setLight(azimuthDeg: number, elevationDeg: number): void;
   /** The evidence overlay (null before the asset is open). */
   evidence: EvidenceOverlay | null;
@@ -106,6 +112,8 @@ const probe = document.createElement('canvas').getContext('webgl2');
 const viewer = probe ? new Viewer(app, { up: parseUp(params.get('up')) }) : (null as unknown as Viewer);
 const player = probe ? new PathPlayer(viewer) : (null as unknown as PathPlayer);
 
+let sectionPanel: SectionPanel | null = null;
+
 const api: HeritageViewerApi = {
   ready,
   error: null,
@@ -140,7 +148,17 @@ const api: HeritageViewerApi = {
   measure: null,
   saved: null,
   setSection: (spec) => setSection(viewer, spec),
-  orthoView: (v) => orthoView(viewer, v),
+  orthoView: (v) => {
+    if (sectionPanel) sectionPanel.setOrtho(v);
+    else if (v) orthoView(viewer, v);
+    else viewer.setOrthographic(false);
+  },
+  exportView: (size) => {
+    const snap = orthoSnapshot(viewer, api.scale(), sectionPanel?.ortho ?? 'view', size);
+    download(snap.blob, snap.name);
+    const { blob: _, ...info } = snap;
+    return info;
+  },
   setLight: (a, e) => { setLight(viewer, a, e); },
   evidence: null,
   showTools: () => {},
@@ -177,7 +195,9 @@ async function boot(): Promise<void> {
     }
     // guided tours: ?tours=URL or tours.json beside the asset; shown with ui=0 too (docs/publish.md)
     const tours = await loadTours(params.get('tours') ?? `${assetUrl.replace(/\/?$/, '/')}tours.json`).catch(() => []);
+    api.evidence = new EvidenceOverlay(viewer);
     if (tours.length && api.tour) {
+      api.tour.host = new StepStateHost(app, viewer, api.evidence); // each step's measurement, section, overlay
       api.tour.setTour(tours[0]);
       new TourPanel(app, api.tour);
     }
@@ -195,14 +215,13 @@ async function boot(): Promise<void> {
     // with ui=0 too; the panels (shown from the settings panel's "Inspect" button, hidden at
     // first so they cover nothing) and the measuring tool only with the overlays
     const metric = api.scale();
-    api.evidence = new EvidenceOverlay(viewer);
     if (showUi) {
       const left = document.createElement('div'); // measure above evidence, however tall each grows
       left.className = 'hv-tools-left';
       app.appendChild(left);
       api.measure = new MeasureTool(app, viewer, metric, left);
       api.saved = await SavedMeasurements.attach(api.measure.root, api.measure);
-      const tools = [api.measure.root, new SectionPanel(app, viewer, metric).root, new EvidencePanel(left, viewer, api.evidence, metric).root];
+      const tools = [api.measure.root, (sectionPanel = new SectionPanel(app, viewer, metric)).root, new EvidencePanel(left, viewer, api.evidence, metric).root];
       // the inspection panels take the camera-path editor's place while shown (small windows)
       api.showTools = (on) => {
         tools.forEach((t) => t.classList.toggle('hv-hidden', !on));

@@ -360,9 +360,26 @@ def run_bake(ctx) -> dict:
         write_views(out, info.data, info.downscale, kind=info.kind, labels=labels)
     except (OSError, ValueError) as e:  # the asset works without: the viewer frames it instead
         ctx.publish({"type": "warning", "message": f"no views.json for the viewer: {scrub_paths(str(e))}"})
+    weak = _write_weak_regions(ctx, out, info, labels)
     ctx.phase("write", 1, 1)
     ctx.artifact("asset", out)
-    return {"asset": _rel(ctx, out), "bytes": int(sum(report.bytes.values())), "pages": report.pages}
+    return {"asset": _rel(ctx, out), "bytes": int(sum(report.bytes.values())), "pages": report.pages,
+            "weak_regions": weak}
+
+
+def _write_weak_regions(ctx, out: Path, info, labels: dict | None) -> int | None:
+    """The asset's weakly seen regions written beside it (measure/weak_list.py: the list and a
+    thumbnail each); their number, or None (with a warning) when there is nothing to compute them
+    from (no evidence map, no training cameras)."""
+    from heritage_nerf.data import SceneError
+    from heritage_nerf.measure.evidence import EvidenceError
+    from heritage_nerf.measure.weak_list import write_weak_regions
+
+    try:
+        return len(write_weak_regions(out, info.data, info.downscale, labels)["regions"])
+    except (EvidenceError, SceneError, OSError, ValueError) as e:
+        ctx.publish({"type": "warning", "message": f"no weak-region list: {scrub_paths(str(e))}"})
+        return None
 
 
 # ---------------------------------------------------------------------------------- render

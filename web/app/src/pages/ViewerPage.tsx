@@ -12,6 +12,7 @@ import { useEffect, useRef, useState } from 'react';
 
 import { loadAsset } from '../../../src/asset';
 import type { MeasureTool } from '../../../src/measure';
+import { EvidenceOverlay } from '../../../src/overlay';
 import { pickSurface } from '../../../src/pick';
 import { scaleOf, UNSCALED, type ScaleInfo } from '../../../src/units';
 import { PathPlayer } from '../../../src/player';
@@ -38,6 +39,10 @@ type Phase =
 export interface Embedded {
   viewer: Viewer;
   player: PathPlayer;
+  /** The one evidence overlay of the viewer (the Inspect panel's switch and the tours share it). */
+  evidence: EvidenceOverlay;
+  /** The measuring tool, once the Measurements panel has made it (a tour step reads what it shows). */
+  tools: { measure: MeasureTool | null };
   /** The world point under CSS pixel (x, y) of the canvas, or null over the background. */
   pick(x: number, y: number): [number, number, number] | null;
 }
@@ -53,7 +58,8 @@ function makePick(viewer: Viewer) {
   return (x: number, y: number): [number, number, number] | null => pickSurface(viewer, x, y)?.point ?? null;
 }
 
-export function ViewerPage({ pid }: { pid: string }) {
+/** `region`: open at that weak region's camera (the project page's "Fly to"). */
+export function ViewerPage({ pid, region }: { pid: string; region?: number }) {
   const box = useRef<HTMLDivElement>(null);
   const [phase, setPhase] = useState<Phase>({ kind: 'checking' });
   const [project, setProject] = useState<Project | null>(null);
@@ -111,7 +117,16 @@ export function ViewerPage({ pid }: { pid: string }) {
         ro = new ResizeObserver(() => viewer?.resize());
         ro.observe(box.current);
         viewer.start();
-        const emb = { viewer, player, pick: makePick(viewer) };
+        const emb: Embedded = { viewer, player, pick: makePick(viewer), evidence: new EvidenceOverlay(viewer), tools: { measure: null } };
+        if (region !== undefined) { // "Fly to" from the project page: the region's camera, once open
+          try {
+            const regions = await emb.evidence.weakRegions(Number.MAX_SAFE_INTEGER);
+            if (!regions[region]) throw new Error(`there is no weak region ${region + 1} (the list has ${regions.length})`);
+            emb.evidence.flyTo(regions[region]);
+          } catch (e) {
+            console.warn(`weak region not shown: ${(e as Error).message}`);
+          }
+        }
         window.hnerfApp = { viewer: emb, ready: true };
         setEmbedded(emb);
         setPhase({ kind: 'ready' });
