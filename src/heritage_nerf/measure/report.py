@@ -73,7 +73,7 @@ def _seeing_camera(asset, tmpl: Camera, centres: np.ndarray, region) -> tuple[Ca
     best, best_seen = None, -1
     for k in order:
         cam = _thumb_camera(tmpl, centres[k], region.centre)
-        q = render_asset(asset, cam.scaled(0.25), quads=True)["quad"].reshape(-1)
+        q = render_asset(asset, cam.scaled(0.25), supersample=1, quads=True)["quad"].reshape(-1)
         seen = int(torch.isin(q[q >= 0], members).sum()) if len(members) else 0
         if seen > best_seen:
             best, best_seen = (cam, centres[k]), seen
@@ -94,7 +94,7 @@ def _thumbnail(asset, cam: Camera, weak: np.ndarray) -> torch.Tensor:
     """``[H, W, 3]`` render with the weakly seen quads tinted."""
     from heritage_nerf.render import render_asset
 
-    r = render_asset(asset, cam, quads=True)
+    r = render_asset(asset, cam, supersample=1, quads=True)  # one sample a pixel: a thumbnail, and bakes wait for it
     q = r["quad"]
     hit_weak = torch.zeros(q.shape, dtype=torch.bool)
     ok = q >= 0
