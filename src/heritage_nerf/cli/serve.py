@@ -49,6 +49,12 @@ def register(sub) -> None:
                    help="most upload requests per client address a minute (default 120; 0: no limit)")
     p.add_argument("--embed-ancestors", default="*",
                    help="sites that may frame a page opened with embed=1 (CSP frame-ancestors; default *)")
+    p.add_argument("--public-url", default="", metavar="URL",
+                   help="the URL the public reaches this server at behind a reverse proxy, e.g. "
+                        "https://models.example.org (links, oEmbed, the cookie's Secure flag; docs/deploy.md)")
+    p.add_argument("--trusted-proxy", nargs="+", default=[], metavar="IP",
+                   help="addresses or networks of reverse proxies whose X-Forwarded-For / -Proto are believed "
+                        "(rate limits and logs then count the real client)")
     p.add_argument("--verbose", action="store_true", help="log every request")
     p.set_defaults(func=run)
 
@@ -68,6 +74,8 @@ def config_from(args, **extra):
                         min_free_bytes=int(args.min_free_gb * gb), max_queued=args.max_queued,
                         uploads_per_minute=args.uploads_per_minute)
         extra.setdefault("embed_ancestors", args.embed_ancestors)
+        extra.setdefault("public_url", args.public_url)
+        extra.setdefault("trusted_proxies", list(args.trusted_proxy))
     cfg = ServerConfig(data_dir=args.data_dir, queue=args.queue, heartbeat_seconds=args.heartbeat,
                        lease_seconds=args.lease, reap_seconds=min(5.0, args.lease / 2),
                        checkpoint_minutes=args.checkpoint_minutes, limits=limits, quotas=quotas, **extra)
@@ -109,6 +117,10 @@ def run(args) -> int:
         print(f"access token: {generated}  (send 'Authorization: Bearer TOKEN', or log in at /login)", flush=True)
     server = uvicorn.Server(uvicorn.Config(app, host=cfg.host, port=port, log_level="info" if args.verbose
                                            else "warning", access_log=args.verbose,
+                                           # the client address from X-Forwarded-For only when the peer
+                                           # is a trusted proxy (uvicorn would trust 127.0.0.1 by default)
+                                           proxy_headers=bool(cfg.trusted_proxies),
+                                           forwarded_allow_ips=cfg.trusted_proxies or None,
                                            timeout_graceful_shutdown=5))  # open WebSockets: close them
     try:
         server.run()

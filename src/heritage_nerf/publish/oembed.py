@@ -2,8 +2,8 @@
 is an iframe of the embeddable viewer (``embed/{pid}/?ui=0&embed=1``).
 
 A consumer asks ``/oembed?url=PAGE[&maxwidth=W][&maxheight=H][&format=json]``; the URL must be
-one of this server's project pages (``/#/projects/{pid}`` or ``.../viewer`` in the web app, or
-``/embed/{pid}/``), on this host. The spec's answers for what it cannot serve: 404 for a URL it
+one of this server's project pages (``/#/projects/{pid}`` or ``.../viewer`` in the web app,
+``/embed/{pid}/`` or the public page ``/p/{pid}``), on this host. The spec's answers for what it cannot serve: 404 for a URL it
 has no page for, 501 for a format other than JSON.
 """
 
@@ -16,7 +16,7 @@ from urllib.parse import urlsplit
 from heritage_nerf.publish import PublishError
 
 DEFAULT_SIZE = (800, 600)
-_PAGE = re.compile(r"/?#?/?(?:projects|embed)/(?P<pid>[0-9a-f]{16})(?:/viewer)?/?")
+_PAGE = re.compile(r"/?#?/?(?:projects|embed|p)/(?P<pid>[0-9a-f]{16})(?:/viewer)?/?")
 
 
 class OEmbedError(PublishError):

@@ -1,5 +1,5 @@
-"""The FastAPI app: settings, shared objects, the lease reaper, health and login. Routes live in
-server/routes_projects.py and server/routes_jobs.py; all storage work is in server/storage.py.
+"""The FastAPI app: settings, shared objects, the lease reaper and health. Routes live in
+server/routes_*.py (login and accounts in routes_accounts.py, who may call what in access.py); all storage work is in server/storage.py.
 
 The web process never runs a job: it records jobs, enqueues their ids, and re-enqueues jobs whose
 worker stopped renewing its lease (at start and every ``cfg.reap_seconds``).
@@ -13,13 +13,14 @@ import threading
 from contextlib import asynccontextmanager
 from pathlib import Path
 
-from fastapi import FastAPI, Form, HTTPException, Request
-from fastapi.responses import FileResponse, HTMLResponse, RedirectResponse
+from fastapi import Depends, FastAPI, Request
+from fastapi.responses import FileResponse
 from fastapi.staticfiles import StaticFiles
 
 from heritage_nerf import __version__
 from heritage_nerf.server import routes_jobs, routes_projects, routes_results
-from heritage_nerf.server.auth import COOKIE, LOGIN_PAGE, Guard
+from heritage_nerf.server.access import authorize
+from heritage_nerf.server.auth import Guard
 from heritage_nerf.server.channel import make_channel
 from heritage_nerf.server.config import ServerConfig
 from heritage_nerf.server.deps import Platform, platform_of
@@ -87,7 +88,9 @@ def create_app(cfg: ServerConfig) -> FastAPI:
         stop.set()
         t.join(timeout=5)
 
+    # every route first asks server/access.py whether this principal may call it
     app = FastAPI(title="heritage-nerf platform", version=__version__, lifespan=lifespan,
+                  dependencies=[Depends(authorize)],
                   description="Projects, uploads and jobs (capture -> training -> bake -> video) of heritage-nerf.")
     app.state.platform = platform
     app.include_router(routes_projects.router)
@@ -97,6 +100,10 @@ def create_app(cfg: ServerConfig) -> FastAPI:
     app.include_router(routes_measure.router)
     from heritage_nerf.server.routes_publish import router as publish_router  # issue 22: publishing
     app.include_router(publish_router)
+    from heritage_nerf.server.routes_accounts import router as accounts_router  # issue 30: accounts
+    app.include_router(accounts_router)
+    from heritage_nerf.server.routes_public import router as public_router  # issue 30: the public page
+    app.include_router(public_router)
     add_error_handlers(app, cfg)
     add_links(app)
 
@@ -117,21 +124,6 @@ def create_app(cfg: ServerConfig) -> FastAPI:
             return JSONResponse({"ok": False, "version": __version__, "detail": why}, status_code=503)
         return {"ok": True, "version": __version__, "queue": cfg.queue_kind, "workers": workers}
 
-    @app.get("/login", response_class=HTMLResponse, include_in_schema=False)
-    def login_page():
-        return LOGIN_PAGE
-
-    @app.post("/api/login", tags=["platform"])
-    def login(token: str = Form(...)):
-        """Check the token and set the ``hnerf_token`` cookie (then every request carries it)."""
-        import hmac
-
-        if not cfg.token or not hmac.compare_digest(token.encode(), cfg.token.encode()):
-            raise HTTPException(401, "wrong token: use the one hnerf serve printed (or --token)")
-        resp = RedirectResponse("/", status_code=303)
-        resp.set_cookie(COOKIE, token, httponly=True, samesite="strict")
-        return resp
-
     # the platform web app (web/app, built into server/static): the page at /, its files at /assets
     if (STATIC / "index.html").is_file():
         app.mount("/assets", StaticFiles(directory=STATIC / "assets", check_dir=False), name="app-assets")
@@ -142,7 +134,7 @@ def create_app(cfg: ServerConfig) -> FastAPI:
             return FileResponse(STATIC / "index.html", headers={"Cache-Control": "no-cache"})
         return {"heritage-nerf": __version__, "api": "/docs"}
 
-    app.add_middleware(Guard, token=cfg.token, max_request_bytes=cfg.limits.max_request_bytes,
+    app.add_middleware(Guard, platform=platform, max_request_bytes=cfg.limits.max_request_bytes,
                        max_json_bytes=cfg.limits.max_json_bytes)
     app.add_middleware(SecurityHeaders, embed_ancestors=cfg.embed_ancestors)  # outermost: on refusals too
     return app

@@ -1,49 +1,109 @@
-"""Access token and request-size guard, as one ASGI middleware in front of every route.
+"""The guard in front of every route (one ASGI middleware): who is asking, same-origin writes, body size.
 
-With a token set (always, when bound beyond loopback) every HTTP request and WebSocket needs it:
-``Authorization: Bearer TOKEN``, the ``hnerf_token`` cookie the login page sets, or -- WebSockets
-only, since browsers cannot set their headers -- ``?token=``. The login page itself is open.
+Who is asking (a :class:`~heritage_nerf.server.access.Principal`, kept in the request's scope for
+server/access.py): ``Authorization: Bearer`` with the server's ``--token`` or an account's API
+token; the ``hnerf_session`` cookie of a login; the ``hnerf_token`` cookie of a token login; and --
+WebSockets only, since browsers cannot set their headers -- ``?token=``. A server with neither a
+token nor an account is ``open`` (the loopback single user). Otherwise a request with none of these
+is anonymous and reaches only :data:`ANONYMOUS_PATHS` (the published documents, the login); a
+wrong Bearer token is a 401 on any path.
+
+Cookies are sent by the browser on its own, so a write (any method but GET / HEAD / OPTIONS) that
+carries one must come from this origin: its ``Origin`` (or, lacking that, ``Referer``) must be the
+server's own (``Host``, or ``--public-url``). A write with a foreign ``Origin`` is refused whatever
+it carries, so that another site cannot drive a loopback ``open`` server either.
 """
 
 from __future__ import annotations
 
 import hmac
 import json
+import re
 from http.cookies import SimpleCookie
-from urllib.parse import parse_qs
+from urllib.parse import parse_qs, urlsplit
 
 from starlette.exceptions import HTTPException
 
+from heritage_nerf.server.access import SCOPE_KEY, Principal
+
 COOKIE = "hnerf_token"
-OPEN_PATHS = {"/login", "/api/login"}
-NEED_TOKEN = ("this server needs its access token: send the header 'Authorization: Bearer TOKEN' "
-              "(the token hnerf serve printed, or --token) or log in at /login")
+SESSION_COOKIE = "hnerf_session"
+SAFE_METHODS = {"GET", "HEAD", "OPTIONS"}
+ANONYMOUS_PATHS = re.compile(
+    r"/login|/api/(?:login|logout|setup)|/oembed|/p/[^/]+/?|/embed/[^/]+/.*"
+    r"|/api/projects/[^/]+/(?:model\.glb|paradata\.json|metadata\.jsonld|iiif/manifest\.json)")
+"""What an anonymous request may reach at all (access.py then checks that the project is published)."""
+NEED_TOKEN = ("this server needs you to log in: open /login, or send the header 'Authorization: Bearer TOKEN' "
+              "(your account's API token, or the token hnerf serve printed / --token)")
+WRONG_TOKEN = ("the Bearer token is not this server's --token nor an account's API token: check it (an account "
+               "makes a new one in the app, or with POST /api/me/token)")
+CROSS_SITE = ("a change sent from another site (its Origin is not this server's) is refused: make it from "
+              "this server's own pages, or from a script with 'Authorization: Bearer TOKEN'")
 
-LOGIN_PAGE = """<!doctype html><meta charset="utf-8"><title>heritage-nerf: log in</title>
-<body style="font-family:sans-serif;max-width:30em;margin:4em auto">
-<h1>heritage-nerf</h1><p>Enter the access token that <code>hnerf serve</code> printed.</p>
-<form method="post" action="/api/login"><input name="token" type="password" size="40" autofocus>
-<button>Log in</button></form></body>"""
+
+def _headers(scope) -> dict[str, str]:
+    return {k.decode("latin-1").lower(): v.decode("latin-1") for k, v in scope.get("headers", [])}
 
 
-def _token_of(scope) -> str | None:
-    headers = {k.decode("latin-1").lower(): v.decode("latin-1") for k, v in scope.get("headers", [])}
+def cookies_of(headers: dict[str, str]) -> dict[str, str]:
+    """The cookies of a request's headers (``{}`` when the header is malformed)."""
+    c = SimpleCookie()
+    try:
+        c.load(headers.get("cookie", ""))
+    except Exception:  # noqa: BLE001  (a malformed cookie header carries no credential)
+        return {}
+    return {k: m.value for k, m in c.items()}
+
+
+def find_principal(scope, token: str | None, accounts) -> Principal | None:
+    """The principal of a request (None: it sent a Bearer token that is nobody's: a 401)."""
+    headers = _headers(scope)
     auth = headers.get("authorization", "")
-    if auth.lower().startswith("bearer "):
-        return auth[7:].strip()
-    if "cookie" in headers:
-        c = SimpleCookie()
-        try:
-            c.load(headers["cookie"])
-        except Exception:  # noqa: BLE001  (a malformed cookie header is no token)
-            c = {}
-        if COOKIE in c:
-            return c[COOKIE].value
-    if scope["type"] == "websocket":
-        q = parse_qs(scope.get("query_string", b"").decode("latin-1"))
-        if q.get("token"):
-            return q["token"][0]
-    return None
+    bearer = auth[7:].strip() if auth.lower().startswith("bearer ") else None
+    if bearer is None and scope["type"] == "websocket":
+        bearer = (parse_qs(scope.get("query_string", b"").decode("latin-1")).get("token") or [None])[0]
+    if bearer is not None:
+        if token and hmac.compare_digest(bearer.encode(), token.encode()):
+            return Principal("token", via="bearer")
+        user = accounts.api_user(bearer)
+        return Principal("account", user, via="bearer") if user else None
+    cookies = cookies_of(headers)
+    if token and COOKIE in cookies and hmac.compare_digest(cookies[COOKIE].encode(), token.encode()):
+        return Principal("token", via="cookie")
+    if SESSION_COOKIE in cookies:
+        user = accounts.session_user(cookies[SESSION_COOKIE])
+        if user:
+            return Principal("account", user, via="cookie")
+    if not token and not accounts.any():
+        return Principal("open")
+    return Principal("anonymous")
+
+
+def own_origins(scope, public_url: str = "") -> set[str]:
+    """The origins this request's server answers as: its ``Host`` on its scheme, and ``public_url``'s."""
+    out = set()
+    host = _headers(scope).get("host")
+    if host:
+        out.add(f"{scope.get('scheme', 'http')}://{host}".lower())
+    if public_url:
+        u = urlsplit(public_url)
+        out.add(f"{u.scheme}://{u.netloc}".lower())
+    return out
+
+
+def cross_site(scope, principal: Principal, public_url: str = "") -> bool:
+    """Whether a write must be refused as cross-site: a foreign ``Origin``, or a cookie-carried
+    credential without an ``Origin`` / ``Referer`` of this server."""
+    if scope["type"] != "http" or scope.get("method") in SAFE_METHODS:
+        return False
+    headers = _headers(scope)
+    origin = headers.get("origin")
+    if origin is None and headers.get("referer"):
+        u = urlsplit(headers["referer"])
+        origin = f"{u.scheme}://{u.netloc}"
+    if origin is None:
+        return principal.via == "cookie"
+    return origin.lower() not in own_origins(scope, public_url)
 
 
 UPLOAD_SUFFIX = "/uploads"
@@ -51,26 +111,35 @@ UPLOAD_SUFFIX = "/uploads"
 
 
 class Guard:
-    """ASGI middleware: token check, then the body's size: ``Content-Length`` against the request
-    limit, and any body but an upload's (JSON, forms) held to ``max_json_bytes`` as it is read,
-    so that a large or endless (chunked) JSON body is refused before it fills the memory."""
+    """ASGI middleware: the principal (refusing a wrong token, and anonymous requests beyond
+    :data:`ANONYMOUS_PATHS`), the same-origin check of writes, then the body's size:
+    ``Content-Length`` against the request limit, and any body but an upload's (JSON, forms) held
+    to ``max_json_bytes`` as it is read, so that a large or endless (chunked) JSON body is refused
+    before it fills the memory.
 
-    def __init__(self, app, token: str | None, max_request_bytes: int, max_json_bytes: int = 1 << 20):
-        self.app, self.token, self.max_request, self.max_json = app, token, max_request_bytes, max_json_bytes
+    Args:
+        platform: the :class:`~heritage_nerf.server.deps.Platform` (its ``cfg.token``, ``accounts``).
+    """
+
+    def __init__(self, app, platform, max_request_bytes: int, max_json_bytes: int = 1 << 20):
+        self.app, self.platform, self.max_request, self.max_json = app, platform, max_request_bytes, max_json_bytes
 
     async def __call__(self, scope, receive, send):
         if scope["type"] not in ("http", "websocket"):
             return await self.app(scope, receive, send)
-        if self.token and scope["path"] not in OPEN_PATHS:
-            given = _token_of(scope)
-            if not given or not hmac.compare_digest(given.encode(), self.token.encode()):
-                if scope["type"] == "websocket":  # closing before accepting: the handshake gets 403
-                    await receive()  # the connect message
-                    await send({"type": "websocket.close", "code": 4401, "reason": "access token needed"})
-                    return
-                if scope["path"] == "/" and scope.get("method") in ("GET", "HEAD"):  # a browser opening the app
-                    return await _redirect(send, "/login")
-                return await _reply(send, 401, NEED_TOKEN)
+        cfg = self.platform.cfg
+        principal = find_principal(scope, cfg.token, self.platform.accounts)
+        if principal is None or (principal.anonymous and not ANONYMOUS_PATHS.fullmatch(scope["path"])):
+            if scope["type"] == "websocket":  # closing before accepting: the handshake gets 403
+                await receive()  # the connect message
+                await send({"type": "websocket.close", "code": 4401, "reason": "access token needed"})
+                return
+            if principal is not None and scope["path"] == "/" and scope.get("method") in ("GET", "HEAD"):
+                return await _redirect(send, "/login")  # a browser opening the app
+            return await _reply(send, 401, WRONG_TOKEN if principal is None else NEED_TOKEN)
+        if cross_site(scope, principal, cfg.public_url):
+            return await _reply(send, 403, CROSS_SITE)
+        scope[SCOPE_KEY] = principal
         if scope["type"] == "http":
             upload = scope["path"].rstrip("/").endswith(UPLOAD_SUFFIX)
             limit = self.max_request if upload else self.max_json

@@ -6,6 +6,7 @@ import ipaddress
 import secrets
 from dataclasses import dataclass, field
 from pathlib import Path
+from urllib.parse import urlsplit
 
 DEFAULT_DATA_DIR = "./heritage-data"
 LOOPBACK_NAMES = {"localhost", "127.0.0.1", "::1"}
@@ -72,6 +73,12 @@ class ServerConfig:
     embed_ancestors: str = "*"
     """Who may frame a page asked for with ``embed=1`` (a CSP frame-ancestors source list);
     every other page may only be framed by this origin."""
+    public_url: str = ""
+    """The URL the public reaches this server at behind a reverse proxy (``https://models.example.org``):
+    links, oEmbed and the same-origin check use it, and the login cookie is ``Secure`` when it is https."""
+    trusted_proxies: list[str] = field(default_factory=list)
+    """Addresses (or CIDR networks) of reverse proxies whose ``X-Forwarded-For`` / ``-Proto`` are
+    believed: the client address of rate limits and logs comes from them only for these peers."""
     heartbeat_seconds: float = 5.0
     """How often a worker renews the lease of its running job."""
     lease_seconds: float = 30.0
@@ -97,6 +104,18 @@ class ServerConfig:
             raise ConfigError("--workers must be 0 or more")
         if not 0 <= self.port <= 65535:
             raise ConfigError(f"--port {self.port}: give a port in 0..65535")
+        if self.public_url:
+            u = urlsplit(self.public_url)
+            if u.scheme not in ("http", "https") or not u.netloc or u.path not in ("", "/") or u.query:
+                raise ConfigError(f"--public-url {self.public_url!r}: give the scheme and host only, e.g. "
+                                  "https://models.example.org (the server must be at the root of that host)")
+            self.public_url = f"{u.scheme}://{u.netloc}"
+        for p in self.trusted_proxies:
+            try:
+                ipaddress.ip_network(p, strict=False)
+            except ValueError:
+                raise ConfigError(f"--trusted-proxy {p!r}: give the proxy's IP address or network "
+                                  "(e.g. 127.0.0.1 or 10.0.0.0/8), not a host name") from None
         if self.heartbeat_seconds * 2 > self.lease_seconds:
             raise ConfigError("the lease must be at least twice the heartbeat interval")
 

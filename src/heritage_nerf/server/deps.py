@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 from fastapi import HTTPException, Request
 
+from heritage_nerf.server.accounts import Accounts
 from heritage_nerf.server.config import ServerConfig
 from heritage_nerf.server.queue import JobQueue
 from heritage_nerf.server.quotas import Guards
@@ -26,10 +27,14 @@ class Platform:
     channel: object
     guards: Guards | None = None
     """Quotas, queue length and upload rate (made from ``cfg`` when not given)."""
+    accounts: Accounts | None = None
+    """Accounts, sessions and project roles (made on ``store`` when not given)."""
 
     def __post_init__(self):
         if self.guards is None:
             self.guards = Guards(self.cfg.quotas, self.cfg.data_dir)
+        if self.accounts is None:
+            self.accounts = Accounts(self.store)
 
 
 def platform_of(request) -> Platform:
@@ -38,7 +43,8 @@ def platform_of(request) -> Platform:
 
 
 def project_or_404(request: Request, pid: str) -> dict:
-    """The project ``pid`` (a 404 saying how to find one when there is none)."""
+    """The project ``pid`` (a 404 saying how to find one when there is none). Whether the caller
+    may see it was decided before the route ran (server/access.py)."""
     p = platform_of(request).store.project(pid)
     if p is None:
         raise HTTPException(404, f"no project {pid!r}: create one with POST /api/projects (list them with "
@@ -46,8 +52,16 @@ def project_or_404(request: Request, pid: str) -> dict:
     return p
 
 
+def base_url(request: Request) -> str:
+    """This server's root URL as the public reaches it: ``--public-url`` when set (behind a proxy
+    the request's own host is the proxy's view), else the request's; ends with ``/``."""
+    public = platform_of(request).cfg.public_url
+    return public.rstrip("/") + "/" if public else str(request.base_url)
+
+
 def client_of(request) -> str:
-    """The client's address (the upload-rate limit counts per address)."""
+    """The client's address (the upload and login rate limits count per address). Behind a
+    ``--trusted-proxy``, uvicorn has already put the address from ``X-Forwarded-For`` here."""
     return request.client.host if request.client else "unknown"
 
 

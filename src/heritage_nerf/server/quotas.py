@@ -68,6 +68,10 @@ def is_disk_full(e: BaseException, data_dir: Path | None = None) -> bool:
     return False
 
 
+LOGINS_PER_MINUTE = 10
+"""Failed logins one address may make per minute (then 429 until the oldest is a minute old)."""
+
+
 class Guards:
     """The quota, queue and rate checks of one server (``Platform.guards``)."""
 
@@ -76,6 +80,7 @@ class Guards:
         self._lock = threading.Lock()
         self._total: tuple[float, int] | None = None
         self._uploads: dict[str, deque] = {}
+        self._logins: dict[str, deque] = {}
 
     def project_bytes(self, store, pid: str) -> int:
         """Bytes of project ``pid``: its folder and its jobs' folders."""
@@ -115,19 +120,33 @@ class Guards:
 
     def check_rate(self, client: str) -> None:
         """Refuse a client's upload past :attr:`Quotas.uploads_per_minute` in the last minute."""
-        limit = self.q.uploads_per_minute
+        self._count(self._uploads, client, self.q.uploads_per_minute,
+                    "uploads a minute from this address: wait {wait} s (or send more files per upload)")
+
+    def check_login_rate(self, client: str) -> None:
+        """Refuse a client's login try past :data:`LOGINS_PER_MINUTE` failed ones in the last
+        minute (guessing passwords); :meth:`login_failed` counts a failure."""
+        self._count(self._logins, client, LOGINS_PER_MINUTE, "failed logins a minute from this address: "
+                    "wait {wait} s", add=False)
+
+    def login_failed(self, client: str) -> None:
+        with self._lock:
+            self._logins.setdefault(client, deque()).append(time.monotonic())
+
+    def _count(self, table: dict, client: str, limit: int, message: str, add: bool = True) -> None:
         if not limit:
             return
         now = time.monotonic()
         with self._lock:
-            seen = self._uploads.setdefault(client, deque())
+            seen = table.setdefault(client, deque())
             while seen and now - seen[0] > 60:
                 seen.popleft()
             if len(seen) >= limit:
                 wait = max(1, int(60 - (now - seen[0])) + 1)
-                raise HTTPException(429, f"more than {limit} uploads a minute from this address: wait {wait} s "
-                                         "(or send more files per upload)", headers={"Retry-After": str(wait)})
-            seen.append(now)
-            if len(self._uploads) > 10_000:  # many clients: forget the idle ones
-                for k in [k for k, v in self._uploads.items() if not v or now - v[-1] > 60]:
-                    del self._uploads[k]
+                raise HTTPException(429, f"more than {limit} " + message.format(wait=wait),
+                                    headers={"Retry-After": str(wait)})
+            if add:
+                seen.append(now)
+            if len(table) > 10_000:  # many clients: forget the idle ones
+                for k in [k for k, v in table.items() if not v or now - v[-1] > 60]:
+                    del table[k]

@@ -16,6 +16,7 @@ from pydantic import BaseModel, Field
 from python_multipart.exceptions import MultipartParseError
 
 from heritage_nerf.server.channel import job_dir
+from heritage_nerf.server.access import principal_of, visible_projects
 from heritage_nerf.server.deps import asset_dir, client_of, platform_of, project_or_404, public_annotation
 from heritage_nerf.server.quotas import disk_full_error, is_disk_full
 from heritage_nerf.server.upload_stream import StreamedFiles
@@ -52,13 +53,19 @@ def public_project(p: dict) -> dict:
 
 @router.post("/projects", tags=["projects"])
 def create_project(meta: ProjectMeta, request: Request):
-    """Create a project; returns ``{"id": ...}`` and its metadata."""
-    return public_project(platform_of(request).store.create_project(meta.model_dump()))
+    """Create a project; returns ``{"id": ...}`` and its metadata. An account creating it is its owner."""
+    pf = platform_of(request)
+    p = pf.store.create_project(meta.model_dump())
+    who = principal_of(request)
+    if who.user is not None:
+        pf.accounts.set_member(p["id"], who.user["id"], "owner")
+    return public_project(p)
 
 
 @router.get("/projects", tags=["projects"])
 def list_projects(request: Request):
-    return [public_project(p) for p in platform_of(request).store.projects()]
+    """The projects the caller has a role on (all of them for an admin or a server without accounts)."""
+    return [public_project(p) for p in visible_projects(request, platform_of(request).store.projects())]
 
 
 @router.get("/projects/{pid}", tags=["projects"])

@@ -12,13 +12,15 @@ import json
 import threading
 import time
 from pathlib import Path
+from urllib.parse import urlsplit
 
 from fastapi import APIRouter, Body, HTTPException, Request
 from fastapi.responses import FileResponse, JSONResponse, Response
 from pydantic import BaseModel, Field
 
 from heritage_nerf.publish import PublishError
-from heritage_nerf.server.deps import asset_dir, platform_of, project_or_404, public_annotation
+from heritage_nerf.server.access import can_see_public
+from heritage_nerf.server.deps import asset_dir, base_url, platform_of, project_or_404, public_annotation
 
 router = APIRouter()
 JSONLD = "application/ld+json"
@@ -31,7 +33,7 @@ def _err(e: PublishError, status: int = 422):
 
 
 def _base(request: Request) -> str:
-    return str(request.base_url)
+    return base_url(request)
 
 
 def _meta(request: Request, pid: str) -> dict:
@@ -101,11 +103,22 @@ def publish(pid: str, request: Request):
     return {**pub, "links": _links(request, pid)}
 
 
+@router.delete("/api/projects/{pid}/publish", tags=["publish"])
+def unpublish(pid: str, request: Request):
+    """Take the project off the public web: from the next request on, its public page, embed,
+    documents and oEmbed answer 404 to anyone without a role on it (the licence stays chosen)."""
+    project_or_404(request, pid)
+    store = platform_of(request).store
+    pub = store.publication(pid) or {"licence": None, "identifier": "", "lang": "en"}
+    return store.set_publication(pid, {**pub, "published": None})
+
+
 def _links(request: Request, pid: str) -> dict:
     b = _base(request)
     return {"metadata": f"{b}api/projects/{pid}/metadata.jsonld", "iiif": f"{b}api/projects/{pid}/iiif/manifest.json",
             "oembed": f"{b}oembed?url={b}%23/projects/{pid}/viewer", "embed": f"{b}embed/{pid}/?ui=0&embed=1",
             "paradata": f"{b}api/projects/{pid}/paradata.json", "page": f"{b}#/projects/{pid}/viewer",
+            "public": f"{b}p/{pid}",
             "archive": f"{b}api/projects/{pid}/archive.zip"}
 
 
@@ -257,8 +270,9 @@ def oembed(request: Request, url: str = "", maxwidth: int | None = None, maxheig
     if format != "json":
         raise HTTPException(501, f"format {format!r}: this provider answers JSON only (format=json)")
     try:
-        pid = project_of_url(url, request.url.netloc)
-        if platform_of(request).store.project(pid) is None:
+        host = urlsplit(base_url(request)).netloc  # behind a proxy: the public host, not the proxy's view
+        pid = project_of_url(url, host)
+        if platform_of(request).store.project(pid) is None or not can_see_public(request, pid):
             raise OEmbedError(404, f"url names project {pid}, which does not exist here")
         return oembed_response(_meta(request, pid), pid=pid, base=_base(request), maxwidth=maxwidth,
                                maxheight=maxheight)
