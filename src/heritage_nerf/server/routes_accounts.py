@@ -18,7 +18,7 @@ from pydantic import BaseModel, Field
 from heritage_nerf.server.access import principal_of, project_role
 from heritage_nerf.server.accounts import SESSION_SECONDS, AccountError, public_user
 from heritage_nerf.server.auth import COOKIE, SESSION_COOKIE, cookies_of
-from heritage_nerf.server.deps import client_of, platform_of
+from heritage_nerf.server.deps import client_of, platform_of, project_or_404
 
 router = APIRouter()
 WRONG_LOGIN = "wrong account name or password (or token): try again"
@@ -165,12 +165,14 @@ class Member(BaseModel):
 @router.get("/api/projects/{pid}/members", tags=["projects"])
 def members(pid: str, request: Request):
     """The accounts with a role on the project, and the caller's own role (``you``)."""
+    project_or_404(request, pid)
     return {"members": platform_of(request).accounts.members(pid), "you": project_role(request, pid)}
 
 
 @router.put("/api/projects/{pid}/members", tags=["projects"])
 def set_member(pid: str, body: Member, request: Request):
     """Give an account a role on the project (owners only); the last owner cannot be removed."""
+    project_or_404(request, pid)
     acc = platform_of(request).accounts
     user = acc.by_name(body.name)
     if user is None:
