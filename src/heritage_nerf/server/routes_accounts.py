@@ -66,7 +66,10 @@ def login_page(request: Request):
     forms = (_SETUP_FORM if setup_allowed(request) else "") + (_ACCOUNT_FORM if pf.accounts.any() else "")
     if pf.cfg.token:
         forms += _TOKEN_FORM
-    return _PAGE.format(forms=forms or "<p>This server needs no login: open <a href='/'>the app</a>.</p>")
+    # the forms post to this origin, and the same-origin check of writes needs their Origin: under
+    # the server's usual no-referrer policy a browser sends 'Origin: null' for a form
+    return HTMLResponse(_PAGE.format(forms=forms or "<p>This server needs no login: open <a href='/'>the app</a>.</p>"),
+                        headers={"Referrer-Policy": "same-origin"})
 
 
 @router.post("/api/login", tags=["platform"])
