@@ -93,7 +93,10 @@ def test_security_headers_and_page_policy(app_dir):
     c, _ = app_dir
     for path in ("/api/health", "/login", "/api/projects/nope"):
         h = TestClient(c.app).get(path, headers=c.headers).headers
-        assert h["x-content-type-options"] == "nosniff" and h["referrer-policy"] == "no-referrer", path
+        # the login page's forms must send their Origin (the same-origin check of writes): its
+        # referrer goes to this origin only, never to another site
+        policy = "same-origin" if path == "/login" else "no-referrer"
+        assert h["x-content-type-options"] == "nosniff" and h["referrer-policy"] == policy, path
     h = c.get("/login").headers
     csp = h["content-security-policy"]
     assert "script-src 'self';" in csp and "unsafe-eval" not in csp and "frame-ancestors 'self'" in csp
