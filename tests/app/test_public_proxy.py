@@ -23,6 +23,7 @@ import httpx
 import numpy as np
 import pytest
 from app_helpers import new_page
+from playwright.sync_api import expect
 from server_helpers import Server, free_port
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "web"))
@@ -207,14 +208,28 @@ def test_published_model_through_a_reverse_proxy(kind, browser, tmp_path):
         assert _status(bob, "PUT", f"/api/projects/{own}", {"title": "Bob's bell"})[0] == 200
         assert _status(bob, "PUT", f"/api/projects/{pub}", {"title": "mine"})[0] == 404
         assert _status(bob, "DELETE", f"/api/projects/{pub}")[0] == 404
+
+        # the owner gives bob the editor role in the app: he edits, and still cannot delete
+        owner = _login(browser, base, "alice")
+        owner.goto(f"{base}/#/projects/{pub}")
+        owner.fill(".member-new", "bob")
+        owner.select_option(".member-role-new", "editor")
+        owner.click("text=Give the role")
+        expect(owner.locator(".members")).to_contain_text("bob: editor")
+        assert _status(bob, "PUT", f"/api/projects/{pub}", {"title": "Bell"})[0] == 200
+        status, detail = _status(bob, "DELETE", f"/api/projects/{pub}")
+        assert status == 403 and "only the owner" in detail
         bob.close()
 
-        # unpublish: the next request of every public URL is a 404
-        assert alice.delete(f"/api/projects/{pub}/publish").status_code == 200
+        # unpublish in the app: the next request of every public URL is a 404
+        owner.click("button.unpublish")
+        expect(owner.locator("button.unpublish")).to_have_count(0)
         for url in (f"/p/{pub}", f"/embed/{pub}/", f"/embed/{pub}/asset/manifest.json",
                     f"/api/projects/{pub}/model.glb", f"/api/projects/{pub}/iiif/manifest.json"):
             assert anon.get(url).status_code == 404, url
         assert anon.get("/oembed", params={"url": f"{base}/p/{pub}"}).status_code == 404
+        assert owner.errors == [], owner.errors
+        owner.close()
 
         # the upload rate limit counts each client behind the proxy, not the proxy
         def upload(client):

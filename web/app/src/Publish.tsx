@@ -36,6 +36,12 @@ export function Publish({ pid }: { pid: string }) {
       setError(null);
     } catch (e) { setError((e as Error).message); }
   };
+  const unpublish = async () => {
+    try {
+      setPub(await api<Publication>(`/api/projects/${pid}/publish`, { method: 'DELETE' }));
+      setError(null);
+    } catch (e) { setError((e as Error).message); }
+  };
   return (
     <section className="publish" aria-label="Publish">
       <ErrorBox message={error} />
@@ -47,7 +53,9 @@ export function Publish({ pid }: { pid: string }) {
       </label>{' '}
       <button type="button" disabled={!choice} onClick={() => void save()}>Save licence</button>{' '}
       <button type="button" className="primary" disabled={!pub?.licence} onClick={() => void publish()}>Publish</button>
-      {pub?.published ? <p className="muted">Published {new Date(pub.published * 1000).toLocaleString()}.</p> : null}
+      {pub?.published ? <>{' '}<button type="button" className="unpublish" onClick={() => void unpublish()}>Unpublish</button>
+        <p className="muted">Published {new Date(pub.published * 1000).toLocaleString()}: anyone may open{' '}
+          <a className="public-page" href={`/p/${pid}`}>its public page</a>, the embed and its documents.</p></> : null}
       {pub?.links ? <ul>{Object.entries(pub.links).map(([k, v]) => <li key={k}><a href={v}>{k}</a></li>)}</ul> : null}
       <p><a href={`#/projects/${pid}/paradata`}>Paradata: how this model was made</a></p>
     </section>

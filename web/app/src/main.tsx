@@ -15,6 +15,7 @@ import { NewProjectPage, ProjectsPage } from './pages/ProjectsPage';
 import { UploadPage } from './pages/UploadPage';
 import { ViewerPage } from './pages/ViewerPage';
 import { ParadataPage } from './pages/ParadataPage';
+import { AccountBar } from './People';
 import { useRoute, type Route } from './router';
 
 function Page({ route }: { route: Route }) {
@@ -54,6 +55,7 @@ function App() {
           <a href="#/projects/new">New project</a>
           <a href="/docs">API</a>
         </nav>
+        <AccountBar />
       </header>
       <main id="main" ref={main} tabIndex={-1}>
         <Page route={route} />

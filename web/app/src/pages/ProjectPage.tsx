@@ -6,11 +6,13 @@ import { useEffect, useRef } from 'react';
 import { api, formatEta, META_FIELDS, type Job, type Meta, type Project } from '../api';
 import { Bar, ErrorBox, MetaForm, StateBadge, useAsync, when } from '../components';
 import { Publish } from '../Publish';
+import { People, useMe } from '../People';
 import { go } from '../router';
 
 export function ProjectPage({ pid }: { pid: string }) {
   const project = useAsync(() => api<Project>(`/api/projects/${pid}`), [pid]);
   const jobs = useAsync(() => api<Job[]>(`/api/projects/${pid}/jobs`), [pid]);
+  const me = useMe();
   const p = project.data;
   // follow the running jobs; one that ends done (with a model) while watched opens the viewer
   const watched = useRef(new Set<string>());
@@ -83,6 +85,7 @@ export function ProjectPage({ pid }: { pid: string }) {
       }} />
       <h2>Publish</h2>
       <Publish pid={pid} />
+      {me?.accounts ? <><h2>People</h2><People pid={pid} /></> : null}
       <h2>Danger zone</h2>
       <button className="danger" onClick={() => void remove()}>Delete project</button>
     </section>
