@@ -112,6 +112,21 @@ def test_roles_on_a_project(team):
         r = c["alice"].request(method, url, json={"title": "x"} if method == "PUT" else None)
         assert r.status_code == 404 and r.json()["detail"].startswith(f"no project '{other}'"), (url, r.text)
     assert [p["id"] for p in c["alice"].get("/api/projects").json()] == [pid]
+    # ... nor do its jobs, their artifacts and live channel, reached by their own ids
+    store = app.state.platform.store
+    jid = store.create_job(other, "process", {}, "cpu")["id"]
+    aid = store.add_artifact(other, jid, "metrics", f"jobs/{jid}/metrics.json")["id"]
+    for method, url in (("GET", f"/api/jobs/{jid}"), ("POST", f"/api/jobs/{jid}/cancel"),
+                        ("GET", f"/api/artifacts/{aid}"), ("GET", f"/api/jobs/{jid}/evaluation/0")):
+        r = c["alice"].request(method, url)
+        assert r.status_code == 404 and r.json()["detail"].startswith(f"no project '{other}'"), (url, r.text)
+    from starlette.websockets import WebSocketDisconnect
+
+    with pytest.raises(WebSocketDisconnect) as e:
+        with c["alice"].websocket_connect(f"/api/jobs/{jid}/events") as ws:
+            ws.receive_json()
+    assert e.value.code == 4404
+    assert c["bob"].get(f"/api/jobs/{jid}").json()["id"] == jid
     assert sorted(p["id"] for p in c["root"].get("/api/projects").json()) == sorted([pid, other])  # admin: all
     # the only owner cannot be removed; the owner deletes
     r = c["alice"].put(f"/api/projects/{pid}/members", json={"name": "alice", "role": None})
@@ -232,3 +247,20 @@ def test_proxy_settings(tmp_path):
                 {"trusted_proxies": ["proxy.local"]}):
         with pytest.raises(ConfigError):
             ServerConfig(data_dir=tmp_path / "d2", **bad).check()
+
+
+def test_first_run_account_only_from_this_machine_and_only_once(tmp_path):
+    app = create_app(ServerConfig(data_dir=tmp_path / "data"))
+    form = {"name": "first", "password": "first-password"}
+    proxied = TestClient(app, client=("127.0.0.1", 40000), headers={**SAME, "X-Forwarded-For": "203.0.113.9"})
+    assert "First run" not in proxied.get("/login").text
+    assert proxied.post("/api/setup", data=form).status_code == 403  # through a proxy everyone looks local
+    assert TestClient(app, client=("192.0.2.7", 40000), headers=SAME).post("/api/setup", data=form).status_code == 403
+    local = TestClient(app, client=("127.0.0.1", 40000), headers=SAME)
+    assert "First run" in local.get("/login").text
+    r = local.post("/api/setup", data=form, follow_redirects=False)
+    assert r.status_code == 303 and "hnerf_session=" in r.headers["set-cookie"]
+    assert local.get("/api/me").json() == {"kind": "account", "name": "first", "role": "admin", "accounts": True}
+    again = TestClient(app, client=("127.0.0.1", 40001), headers=SAME)
+    assert again.post("/api/setup", data={"name": "second", "password": "second-password"}).status_code == 403
+    assert "First run" not in again.get("/login").text and again.get("/api/projects").status_code == 401
