@@ -94,7 +94,8 @@ def test_roles_on_a_project(team):
     assert r.status_code == 403 and r.json()["detail"] == (
         f"account 'vic' is a viewer of project {pid}: only an editor or the owner may change it")
     assert c["vic"].delete(f"/api/projects/{pid}").status_code == 403
-    assert c["vic"].post(f"/api/projects/{pid}/annotations", json={"title": "n", "anchor": [0, 0, 0]}).status_code == 403
+    note = {"title": "n", "anchor": [0, 0, 0]}
+    assert c["vic"].post(f"/api/projects/{pid}/annotations", json=note).status_code == 403
     # measuring passes the access check (it is 404 here only because the project has no asset yet)
     r = c["vic"].post(f"/api/projects/{pid}/measurements", json={"kind": "distance", "points": [[0, 0, 0], [1, 0, 0]]})
     assert r.status_code not in (401, 403), r.text
@@ -161,7 +162,8 @@ def test_accounts_are_managed_by_admins_only(team):
     assert c["root"].post("/api/users", json={"name": "eve", "password": "x"}).status_code == 422
     assert "hash" not in str(c["root"].get("/api/users").json())
     # the first-run form is gone once an account exists (and never served to a non-local client)
-    assert TestClient(app, headers=SAME).post("/api/setup", data={"name": "z", "password": "z-password"}).status_code == 403
+    late = TestClient(app, headers=SAME).post("/api/setup", data={"name": "z", "password": "z-password"})
+    assert late.status_code == 403
 
 
 def test_publishing_opens_exactly_the_public_routes_and_unpublishing_closes_them(team):
@@ -213,9 +215,9 @@ def test_every_route_has_a_level_and_every_write_refuses_anonymous_calls(team):
 
 
 def test_the_route_table_in_docs_is_the_apps(team):
-    from heritage_nerf.server.route_table import documented_table, table
-
     from server_helpers import REPO
+
+    from heritage_nerf.server.route_table import documented_table, table
 
     assert documented_table(REPO / "docs" / "server.md") == table(team[0]), (
         "docs/server.md's routes table is stale: run python -m heritage_nerf.server.route_table docs/server.md")

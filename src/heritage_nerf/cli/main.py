@@ -13,7 +13,8 @@ import importlib
 import sys
 
 # Subcommands in the order ``hnerf --help`` lists them; each is ``heritage_nerf.cli.<name>``.
-COMMANDS = ["process", "train", "eval", "render", "bake", "view", "export", "scale", "compare", "serve", "worker", "users"]
+COMMANDS = ["process", "train", "eval", "render", "bake", "view", "export", "scale", "compare", "serve", "worker",
+            "users"]
 
 
 from heritage_nerf.cli.errors import UsageError  # noqa: E402  (re-exported for subcommands)

@@ -22,7 +22,8 @@ def register(sub) -> None:
     add = ops.add_parser("add", help="add an account (asks for its password)")
     add.add_argument("name")
     add.add_argument("--role", default="editor", choices=["admin", "editor", "viewer"],
-                     help="admin: everything; editor: creates projects; viewer: opens what it is given (default editor)")
+                     help="admin: everything; editor: creates projects; viewer: opens what it is given "
+                          "(default editor)")
     add.add_argument("--password-stdin", action="store_true", help="read the password from standard input")
     ops.add_parser("list", help="list the accounts")
     role = ops.add_parser("role", help="change an account's role")

@@ -3,8 +3,8 @@ is an iframe of the embeddable viewer (``embed/{pid}/?ui=0&embed=1``).
 
 A consumer asks ``/oembed?url=PAGE[&maxwidth=W][&maxheight=H][&format=json]``; the URL must be
 one of this server's project pages (``/#/projects/{pid}`` or ``.../viewer`` in the web app,
-``/embed/{pid}/`` or the public page ``/p/{pid}``), on this host. The spec's answers for what it cannot serve: 404 for a URL it
-has no page for, 501 for a format other than JSON.
+``/embed/{pid}/`` or the public page ``/p/{pid}``), on this host. The spec's answers for what it
+cannot serve: 404 for a URL it has no page for, 501 for a format other than JSON.
 """
 
 from __future__ import annotations

@@ -1,5 +1,6 @@
 """The FastAPI app: settings, shared objects, the lease reaper and health. Routes live in
-server/routes_*.py (login and accounts in routes_accounts.py, who may call what in access.py); all storage work is in server/storage.py.
+server/routes_*.py (login and accounts in routes_accounts.py; who may call what is access.py's);
+all storage work is in server/storage.py.
 
 The web process never runs a job: it records jobs, enqueues their ids, and re-enqueues jobs whose
 worker stopped renewing its lease (at start and every ``cfg.reap_seconds``).

@@ -15,8 +15,8 @@ from fastapi.responses import FileResponse, Response
 from pydantic import BaseModel, Field
 from python_multipart.exceptions import MultipartParseError
 
-from heritage_nerf.server.channel import job_dir
 from heritage_nerf.server.access import principal_of, visible_projects
+from heritage_nerf.server.channel import job_dir
 from heritage_nerf.server.deps import asset_dir, client_of, platform_of, project_or_404, public_annotation
 from heritage_nerf.server.quotas import disk_full_error, is_disk_full
 from heritage_nerf.server.upload_stream import StreamedFiles
