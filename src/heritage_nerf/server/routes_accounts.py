@@ -31,8 +31,9 @@ _TOKEN_FORM = """<p>Or enter the access token that <code>hnerf serve</code> prin
 <form method="post" action="/api/login"><input name="token" type="password" size="40"> <button>Log in</button></form>"""
 _SETUP_FORM = """<h2>First run: create the admin account</h2><p>This server has no account yet. The first one is an
 admin; add more with <code>hnerf users add NAME</code> (or <code>POST /api/users</code>).</p>
-<form method="post" action="/api/setup"><p><label>Account <input name="name" autocomplete="username"></label></p><p><label>Password (8 characters or more)
-<input name="password" type="password" autocomplete="new-password"></label></p><button>Create and log in</button></form>"""
+<form method="post" action="/api/setup"><p><label>Account <input name="name" autocomplete="username"></label></p>
+<p><label>Password (8 characters or more) <input name="password" type="password" autocomplete="new-password">
+</label></p><button>Create and log in</button></form>"""
 
 
 def _secure(request: Request) -> bool:
