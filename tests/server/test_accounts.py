@@ -127,6 +127,12 @@ def test_roles_on_a_project(team):
         with c["alice"].websocket_connect(f"/api/jobs/{jid}/events") as ws:
             ws.receive_json()
     assert e.value.code == 4404
+    with pytest.raises(WebSocketDisconnect) as e:  # another site's page opening it with bob's cookie
+        with c["bob"].websocket_connect(f"/api/jobs/{jid}/events", headers={"Origin": "http://evil.example"}) as ws:
+            ws.receive_json()
+    assert e.value.code == 4403
+    with c["bob"].websocket_connect(f"/api/jobs/{jid}/events") as ws:  # from this origin
+        assert ws.receive_json()["type"]
     assert c["bob"].get(f"/api/jobs/{jid}").json()["id"] == jid
     assert sorted(p["id"] for p in c["root"].get("/api/projects").json()) == sorted([pid, other])  # admin: all
     # the only owner cannot be removed; the owner deletes

@@ -84,7 +84,9 @@ def own_origins(scope, public_url: str = "") -> set[str]:
     out = set()
     host = _headers(scope).get("host")
     if host:
-        out.add(f"{scope.get('scheme', 'http')}://{host}".lower())
+        scheme = scope.get("scheme", "http")
+        scheme = {"ws": "http", "wss": "https"}.get(scheme, scheme)  # a WebSocket's page is http(s)
+        out.add(f"{scheme}://{host}".lower())
     if public_url:
         u = urlsplit(public_url)
         out.add(f"{u.scheme}://{u.netloc}".lower())
@@ -93,10 +95,14 @@ def own_origins(scope, public_url: str = "") -> set[str]:
 
 def cross_site(scope, principal: Principal, public_url: str = "") -> bool:
     """Whether a write must be refused as cross-site: a foreign ``Origin``, or a cookie-carried
-    credential without an ``Origin`` / ``Referer`` of this server."""
-    if scope["type"] != "http" or scope.get("method") in SAFE_METHODS:
-        return False
+    credential without an ``Origin`` / ``Referer`` of this server. A WebSocket (which browsers
+    open with cookies and an ``Origin`` from any page) is refused for a foreign ``Origin``."""
     headers = _headers(scope)
+    if scope["type"] == "websocket":
+        origin = headers.get("origin")
+        return origin is not None and origin.lower() not in own_origins(scope, public_url)
+    if scope.get("method") in SAFE_METHODS:
+        return False
     origin = headers.get("origin")
     if origin is None and headers.get("referer"):
         u = urlsplit(headers["referer"])
@@ -138,6 +144,10 @@ class Guard:
                 return await _redirect(send, "/login")  # a browser opening the app
             return await _reply(send, 401, WRONG_TOKEN if principal is None else NEED_TOKEN)
         if cross_site(scope, principal, cfg.public_url):
+            if scope["type"] == "websocket":
+                await receive()
+                await send({"type": "websocket.close", "code": 4403, "reason": "another site's page"})
+                return
             return await _reply(send, 403, CROSS_SITE)
         scope[SCOPE_KEY] = principal
         if scope["type"] == "http":

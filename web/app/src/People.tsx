@@ -22,7 +22,14 @@ export function useMe(): Me | null {
 /** The header's account line: the name and "Log out" (nothing on a server without accounts). */
 export function AccountBar() {
   const me = useMe();
+  const [token, setToken] = useState<string | null>(null);
   if (!me || (me.kind === 'open')) return null;
+  const newToken = async () => {
+    if (!window.confirm('Make a new API token? The previous one stops working.')) return;
+    try {
+      setToken((await api<{ token: string }>('/api/me/token', { method: 'POST' })).token);
+    } catch (e) { window.alert((e as Error).message); }
+  };
   const logout = async () => {
     await fetch('/api/logout', { method: 'POST' }).catch(() => undefined);
     window.location.assign('/login');
@@ -30,6 +37,8 @@ export function AccountBar() {
   return (
     <span className="account">
       <span className="muted">{me.kind === 'account' ? `${me.name} (${me.role})` : 'token'}</span>{' '}
+      {me.kind === 'account' ? <button type="button" onClick={() => void newToken()}>API token</button> : null}
+      {token ? <code className="api-token" title="shown once: send it as 'Authorization: Bearer TOKEN'">{token}</code> : null}
       <button type="button" className="logout" onClick={() => void logout()}>Log out</button>
     </span>
   );
