@@ -187,10 +187,20 @@ def test_publishing_opens_exactly_the_public_routes_and_unpublishing_closes_them
     assert "CC BY 4.0" in page and f'src="{HOST}/embed/{pid}/?embed=1"' in page
     # the rest of the project stays closed, to reads and writes alike
     for url in (f"/api/projects/{pid}", f"/api/projects/{pid}/uploads", f"/api/projects/{pid}/jobs",
-                f"/api/projects/{pid}/annotations", f"/api/projects/{pid}/archive.zip", f"/api/projects/{pid}/views",
+                f"/api/projects/{pid}/annotations", f"/api/projects/{pid}/archive.zip",
                 f"/api/projects/{pid}/publication", f"/api/projects/{pid}/members", "/api/projects"):
         assert anon.get(url).status_code == 401, url
     assert anon.delete(f"/api/projects/{pid}").status_code == 401
+    # the photos only when the licence form says so (here the project has no scene: past the access
+    # check, the route's own 404 says that instead of "no project")
+    for url in (f"/api/projects/{pid}/views", f"/api/projects/{pid}/views/0/photo"):
+        assert anon.get(url).json()["detail"].startswith(f"no project '{pid}'"), url
+    form = {"licence": "CC-BY-4.0", "photos": True}
+    assert c["alice"].put(f"/api/projects/{pid}/publication", json=form).json()["photos"] is True
+    for url in (f"/api/projects/{pid}/views", f"/api/projects/{pid}/views/0/photo"):
+        r = anon.get(url)
+        assert r.status_code == 404 and "no project" not in r.json()["detail"], (url, r.text)
+    assert "the photos of the capture" in anon.get(f"/p/{pid}").text
     assert c["alice"].delete(f"/api/projects/{pid}/publish").status_code == 200
     assert [anon.get(u).status_code for u in public] == [404] * 5  # the very next request
     assert c["vic"].get(f"/p/{pid}").status_code == 200  # a member still previews it

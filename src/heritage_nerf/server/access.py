@@ -16,6 +16,7 @@ Every route has one level in :data:`POLICY` (a route missing there is admin-only
 ========  ====================================================================================
 anyone    no check (login, logout, first-run setup)
 public    anonymous callers when the project is published; accounts with a role on it
+photos    as public, but for anonymous callers only when it was published with its photos
 signed    any principal but anonymous
 create    admin or account role editor (creating projects)
 admin     admin only (accounts)
@@ -39,7 +40,7 @@ from starlette.requests import HTTPConnection
 from heritage_nerf.server.deps import platform_of
 
 SCOPE_KEY = "hnerf.principal"
-LEVELS = ("anyone", "public", "signed", "create", "admin", "read", "measure", "edit", "own")
+LEVELS = ("anyone", "public", "photos", "signed", "create", "admin", "read", "measure", "edit", "own")
 PROJECT_LEVELS = {"read": 0, "measure": 0, "edit": 1, "own": 2}
 """The project levels and the least project role rank they need (viewer 0, editor 1, owner 2)."""
 RANK = {"viewer": 0, "editor": 1, "owner": 2}
@@ -61,7 +62,7 @@ POLICY: dict[tuple[str, str], str] = {
     ("PUT", "/api/projects/{pid}/annotations/{aid}"): "edit",
     ("DELETE", "/api/projects/{pid}/annotations/{aid}"): "edit",
     ("GET", "/api/projects/{pid}/asset/{name}"): "read", ("GET", "/api/projects/{pid}/export"): "read",
-    ("GET", "/api/projects/{pid}/views"): "read", ("GET", "/api/projects/{pid}/views/{index}/photo"): "read",
+    ("GET", "/api/projects/{pid}/views"): "photos", ("GET", "/api/projects/{pid}/views/{index}/photo"): "photos",
     # jobs
     ("POST", "/api/projects/{pid}/jobs"): "edit", ("GET", "/api/projects/{pid}/jobs"): "read",
     ("GET", "/api/jobs/{jid}"): "read", ("POST", "/api/jobs/{jid}/cancel"): "edit",
@@ -122,10 +123,11 @@ def no_project(pid: str) -> HTTPException:
                               "GET /api/projects)")
 
 
-def is_published(conn: HTTPConnection, pid: str) -> bool:
-    """Whether project ``pid`` is published now (read on every request: unpublishing is immediate)."""
+def is_published(conn: HTTPConnection, pid: str, photos: bool = False) -> bool:
+    """Whether project ``pid`` is published now (read on every request: unpublishing is immediate);
+    ``photos``: published with its photos (the licence form's choice)."""
     pub = platform_of(conn).store.publication(pid)
-    return bool(pub and pub.get("published") and pub.get("licence"))
+    return bool(pub and pub.get("published") and pub.get("licence") and (pub.get("photos") or not photos))
 
 
 def project_role(conn: HTTPConnection, pid: str) -> str | None:
@@ -138,9 +140,10 @@ def project_role(conn: HTTPConnection, pid: str) -> str | None:
     return platform_of(conn).accounts.member_role(pid, p.user["id"])
 
 
-def can_see_public(conn: HTTPConnection, pid: str) -> bool:
-    """Whether the caller may see the public documents of ``pid`` (published, or a role on it)."""
-    return is_published(conn, pid) or project_role(conn, pid) is not None
+def can_see_public(conn: HTTPConnection, pid: str, photos: bool = False) -> bool:
+    """Whether the caller may see the public documents of ``pid`` (published, or a role on it);
+    ``photos``: its photos (published with them, or a role on it)."""
+    return is_published(conn, pid, photos) or project_role(conn, pid) is not None
 
 
 def visible_projects(conn: HTTPConnection, projects: list[dict]) -> list[dict]:
@@ -190,9 +193,9 @@ def _authorize(conn: HTTPConnection) -> None:
     level, p = route_level(conn), principal_of(conn)
     if level == "anyone":
         return
-    if level == "public":
+    if level in ("public", "photos"):
         pid = conn.path_params.get("pid", "")
-        if platform_of(conn).store.project(pid) is None or not can_see_public(conn, pid):
+        if platform_of(conn).store.project(pid) is None or not can_see_public(conn, pid, level == "photos"):
             raise no_project(pid)
         return
     if p.anonymous:

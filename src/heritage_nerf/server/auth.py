@@ -31,7 +31,8 @@ SESSION_COOKIE = "hnerf_session"
 SAFE_METHODS = {"GET", "HEAD", "OPTIONS"}
 ANONYMOUS_PATHS = re.compile(
     r"/login|/api/(?:login|logout|setup)|/oembed|/p/[^/]+/?|/embed/[^/]+/.*"
-    r"|/api/projects/[^/]+/(?:model\.glb|paradata\.json|metadata\.jsonld|iiif/manifest\.json)")
+    r"|/api/projects/[^/]+/(?:model\.glb|paradata\.json|metadata\.jsonld|iiif/manifest\.json"
+    r"|views(?:/[^/]+/photo)?)")
 """What an anonymous request may reach at all (access.py then checks that the project is published)."""
 NEED_TOKEN = ("this server needs you to log in: open /login, or send the header 'Authorization: Bearer TOKEN' "
               "(your account's API token, or the token hnerf serve printed / --token)")

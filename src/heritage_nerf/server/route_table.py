@@ -15,7 +15,8 @@ from heritage_nerf.server.access import POLICY
 START, END = "<!-- routes-table: start -->", "<!-- routes-table: end -->"
 COLUMNS = ("anonymous", "viewer", "editor", "owner", "admin")
 ALLOWED = {  # level -> the columns it lets through (anonymous: only while the project is published)
-    "anyone": COLUMNS, "public": COLUMNS, "signed": COLUMNS[1:], "create": ("editor", "owner", "admin"),
+    "anyone": COLUMNS, "public": COLUMNS, "photos": COLUMNS, "signed": COLUMNS[1:],
+    "create": ("editor", "owner", "admin"),
     "admin": ("admin",), "read": COLUMNS[1:], "measure": COLUMNS[1:], "edit": ("editor", "owner", "admin"),
     "own": ("owner", "admin"),
 }
@@ -48,8 +49,8 @@ def table(app) -> str:
     for method, path in app_routes(app):
         level = POLICY.get((method, path), "admin")
         marks = ["✓" if c in ALLOWED[level] else "·" for c in COLUMNS]
-        if level == "public":
-            marks[0] = "✓ if published"
+        if level in ("public", "photos"):
+            marks[0] = "✓ if published" + (" with its photos" if level == "photos" else "")
         rows.append(f"| {method} | `{path}` | {level} | " + " | ".join(marks) + " |")
     return "\n".join(rows)
 

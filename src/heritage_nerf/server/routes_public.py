@@ -3,7 +3,8 @@ credits and the embeddable viewer, with links to its open documents (IIIF, JSON-
 
 Plain HTML built on the server, every value escaped, no script (the viewer runs in its iframe,
 ``/embed/{pid}/``), so the page policy (CSP) holds. Who may open it -- anyone while the project is
-published -- is decided by server/access.py before this runs; the photos are never on it.
+published -- is decided by server/access.py before this runs; the photos only when the project
+was published with them (the licence form's choice), and then as a link.
 """
 
 from __future__ import annotations
@@ -39,6 +40,8 @@ def public_page_html(meta: dict, pub: dict, pid: str, base: str) -> str:
     links = (f'<a href="{api}iiif/manifest.json">IIIF manifest</a> · <a href="{api}metadata.jsonld">metadata '
              f'(JSON-LD)</a> · <a href="{api}model.glb">model (glTF)</a> · <a href="{api}paradata.json">how it was '
              f'made (paradata)</a>')
+    if pub.get("photos"):
+        links += f' · <a class="photos" href="{api}views">the photos of the capture</a> (each at views/N/photo)'
     return f"""<!doctype html><html lang="{escape(str(pub.get('lang') or 'en'))}"><meta charset="utf-8">
 <meta name="viewport" content="width=device-width, initial-scale=1"><title>{title}</title>
 <link rel="alternate" type="application/json+oembed" href="{base}oembed?url={escape(page)}" title="{title}">

@@ -50,6 +50,7 @@ class Publication(BaseModel):
     licence: str = Field(..., max_length=300, description="a Creative Commons or RightsStatements.org URI / label")
     identifier: str = Field("", max_length=500, description="the object's identifier (inventory number)")
     lang: str = Field("en", max_length=20, description="language of the project's texts (BCP 47)")
+    photos: bool = Field(False, description="publish the capture's photos too (its views and their photos)")
 
 
 @router.get("/api/licences", tags=["publish"])
@@ -64,7 +65,7 @@ def licences():
 def get_publication(pid: str, request: Request):
     project_or_404(request, pid)
     return platform_of(request).store.publication(pid) or {"licence": None, "identifier": "", "lang": "en",
-                                                           "published": None}
+                                                           "photos": False, "published": None}
 
 
 @router.put("/api/projects/{pid}/publication", tags=["publish"])
@@ -77,7 +78,7 @@ def set_publication(pid: str, body: Publication, request: Request):
     store = platform_of(request).store
     try:
         rec = {"licence": licence_uri(body.licence), "identifier": body.identifier.strip(),
-               "lang": check_language(body.lang)}
+               "lang": check_language(body.lang), "photos": body.photos}
     except PublishError as e:
         raise _err(e) from None
     rec["published"] = (store.publication(pid) or {}).get("published")

@@ -95,7 +95,8 @@ def view_photo(pid: str, index: int, request: Request, size: int = 256):
     im.thumbnail((size, size))
     buf = io.BytesIO()
     im.save(buf, "JPEG", quality=85)
-    return Response(buf.getvalue(), media_type="image/jpeg", headers={"Cache-Control": "max-age=600"})
+    # private: no shared cache (a proxy's) keeps a published photo after unpublishing
+    return Response(buf.getvalue(), media_type="image/jpeg", headers={"Cache-Control": "private, max-age=600"})
 
 
 @router.get("/jobs/{jid}/evaluation/{index}", tags=["jobs"])

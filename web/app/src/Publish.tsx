@@ -10,23 +10,25 @@ import { api } from './api';
 import { ErrorBox } from './components';
 
 interface Licence { uri: string; label: string; name: string }
-interface Publication { licence: string | null; identifier: string; lang: string; published: number | null;
+interface Publication { licence: string | null; identifier: string; lang: string; photos?: boolean;
+  published: number | null;
   links?: Record<string, string> }
 
 export function Publish({ pid }: { pid: string }) {
   const [licences, setLicences] = useState<Licence[]>([]);
   const [pub, setPub] = useState<Publication | null>(null);
   const [choice, setChoice] = useState('');
+  const [photos, setPhotos] = useState(false);
   const [error, setError] = useState<string | null>(null);
   useEffect(() => {
     api<Licence[]>('/api/licences').then(setLicences).catch((e) => setError(e.message));
-    api<Publication>(`/api/projects/${pid}/publication`).then((p) => { setPub(p); setChoice(p.licence ?? ''); })
+    api<Publication>(`/api/projects/${pid}/publication`).then((p) => { setPub(p); setChoice(p.licence ?? ''); setPhotos(!!p.photos); })
       .catch((e) => setError(e.message));
   }, [pid]);
   const save = async () => {
     try {
       setPub(await api<Publication>(`/api/projects/${pid}/publication`, { method: 'PUT',
-        json: { licence: choice, identifier: pub?.identifier ?? '', lang: pub?.lang ?? 'en' } }));
+        json: { licence: choice, identifier: pub?.identifier ?? '', lang: pub?.lang ?? 'en', photos } }));
       setError(null);
     } catch (e) { setError((e as Error).message); }
   };
@@ -51,6 +53,8 @@ export function Publish({ pid }: { pid: string }) {
           {licences.map((l) => <option key={l.uri} value={l.uri}>{l.label}: {l.name}</option>)}
         </select>
       </label>{' '}
+      <label><input type="checkbox" className="share-photos" checked={photos}
+        onChange={(e) => setPhotos(e.target.checked)} /> Publish the photos too</label>{' '}
       <button type="button" disabled={!choice} onClick={() => void save()}>Save licence</button>{' '}
       <button type="button" className="primary" disabled={!pub?.licence} onClick={() => void publish()}>Publish</button>
       {pub?.published ? <>{' '}<button type="button" className="unpublish" onClick={() => void unpublish()}>Unpublish</button>
