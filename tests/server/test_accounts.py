@@ -282,3 +282,9 @@ def test_first_run_account_only_from_this_machine_and_only_once(tmp_path):
     again = TestClient(app, client=("127.0.0.1", 40001), headers=SAME)
     assert again.post("/api/setup", data={"name": "second", "password": "second-password"}).status_code == 403
     assert "First run" not in again.get("/login").text and again.get("/api/projects").status_code == 401
+    # with a --token, only a caller holding it may make the first account
+    app = create_app(ServerConfig(data_dir=tmp_path / "data2", token="the-token"))
+    local = TestClient(app, client=("127.0.0.1", 40000), headers=SAME)
+    assert local.post("/api/setup", data=form).status_code == 403
+    r = local.post("/api/setup", data=form, headers={"Authorization": "Bearer the-token"}, follow_redirects=False)
+    assert r.status_code == 303

@@ -50,8 +50,10 @@ def _logged_in(request: Request, uid: str) -> RedirectResponse:
 
 def setup_allowed(request: Request) -> bool:
     """The first-run form: no account yet, and asked from this machine, not through a proxy (behind
-    one every client may look local; use ``hnerf users add`` there)."""
-    if platform_of(request).accounts.any():
+    one every client may look local; use ``hnerf users add`` there) -- and on a server with a
+    ``--token``, by a caller who sent it (another user of this machine is local too)."""
+    pf = platform_of(request)
+    if pf.accounts.any() or (pf.cfg.token and principal_of(request).kind != "token"):
         return False
     if any(h in request.headers for h in ("x-forwarded-for", "forwarded", "x-real-ip")):
         return False
