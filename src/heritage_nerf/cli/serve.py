@@ -115,6 +115,10 @@ def run(args) -> int:
           f"queue: {cfg.queue_kind}; workers: {cfg.workers})  Ctrl-C to stop", flush=True)
     if generated:
         print(f"access token: {generated}  (send 'Authorization: Bearer TOKEN', or log in at /login)", flush=True)
+    n = len(app.state.platform.accounts.users())
+    if n:
+        print(f"{n} account{'s' if n > 1 else ''}: log in at /login; anonymous visitors see published projects only"
+              + (f" (public at {cfg.public_url}/)" if cfg.public_url else ""), flush=True)
     server = uvicorn.Server(uvicorn.Config(app, host=cfg.host, port=port, log_level="info" if args.verbose
                                            else "warning", access_log=args.verbose,
                                            # the client address from X-Forwarded-For only when the peer
