@@ -200,6 +200,8 @@ def test_published_model_through_a_reverse_proxy(kind, browser, tmp_path):
         # a viewer opens and cannot delete; an editor edits only its own projects
         vic = _login(browser, base, "vic")
         assert _status(vic, "GET", f"/api/projects/{pub}")[0] == 200
+        line = {"kind": "distance", "points": [[0, 0, 0], [1, 0, 0]], "label": "by the viewer"}
+        assert _status(vic, "POST", f"/api/projects/{pub}/measurements", line)[0] == 200  # a viewer measures
         status, detail = _status(vic, "DELETE", f"/api/projects/{pub}")
         assert status == 403 and "viewer" in detail
         vic.close()
