@@ -47,7 +47,9 @@ RANK = {"viewer": 0, "editor": 1, "owner": 2}
 
 POLICY: dict[tuple[str, str], str] = {
     # platform
-    ("GET", "/"): "anyone", ("GET", "/login"): "anyone", ("POST", "/api/login"): "anyone",
+    # "/": the guard sends anonymous browsers to /login
+    ("GET", "/"): "signed", ("GET", "/login"): "anyone",
+    ("POST", "/api/login"): "anyone",
     ("POST", "/api/logout"): "anyone", ("POST", "/api/setup"): "anyone", ("GET", "/api/health"): "signed",
     ("GET", "/api/me"): "signed", ("POST", "/api/me/token"): "signed",
     ("GET", "/api/users"): "admin", ("POST", "/api/users"): "admin",
