@@ -34,7 +34,7 @@ gltf-validator:
 # a warning (the Redis tests then skip, saying why); in CI (CI=true) a failed install is an error.
 server-deps:
 	@bash scripts/ci_server_deps.sh || { if [ "$${CI:-}" = "true" ]; then exit 1; fi; \
-	  echo "warning: redis-server not installed: the Redis tests will skip (see scripts/ci_server_deps.sh)" >&2; }
+	  echo "warning: redis-server, nginx or caddy not installed: their tests will skip (see scripts/ci_server_deps.sh)" >&2; }
 
 DEMO_MINUTES ?= 3
 DEMO_PORT ?= 8000
