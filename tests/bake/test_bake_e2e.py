@@ -220,7 +220,10 @@ def test_cli_bake_eval_and_render(tiny_run, tiny_asset, tmp_path, capsys):
     args = argparse.Namespace(asset=str(asset), data=None, split="test", downscale=None, json=True, device="cpu")
     assert run_asset(args) == 0
     res = json.loads(capsys.readouterr().out)
-    assert set(res["baked"]) == {"psnr", "ssim", "lpips"} and res["views"] == 25
+    assert set(res["baked"]) == {"psnr", "ssim", "lpips", "psnr_matched", "psnr_right"} and res["views"] == 25
+    # the exposure-matched figure is scored on the right half only; a colour map fitted on the
+    # left can only bring the right half nearer its photo when the two halves share one exposure
+    assert res["baked"]["psnr_matched"] > res["baked"]["psnr_right"] - 1.0
     assert 0 < res["asset_mb"] < 20 and res["baked"]["psnr"] > 12
     with pytest.raises(UsageError, match="not a baked asset"):
         run_asset(argparse.Namespace(**{**vars(args), "asset": str(tmp_path)}))
