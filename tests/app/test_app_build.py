@@ -58,7 +58,7 @@ def test_served_at_root_beside_the_api(tmp_path):
     from heritage_nerf.server.app import create_app
     from heritage_nerf.server.config import ServerConfig
 
-    with TestClient(create_app(ServerConfig(data_dir=tmp_path / "data"))) as c:
+    with TestClient(create_app(ServerConfig(data_dir=tmp_path / "data")), base_url="http://localhost") as c:
         r = c.get("/")
         assert r.status_code == 200 and '<div id="root">' in r.text
         assert c.get("/assets/app.js").status_code == 200

@@ -73,7 +73,7 @@ def test_the_platform_serves_the_list_and_refuses_another_asset_s(strip, tmp_pat
     root, doc = strip
     data = tmp_path / "data"
     app = create_app(ServerConfig(data_dir=data))
-    with TestClient(app, base_url="http://testserver") as c:
+    with TestClient(app, base_url="http://localhost") as c:
         pid = c.post("/api/projects", json={"title": "Strip"}).json()["id"]
         rel = f"projects/{pid}/asset"
         shutil.copytree(root, data / rel)

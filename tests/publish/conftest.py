@@ -50,5 +50,5 @@ def platform_app(tmp_path, small_run):
     shutil.copytree(SAMPLE, jobdir / "scene")
     for name in ("scene", "run", "asset"):
         store.add_artifact(pid, "j1", name, f"jobs/j1/{name}")
-    with TestClient(app, base_url="http://testserver") as client:
+    with TestClient(app, base_url="http://localhost") as client:
         yield client, store, pid

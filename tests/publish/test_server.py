@@ -65,16 +65,16 @@ def test_paradata_and_iiif_routes(platform_app):
 
 def test_oembed_follows_the_spec(platform_app):
     client, store, pid = platform_app
-    url = f"http://testserver/#/projects/{pid}/viewer"
+    url = f"http://localhost/#/projects/{pid}/viewer"
     r = client.get("/oembed", params={"url": url, "maxwidth": 400})
     assert r.status_code == 200 and r.headers["content-type"].startswith("application/json")
     o = r.json()
     assert o["type"] == "rich" and o["version"] == "1.0" and o["title"] == "Lego bulldozer"
     assert (o["width"], o["height"]) == (400, 300)  # 800 x 600 scaled into maxwidth
-    assert f'src="http://testserver/embed/{pid}/?ui=0&amp;embed=1"' in o["html"] and o["html"].startswith("<iframe")
+    assert f'src="http://localhost/embed/{pid}/?ui=0&amp;embed=1"' in o["html"] and o["html"].startswith("<iframe")
     for bad, status, words in ((f"http://elsewhere.example/#/projects/{pid}", 404, "not on this server"),
-                               ("http://testserver/#/projects/ffffffffffffffff/viewer", 404, "does not exist"),
-                               ("http://testserver/#/nothing", 404, "not a project page"), ("", 400, "url"),
+                               ("http://localhost/#/projects/ffffffffffffffff/viewer", 404, "does not exist"),
+                               ("http://localhost/#/nothing", 404, "not a project page"), ("", 400, "url"),
                                ("http://[", 400, "not a valid URL")):  # a 500 the reliability fuzzer found
         r = client.get("/oembed", params={"url": bad})
         assert r.status_code == status and words in r.json()["detail"], (bad, r.text)

@@ -55,7 +55,7 @@ def test_the_platform_stores_what_the_step_showed_and_refuses_a_deleted_measurem
     from heritage_nerf.server.config import ServerConfig
 
     app = create_app(ServerConfig(data_dir=tmp_path / "data"))
-    with TestClient(app, base_url="http://testserver") as c:
+    with TestClient(app, base_url="http://localhost") as c:
         pid = c.post("/api/projects", json={"title": "Strip"}).json()["id"]
         mid = c.post(f"/api/projects/{pid}/measurements",
                      json={"kind": "distance", "points": [[0, 0, 0], [0, 0, 2]], "label": "height"}).json()["id"]

@@ -46,7 +46,7 @@ def team(tmp_path):
 
 def test_a_server_without_accounts_or_token_is_open_as_before(tmp_path):
     app = create_app(ServerConfig(data_dir=tmp_path / "data"))
-    c = TestClient(app)
+    c = TestClient(app, base_url="http://127.0.0.1:8000")
     assert c.get("/api/me").json() == {"kind": "open", "name": "open", "role": "admin", "accounts": False}
     pid = c.post("/api/projects", json={"title": "x"}).json()["id"]  # a script: no Origin, no credential
     assert c.delete(f"/api/projects/{pid}").json() == {"deleted": pid}
@@ -54,6 +54,14 @@ def test_a_server_without_accounts_or_token_is_open_as_before(tmp_path):
     r = c.post("/api/projects", json={"title": "x"}, headers={"Origin": "http://evil.example"})
     assert r.status_code == 403 and "another site" in r.json()["detail"]
     assert c.get("/api/projects").json() == []
+    # nor by pointing its own name at this machine (DNS rebinding): same-origin with itself, so
+    # its Origin passes, but it names its own host; reads are refused as much as writes
+    rebound = TestClient(app, base_url="http://evil.example:8000", headers={"Origin": "http://evil.example:8000"})
+    for r in (rebound.get("/api/projects"), rebound.post("/api/projects", json={"title": "x"})):
+        assert r.status_code == 403 and "answers only as 127.0.0.1" in r.json()["detail"]
+    assert c.get("/api/projects").json() == []
+    for host in ("http://localhost:8000", "http://[::1]:8000", "http://app.localhost"):
+        assert TestClient(app, base_url=host).get("/api/health").status_code == 200
 
 
 def test_login_cookie_logout_and_no_user_enumeration(team):
@@ -270,16 +278,18 @@ def test_proxy_settings(tmp_path):
 def test_first_run_account_only_from_this_machine_and_only_once(tmp_path):
     app = create_app(ServerConfig(data_dir=tmp_path / "data"))
     form = {"name": "first", "password": "first-password"}
-    proxied = TestClient(app, client=("127.0.0.1", 40000), headers={**SAME, "X-Forwarded-For": "203.0.113.9"})
+    lo = {"base_url": "http://127.0.0.1:8000", "headers": {"Origin": "http://127.0.0.1:8000"}}  # no accounts yet: open
+    proxied = TestClient(app, client=("127.0.0.1", 40000), base_url=lo["base_url"],
+                         headers={**lo["headers"], "X-Forwarded-For": "203.0.113.9"})
     assert "First run" not in proxied.get("/login").text
     assert proxied.post("/api/setup", data=form).status_code == 403  # through a proxy everyone looks local
-    assert TestClient(app, client=("192.0.2.7", 40000), headers=SAME).post("/api/setup", data=form).status_code == 403
-    local = TestClient(app, client=("127.0.0.1", 40000), headers=SAME)
+    assert TestClient(app, client=("192.0.2.7", 40000), **lo).post("/api/setup", data=form).status_code == 403
+    local = TestClient(app, client=("127.0.0.1", 40000), **lo)
     assert "First run" in local.get("/login").text
     r = local.post("/api/setup", data=form, follow_redirects=False)
     assert r.status_code == 303 and "hnerf_session=" in r.headers["set-cookie"]
     assert local.get("/api/me").json() == {"kind": "account", "name": "first", "role": "admin", "accounts": True}
-    again = TestClient(app, client=("127.0.0.1", 40001), headers=SAME)
+    again = TestClient(app, client=("127.0.0.1", 40001), **lo)
     assert again.post("/api/setup", data={"name": "second", "password": "second-password"}).status_code == 403
     assert "First run" not in again.get("/login").text and again.get("/api/projects").status_code == 401
     # with a --token, only a caller holding it may make the first account

@@ -52,7 +52,7 @@ def _zip(name: str, data) -> bytes:
 def client(tmp_path_factory):
     d = tmp_path_factory.mktemp("scenes") / "data"
     with TestClient(create_app(ServerConfig(data_dir=d, quotas=Quotas(min_free_bytes=0))),
-                    raise_server_exceptions=False) as c:
+                    raise_server_exceptions=False, base_url="http://localhost") as c:
         yield c, d
 
 

@@ -31,7 +31,7 @@ def _jpeg(seed: int, size: int = 96) -> bytes:
 @contextlib.contextmanager
 def _client(data_dir: Path, **quotas):
     q = Quotas(**{"min_free_bytes": 0, **quotas})
-    with TestClient(create_app(ServerConfig(data_dir=data_dir, quotas=q))) as c:
+    with TestClient(create_app(ServerConfig(data_dir=data_dir, quotas=q)), base_url="http://localhost") as c:
         yield c
 
 

@@ -51,7 +51,7 @@ def client(tmp_path_factory):
 
     data = tmp_path_factory.mktemp("measure") / "data"
     app = create_app(ServerConfig(data_dir=data))
-    with TestClient(app) as c:
+    with TestClient(app, base_url="http://localhost") as c:
         c.store = app.state.platform.store
         c.data = data
         yield c

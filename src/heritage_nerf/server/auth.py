@@ -12,11 +12,17 @@ Cookies are sent by the browser on its own, so a write (any method but GET / HEA
 carries one must come from this origin: its ``Origin`` (or, lacking that, ``Referer``) must be the
 server's own (``Host``, or ``--public-url``). A write with a foreign ``Origin`` is refused whatever
 it carries, so that another site cannot drive a loopback ``open`` server either.
+
+An ``open`` server also answers only to its own names (:func:`host_allowed`: an IP address,
+``localhost``, its ``--host``, its ``--public-url``): a page of another site that points its own
+name at 127.0.0.1 (DNS rebinding) is same-origin with itself, so its Origin check passes, but its
+``Host`` is its own name, and it is refused.
 """
 
 from __future__ import annotations
 
 import hmac
+import ipaddress
 import json
 import re
 from http.cookies import SimpleCookie
@@ -38,6 +44,10 @@ NEED_TOKEN = ("this server needs you to log in: open /login, or send the header 
               "(your account's API token, or the token hnerf serve printed / --token)")
 WRONG_TOKEN = ("the Bearer token is not this server's --token nor an account's API token: check it (an account "
                "makes a new one in the app, or with POST /api/me/token)")
+WRONG_HOST = ("this server has no access token and answers only as 127.0.0.1, localhost or the name it was "
+              "started with (--host / --public-url); the request named another host, as a page of another site "
+              "that points its name at this machine would: open the app at http://127.0.0.1:PORT, or start "
+              "hnerf serve with --token or accounts")
 CROSS_SITE = ("a change sent from another site (its Origin is not this server's) is refused: make it from "
               "this server's own pages, or from a script with 'Authorization: Bearer TOKEN'")
 
@@ -94,6 +104,25 @@ def own_origins(scope, public_url: str = "") -> set[str]:
     return out
 
 
+def host_allowed(scope, bind_host: str = "", public_url: str = "") -> bool:
+    """Whether the ``Host`` of a request names this server: an IP address (a name nobody can point
+    elsewhere), ``localhost`` or a ``*.localhost`` name, ``bind_host`` or ``public_url``'s host.
+    A request without a ``Host`` (HTTP/1.0, no browser sends one) is allowed."""
+    host = _headers(scope).get("host")
+    if not host:
+        return True
+    name = urlsplit(f"//{host}").hostname or ""
+    try:
+        ipaddress.ip_address(name)
+        return True
+    except ValueError:
+        pass
+    names = {"localhost", (bind_host or "").lower()}
+    if public_url:
+        names.add((urlsplit(public_url).hostname or "").lower())
+    return name in names or name.endswith(".localhost")
+
+
 def cross_site(scope, principal: Principal, public_url: str = "") -> bool:
     """Whether a write must be refused as cross-site: a foreign ``Origin``, or a cookie-carried
     credential without an ``Origin`` / ``Referer`` of this server. A WebSocket (which browsers
@@ -144,6 +173,12 @@ class Guard:
             if principal is not None and scope["path"] == "/" and scope.get("method") in ("GET", "HEAD"):
                 return await _redirect(send, "/login")  # a browser opening the app
             return await _reply(send, 401, WRONG_TOKEN if principal is None else NEED_TOKEN)
+        if principal.kind == "open" and not host_allowed(scope, cfg.host, cfg.public_url):
+            if scope["type"] == "websocket":
+                await receive()
+                await send({"type": "websocket.close", "code": 4403, "reason": "another host's name"})
+                return
+            return await _reply(send, 403, WRONG_HOST)
         if cross_site(scope, principal, cfg.public_url):
             if scope["type"] == "websocket":
                 await receive()
