@@ -59,7 +59,9 @@ def disk_full_upload_inprocess(root: Path) -> faults.Tried:
         if disk is None:
             t.notes.append("skipped: cannot mount a tmpfs here (needs root)")
             return t
-        with TestClient(create_app(ServerConfig(data_dir=disk / "data", quotas=Quotas(min_free_bytes=0)))) as c:
+        # an open server answers only to its own names (server/auth.host_allowed)
+        with TestClient(create_app(ServerConfig(data_dir=disk / "data", quotas=Quotas(min_free_bytes=0))),
+                        base_url="http://localhost") as c:
             pid = c.post("/api/projects", json={"title": "full"}).json()["id"]
             big = faults.photo(1, 128) + bytes(4 << 20)
             r = c.post(f"/api/projects/{pid}/uploads", files=[("files", ("big.jpg", big, "image/jpeg"))])
@@ -82,7 +84,7 @@ def fuzz_loaders(root: Path, examples: int, seed: int) -> list[Fuzzed]:
 
     d = root / "fuzzdata"
     cfg = ServerConfig(data_dir=d, quotas=Quotas(uploads_per_minute=0, min_free_bytes=0))
-    with TestClient(create_app(cfg), raise_server_exceptions=False) as c:
+    with TestClient(create_app(cfg), raise_server_exceptions=False, base_url="http://localhost") as c:
         return hypothesis_loaders(c, d, examples, seed)
 
 
