@@ -12,9 +12,7 @@ from __future__ import annotations
 
 import io
 import shutil
-import subprocess
 import sys
-import time
 import zipfile
 from pathlib import Path
 
@@ -26,7 +24,7 @@ from app_helpers import new_page
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "web"))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "server"))
 
-from server_helpers import free_port  # noqa: E402
+from server_helpers import static_site  # noqa: E402
 from strip_asset import EYE, FOV, LOW, TOP_F, grey, look_down, make_strip_asset, to_pixel_in  # noqa: E402
 
 from heritage_nerf.server.storage import Store  # noqa: E402
@@ -157,22 +155,10 @@ def test_a_step_replays_its_section_overlay_and_measurement_in_the_app_and_the_e
     assert z.status_code == 200, z.text
     site = tmp_path / "site"
     zipfile.ZipFile(io.BytesIO(z.content)).extractall(site)
-    port = free_port()
-    http = subprocess.Popen([sys.executable, "-m", "http.server", str(port), "--bind", "127.0.0.1"], cwd=site,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    try:
-        for _ in range(100):
-            try:
-                httpx.get(f"http://127.0.0.1:{port}/", timeout=1)
-                break
-            except httpx.HTTPError:
-                time.sleep(0.1)
-        page = new_page(browser, f"http://127.0.0.1:{port}/viewer/index.html?ui=0&asset=../asset/")
+    with static_site(site) as url:
+        page = new_page(browser, f"{url}/viewer/index.html?ui=0&asset=../asset/")
         page.evaluate("() => window.heritageViewer.ready")
         page.wait_for_selector(".hv-tour")
         check_steps(page, "site", "plinth")
         assert not page.errors, page.errors  # type: ignore[attr-defined]
         page.close()
-    finally:
-        http.terminate()
-        http.wait(10)

@@ -7,9 +7,7 @@ from __future__ import annotations
 import io
 import json
 import shutil
-import subprocess
 import sys
-import time
 import zipfile
 from pathlib import Path
 
@@ -20,7 +18,7 @@ from publish_helpers import a_tour
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "server"))
 
-from server_helpers import Server, free_port  # noqa: E402
+from server_helpers import Server, static_site  # noqa: E402
 
 RECORD = """async () => {
   const p = window.hnerfTour || window.heritageViewer.tour;
@@ -105,18 +103,9 @@ def test_author_reload_play_and_export(browser, small_run, tmp_path):
         assert json.loads((site / "asset" / "tours.json").read_text())[0]["steps"][2]["title"] == "View 3"
     finally:
         srv.stop()
-    port = free_port()
-    http = subprocess.Popen([sys.executable, "-m", "http.server", str(port), "--bind", "127.0.0.1"], cwd=site,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    try:
-        for _ in range(100):
-            try:
-                httpx.get(f"http://127.0.0.1:{port}/", timeout=1)
-                break
-            except httpx.HTTPError:
-                time.sleep(0.1)
+    with static_site(site) as url:
         page = browser.new_page(viewport={"width": 1280, "height": 800})
-        page.goto(f"http://127.0.0.1:{port}/viewer/index.html?ui=0&asset=../asset/")
+        page.goto(f"{url}/viewer/index.html?ui=0&asset=../asset/")
         page.wait_for_function("() => window.heritageViewer && window.heritageViewer.tour", timeout=30000)
         page.evaluate("() => window.heritageViewer.ready")
         page.wait_for_selector(".hv-tour")
@@ -125,6 +114,3 @@ def test_author_reload_play_and_export(browser, small_run, tmp_path):
         page.wait_for_function("() => window.__seen.length === 3 && !window.heritageViewer.tour.playing", timeout=30000)
         _check_visits(page.evaluate("window.__seen"), cams)
         page.close()
-    finally:
-        http.terminate()
-        http.wait(10)
