@@ -35,13 +35,15 @@ import time
 from dataclasses import asdict
 from pathlib import Path
 
+import httpx
+
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
 from reliability import faults  # noqa: E402
 from reliability.audit import audit, wait_settled  # noqa: E402
-from reliability.fuzz import SPEC_5XX, Fuzzed, hypothesis_loaders, schemathesis_run  # noqa: E402
-from reliability.harness import Platform  # noqa: E402
+from reliability.fuzz import SPEC_5XX, Fuzzed, anonymous_writes, hypothesis_loaders, schemathesis_run  # noqa: E402
+from reliability.harness import FUZZER, Platform  # noqa: E402
 from results import update_section  # noqa: E402
 
 TOKEN = "reliability-bench-token"
@@ -111,10 +113,7 @@ def short(root: Path, seed: int) -> dict:
         mark("worker kills")
         tried.append(faults.kill_server_during_upload(pf, rng, photos=12))
         mark("server kill")
-        st = schemathesis_run(pf.server.url, TOKEN, seed, max_examples=2, max_time=12, out=root,
-                              phases="fuzzing,stateful")
-        so = schemathesis_run(pf.server.url, TOKEN, seed, max_examples=20, max_time=6, out=root,
-                              phases="coverage,fuzzing", only=SPEC_5XX)
+        fz = fuzz_api(pf, root, seed, pid, jids[-1], [(2, 12, "fuzzing,stateful")], (20, 6), anonymous=(2, 12))
         mark("schemathesis")
         with pf.client() as c:
             wait_settled(c, jids, 120)
@@ -123,7 +122,40 @@ def short(root: Path, seed: int) -> dict:
         mark("settled")
     finally:
         pf.stop()
-    return {"tried": [asdict(t) for t in tried], "fuzz": [asdict(st), asdict(so)]}
+    return {"tried": [asdict(t) for t in tried], "fuzz": [asdict(f) for f in fz]}
+
+
+def fuzz_api(pf: Platform, root: Path, seed: int, pid: str, jid: str, runs: list[tuple[int, float, str]],
+             spec: tuple[int, float], anonymous: tuple[int, float]) -> list[Fuzzed]:
+    """schemathesis on the running platform: ``runs`` (examples, seconds, phases) over the whole
+    API, then oEmbed against its documented statuses (``spec``: examples, seconds).
+
+    With the server token: as that token. With accounts on: logged in as an editor (its session
+    cookie and this server's Origin, as the app's requests carry them), then the same again with no
+    credential at all (``anonymous``: examples, seconds, every phase), then every write route called
+    anonymously on ``pid`` / ``jid`` (:func:`~reliability.fuzz.anonymous_writes`)."""
+    if not pf.accounts:
+        cred: dict = {"token": TOKEN}
+    else:
+        cookie = pf.login(FUZZER)
+        schema = root / "openapi.json"  # an anonymous caller may not read it: fetched logged in
+        schema.write_text(httpx.get(f"{pf.server.url}/openapi.json", cookies={"hnerf_session": cookie}).text)
+        cred = {"token": None, "schema": schema, "who": "an editor's login cookie",
+                "headers": [f"Cookie: hnerf_session={cookie}", f"Origin: {pf.server.url}"]}
+    out = []
+    for n, secs, phases in runs:
+        f = schemathesis_run(pf.server.url, seed=seed, max_examples=n, max_time=secs, out=root, phases=phases, **cred)
+        if phases == "stateful":
+            f.what += ", stateful phase alone (links)"
+        out.append(f)
+    out.append(schemathesis_run(pf.server.url, seed=seed, max_examples=spec[0], max_time=spec[1], out=root,
+                                phases="coverage,fuzzing", only=SPEC_5XX, **cred))
+    if pf.accounts:
+        out.append(schemathesis_run(pf.server.url, None, seed, anonymous[0], anonymous[1], root,
+                                    who="anonymous: no credential", schema=cred["schema"]))
+        out.append(anonymous_writes(pf.server.url, json.loads(cred["schema"].read_text()), pf.data_dir,
+                                    {"pid": pid, "jid": jid}))
+    return out
 
 
 def _merge(into: faults.Tried, t: faults.Tried) -> None:
@@ -195,19 +227,26 @@ def full(root: Path, seed: int, kills: int, users: int, photos: int, load_second
                 t = _guarded("kill -9 server", lambda: faults.kill_server_during_job(pf, rng, stage)[0])
             _merge(ks, t)
         keep(ks)
-        st = schemathesis_run(pf.server.url, TOKEN, seed, max_examples=30, max_time=240, out=root)
-        st2 = schemathesis_run(pf.server.url, TOKEN, seed, max_examples=30, max_time=150, out=root,
-                               phases="stateful")
-        st2.what += ", stateful phase alone (links)"
-        so = schemathesis_run(pf.server.url, TOKEN, seed, max_examples=200, max_time=60, out=root,
-                              phases="coverage,fuzzing", only=SPEC_5XX)
-        out["fuzz"] += [asdict(st), asdict(st2), asdict(so)]
+        with pf.client() as c:
+            pid = faults.scene_project(c, "fuzz ids")
+            jid = c.post(f"/api/projects/{pid}/jobs", json={"kind": "train", "preset": "tiny", "steps": 30,
+                                                            "downscale": 4}).json()["id"]
+            wait_settled(c, [jid], 300)
+        whole = [(30, 240, "examples,coverage,fuzzing,stateful"), (30, 150, "stateful")]
+        fz = fuzz_api(pf, root, seed, pid, jid, whole, (200, 60), anonymous=(30, 180))
+        out["fuzz"] += [asdict(f) for f in fz]
         mark("schemathesis")
     finally:
         pf.stop()
     out["fuzz"] += [asdict(f) for f in fuzz_loaders(root, 150, seed)]
     mark("hypothesis")
     return out
+
+
+SECTIONS = {False: ("reliability", "Reliability: load held, faults survived, bad inputs tried"),
+            True: ("reliability-accounts", "Reliability with accounts on: the same faults as an editor, "
+                                           "the API fuzzed logged in and anonymously")}
+"""results.md's section of a run with the server token / with accounts (``--accounts``)."""
 
 
 def table(res: dict, mode: str, seconds: float, load_avg: float) -> str:
@@ -218,7 +257,8 @@ def table(res: dict, mode: str, seconds: float, load_avg: float) -> str:
     total_kills = sum(t["times"] for t in res["tried"] if t["what"].startswith("kill -9"))
     md = [f"Mode `{mode}`, {seconds / 60:.1f} min on 2 shared CPU cores (load average {load_avg:.1f}: other "
           "work ran beside it). Command: `.venv/bin/python benchmarks/reliability_bench.py"
-          + (" --short`" if mode == "short" else "`") + ".", "",
+          + (" --short" if mode.startswith("short") else "") + (" --accounts" if "accounts" in mode else "")
+          + "`.", "",
           f"### Faults ({total_kills} kill -9 in all)", "", *rows, "",
           "_lost_ = jobs stuck (queued / running at the end), missing or ended twice, artifacts recorded twice, "
           "stored files missing or not what was sent, a failed `PRAGMA integrity_check`, or the server not "
@@ -298,8 +338,8 @@ def rerun(args) -> int:
                 res["rerun"] = [r for r in res["rerun"] if r["what"] != t.what] + [asdict(t)]
                 mark(f"{t.what}: {t.times} times, lost {t.lost} {t.notes[:2]}")
     args.json.write_text(json.dumps(res, indent=1))
-    md = table(res, "full", res.get("seconds", 0.0), os.getloadavg()[0])
-    update_section("reliability", md, "Reliability: load held, faults survived, bad inputs tried")
+    md = table(res, "full" + (", accounts on" if args.accounts else ""), res.get("seconds", 0.0), os.getloadavg()[0])
+    update_section(*SECTIONS[args.accounts], md)
     print(md)
     lost = sum(t["lost"] for t in res["tried"]) + sum(f["bad"] for f in res["fuzz"])
     return 1 if lost else 0
@@ -319,7 +359,12 @@ def main(argv=None) -> int:
                                                              "another --rerun's JSON instead of running them")
     ap.add_argument("--rerun", default="", help="load,disk,redis,corrupt: run only these parts again (after a fix) and "
                                                 "replace their figures in --json's run, then write the table")
+    ap.add_argument("--accounts", action="store_true",
+                    help="accounts on instead of the server token: accounts made with hnerf users before each server "
+                         "starts, the faults run as an editor (its API token), schemathesis logged in and anonymous, "
+                         "every write route called anonymously; writes the reliability-accounts section")
     args = ap.parse_args(argv)
+    Platform.accounts_default = args.accounts
     if args.rerun:
         return rerun(args)
     t0 = time.monotonic()
@@ -329,12 +374,13 @@ def main(argv=None) -> int:
                                                              args.load_seconds, args.json)
     seconds = time.monotonic() - t0
     lost = sum(t["lost"] for t in res["tried"]) + sum(f["bad"] for f in res["fuzz"])
-    md = table(res, "short" if args.short else "full", seconds, os.getloadavg()[0])
+    mode = ("short" if args.short else "full") + (", accounts on" if args.accounts else "")
+    md = table(res, mode, seconds, os.getloadavg()[0])
     print(md)
     if args.json:
         args.json.write_text(json.dumps({**res, "seconds": seconds, "lost": lost}, indent=1))
     if args.write or not args.short:
-        update_section("reliability", md, "Reliability: load held, faults survived, bad inputs tried")
+        update_section(*SECTIONS[args.accounts], md)
     print(f"\nlost / broken: {lost} ({seconds:.0f} s)")
     return 1 if lost else 0
 

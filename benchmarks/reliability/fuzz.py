@@ -40,21 +40,32 @@ with ``only=SPEC_5XX`` checks it against its documented statuses instead, so a 5
 
 
 def schemathesis_run(url: str, token: str | None, seed: int, max_examples: int, max_time: float,
-                     out: Path, phases: str = "examples,coverage,fuzzing,stateful", only: str | None = None) -> Fuzzed:
+                     out: Path, phases: str = "examples,coverage,fuzzing,stateful", only: str | None = None,
+                     headers: list[str] | None = None, who: str = "", schema: Path | None = None) -> Fuzzed:
     """``schemathesis run`` on ``url``'s schema, checking ``not_a_server_error`` in ``phases``
     (every operation but :data:`SPEC_5XX`), or, with ``only``, that one path's answers keep to
-    its documented status codes."""
-    f = Fuzzed("schemathesis: " + (f"GET {only} (documented statuses)" if only else "whole API")
-               + (" (token on)" if token else ""))
-    report = out / f"schemathesis-{phases.replace(',', '-')}{'-' + only.strip('/') if only else ''}.json"
+    its documented status codes.
+
+    Credentials: ``token`` (a Bearer token), or ``headers`` (``"Name: value"`` lines, e.g. a
+    login cookie and this server's Origin) named ``who`` in the row; ``schema``: the OpenAPI
+    document as a file (an anonymous caller may not read ``/openapi.json`` of a server with
+    accounts). A run with a login cookie leaves ``/api/logout`` out: it would end its own login
+    half-way and go on as the anonymous run."""
+    cred = " (token on)" if token else (f" ({who})" if who else "")
+    f = Fuzzed("schemathesis: " + (f"GET {only} (documented statuses)" if only else "whole API") + cred)
+    tag = "-" + who.split()[0] if who else ""
+    report = out / f"schemathesis-{phases.replace(',', '-')}{'-' + only.strip('/') if only else ''}{tag}.json"
     exe = Path(sys.executable).with_name("schemathesis")
-    cmd = [str(exe), "run", f"{url}/openapi.json", "-n", str(max_examples), "--seed", str(seed),
+    cmd = [str(exe), "run", *((str(schema), "--url", url) if schema else (f"{url}/openapi.json",)),
+           "-n", str(max_examples), "--seed", str(seed),
            "-c", "status_code_conformance" if only else "not_a_server_error", "--phases", phases, "-w", "1",
            "--max-time", str(int(max_time)), "--report", "json", "--report-json-path", str(report),
            "--request-timeout", "30", "--generation-deterministic"]
-    cmd += ["--include-path", only] if only else ["--exclude-path", SPEC_5XX]
-    if token:
-        cmd += ["-H", f"Authorization: Bearer {token}"]
+    cookie = any(h.lower().startswith("cookie:") for h in headers or [])
+    cmd += (["--include-path", only] if only else
+            ["--exclude-path-regex", "^" + SPEC_5XX + "$" + ("|^/api/logout$" if cookie else "")])
+    for h in ([f"Authorization: Bearer {token}"] if token else []) + list(headers or []):
+        cmd += ["-H", h]
     # its own cache (.schemathesis/) goes beside the report, not into the working tree
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=max_time + 120, cwd=out)
     report.with_suffix(".log").write_text(r.stdout + r.stderr)
@@ -71,6 +82,53 @@ def schemathesis_run(url: str, token: str | None, seed: int, max_examples: int, 
         f.notes.append(f"stateful links covered: {links[0][0]} of {links[0][1]}")
     ops = d.get("operations", {})
     f.notes.append(f"{ops.get('tested', 0)} operations, stop: {d.get('stop_reason')}")
+    return f
+
+
+OPEN_WRITES = {("POST", "/api/login"), ("POST", "/api/logout"), ("POST", "/api/setup")}
+"""The writes an anonymous caller may send: logging in, out, and the first-run form (refused
+once an account exists)."""
+
+
+def _fingerprint(data_dir: Path) -> dict[str, int]:
+    """Row counts of every table and the files under the data dir: what a write would change."""
+    with sqlite3.connect(data_dir / "heritage.db") as db:
+        tables = [r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")]
+        counts = {t: db.execute(f'SELECT COUNT(*) FROM "{t}"').fetchone()[0] for t in tables}
+        counts["projects updated"] = hash(tuple(db.execute("SELECT * FROM projects ORDER BY id").fetchall()))
+    counts["files"] = sum(1 for p in data_dir.rglob("*") if p.is_file() and "-journal" not in p.name
+                          and not p.name.endswith(("-wal", "-shm")))
+    return counts
+
+
+def anonymous_writes(url: str, schema: dict, data_dir: Path, ids: dict[str, str]) -> Fuzzed:
+    """Every route of ``schema`` that changes something, called with no credential on the
+    project, job and other ids in ``ids`` (real ones, owned by an account; ``{path param:
+    value}``, the rest a made-up id), with an empty and a plausible body. The rule: a 401 (no
+    403, 404 or 2xx), and nothing in the data dir changed (:func:`_fingerprint` before and
+    after)."""
+    f = Fuzzed("anonymous calls to every route that changes something (accounts on)")
+    before = _fingerprint(data_dir)
+    routes = [(m.upper(), path) for path, ops in schema.get("paths", {}).items() for m in ops
+              if m.upper() in ("POST", "PUT", "PATCH", "DELETE") and (m.upper(), path) not in OPEN_WRITES]
+    import httpx
+
+    with httpx.Client(base_url=url, timeout=60) as anon:
+        # deletes last: were one let through, the routes after it would meet no project and prove nothing
+        for method, path in sorted(routes, key=lambda r: (r[0] == "DELETE", r)):
+            target = re.sub(r"\{(\w+)\}", lambda m: ids.get(m.group(1), "0123456789abcdef"), path)
+            for body in ({}, {"title": "anonymous", "licence": "CC-BY-4.0", "kind": "train", "role": "owner"}):
+                r = anon.request(method, target, json=body)
+                f.cases += 1
+                if r.status_code != 401:
+                    f.bad += 1
+                    f.examples.append(f"{method} {target}: {r.status_code} {r.text[:100]}")
+    after = _fingerprint(data_dir)
+    if after != before:
+        f.bad += 1
+        f.examples.append("the data dir changed: " + ", ".join(f"{k} {before.get(k)} -> {v}" for k, v in after.items()
+                                                                if before.get(k) != v))
+    f.notes.append(f"{len(routes)} routes, each with an empty and a plausible body, on real ids")
     return f
 
 

@@ -39,18 +39,40 @@ def lego_zip_bytes() -> bytes:
     return buf.getvalue()
 
 
+EDITOR, FUZZER, VIEWER = "bench-editor", "fuzz-editor", "bench-viewer"
+"""The accounts of ``--accounts`` runs: the fault scenarios act as ``EDITOR`` (its API token),
+schemathesis logs in as ``FUZZER`` (so its calls to ``/api/me/token`` cannot end the scenarios'
+token), ``VIEWER`` owns nothing."""
+
+
+def password(name: str) -> str:
+    return f"{name}-password-0"
+
+
 class Platform:
-    """``hnerf serve`` (no workers of its own) plus ``n`` ``hnerf worker`` processes on ``data_dir``."""
+    """``hnerf serve`` (no workers of its own) plus ``n`` ``hnerf worker`` processes on ``data_dir``.
+
+    With accounts on (``accounts=True``, or :attr:`accounts_default` for every platform a run
+    starts) the server gets no ``--token``: the accounts are made with ``hnerf users`` before it
+    starts, and :meth:`client` sends the editor's API token."""
+
+    accounts_default = False
+    """The reliability bench's ``--accounts`` sets this, so the platforms the fault scenarios start
+    themselves (disk, Redis, load) run with accounts too."""
 
     def __init__(self, data_dir: Path, workers: int = 1, queue: str = "", token: str | None = None,
-                 extra: list[str] | None = None):
+                 extra: list[str] | None = None, accounts: bool | None = None):
         self.data_dir, self.queue, self.n = Path(data_dir), queue, workers
-        self.server = Server(self.data_dir, workers=0, queue=queue, token=token, extra=extra)
+        self.accounts = self.accounts_default if accounts is None else accounts
+        self.server = Server(self.data_dir, workers=0, queue=queue, token=None if self.accounts else token,
+                             extra=extra)
         self.workers: list[subprocess.Popen] = []
         self.log = self.data_dir.parent / f"workers-{self.data_dir.name}.log"
 
     def start(self) -> "Platform":
         self.data_dir.parent.mkdir(parents=True, exist_ok=True)
+        if self.accounts and self.server.bearer is None:
+            self.make_accounts()
         for _ in range(self.n):  # their start (importing torch) overlaps the server's
             self.start_worker()
         self.server.start()
@@ -59,6 +81,28 @@ class Platform:
 
     def client(self) -> httpx.Client:
         return self.server.client()
+
+    def make_accounts(self) -> None:
+        """:data:`EDITOR`, :data:`FUZZER` (editors) and :data:`VIEWER` through ``hnerf users``, as
+        an operator makes them; the editor's API token becomes the client's credential."""
+        def users(*args: str, stdin: str = "") -> str:
+            cmd = [sys.executable, "-m", "heritage_nerf.cli.main", "users", "--data-dir", str(self.data_dir), *args]
+            r = subprocess.run(cmd, input=stdin, capture_output=True, text=True, timeout=120)
+            if r.returncode:
+                raise RuntimeError(f"hnerf users {' '.join(args)}: {r.stdout}{r.stderr}")
+            return r.stdout
+
+        for name, role in ((EDITOR, "editor"), (FUZZER, "editor"), (VIEWER, "viewer")):
+            users("add", name, "--role", role, "--password-stdin", stdin=password(name) + "\n")
+        self.server.bearer = users("token", EDITOR).split()[-1]
+
+    def login(self, name: str) -> str:
+        """A session cookie of ``name`` from the login form (as a browser posts it)."""
+        r = httpx.post(f"{self.server.url}/api/login", data={"name": name, "password": password(name)},
+                       headers={"Origin": self.server.url}, timeout=60)
+        if r.status_code != 303 or "hnerf_session" not in r.cookies:
+            raise RuntimeError(f"login of {name}: {r.status_code} {r.text[:200]}")
+        return r.cookies["hnerf_session"]
 
     def start_worker(self) -> subprocess.Popen:
         cmd = [sys.executable, "-m", "heritage_nerf.cli.main", "worker", "--data-dir", str(self.data_dir),

@@ -62,7 +62,8 @@ def run_load(root: Path, users: int = 20, photos: int = 40, seconds: float = 90,
             while time.monotonic() < deadline and min(_steps(c, j) for j in jids) < 20:
                 time.sleep(1)
             res.idle_steps_s = _rate(c, jids, idle_seconds)
-            env = {**os.environ, "HNERF_PHOTOS": str(photos), "HNERF_JOB": jids[0], "HNERF_TOKEN": ""}
+            env = {**os.environ, "HNERF_PHOTOS": str(photos), "HNERF_JOB": jids[0],
+                   "HNERF_TOKEN": pf.server.bearer or ""}  # accounts on: the editor's API token
             prefix = root / "locust"
             cmd = [str(Path(sys.executable).with_name("locust")), "-f", str(HERE / "locustfile.py"), "--headless",
                    "-u", str(users), "-r", str(users), "-t", f"{int(seconds)}s", "--host", pf.server.url,

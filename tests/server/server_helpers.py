@@ -74,6 +74,8 @@ class Server:
         self.defaults = defaults
         self.extra = extra or []
         self.proc = None
+        self.bearer: str | None = None
+        """An account's API token the client sends when the server has no ``--token`` (accounts on)."""
         self.log = data_dir.parent / f"serve-{data_dir.name}.log"
 
     @property
@@ -109,7 +111,8 @@ class Server:
         raise RuntimeError(f"hnerf serve did not come up: {self.log.read_text()[-3000:]}")
 
     def client(self) -> httpx.Client:
-        headers = {"Authorization": f"Bearer {self.token}"} if self.token else {}
+        bearer = self.token or self.bearer
+        headers = {"Authorization": f"Bearer {bearer}"} if bearer else {}
         return httpx.Client(base_url=self.url, headers=headers, timeout=60)
 
     def kill9(self) -> None:
