@@ -88,7 +88,15 @@ def audit(data_dir: Path, client: httpx.Client, job_ids: list[str], sent: dict[s
                 a.bad(f"job {jid} left {job['state']} (stuck) error={job['error']!r}")
             events = data_dir / "jobs" / jid / "events.jsonl"
             if events.exists():
-                ends = [e for e in map(json.loads, events.read_text().splitlines())
+                parsed, torn = [], 0
+                for line in events.read_bytes().splitlines():
+                    try:
+                        parsed.append(json.loads(line))
+                    except ValueError:
+                        torn += 1
+                if torn:  # the channel takes back a write the disk cut short: none may be left
+                    a.bad(f"job {jid}: {torn} torn lines in events.jsonl")
+                ends = [e for e in parsed
                         if e.get("type") == "state" and e.get("state") in ("done", "failed")]
                 if len(ends) > 1 and not all(e.get("state") == "failed" for e in ends[:-1]):
                     a.bad(f"job {jid}: ended {len(ends)} times: {[e['state'] for e in ends]}")

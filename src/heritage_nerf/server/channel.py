@@ -19,6 +19,7 @@ infinity (a loss before the first step) is written as ``null``.
 from __future__ import annotations
 
 import asyncio
+import errno
 import json
 import os
 import time
@@ -39,6 +40,18 @@ STREAM_TTL = 7 * 24 * 3600
 
 def job_dir(data_dir: Path, job_id: str) -> Path:
     return Path(data_dir) / "jobs" / job_id
+
+
+def _event(line: bytes) -> dict | None:
+    """One events-file line as its event; None for a blank line or one that is not an event (the
+    writer never leaves a torn line, but a power cut in the middle of a write can)."""
+    if not line.strip():
+        return None
+    try:
+        ev = json.loads(line)
+    except ValueError:
+        return None
+    return ev if isinstance(ev, dict) and isinstance(ev.get("seq"), int) else None
 
 
 class FileChannel:
@@ -69,7 +82,16 @@ class FileChannel:
         line = (json.dumps(clean(event), allow_nan=False) + "\n").encode()
         fd = os.open(self._events(job_id), os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
         try:
-            os.write(fd, line)
+            start = os.fstat(fd).st_size
+            try:
+                if os.write(fd, line) != len(line):  # a full disk (or a file size limit) cut it short
+                    raise OSError(errno.ENOSPC, "No space left on device: an event was cut short")
+            except OSError:
+                # the torn line would join the next event into one line no reader can parse: a job's
+                # history would break at it for good (found by the reliability bench's full disk)
+                os.ftruncate(fd, start)
+                self._seq[job_id] -= 1
+                raise
         finally:
             os.close(fd)
         return event
@@ -112,8 +134,8 @@ class FileChannel:
     def history(self, job_id: str, n: int = HISTORY) -> list[dict]:
         # a long training run writes megabytes of events: read only the end of the file
         data, _ = self._tail_bytes(job_id, TAIL_BYTES)
-        lines = [x for x in data.splitlines() if x.strip()]
-        return [json.loads(x) for x in lines[-n:]]
+        events = [e for e in map(_event, data.splitlines()) if e is not None]
+        return events[-n:]
 
     async def tail(self, job_id: str, after: int):
         """Yield ``(event, frame or None)`` for events with ``seq > after``, forever (poll 0.1 s)."""
@@ -122,10 +144,8 @@ class FileChannel:
         data, offset = self._tail_bytes(job_id, TAIL_BYTES)
         buf = data + b"\n" if data else b""
         for line in buf.split(b"\n"):
-            if line.strip():
-                ev = json.loads(line)
-                if ev["seq"] > after:
-                    yield ev, (self.frame(job_id, ev) if "frame" in ev else None)
+            if (ev := _event(line)) is not None and ev["seq"] > after:
+                yield ev, (self.frame(job_id, ev) if "frame" in ev else None)
         buf = b""
         while True:
             try:
@@ -139,10 +159,7 @@ class FileChannel:
                 buf += chunk
                 *lines, buf = buf.split(b"\n")
                 for line in lines:
-                    if not line.strip():
-                        continue
-                    ev = json.loads(line)
-                    if ev["seq"] > after:
+                    if (ev := _event(line)) is not None and ev["seq"] > after:
                         yield ev, (self.frame(job_id, ev) if "frame" in ev else None)
             else:
                 await asyncio.sleep(0.1)
