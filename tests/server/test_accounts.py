@@ -233,8 +233,8 @@ def test_every_route_has_a_level_and_every_write_refuses_anonymous_calls(team):
         assert r.status_code == 401, (method, url, r.status_code)
         checked += 1
     # projects 3, members 1, uploads 1, annotations 3, jobs 4, measurements 2, scale 2, publication and
-    # publish 3, tours 3, API token 1, accounts 1
-    assert checked == 24
+    # publish 3, tours 3, API token 1, password 1, accounts 3 (add, change, delete)
+    assert checked == 27
     assert {POLICY[k] for k in open_writes} == {"anyone"}
 
 

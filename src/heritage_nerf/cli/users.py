@@ -1,8 +1,12 @@
-"""``hnerf users``: the platform's accounts -- add one, list them, change a role, make an API token.
+"""``hnerf users``: the platform's accounts -- add one, list them, change a role or a password, make
+an API token, remove one.
 
 The password is asked for on the terminal (twice), or read from the first line of standard input
 with ``--password-stdin`` (scripts). Works on the data dir while the server runs: the server reads
-the accounts from its database on every request, so a new account can log in at once.
+the accounts from its database on every request, so a new account can log in at once, and a removed one (or the other
+logins of one whose password was set) is refused at its next request. The refusals are the
+server's own (``Accounts``): the last admin is never demoted or removed, nor the only owner of a
+project removed.
 """
 
 from __future__ import annotations
@@ -14,7 +18,7 @@ from heritage_nerf.cli.errors import UsageError
 
 
 def register(sub) -> None:
-    p = sub.add_parser("users", help="platform accounts: add, list, role, token",
+    p = sub.add_parser("users", help="platform accounts: add, list, role, password, token, remove",
                        description="Manage the accounts of the platform (hnerf serve): once one exists, "
                                    "anonymous visitors see only published projects.")
     p.add_argument("--data-dir", default="./heritage-data", help="the platform's data dir (default ./heritage-data)")
@@ -29,8 +33,13 @@ def register(sub) -> None:
     role = ops.add_parser("role", help="change an account's role")
     role.add_argument("name")
     role.add_argument("role", choices=["admin", "editor", "viewer"])
+    pw = ops.add_parser("password", help="set an account's password (asks for it; its logins end)")
+    pw.add_argument("name")
+    pw.add_argument("--password-stdin", action="store_true", help="read the password from standard input")
     tok = ops.add_parser("token", help="print a new API token of an account (the previous one stops working)")
     tok.add_argument("name")
+    rm = ops.add_parser("remove", help="remove an account with its logins, API token and project roles")
+    rm.add_argument("name")
     p.set_defaults(func=run)
 
 
@@ -65,9 +74,20 @@ def run(args) -> int:
     user = acc.by_name(args.name)
     if user is None:
         raise UsageError(f"no account {args.name!r}: 'hnerf users list' shows them")
-    if args.op == "role":
-        acc.set_role(user["id"], args.role)
-        print(f"account {user['name']} is now {args.role}")
-    else:
-        print(acc.new_api_token(user["id"]))
+    try:
+        if args.op == "role":
+            acc.set_role(user["id"], args.role)
+            print(f"account {user['name']} is now {args.role}")
+        elif args.op == "password":
+            acc.set_password(user["id"], _password(args.password_stdin))
+            # a reset is for a forgotten or leaked password: every login made with the old one ends
+            n = acc.end_sessions(user["id"])
+            print(f"password of account {user['name']} changed; {n} login{'' if n == 1 else 's'} ended")
+        elif args.op == "remove":
+            acc.remove(user["id"])
+            print(f"account {user['name']} removed, with its logins, API token and project roles")
+        else:
+            print(acc.new_api_token(user["id"]))
+    except AccountError as e:  # AccountConflict too: the last admin, a project's only owner
+        raise UsageError(str(e)) from None
     return 0

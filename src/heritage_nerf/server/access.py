@@ -52,7 +52,9 @@ POLICY: dict[tuple[str, str], str] = {
     ("POST", "/api/login"): "anyone",
     ("POST", "/api/logout"): "anyone", ("POST", "/api/setup"): "anyone", ("GET", "/api/health"): "signed",
     ("GET", "/api/me"): "signed", ("POST", "/api/me/token"): "signed",
+    ("PUT", "/api/me/password"): "signed",  # the route itself refuses principals without an account (409)
     ("GET", "/api/users"): "admin", ("POST", "/api/users"): "admin",
+    ("PUT", "/api/users/{uid}"): "admin", ("DELETE", "/api/users/{uid}"): "admin",
     # projects, uploads, annotations, asset
     ("POST", "/api/projects"): "create", ("GET", "/api/projects"): "signed",
     ("GET", "/api/projects/{pid}"): "read", ("PUT", "/api/projects/{pid}"): "edit",
@@ -150,12 +152,13 @@ def can_see_public(conn: HTTPConnection, pid: str, photos: bool = False) -> bool
 
 
 def visible_projects(conn: HTTPConnection, projects: list[dict]) -> list[dict]:
-    """``projects`` filtered to those the caller has a role on (all of them for an admin)."""
+    """``projects`` filtered to those the caller has a role on (all of them for an admin), each
+    with the caller's role on it as ``you`` (so that the app shows only what the caller may do)."""
     p = principal_of(conn)
     if p.admin:
-        return projects
-    mine = platform_of(conn).accounts.projects_of(p.user["id"]) if p.user else set()
-    return [x for x in projects if x["id"] in mine]
+        return [{**x, "you": "owner"} for x in projects]
+    mine = platform_of(conn).accounts.roles_of(p.user["id"]) if p.user else {}
+    return [{**x, "you": mine[x["id"]]} for x in projects if x["id"] in mine]
 
 
 def _project_of(conn: HTTPConnection) -> str | None:

@@ -8,6 +8,9 @@ gains them without a numbered migration, and a server with no account behaves as
 Account roles (``admin``, ``editor``, ``viewer``) say what one may do on the whole server (an
 admin everything, an editor create projects, a viewer only what a project grants); project roles
 (``owner``, ``editor``, ``viewer``) say what one may do on one project. server/access.py decides.
+
+The platform always keeps someone to run it: the last admin cannot be demoted or deleted, nor the
+only owner of a project deleted (:class:`AccountConflict`, for the API and ``hnerf users`` alike).
 """
 
 from __future__ import annotations
@@ -50,6 +53,17 @@ class AccountError(ValueError):
     """Bad account input (a taken name, a short password, an unknown role): the message says what to do."""
 
 
+class AccountConflict(AccountError):
+    """A change that would leave the platform without an admin, or a project without an owner (a
+    409 on the API): the message says what to do first."""
+
+
+def check_new_password(password: str) -> None:
+    """Raise :class:`AccountError` for a password too short to be kept."""
+    if len(password or "") < MIN_PASSWORD:
+        raise AccountError(f"the password must have at least {MIN_PASSWORD} characters")
+
+
 def _digest(secret: str) -> str:
     return hashlib.sha256(secret.encode("utf-8", "surrogatepass")).hexdigest()
 
@@ -80,8 +94,7 @@ class Accounts:
             raise AccountError(f"account name {name[:70]!r}: use 1-64 lower-case letters, digits, '.', '_' or '-'")
         if role not in ROLES:
             raise AccountError(f"role {role!r}: give one of {', '.join(ROLES)}")
-        if len(password or "") < MIN_PASSWORD:
-            raise AccountError(f"the password must have at least {MIN_PASSWORD} characters")
+        check_new_password(password)
         if self.by_name(name) is not None:
             raise AccountError(f"there is already an account {name!r}: choose another name")
         uid = new_id()
@@ -100,11 +113,34 @@ class Accounts:
         return self.store._all("SELECT * FROM users ORDER BY name")
 
     def set_role(self, uid: str, role: str) -> dict | None:
+        """Change an account's role; refuses (:class:`AccountConflict`) to demote the last admin."""
         if role not in ROLES:
             raise AccountError(f"role {role!r}: give one of {', '.join(ROLES)}")
+        # the check and the change in one write transaction: two admins demoting each other at
+        # once must not both pass the count and leave none
         with self.store.tx() as c:
+            if role != "admin":
+                _refuse_last_admin(c, uid, "demote")
             c.execute("UPDATE users SET role = ? WHERE id = ?", (role, uid))
         return self.get(uid)
+
+    def remove(self, uid: str) -> None:
+        """Delete an account with its sessions, API token and project roles (the tables' ON DELETE
+        CASCADE; the token is a column of the account). Refuses (:class:`AccountConflict`) the last
+        admin, and the only owner of any project (it would be left with nobody to run it)."""
+        with self.store.tx() as c:
+            _refuse_last_admin(c, uid, "delete")
+            only = c.execute(_ONLY_OWNER, (uid,)).fetchall()
+            if only:
+                name = c.execute("SELECT name FROM users WHERE id = ?", (uid,)).fetchone()["name"]
+                n = len(only)
+                titles = ", ".join(repr(r["title"] or r["project_id"]) for r in only[:3]) + (", ..." if n > 3 else "")
+                them = "them" if n > 1 else "it"
+                raise AccountConflict(
+                    f"account {name!r} is the only owner of {n} project{'s' if n > 1 else ''} ({titles}): make "
+                    f"another account owner of {them} first (the project's People panel, or PUT "
+                    f"/api/projects/{{id}}/members), or delete {them}")
+            c.execute("DELETE FROM users WHERE id = ?", (uid,))
 
     def check_password(self, name: str, password: str) -> dict | None:
         """The account when ``password`` is its password, else None -- in the same time whether
@@ -115,6 +151,20 @@ class Accounts:
         except (VerificationError, InvalidHashError):
             return None
         return u
+
+    def verify_password(self, uid: str, password: str) -> bool:
+        """Whether ``password`` is the password of account ``uid`` (the same argon2 work as a login)."""
+        u = self.get(uid)
+        try:
+            return _HASHER.verify(u["pw_hash"] if u else _DUMMY, password or "") and u is not None
+        except (VerificationError, InvalidHashError):
+            return False
+
+    def set_password(self, uid: str, password: str) -> None:
+        """Give account ``uid`` a new password (its sessions stay: :meth:`end_sessions` ends them)."""
+        check_new_password(password)
+        with self.store.tx() as c:
+            c.execute("UPDATE users SET pw_hash = ? WHERE id = ?", (_HASHER.hash(password), uid))
 
     # ------------------------------------------------------------------ sessions and API tokens
     def start_session(self, uid: str) -> str:
@@ -134,6 +184,12 @@ class Accounts:
     def end_session(self, secret: str) -> None:
         with self.store.tx() as c:
             c.execute("DELETE FROM sessions WHERE hash = ?", (_digest(secret),))
+
+    def end_sessions(self, uid: str, keep: str | None = None) -> int:
+        """End every login of ``uid`` but the one whose cookie value is ``keep``; returns how many."""
+        with self.store.tx() as c:
+            return c.execute("DELETE FROM sessions WHERE user_id = ? AND hash != ?",
+                             (uid, _digest(keep) if keep else "")).rowcount
 
     def new_api_token(self, uid: str) -> str:
         """A fresh API token of ``uid`` (replacing the previous one); shown once, stored hashed."""
@@ -172,4 +228,26 @@ class Accounts:
 
     def projects_of(self, uid: str) -> set[str]:
         """The ids of the projects ``uid`` has a role on."""
-        return {r["project_id"] for r in self.store._all("SELECT project_id FROM members WHERE user_id = ?", (uid,))}
+        return set(self.roles_of(uid))
+
+    def roles_of(self, uid: str) -> dict[str, str]:
+        """``{project id: role}`` of every project ``uid`` has a role on."""
+        rows = self.store._all("SELECT project_id, role FROM members WHERE user_id = ?", (uid,))
+        return {r["project_id"]: r["role"] for r in rows}
+
+
+_ONLY_OWNER = """SELECT m.project_id, json_extract(p.meta, '$.title') AS title FROM members m
+    JOIN projects p ON p.id = m.project_id WHERE m.user_id = ? AND m.role = 'owner' AND NOT EXISTS
+    (SELECT 1 FROM members o WHERE o.project_id = m.project_id AND o.role = 'owner' AND o.user_id != m.user_id)
+    ORDER BY p.created"""
+
+
+def _refuse_last_admin(c, uid: str, doing: str) -> None:
+    """Raise :class:`AccountConflict` when ``uid`` is the only admin account (read in the caller's
+    transaction): without one, nobody could manage the accounts from the app."""
+    row = c.execute("SELECT name, role FROM users WHERE id = ?", (uid,)).fetchone()
+    if row is None or row["role"] != "admin":
+        return
+    if c.execute("SELECT COUNT(*) AS n FROM users WHERE role = 'admin'").fetchone()["n"] <= 1:
+        raise AccountConflict(f"account {row['name']!r} is the last admin: make another account admin first, "
+                              f"then {doing} this one")

@@ -1,9 +1,15 @@
-"""Routes: logging in and out, the first-run account, who am I, API tokens, accounts, project roles.
+"""Routes: logging in and out, the first-run account, who am I, one's password and API token,
+accounts (admins: add, change, delete), project roles.
 
 The login page is plain HTML forms (no script, so the app's CSP holds). A wrong name and a wrong
 password get the same answer in the same time (server/accounts.py), and failed logins are limited
 per client address (server/quotas.py). The session cookie is HttpOnly, SameSite=Strict, and
 Secure when ``--public-url`` is https.
+
+A password change needs the current password, costs a login's argon2 work and counts toward the
+same failed-login limit (a stolen session must not become a fast password oracle); it ends the
+account's other logins. The refusals that keep the platform runnable (the last admin, a project's
+only owner) are Accounts' own, so ``hnerf users`` gives the same ones.
 """
 
 from __future__ import annotations
@@ -16,7 +22,8 @@ from fastapi.responses import HTMLResponse, RedirectResponse
 from pydantic import BaseModel, Field
 
 from heritage_nerf.server.access import principal_of, project_role
-from heritage_nerf.server.accounts import SESSION_SECONDS, AccountError, public_user
+from heritage_nerf.server.accounts import (SESSION_SECONDS, AccountConflict, AccountError, check_new_password,
+                                           public_user)
 from heritage_nerf.server.auth import COOKIE, SESSION_COOKIE, cookies_of
 from heritage_nerf.server.deps import client_of, platform_of, project_or_404
 
@@ -140,6 +147,43 @@ def new_token(request: Request):
     return {"token": platform_of(request).accounts.new_api_token(p.user["id"])}
 
 
+class PasswordChange(BaseModel):
+    """One's own new password, with the current one."""
+
+    current: str = Field(..., max_length=1000)
+    new: str = Field(..., max_length=1000, description="8 characters or more")
+
+
+def _this_session(request: Request) -> str | None:
+    """The session secret this request's cookie carries (None for a Bearer request)."""
+    if principal_of(request).via != "cookie":
+        return None
+    return cookies_of({"cookie": request.headers.get("cookie", "")}).get(SESSION_COOKIE)
+
+
+@router.put("/api/me/password", tags=["platform"])
+def change_password(body: PasswordChange, request: Request):
+    """Change this account's password: ``current`` must be the password now (403 when not; it
+    counts as a failed login), ``new`` 8 characters or more (422). Every other login of the account
+    ends; this one stays. ``{changed: true, sessions_ended: N}``."""
+    p = principal_of(request)
+    if p.user is None:
+        raise HTTPException(409, "only accounts have passwords: log in with an account first (the server's --token "
+                                 "and a server without accounts have none)")
+    pf = platform_of(request)
+    client = client_of(request)
+    pf.guards.check_login_rate(client)
+    if not pf.accounts.verify_password(p.user["id"], body.current):
+        pf.guards.login_failed(client)
+        raise HTTPException(403, "the current password is wrong: type the one you log in with now (forgotten? an "
+                                 "admin sets a new one with 'hnerf users password NAME')")
+    try:
+        pf.accounts.set_password(p.user["id"], body.new)
+    except AccountError as e:
+        raise HTTPException(422, str(e)) from None
+    return {"changed": True, "sessions_ended": pf.accounts.end_sessions(p.user["id"], keep=_this_session(request))}
+
+
 class NewAccount(BaseModel):
     """An account an admin creates."""
 
@@ -148,17 +192,70 @@ class NewAccount(BaseModel):
     role: str = Field("editor", description="admin, editor or viewer")
 
 
+class AccountChange(BaseModel):
+    """What an admin changes of an account: its role, and / or a new password (its logins end)."""
+
+    role: str | None = Field(None, description="admin, editor or viewer")
+    password: str | None = Field(None, max_length=1000, description="a new password, 8 characters or more")
+
+
 @router.get("/api/users", tags=["platform"])
 def users(request: Request):
+    """The accounts (admins only): ``[{id, name, role, created}]``."""
     return [public_user(u) for u in platform_of(request).accounts.users()]
 
 
 @router.post("/api/users", tags=["platform"])
 def add_user(body: NewAccount, request: Request):
+    """Create an account (admins only); 422 for a taken name, a short password, an unknown role."""
     try:
         return public_user(platform_of(request).accounts.add(body.name, body.password, body.role))
     except AccountError as e:
         raise HTTPException(422, str(e)) from None
+
+
+def _account_or_404(request: Request, uid: str) -> dict:
+    user = platform_of(request).accounts.get(uid)
+    if user is None:
+        raise HTTPException(404, f"no account with id {html.escape(uid[:64])!r}: list them with GET /api/users")
+    return user
+
+
+@router.put("/api/users/{uid}", tags=["platform"])
+def change_user(uid: str, body: AccountChange, request: Request):
+    """Change an account's role and / or set its password (admins only; a new password ends its
+    logins but the caller's own). 409 for demoting the last admin, 422 for a bad role or password."""
+    user = _account_or_404(request, uid)
+    acc = platform_of(request).accounts
+    if body.role is None and body.password is None:
+        raise HTTPException(422, "give the account's new 'role' (admin, editor or viewer) or 'password'")
+    try:
+        if body.password is not None:
+            check_new_password(body.password)  # before the role changes: all of it or nothing
+        if body.role is not None:
+            acc.set_role(uid, body.role)
+        if body.password is not None:
+            acc.set_password(uid, body.password)
+            me = principal_of(request).user
+            acc.end_sessions(uid, keep=_this_session(request) if me and me["id"] == uid else None)
+    except AccountConflict as e:
+        raise HTTPException(409, str(e)) from None
+    except AccountError as e:
+        raise HTTPException(422, str(e)) from None
+    return public_user(acc.get(user["id"]))
+
+
+@router.delete("/api/users/{uid}", tags=["platform"])
+def delete_user(uid: str, request: Request):
+    """Delete an account with its logins, API token and project roles (admins only): its cookie and
+    token stop working at the next request. 409 for the last admin, and for the only owner of a
+    project (the sentence says how many and what to do)."""
+    user = _account_or_404(request, uid)
+    try:
+        platform_of(request).accounts.remove(uid)
+    except AccountConflict as e:
+        raise HTTPException(409, str(e)) from None
+    return {"deleted": uid, "name": user["name"]}
 
 
 class Member(BaseModel):

@@ -15,7 +15,7 @@ from fastapi.responses import FileResponse, Response
 from pydantic import BaseModel, Field
 from python_multipart.exceptions import MultipartParseError
 
-from heritage_nerf.server.access import principal_of, visible_projects
+from heritage_nerf.server.access import principal_of, project_role, visible_projects
 from heritage_nerf.server.channel import job_dir
 from heritage_nerf.server.deps import asset_dir, client_of, platform_of, project_or_404, public_annotation
 from heritage_nerf.server.quotas import disk_full_error, is_disk_full
@@ -64,17 +64,21 @@ def create_project(meta: ProjectMeta, request: Request):
 
 @router.get("/projects", tags=["projects"])
 def list_projects(request: Request):
-    """The projects the caller has a role on (all of them for an admin or a server without accounts)."""
-    return [public_project(p) for p in visible_projects(request, platform_of(request).store.projects())]
+    """The projects the caller has a role on (all of them for an admin or a server without accounts),
+    each with ``you``: the caller's role on it (owner, editor or viewer; owner for an admin)."""
+    return [{**public_project(p), "you": p["you"]}
+            for p in visible_projects(request, platform_of(request).store.projects())]
 
 
 @router.get("/projects/{pid}", tags=["projects"])
 def get_project(pid: str, request: Request):
+    """The project's metadata, what it holds, and ``you``: the caller's role on it (the app shows
+    only the controls that role may use; the access check of each route is the real guard)."""
     from heritage_nerf.server.extend import new_photos
 
     p = project_or_404(request, pid)
     store = platform_of(request).store
-    return {**public_project(p), "uploads": len(store.uploads(pid)),
+    return {**public_project(p), "you": project_role(request, pid), "uploads": len(store.uploads(pid)),
             "jobs": [j["id"] for j in store.jobs(pid)],
             "asset": store.latest_artifact(pid, "asset") is not None,
             # photos uploaded since the last capture (null: none yet): a pipeline with add_photos adds them
