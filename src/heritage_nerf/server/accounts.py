@@ -129,10 +129,13 @@ class Accounts:
         CASCADE; the token is a column of the account). Refuses (:class:`AccountConflict`) the last
         admin, and the only owner of any project (it would be left with nobody to run it)."""
         with self.store.tx() as c:
+            user = c.execute("SELECT name FROM users WHERE id = ?", (uid,)).fetchone()
+            if user is None:
+                return  # already gone (two admins deleting it at once)
             _refuse_last_admin(c, uid, "delete")
             only = c.execute(_ONLY_OWNER, (uid,)).fetchall()
             if only:
-                name = c.execute("SELECT name FROM users WHERE id = ?", (uid,)).fetchone()["name"]
+                name = user["name"]
                 n = len(only)
                 titles = ", ".join(repr(r["title"] or r["project_id"]) for r in only[:3]) + (", ..." if n > 3 else "")
                 them = "them" if n > 1 else "it"

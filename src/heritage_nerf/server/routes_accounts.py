@@ -22,8 +22,13 @@ from fastapi.responses import HTMLResponse, RedirectResponse
 from pydantic import BaseModel, Field
 
 from heritage_nerf.server.access import principal_of, project_role
-from heritage_nerf.server.accounts import (SESSION_SECONDS, AccountConflict, AccountError, check_new_password,
-                                           public_user)
+from heritage_nerf.server.accounts import (
+    SESSION_SECONDS,
+    AccountConflict,
+    AccountError,
+    check_new_password,
+    public_user,
+)
 from heritage_nerf.server.auth import COOKIE, SESSION_COOKIE, cookies_of
 from heritage_nerf.server.deps import client_of, platform_of, project_or_404
 
@@ -195,7 +200,7 @@ class NewAccount(BaseModel):
 class AccountChange(BaseModel):
     """What an admin changes of an account: its role, and / or a new password (its logins end)."""
 
-    role: str | None = Field(None, description="admin, editor or viewer")
+    role: str | None = Field(None, max_length=20, description="admin, editor or viewer")
     password: str | None = Field(None, max_length=1000, description="a new password, 8 characters or more")
 
 
