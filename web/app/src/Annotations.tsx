@@ -1,7 +1,8 @@
 /**
  * Annotations on the model: "Place a hotspot", then a click on the model takes the 3D point under
  * the cursor (the G-buffer's distance); a title and text; the list with fly-to, edit and delete.
- * Markers follow the model on screen. Everything is saved through the API at once.
+ * Markers follow the model on screen. Everything is saved through the API at once. Placing, editing
+ * and deleting are the editors' (`canEdit`); everyone with a role reads them and flies to them.
  */
 
 import { useEffect, useRef, useState, type FormEvent, type RefObject } from 'react';
@@ -20,7 +21,9 @@ interface Draft {
   camera: { c2w: number[]; fovY: number } | null;
 }
 
-export function Annotations({ pid, embedded, box }: { pid: string; embedded: Embedded; box: RefObject<HTMLDivElement | null> }) {
+export function Annotations({ pid, embedded, box, canEdit = true }: {
+  pid: string; embedded: Embedded; box: RefObject<HTMLDivElement | null>; canEdit?: boolean;
+}) {
   const [notes, setNotes] = useState<Annotation[]>([]);
   const [placing, setPlacing] = useState(false);
   const [draft, setDraft] = useState<Draft | null>(null);
@@ -115,9 +118,11 @@ export function Annotations({ pid, embedded, box }: { pid: string; embedded: Emb
     <section className="annotations" aria-labelledby="notes-title">
       <MarkerLayer box={box} notes={notes} layerRef={markers} onFly={fly} />
       <h2 id="notes-title">Annotations</h2>
-      <button aria-pressed={placing} onClick={() => { setPlacing(!placing); setHint(placing ? '' : 'Click on the model where the note belongs.'); }}>
-        {placing ? 'Cancel placing' : 'Place a hotspot'}
-      </button>
+      {canEdit ? (
+        <button aria-pressed={placing} onClick={() => { setPlacing(!placing); setHint(placing ? '' : 'Click on the model where the note belongs.'); }}>
+          {placing ? 'Cancel placing' : 'Place a hotspot'}
+        </button>
+      ) : null}
       <p className="muted small" role="status">{hint}</p>
       {draft ? (
         <form className="note-form" onSubmit={save} aria-label={draft.id ? 'Edit the annotation' : 'New annotation'}>
@@ -139,9 +144,11 @@ export function Annotations({ pid, embedded, box }: { pid: string; embedded: Emb
               {a.text ? <p>{a.text}</p> : null}
               <div className="row">
                 <button onClick={() => fly(a)} disabled={!a.camera} aria-label={`Fly to ${a.title}`}>Fly to</button>
-                <button onClick={() => setDraft({ id: a.id, title: a.title, text: a.text, anchor: a.anchor, camera: a.camera ?? null })}
-                        aria-label={`Edit ${a.title}`}>Edit</button>
-                <button className="danger" onClick={() => void remove(a)} aria-label={`Delete ${a.title}`}>Delete</button>
+                {canEdit ? <>
+                  <button onClick={() => setDraft({ id: a.id, title: a.title, text: a.text, anchor: a.anchor, camera: a.camera ?? null })}
+                          aria-label={`Edit ${a.title}`}>Edit</button>
+                  <button className="danger" onClick={() => void remove(a)} aria-label={`Delete ${a.title}`}>Delete</button>
+                </> : null}
               </div>
             </li>
           ))}

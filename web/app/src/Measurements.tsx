@@ -3,7 +3,8 @@
  * the side bar), saving a finished measurement with a label, the list of saved ones (delete; they
  * come from the API, so they survive a reload), and the project's scale: the method and residual,
  * or an "unscaled" badge, set from two points picked on the model or two photos and a distance
- * typed in metres (POST /api/projects/ID/scale), or removed.
+ * typed in metres (POST /api/projects/ID/scale), or removed. A viewer of the project measures and
+ * saves; deleting a measurement and the scale are the editors' (`canEdit`), as the server rules.
  */
 
 import { useEffect, useRef, useState, type FormEvent, type RefObject } from 'react';
@@ -29,8 +30,9 @@ export function readout(m: { kind: string; value: number }, scale: ScaleInfo): s
   return m.kind === 'angle' ? `${m.value.toFixed(1)}°` : formatLength(m.value, scale);
 }
 
-export function Measurements({ pid, embedded, box, scale, onScale }: {
+export function Measurements({ pid, embedded, box, scale, onScale, canEdit = true }: {
   pid: string; embedded: Embedded; box: RefObject<HTMLDivElement | null>; scale: ScaleInfo; onScale: (s: ScaleInfo) => void;
+  canEdit?: boolean;
 }) {
   const panel = useRef<HTMLDivElement>(null);
   const tool = useRef<MeasureTool | null>(null);
@@ -94,13 +96,13 @@ export function Measurements({ pid, embedded, box, scale, onScale }: {
             <li key={m.id} className="measure-item">
               <span className="measure-text">{m.label ? `${m.label}: ` : ''}{m.kind} {readout(m, scale)}</span>{' '}
               <button onClick={() => tool.current?.show(m)} aria-label={`Show measurement ${m.label || m.kind}`}>Show</button>{' '}
-              <button className="danger" onClick={() => void remove(m)} aria-label={`Delete measurement ${m.label || m.kind}`}>Delete</button>
+              {canEdit ? <button className="danger" onClick={() => void remove(m)} aria-label={`Delete measurement ${m.label || m.kind}`}>Delete</button> : null}
             </li>
           ))}
         </ol>
       )}
-      <ScaleForm pid={pid} embedded={embedded} scale={scale} onScale={(s) => { onScale(s); void reload(); }}
-                 onPick={() => tool.current?.setActive(false)} />
+      {canEdit ? <ScaleForm pid={pid} embedded={embedded} scale={scale} onScale={(s) => { onScale(s); void reload(); }}
+                            onPick={() => tool.current?.setActive(false)} /> : <ScaleNow scale={scale} />}
     </section>
   );
 }
@@ -190,5 +192,18 @@ function ScaleForm({ pid, embedded, scale, onScale, onPick }: {
       <p className="muted small" role="status">{hint}</p>
       <ErrorBox message={error} />
     </form>
+  );
+}
+
+/** The project's scale as text, for those who may not set it. */
+function ScaleNow({ scale }: { scale: ScaleInfo }) {
+  return (
+    <div className="scale-form" aria-label="Scale">
+      <h3>Scale</h3>
+      {scale.metres_per_unit === null ? <p><span className="badge unscaled">unscaled</span> lengths are in scene units</p> : (
+        <p className="scale-now">1 unit = {formatLength(1, { ...scale, residual: null })} · method {scale.method}
+          {scale.residual ? ` · ± ${(scale.residual * 100).toPrecision(2)} %` : ''}</p>
+      )}
+    </div>
   );
 }

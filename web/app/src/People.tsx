@@ -1,6 +1,7 @@
 /**
- * Accounts in the app (issue 30, docs/server.md): who is logged in and logging out (the header),
- * and the people of a project with their roles (owner, editor, viewer), which its owners change.
+ * Accounts in the app (issue 30, docs/server.md): who is logged in, the links to the Account and
+ * Accounts pages and logging out (the header), and the people of a project with their roles
+ * (owner, editor, viewer), which its owners change.
  * Everything is decided by the server; a refused change shows its sentence.
  */
 
@@ -19,26 +20,23 @@ export function useMe(): Me | null {
   return me;
 }
 
-/** The header's account line: the name and "Log out" (nothing on a server without accounts). */
+/** End this browser's login on the server and go to the login page. */
+export async function logout(): Promise<void> {
+  await fetch('/api/logout', { method: 'POST' }).catch(() => undefined);
+  window.location.assign('/login');
+}
+
+/** The header's account line: the name (a link to the Account page), "Accounts" for admins, and
+ *  "Log out"; nothing on an open single-user server (no accounts, no token). */
 export function AccountBar() {
   const me = useMe();
-  const [token, setToken] = useState<string | null>(null);
-  if (!me || (me.kind === 'open')) return null;
-  const newToken = async () => {
-    if (!window.confirm('Make a new API token? The previous one stops working.')) return;
-    try {
-      setToken((await api<{ token: string }>('/api/me/token', { method: 'POST' })).token);
-    } catch (e) { window.alert((e as Error).message); }
-  };
-  const logout = async () => {
-    await fetch('/api/logout', { method: 'POST' }).catch(() => undefined);
-    window.location.assign('/login');
-  };
+  if (!me || me.kind === 'open') return null;
   return (
     <span className="account">
-      <span className="muted">{me.kind === 'account' ? `${me.name} (${me.role})` : 'token'}</span>{' '}
-      {me.kind === 'account' ? <button type="button" onClick={() => void newToken()}>API token</button> : null}
-      {token ? <code className="api-token" title="shown once: send it as 'Authorization: Bearer TOKEN'">{token}</code> : null}
+      {me.kind === 'account'
+        ? <a className="account-link" href="#/account" title="Your account: password, API token">{me.name} ({me.role})</a>
+        : <span className="muted">token</span>}
+      {me.role === 'admin' ? <a className="accounts-link" href="#/accounts">Accounts</a> : null}
       <button type="button" className="logout" onClick={() => void logout()}>Log out</button>
     </span>
   );

@@ -5,7 +5,8 @@
  * A step also keeps what the view shows (web/src/tour-state.ts): the section plane, the evidence
  * map, and the saved measurement shown, which the player shows again.
  * The server checks every tour (a step without a camera, an unknown language, a measurement deleted
- * since the step was added: refused, nothing saved).
+ * since the step was added: refused, nothing saved). Authoring and deleting tours are the editors'
+ * (`canEdit`); everyone with a role plays them.
  */
 
 import { useEffect, useRef, useState } from 'react';
@@ -29,7 +30,9 @@ function shows(st: StepStateInput): string {
   return list.length ? ` (${list.join(', ')})` : '';
 }
 
-export function Tours({ pid, embedded, box }: { pid: string; embedded: Embedded; box: React.RefObject<HTMLDivElement | null> }) {
+export function Tours({ pid, embedded, box, canEdit = true }: {
+  pid: string; embedded: Embedded; box: React.RefObject<HTMLDivElement | null>; canEdit?: boolean;
+}) {
   const [tours, setTours] = useState<Tour[]>([]);
   const [title, setTitle] = useState('');
   const [lang, setLang] = useState('en');
@@ -94,11 +97,11 @@ export function Tours({ pid, embedded, box }: { pid: string; embedded: Embedded;
           <li key={t.id}>
             <strong>{t.title}</strong> ({t.steps.length} steps, {t.lang}){' '}
             <button type="button" className="tour-play" onClick={() => play(t)}>Play</button>{' '}
-            <button type="button" onClick={() => void remove(t)}>Delete</button>
+            {canEdit ? <button type="button" onClick={() => void remove(t)}>Delete</button> : null}
           </li>
         ))}
       </ol>
-      <details>
+      {canEdit ? <details>
         <summary>New tour</summary>
         <label>Tour title <input className="tour-title" value={title} onChange={(e) => setTitle(e.target.value)} /></label>
         <label>Language <input className="tour-lang" value={lang} size={6} onChange={(e) => setLang(e.target.value)} /></label>
@@ -112,7 +115,7 @@ export function Tours({ pid, embedded, box }: { pid: string; embedded: Embedded;
         <button type="button" className="tour-save" disabled={!steps.length || !title.trim()} onClick={() => void save()}>
           Save tour ({steps.length} steps)
         </button>
-      </details>
+      </details> : null}
     </section>
   );
 }

@@ -27,6 +27,8 @@ export interface Project extends Meta {
   asset?: boolean;
   /** photos uploaded since the last capture (null: no capture yet) */
   new_photos?: number | null;
+  /** the caller's role on the project (roles.ts: what the app shows) */
+  you?: 'owner' | 'editor' | 'viewer' | null;
 }
 
 /** One stage of a job as its progress lists it: done (seconds), running (seconds so far, ETA) or

@@ -15,7 +15,9 @@ import { NewProjectPage, ProjectsPage } from './pages/ProjectsPage';
 import { UploadPage } from './pages/UploadPage';
 import { ViewerPage } from './pages/ViewerPage';
 import { ParadataPage } from './pages/ParadataPage';
-import { AccountBar } from './People';
+import { AccountPage } from './pages/AccountPage';
+import { AccountsPage } from './pages/AccountsPage';
+import { AccountBar, useMe } from './People';
 import { useRoute, type Route } from './router';
 
 function Page({ route }: { route: Route }) {
@@ -27,6 +29,8 @@ function Page({ route }: { route: Route }) {
     case 'job': return <JobPage key={route.jid} jid={route.jid} />;
     case 'viewer': return <ViewerPage key={`${route.pid}/${route.region ?? ''}`} pid={route.pid} region={route.region} />;
     case 'paradata': return <ParadataPage key={route.pid} pid={route.pid} />;
+    case 'account': return <AccountPage />;
+    case 'accounts': return <AccountsPage />;
     default:
       return (
         <section>
@@ -35,6 +39,18 @@ function Page({ route }: { route: Route }) {
         </section>
       );
   }
+}
+
+/** The main links; "New project" only for those who may create one (not a viewer account). */
+function MainNav() {
+  const me = useMe();
+  return (
+    <nav aria-label="Main">
+      <a href="#/">Projects</a>
+      {me?.kind === 'account' && me.role === 'viewer' ? null : <a href="#/projects/new">New project</a>}
+      <a href="/docs">API</a>
+    </nav>
+  );
 }
 
 function App() {
@@ -50,11 +66,7 @@ function App() {
       <a className="skip" href="#main" onClick={(e) => { e.preventDefault(); main.current?.focus(); }}>Skip to content</a>
       <header className="top">
         <a className="brand" href="#/">heritage-nerf</a>
-        <nav aria-label="Main">
-          <a href="#/">Projects</a>
-          <a href="#/projects/new">New project</a>
-          <a href="/docs">API</a>
-        </nav>
+        <MainNav />
         <AccountBar />
       </header>
       <main id="main" ref={main} tabIndex={-1}>

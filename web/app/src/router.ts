@@ -10,6 +10,8 @@ export type Route =
   | { page: 'job'; jid: string }
   | { page: 'viewer'; pid: string; region?: number }
   | { page: 'paradata'; pid: string }
+  | { page: 'account' }
+  | { page: 'accounts' }
   | { page: 'missing'; path: string };
 
 export function parseRoute(hash: string): Route {
@@ -24,6 +26,8 @@ export function parseRoute(hash: string): Route {
     return { page: 'viewer', pid: parts[1], region: Number(parts[4]) }; // the viewer at a weak region's camera
   }
   if (parts[0] === 'projects' && parts.length === 3 && parts[2] === 'paradata') return { page: 'paradata', pid: parts[1] };
+  if (parts.length === 1 && parts[0] === 'account') return { page: 'account' }; // one's own account
+  if (parts.length === 1 && parts[0] === 'accounts') return { page: 'accounts' }; // admins: every account
   if (parts[0] === 'jobs' && parts.length === 2) return { page: 'job', jid: parts[1] };
   return { page: 'missing', path };
 }

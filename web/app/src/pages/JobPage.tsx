@@ -8,13 +8,14 @@
 
 import { useEffect, useRef, useState } from 'react';
 
-import { api, evaluationOf, JobSocket, planOf, type Job, type SceneSummary, type SceneViews, type SocketStatus } from '../api';
+import { api, evaluationOf, JobSocket, planOf, type Job, type Project, type SceneSummary, type SceneViews, type SocketStatus } from '../api';
 import { CaptureReport } from '../CaptureReport';
 import { Chart } from '../Chart';
 import { ErrorBox, StateBadge } from '../components';
 import { JobProgressPanel, PlanPanel, type TrainLive } from '../JobProgress';
 import { PreviewPanel, type PreviewControls } from '../PreviewPanel';
 import { Results } from '../Results';
+import { canOf, type Can } from '../roles';
 import { go } from '../router';
 
 interface Live extends TrainLive {
@@ -55,6 +56,13 @@ export function JobPage({ jid }: { jid: string }) {
   const [heldOut, setHeldOut] = useState<HeldOutCheck | null>(null);
   const [opening, setOpening] = useState<number | null>(null); // seconds until the viewer opens
   const sawActive = useRef(false);
+  // pause / resume / cancel are the editors' (the `edit` level): a viewer watches. Until the
+  // project says the caller's role, none is shown (rather than flashing them at a viewer).
+  const [can, setCan] = useState<Can>({ role: null, edit: false, own: false });
+  useEffect(() => {
+    if (!job?.project_id) return;
+    api<Project>(`/api/projects/${job.project_id}`).then((p) => setCan(canOf(p.you))).catch(() => setCan(canOf(undefined)));
+  }, [job?.project_id]);
 
   const reload = () => api<Job>(`/api/jobs/${jid}`).then(setJob).catch(() => {});
   useEffect(() => {
@@ -204,9 +212,9 @@ export function JobPage({ jid }: { jid: string }) {
           <span className={`conn conn-${status}`} role="status" aria-live="polite">
             {status === 'open' ? 'live' : status === 'reconnecting' ? 'connection lost: reconnecting…' : status}
           </span>
-          {active ? <button onClick={() => void act('pause')}>Pause</button> : null}
-          {resumable ? <button className="primary" onClick={() => void act('resume')}>Resume</button> : null}
-          {active || job.state === 'paused' ? <button className="danger" onClick={() => void act('cancel')}>Cancel job</button> : null}
+          {active && can.edit ? <button onClick={() => void act('pause')}>Pause</button> : null}
+          {resumable && can.edit ? <button className="primary" onClick={() => void act('resume')}>Resume</button> : null}
+          {(active || job.state === 'paused') && can.edit ? <button className="danger" onClick={() => void act('cancel')}>Cancel job</button> : null}
         </div>
       </div>
       {notice ? <p role="status">{notice}</p> : null}

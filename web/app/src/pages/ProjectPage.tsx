@@ -1,5 +1,6 @@
 /** One project: its metadata (editable), what it holds, its jobs, and where to go next. While a job
- *  runs the list follows it, and when that job finishes with a model the viewer opens. */
+ *  runs the list follows it, and when that job finishes with a model the viewer opens. A viewer
+ *  sees no control it cannot use (roles.ts), an editor none of the owner's. */
 
 import { useEffect, useRef } from 'react';
 
@@ -8,6 +9,7 @@ import { Bar, ErrorBox, MetaForm, StateBadge, useAsync, when } from '../componen
 import { Publish } from '../Publish';
 import { People, useMe } from '../People';
 import { WeakRegions } from '../WeakRegions';
+import { canOf, roleNote } from '../roles';
 import { go } from '../router';
 
 export function ProjectPage({ pid }: { pid: string }) {
@@ -40,6 +42,8 @@ export function ProjectPage({ pid }: { pid: string }) {
   }
   if (!p) return <section><h1 tabIndex={-1}>Project</h1><p role="status">Loading…</p></section>;
   const initial = Object.fromEntries(META_FIELDS.map(([k]) => [k, p[k] ?? ''])) as Meta;
+  const can = canOf(p.you);
+  const note = roleNote(can);
   const remove = async () => {
     if (!window.confirm(`Delete "${p.title}" with its photos, jobs and files?`)) return;
     try {
@@ -52,10 +56,11 @@ export function ProjectPage({ pid }: { pid: string }) {
   return (
     <section>
       <h1 tabIndex={-1}>{p.title || '(untitled)'}</h1>
+      {note ? <p className="role-note">{note}</p> : null}
       <div className="row">
-        <a className="button" href={`#/projects/${pid}/upload`}>Upload and process</a>
+        {can.edit ? <a className="button upload-link" href={`#/projects/${pid}/upload`}>Upload and process</a> : null}
         {p.asset ? <a className="button primary" href={`#/projects/${pid}/viewer`}>Open the viewer</a>
-          : <span className="muted">No model yet: upload photos and process them.</span>}
+          : <span className="muted">{can.edit ? 'No model yet: upload photos and process them.' : 'No model yet.'}</span>}
         <span className="muted">{p.uploads ?? 0} file{p.uploads === 1 ? '' : 's'} uploaded</span>
       </div>
       {p.asset ? <WeakRegions pid={pid} /> : null}
@@ -81,15 +86,32 @@ export function ProjectPage({ pid }: { pid: string }) {
         </table>
       ) : null}
       <h2>Metadata</h2>
-      <MetaForm initial={initial} submitLabel="Save metadata" onSubmit={async (meta) => {
-        await api(`/api/projects/${pid}`, { method: 'PUT', json: meta });
-        project.reload();
-      }} />
+      {can.edit ? (
+        <MetaForm initial={initial} submitLabel="Save metadata" onSubmit={async (meta) => {
+          await api(`/api/projects/${pid}`, { method: 'PUT', json: meta });
+          project.reload();
+        }} />
+      ) : <MetaView meta={initial} />}
       <h2>Publish</h2>
-      <Publish pid={pid} />
+      <Publish pid={pid} canEdit={can.edit} />
       {me?.accounts ? <><h2>People</h2><People pid={pid} /></> : null}
-      <h2>Danger zone</h2>
-      <button className="danger" onClick={() => void remove()}>Delete project</button>
+      {can.own ? (
+        <>
+          <h2>Danger zone</h2>
+          <button className="danger delete-project" onClick={() => void remove()}>Delete project</button>
+        </>
+      ) : null}
     </section>
+  );
+}
+
+/** The metadata as text, for those who may not change it. */
+function MetaView({ meta }: { meta: Meta }) {
+  const filled = META_FIELDS.filter(([k]) => meta[k]);
+  if (!filled.length) return <p className="muted">No metadata yet.</p>;
+  return (
+    <dl className="meta-view">
+      {filled.map(([k, label]) => <div key={k}><dt>{label}</dt><dd>{meta[k]}</dd></div>)}
+    </dl>
   );
 }

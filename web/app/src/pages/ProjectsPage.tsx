@@ -2,6 +2,7 @@
 
 import { api, emptyMeta, thumbnailUrl, type Job, type Project, type UploadRow } from '../api';
 import { ErrorBox, MetaForm, StateBadge, useAsync, when } from '../components';
+import { useMe } from '../People';
 import { go } from '../router';
 
 interface Row {
@@ -34,11 +35,14 @@ export function ProjectsPage() {
         thumb: photo ? thumbnailUrl(project.id, photo.id) : null };
     }));
   }, []);
+  const me = useMe();
+  // a viewer account creates nothing (the server's `create` level): no button that only gets a 403
+  const creates = !(me?.kind === 'account' && me.role === 'viewer');
   return (
     <section>
       <div className="row spread">
         <h1 tabIndex={-1}>Projects</h1>
-        <a className="button" href="#/projects/new">New project</a>
+        {creates ? <a className="button" href="#/projects/new">New project</a> : null}
       </div>
       <ErrorBox message={error} advice="Is hnerf serve running? Reload the page to retry." />
       {data === null && !error ? <p role="status">Loading projects…</p> : null}
@@ -46,7 +50,8 @@ export function ProjectsPage() {
         <div className="empty">
           <p>No projects yet. A project holds the photos or video of one heritage object, its
             metadata, the trained model and its annotations.</p>
-          <a className="button" href="#/projects/new">Create the first project</a>
+          {creates ? <a className="button" href="#/projects/new">Create the first project</a>
+            : <p className="muted">Your account is a viewer: a project's owner gives you a role on it.</p>}
         </div>
       ) : null}
       {data && data.length ? (
@@ -57,7 +62,8 @@ export function ProjectsPage() {
               <div className="grow">
                 <h2><a href={`#/projects/${p.id}`}>{p.title || '(untitled)'}</a></h2>
                 <p className="muted">{[p.object, p.place].filter(Boolean).join(' · ') || 'no description'}</p>
-                <p className="muted small">updated {when(p.updated)}</p>
+                <p className="muted small">updated {when(p.updated)}{p.you && p.you !== 'owner'
+                  ? <> · <span className="project-role">you are {p.you === 'editor' ? 'an editor' : 'a viewer'}</span></> : null}</p>
               </div>
               <div className="state">
                 {latest ? <><span className="muted small">{latest.kind}</span> <StateBadge state={latest.state} /></>

@@ -8,6 +8,7 @@ import { useRef, useState, type DragEvent, type FormEvent } from 'react';
 
 import { api, thumbnailUrl, uploadFile, type Job, type Project, type UploadRow } from '../api';
 import { Bar, ErrorBox, useAsync } from '../components';
+import { canOf, roleNote } from '../roles';
 import { go } from '../router';
 
 interface Item {
@@ -71,11 +72,15 @@ export function UploadPage({ pid }: { pid: string }) {
 
   const busy = items.some((x) => x.status === 'waiting' || x.status === 'uploading');
   const count = stored.data?.files.length ?? 0;
+  // uploading and processing are the editors' (the `edit` level): a viewer sees what is stored;
+  // nothing of either until the project says the caller's role (no form flashed at a viewer)
+  const can = project.data ? canOf(project.data.you) : project.error ? canOf(undefined) : null;
   return (
     <section>
       <h1 tabIndex={-1}>Upload and process</h1>
       <p><a href={`#/projects/${pid}`}>Back to the project</a></p>
-      <div className={`dropzone${over ? ' over' : ''}`}
+      {can && !can.edit ? <p className="role-note">{roleNote(can)} Only its editors and owners upload and process.</p> : null}
+      {can?.edit ? <div className={`dropzone${over ? ' over' : ''}`}
            onDragOver={(e) => { e.preventDefault(); setOver(true); }}
            onDragLeave={() => setOver(false)} onDrop={onDrop}>
         <p>Drop photos (JPEG, PNG), one video or a zip here, or</p>
@@ -83,7 +88,7 @@ export function UploadPage({ pid }: { pid: string }) {
         <input ref={picker} id="file-picker" className="sr-only" type="file" multiple aria-label="Choose files to upload"
                accept="image/*,video/*,.zip,application/zip"
                onChange={(e) => { add(e.target.files); e.target.value = ''; }} />
-      </div>
+      </div> : null}
       {items.length ? (
         <ul className="uploads" aria-label="Files being uploaded">
           {items.map((it) => (
@@ -110,7 +115,7 @@ export function UploadPage({ pid }: { pid: string }) {
           ))}
         </ul>
       ) : null}
-      <ProcessForm pid={pid} disabled={busy || count === 0} newPhotos={project.data?.new_photos ?? null} />
+      {can?.edit ? <ProcessForm pid={pid} disabled={busy || count === 0} newPhotos={project.data?.new_photos ?? null} /> : null}
     </section>
   );
 }

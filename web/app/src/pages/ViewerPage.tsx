@@ -6,6 +6,8 @@
  * capture's cameras and orbit limits that fit the scene kind, beside how good the model is (the
  * latest job's held-out evaluation).
  * Empty states: no WebGL 2, no asset yet (a job still baking: the page waits for it), a broken asset.
+ * A viewer of the project measures and plays tours, and sees no control that changes the project
+ * (annotations, scale, deleting measurements, tours, videos: the `edit` level; roles.ts).
  */
 
 import { useEffect, useRef, useState } from 'react';
@@ -27,6 +29,7 @@ import { Bar, ErrorBox } from '../components';
 import { Results } from '../Results';
 import { Tours } from '../Tours';
 import { VideoPanel } from '../VideoPanel';
+import { canOf, roleNote } from '../roles';
 
 type Phase =
   | { kind: 'checking' }
@@ -144,6 +147,8 @@ export function ViewerPage({ pid, region }: { pid: string; region?: number }) {
     };
   }, [pid]);
 
+  const can = canOf(project?.you);
+  const note = roleNote(can);
   return (
     <section className="viewer-page">
       <div className="row spread">
@@ -177,12 +182,13 @@ export function ViewerPage({ pid, region }: { pid: string; region?: number }) {
              role="application" data-ready={phase.kind === 'ready' ? '1' : '0'} />
         {embedded ? (
           <aside className="side">
+            {note && can.role === 'viewer' ? <p className="role-note">{note}</p> : null}
             {evaluated ? <Results evaluation={evaluationOf(evaluated)} jobId={evaluated.id} compact /> : null}
-            <Annotations pid={pid} embedded={embedded} box={box} />
-            <Measurements pid={pid} embedded={embedded} box={box} scale={scale} onScale={setScale} />
+            <Annotations pid={pid} embedded={embedded} box={box} canEdit={can.edit} />
+            <Measurements pid={pid} embedded={embedded} box={box} scale={scale} onScale={setScale} canEdit={can.edit} />
             <Inspect embedded={embedded} box={box} scale={scale} />
-            <VideoPanel pid={pid} player={embedded.player} />
-            <Tours pid={pid} embedded={embedded} box={box} />
+            {can.edit ? <VideoPanel pid={pid} player={embedded.player} /> : null}
+            <Tours pid={pid} embedded={embedded} box={box} canEdit={can.edit} />
           </aside>
         ) : null}
       </div>
