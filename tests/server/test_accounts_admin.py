@@ -248,3 +248,33 @@ def test_cli_password_and_remove_refuse_as_the_api_does(tmp_path):
     assert r.returncode == 0 and "account alice removed" in r.stdout, r.stderr
     assert alice.get("/api/me").status_code == 401
     assert _users(data, "list").stdout.split() == ["root", "admin"]
+
+
+def test_two_first_run_forms_sent_at_once_make_one_admin(tmp_path):
+    """Both pass the form's 'no account yet' check before either writes: the insert's own write
+    transaction checks again, so exactly one account is made and the other is told why."""
+    import threading
+
+    from heritage_nerf.server.accounts import AccountConflict, Accounts
+    from heritage_nerf.server.storage import Store
+
+    acc = Accounts(Store(tmp_path / "data"))
+    assert not acc.any()  # what setup_allowed saw for both
+    start, results = threading.Barrier(2), {}
+
+    def first_run(name):
+        start.wait()
+        try:
+            results[name] = acc.add(name, f"{name}-password", "admin", only_if_first=True)["name"]
+        except AccountConflict as e:
+            results[name] = str(e)
+
+    threads = [threading.Thread(target=first_run, args=(n,)) for n in ("ann", "bob")]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(60)
+    assert [u["name"] for u in acc.users()] in (["ann"], ["bob"])
+    made = [v for v in results.values() if v in ("ann", "bob")]
+    refused = [v for v in results.values() if "used up" in v]
+    assert len(made) == 1 and len(refused) == 1, results

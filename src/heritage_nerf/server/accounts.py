@@ -87,8 +87,11 @@ class Accounts:
         """Whether at least one account exists (then anonymous requests see only what is public)."""
         return self.store._one("SELECT EXISTS(SELECT 1 FROM users) AS n")["n"] == 1
 
-    def add(self, name: str, password: str, role: str = "editor") -> dict:
-        """Create an account; raises :class:`AccountError` for a bad name, password or role."""
+    def add(self, name: str, password: str, role: str = "editor", only_if_first: bool = False) -> dict:
+        """Create an account; raises :class:`AccountError` for a bad name, password or role.
+        ``only_if_first``: the first-run form's account, refused (:class:`AccountConflict`) once any
+        account exists -- checked in the insert's own write transaction, so two first-run forms
+        sent at once cannot both make an admin."""
         name = (name or "").strip().lower()
         if not _NAME.fullmatch(name):
             raise AccountError(f"account name {name[:70]!r}: use 1-64 lower-case letters, digits, '.', '_' or '-'")
@@ -97,10 +100,11 @@ class Accounts:
         check_new_password(password)
         if self.by_name(name) is not None:
             raise AccountError(f"there is already an account {name!r}: choose another name")
-        uid = new_id()
+        uid, pw_hash = new_id(), _HASHER.hash(password)  # argon2 before the write lock, not under it
         with self.store.tx() as c:
-            c.execute("INSERT INTO users VALUES (?, ?, ?, ?, NULL, ?)",
-                      (uid, name, role, _HASHER.hash(password), time.time()))
+            if only_if_first and c.execute("SELECT EXISTS(SELECT 1 FROM users) AS n").fetchone()["n"]:
+                raise AccountConflict("an account was made a moment ago: the first-run form is used up; log in")
+            c.execute("INSERT INTO users VALUES (?, ?, ?, ?, NULL, ?)", (uid, name, role, pw_hash, time.time()))
         return self.get(uid)
 
     def get(self, uid: str) -> dict | None:

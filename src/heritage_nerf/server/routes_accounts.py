@@ -128,7 +128,9 @@ def setup(request: Request, name: str = Form(...), password: str = Form(...)):
         raise HTTPException(403, "the first-run account can only be made once, from this machine and not through "
                                  "a proxy: use 'hnerf users add NAME --role admin' on the server")
     try:
-        user = platform_of(request).accounts.add(name, password, "admin")
+        user = platform_of(request).accounts.add(name, password, "admin", only_if_first=True)
+    except AccountConflict as e:  # another first-run form won the race
+        raise HTTPException(403, str(e)) from None
     except AccountError as e:
         raise HTTPException(422, str(e)) from None
     return _logged_in(request, user["id"])
