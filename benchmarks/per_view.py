@@ -12,6 +12,9 @@ photo shows) are counted, and the view's PSNR is computed as if every other pixe
 and those were drawn as the mean sky colour -- the best a model of the training photos can be
 expected to do there. A heuristic mask, for this one capture (docs/real-captures.md).
 
+``--figure OUT --views train:20,test:4``: those views as rows of photo | render | squared error
+(scaled to its 99th percentile), a JPEG, to see where a view's error lives.
+
     .venv/bin/python benchmarks/per_view.py runs/accept2/sceaux/run [--every 4] [--unseen-sky-tree 0]
 """
 
@@ -47,6 +50,8 @@ def main(argv=None) -> int:
     ap.add_argument("run")
     ap.add_argument("--every", type=int, default=4, help="training views: every N-th (default 4)")
     ap.add_argument("--unseen-sky-tree", type=int, metavar="VIEW", help="held-out view of the tree bound")
+    ap.add_argument("--figure", help="write a JPEG of photo | render | error for --views here")
+    ap.add_argument("--views", default="train:0,test:0", help="SPLIT:INDEX,... for --figure")
     args = ap.parse_args(argv)
     from heritage_nerf.data import load_scene
     from heritage_nerf.eval.run_eval import shipped_render_options
@@ -69,7 +74,34 @@ def main(argv=None) -> int:
                       f"{b['tree_mse_now']:.3f}); the rest now {b['rest_psnr_now']:.2f} dB; bound with "
                       f"everything else perfect: {b['bound_psnr']:.2f} dB")
         print(f"{split:5s} ({len(ps)} views): " + " ".join(f"{p:.1f}" for p in ps) + f"  mean {sum(ps) / len(ps):.2f}")
+    if args.figure:
+        figure(model, info, extra, opts, args.views, args.figure)
     return 0
+
+
+def figure(model, info, extra, opts, views: str, out: str) -> None:
+    """Rows of photo | render | squared error (see the module docstring) for ``views``."""
+    import numpy as np
+    from PIL import Image
+
+    from heritage_nerf.data import load_scene
+    from heritage_nerf.models.views import render_view, scene_camera
+
+    rows, scenes = [], {}
+    for item in views.split(","):
+        split, i = item.split(":")
+        scene = scenes.setdefault(split, load_scene(info.data, split, info.downscale))
+        bg = scene.background if scene.background is not None else extra["background"]
+        pred = render_view(model, scene_camera(scene, int(i)), bg, binary=True, continuous=False,
+                           **opts)["rgb_binary"].clamp(0, 1)
+        gt = scene.images[int(i)]
+        err = ((pred - gt) ** 2).mean(-1)
+        err = (err / err.quantile(0.99).clamp_min(1e-6)).clamp(0, 1)[..., None].expand_as(gt)
+        rows.append(torch.cat([gt, pred, err], 1))
+        print(f"figure: {split} view {i}: {psnr_of(((pred - gt) ** 2).mean()):.2f} dB")
+    w = max(r.shape[1] for r in rows)
+    img = torch.cat([torch.nn.functional.pad(r, (0, 0, 0, w - r.shape[1])) for r in rows], 0)
+    Image.fromarray((img.numpy() * 255).astype(np.uint8)).save(out, quality=85)
 
 
 if __name__ == "__main__":
