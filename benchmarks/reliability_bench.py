@@ -227,20 +227,34 @@ def full(root: Path, seed: int, kills: int, users: int, photos: int, load_second
                 t = _guarded("kill -9 server", lambda: faults.kill_server_during_job(pf, rng, stage)[0])
             _merge(ks, t)
         keep(ks)
-        with pf.client() as c:
-            pid = faults.scene_project(c, "fuzz ids")
-            jid = c.post(f"/api/projects/{pid}/jobs", json={"kind": "train", "preset": "tiny", "steps": 30,
-                                                            "downscale": 4}).json()["id"]
-            wait_settled(c, [jid], 300)
-        whole = [(30, 240, "examples,coverage,fuzzing,stateful"), (30, 150, "stateful")]
-        fz = fuzz_api(pf, root, seed, pid, jid, whole, (200, 60), anonymous=(30, 180))
-        out["fuzz"] += [asdict(f) for f in fz]
+        out["fuzz"] += fuzz_full_api(pf, root, seed)
         mark("schemathesis")
     finally:
         pf.stop()
     out["fuzz"] += [asdict(f) for f in fuzz_loaders(root, 150, seed)]
     mark("hypothesis")
     return out
+
+
+def fuzz_full_api(pf: Platform, root: Path, seed: int) -> list[dict]:
+    """The full mode's schemathesis runs (and, with accounts, the anonymous ones) on ``pf``."""
+    with pf.client() as c:
+        pid = faults.scene_project(c, "fuzz ids")
+        jid = c.post(f"/api/projects/{pid}/jobs", json={"kind": "train", "preset": "tiny", "steps": 30,
+                                                        "downscale": 4}).json()["id"]
+        wait_settled(c, [jid], 300)
+    whole = [(30, 240, "examples,coverage,fuzzing,stateful"), (30, 150, "stateful")]
+    return [asdict(f) for f in fuzz_api(pf, root, seed, pid, jid, whole, (200, 60), anonymous=(30, 180))]
+
+
+def fuzz_all(root: Path, seed: int) -> list[dict]:
+    """``--rerun fuzz``: the full mode's fuzzers alone, on a platform of their own."""
+    pf = Platform(root / "fdata", workers=1, token=TOKEN, extra=["--min-free-gb", "0"]).start()
+    try:
+        out = fuzz_full_api(pf, root, seed)
+    finally:
+        pf.stop()
+    return out + [asdict(f) for f in fuzz_loaders(root, 150, seed)]
 
 
 SECTIONS = {False: ("reliability", "Reliability: load held, faults survived, bad inputs tried"),
@@ -319,6 +333,13 @@ def rerun(args) -> int:
     res.setdefault("rerun", [])
     with tempfile.TemporaryDirectory(prefix="hnerf-rel-") as tmp:
         for name in filter(None, args.rerun.split(",")):
+            if name == "fuzz":  # every fuzzer again (after a change of the API): their rows replace the old ones
+                res["fuzz"] = fuzz_all(Path(tmp), args.seed)
+                for f in res["fuzz"]:
+                    f["notes"].append(f"run again at {stamp} on the code of that time")
+                mark("fuzz again: " + ", ".join(f"{f['what']}: {f['cases']} cases, {f['bad']} bad"
+                                                for f in res["fuzz"]))
+                continue
             if name == "load":
                 from reliability.load import run_load
 
@@ -338,8 +359,10 @@ def rerun(args) -> int:
                 res["rerun"] = [r for r in res["rerun"] if r["what"] != t.what] + [asdict(t)]
                 mark(f"{t.what}: {t.times} times, lost {t.lost} {t.notes[:2]}")
     args.json.write_text(json.dumps(res, indent=1))
-    md = table(res, "full" + (", accounts on" if args.accounts else ""), res.get("seconds", 0.0), os.getloadavg()[0])
-    update_section(*SECTIONS[args.accounts], md)
+    # the table is the first run's: its length and load average, with the rows run again beside it
+    md = table(res, "full" + (", accounts on" if args.accounts else ""), res.get("seconds", 0.0),
+               res.get("load_avg", os.getloadavg()[0]))
+    update_section(SECTIONS[args.accounts][0], md, SECTIONS[args.accounts][1])
     print(md)
     lost = sum(t["lost"] for t in res["tried"]) + sum(f["bad"] for f in res["fuzz"])
     return 1 if lost else 0
@@ -357,8 +380,8 @@ def main(argv=None) -> int:
     ap.add_argument("--json", type=Path, default=None, help="also write the figures as JSON here")
     ap.add_argument("--merge", type=Path, default=None, help="with --rerun: take the rows (and the load) of "
                                                              "another --rerun's JSON instead of running them")
-    ap.add_argument("--rerun", default="", help="load,disk,redis,corrupt: run only these parts again (after a fix) and "
-                                                "replace their figures in --json's run, then write the table")
+    ap.add_argument("--rerun", default="", help="load,disk,redis,corrupt,fuzz: run only these parts again (after a "
+                                                "fix) and replace their figures in --json's run, then write the table")
     ap.add_argument("--accounts", action="store_true",
                     help="accounts on instead of the server token: accounts made with hnerf users before each server "
                          "starts, the faults run as an editor (its API token), schemathesis logged in and anonymous, "
@@ -378,9 +401,10 @@ def main(argv=None) -> int:
     md = table(res, mode, seconds, os.getloadavg()[0])
     print(md)
     if args.json:
-        args.json.write_text(json.dumps({**res, "seconds": seconds, "lost": lost}, indent=1))
+        args.json.write_text(json.dumps({**res, "seconds": seconds, "lost": lost, "load_avg": os.getloadavg()[0]},
+                                        indent=1))
     if args.write or not args.short:
-        update_section(*SECTIONS[args.accounts], md)
+        update_section(SECTIONS[args.accounts][0], md, SECTIONS[args.accounts][1])
     print(f"\nlost / broken: {lost} ({seconds:.0f} s)")
     return 1 if lost else 0
 
