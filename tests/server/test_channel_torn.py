@@ -61,5 +61,9 @@ def test_readers_skip_a_line_a_power_cut_tore(tmp_path):
                 return got
 
     import asyncio
+    from concurrent.futures import ThreadPoolExecutor
 
-    assert asyncio.run(asyncio.wait_for(first_two(), 10)) == ["progress", "state"]
+    # a loop of its own in a thread: an earlier test in the same process may leave one running here
+    with ThreadPoolExecutor(1) as pool:
+        got = pool.submit(lambda: asyncio.run(asyncio.wait_for(first_two(), 10))).result(30)
+    assert got == ["progress", "state"]
