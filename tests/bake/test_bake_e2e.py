@@ -138,6 +138,12 @@ def test_reference_render_matches_the_binary_model(tiny_run, tiny_asset):
         assert float(want["acc_binary"].mean()) > 0.05  # the model shows something
         assert psnr(got["rgb"], want["rgb_binary"]) >= 35.0
         assert (got["acc"] - want["acc_binary"]).abs().mean() < 0.01
+        # the asset is read as the model was trained: bilinear texels (reading one texel is not it)
+        assert model.texel_filter == asset.texel_filter == "bilinear"
+        near = render_asset(asset, cam, texel_filter="nearest")
+        print(f"view {i}: asset vs model {psnr(got['rgb'], want['rgb_binary']):.2f} dB, "
+              f"read nearest {psnr(near['rgb'], want['rgb_binary']):.2f} dB")
+        assert psnr(near["rgb"], want["rgb_binary"]) < psnr(got["rgb"], want["rgb_binary"]) - 1.0
 
 
 def test_progress_and_the_full_resolution_reference(tiny_run, tiny_asset, tmp_path):

@@ -119,7 +119,7 @@ def test_baked_colours_stay_close_to_the_reference(glb, export_asset, record_pro
     scores = []
     for i in (0, 5):
         cam = scene_camera(scene, i)
-        ref = render_asset(asset, cam)["rgb"]
+        ref = render_asset(asset, cam, texel_filter="nearest")["rgb"]  # glTF: a NEAREST sampler
         o, d = camera_ray_batch(cam, "cpu", 2)
 
         def accept(t, b1, b2):

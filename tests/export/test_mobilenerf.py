@@ -127,7 +127,7 @@ def _scores(export_asset, files, tmp_path) -> list[float]:
     out = []
     for i in VIEWS:
         cam = scene_camera(scene, i)
-        a = render_asset(ref, cam)
+        a = render_asset(ref, cam, texel_filter="nearest")  # the published viewers read one texel
         b = render_mobilenerf(ex, info, export_camera(cam, info["world_to_export"]))
         interior = (a["acc"] > 0.999) & (b["acc"] > 0.999)
         assert interior.sum() > 200, "the test view shows (almost) no object"

@@ -409,3 +409,33 @@ def test_trace_quad_mask_drops_exactly_the_masked_quads(use_native):
         keep = keep[mask[keep // 2]]  # the unmasked hits, in the same depth order
         assert torch.equal(cut[0][r][cut[3][r]], keep)
     assert int(cut[3].sum()) < int(full[3].sum())
+
+
+def test_bilinear_texels_hand_case():
+    """Patch 5 (texel centres at k/4): a hit on T1 with b1 = 0.3, b2 = 0.7 is at (s, t) = (0.3, 1.0),
+    lattice (1.2, 4.0): texels k in {1, 2}, l in {3, 4} (the last interval, never past the patch),
+    weights (0.8, 0.2) x (0, 1)."""
+    qt = torch.tensor([1])  # quad 0, triangle 1
+    ks, ls, w = quads.bilinear_texels(qt, torch.tensor([0.3]), torch.tensor([0.7]), 5)
+    assert torch.allclose(ks[0] * 4, torch.tensor([1.0, 2.0, 1.0, 2.0]))
+    assert torch.allclose(ls[0] * 4, torch.tensor([3.0, 3.0, 4.0, 4.0]))
+    assert torch.allclose(w[0], torch.tensor([0.0, 0.0, 0.8, 0.2]), atol=1e-6)
+
+
+def test_bilinear_texels_hold_the_nearest_texel_and_sum_to_one():
+    g = torch.Generator().manual_seed(0)
+    M, P = 500, 6
+    qt = torch.randint(0, 2, (M,), generator=g)
+    b1, b2 = torch.rand(M, generator=g), torch.rand(M, generator=g)
+    over = b1 + b2 > 1
+    b1, b2 = torch.where(over, 1 - b1, b1), torch.where(over, 1 - b2, b2)
+    ks, ls, w = quads.bilinear_texels(qt, b1, b2, P)
+    assert torch.allclose(w.sum(1), torch.ones(M)) and bool((w >= 0).all())
+    m = P - 1
+    s, t = quads.quad_st(qt, b1, b2)
+    near_k, near_l = torch.round(s * m), torch.round(t * m)
+    k, l = torch.round(ks * m), torch.round(ls * m)
+    assert bool(((k == near_k[:, None]) & (l == near_l[:, None])).any(1).all())
+    assert int(k.min()) >= 0 and int(k.max()) <= m and int(l.max()) <= m
+    # the blend of the texel coordinates is the hit itself (bilinear reproduces a linear function)
+    assert torch.allclose((w * ks).sum(1), s, atol=1e-6) and torch.allclose((w * ls).sum(1), t, atol=1e-6)

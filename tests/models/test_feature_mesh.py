@@ -285,3 +285,80 @@ def test_frozen_snapshot_keeps_its_texture_encoding():
     m.fine.data.add_(1.0)  # the last stage fine-tunes the binary model's encoding
     m.texture_mlp.layers[0].bias.data.add_(1.0)
     assert torch.equal(m.render(o, d, BG, continuous=True, binary=False)["rgb"], before)
+
+
+def _first_hit_quad(m: FeatureMesh, o, d):
+    """``(qt, b1, b2)`` ``[R]`` of each ray's nearest hit, recomputed step by step here."""
+    og, dg = m.to_grid(o, d)
+    tn, tf = ray_box(og, dg, torch.zeros(3), torch.full((3,), float(N)))
+    qt, _, _, valid, _ = quads.trace(og, dg, tn, tf, m.offsets, m.occupancy, N)
+    assert bool(valid[:, 0].all()), "every test ray must hit"
+    p = m.vertices().detach()[quads.triangle_corner_cells(qt[:, 0], N)]
+    _, b1, b2 = quads.ray_triangle(og, dg, p[:, 0], p[:, 1], p[:, 2])
+    return qt[:, 0], b1, b2
+
+
+def _texel_feature(m: FeatureMesh, qt, s, t):
+    """8-bit features ``[R, 8]`` of the texel at quad coordinates ``(s, t)`` (as baking stores them)."""
+    cell, frac = quads.patch_point(qt, s, t, m.offsets, N)
+    f = torch.sigmoid(m.texture_mlp(m.features(cell, frac)))
+    q = torch.round(f * 255)
+    return torch.cat([q[:, :1].clamp(min=1), q[:, 1:]], 1) / 255
+
+
+def test_quantised_bilinear_model_blends_the_four_texels_around_each_hit():
+    m = make_model(opaque=True)
+    assert m.texel_filter == "bilinear"  # the default
+    o, d = make_rays(24, seed=3)
+    with torch.no_grad():
+        got = m.render(o, d, BG, continuous=False, quantize=True)["rgb_binary"]
+        qt, b1, b2 = _first_hit_quad(m, o, d)
+        ks, ls, w = quads.bilinear_texels(qt, b1, b2, m.patch)
+        f = sum(w[:, i:i + 1] * _texel_feature(m, qt, ks[:, i], ls[:, i]) for i in range(4))
+        want = m.colour_mlp.rgb(f, d)
+        m.texel_filter = "nearest"
+        near = m.render(o, d, BG, continuous=False, quantize=True)["rgb_binary"]
+        s, t = quads.quad_st(qt % 2, b1, b2)
+        mm = m.patch - 1
+        want_near = m.colour_mlp.rgb(_texel_feature(m, qt, torch.round(s * mm) / mm, torch.round(t * mm) / mm), d)
+    assert torch.allclose(got, want, atol=1e-5)
+    assert torch.allclose(near, want_near, atol=1e-5)
+    assert float((got - near).abs().max()) > 1e-3  # the two filters do read differently
+
+
+def test_bilinear_blend_skips_empty_texels_and_renormalises(monkeypatch):
+    m = make_model(opaque=True)
+    o, d = make_rays(16, seed=4)
+    with torch.no_grad():
+        qt, b1, b2 = _first_hit_quad(m, o, d)
+        ks, ls, w = quads.bilinear_texels(qt, b1, b2, m.patch)
+        feats = [_texel_feature(m, qt, ks[:, i], ls[:, i]) for i in range(4)]
+        full = m.texel_texture(qt, b1, b2)
+        # texel 1 of every hit's four empty (opacity 0), the other three opaque
+        real = m.alpha_at
+        monkeypatch.setattr(m, "alpha_at", lambda c, f, h=None: real(c, f, h) * (torch.arange(c.shape[0]) % 4 != 1))
+        part = m.texel_texture(qt, b1, b2)
+    keep = w.clone()
+    keep[:, 1] = 0
+    only = keep.sum(1) <= 0
+    keep[only] = torch.nn.functional.one_hot(w[only].argmax(1), 4).float()
+    keep = keep / keep.sum(1, keepdim=True)
+    want = sum(keep[:, i:i + 1] * feats[i] for i in range(4))
+    assert torch.allclose(full, sum(w[:, i:i + 1] * feats[i] for i in range(4)), atol=1e-6)
+    assert torch.allclose(part, want, atol=1e-6)
+    assert bool((w[:, 1] > 0.05).any()) and not torch.allclose(part, full, atol=1e-4)
+
+
+def test_texel_filter_is_saved_with_the_model_and_old_models_read_one_texel():
+    m = make_model()
+    sd = m.state_dict()
+    assert sd["_extra_state"] == {"patch": 5, "texel_filter": "bilinear"}
+    m2 = make_model(seed=1)
+    m2.texel_filter = "nearest"
+    m2.load_state_dict(sd)
+    assert m2.texel_filter == "bilinear"
+    sd["_extra_state"] = {"patch": 5}  # saved before the filter existed: trained reading one texel
+    m2.load_state_dict(sd)
+    assert m2.texel_filter == "nearest"
+    with pytest.raises(ValueError, match="bilinear, nearest"):
+        FeatureMesh(ModelConfig(resolution=N, texel_filter="linear"), centre=[0, 0, 0], half=1.0)

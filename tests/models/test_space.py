@@ -262,7 +262,7 @@ def test_tube_mode_hits_the_shell_where_the_world_ray_crosses_each_tube_cube():
     o = torch.tensor([[5.0, 0.3, 0.2], [0.2, -0.1, 0.0], [3.0, 3.0, -2.5]])
     d = torch.nn.functional.normalize(torch.tensor([[-1.0, 0.05, 0.02], [0.3, 1.0, 0.2], [-0.2, -1.0, 0.9]]), dim=-1)
     h = m.trace_rays(o, d, m.occupancy)
-    t, _, _, pos = m.hit_fields(h.qt, h.cell, h.seg, h.segments, o, d, False, False)
+    t, _, _, pos, _ = m.hit_fields(h.qt, h.cell, h.seg, h.segments, o, d, False, False)
     x = o[h.ray] + t[:, None] * d[h.ray]  # the world point at the hit's distance along its ray
     u = sp.to_grid(x)
     radius = (x - sp.centre).abs().amax(-1) / sp.half

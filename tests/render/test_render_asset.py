@@ -36,7 +36,7 @@ def _features() -> tuple[np.ndarray, np.ndarray]:
     return f0, f1
 
 
-def _files(version: int = mf.VERSION, width_lie: int = 0, geometry: str = "mesh") -> dict:
+def _files(version: int = mf.VERSION, width_lie: int = 0, geometry: str = "mesh", texel_filter: str = "nearest") -> dict:
     """The one-quad asset's files; ``geometry="obj"`` writes format 1 (an OBJ page)."""
     pg = atlas.plan_pages(1, P, 64)[0]
     corners = np.array([[[-1.0, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]]])
@@ -59,7 +59,7 @@ def _files(version: int = mf.VERSION, width_lie: int = 0, geometry: str = "mesh"
              "mlp.json": json.dumps(mlp).encode()}
     man = mf.build_manifest(pages=pages, grid=1, scene_box=[[-1, -1, -1], [1, 1, 1]], centre=[0, 0, 0],
                             half=1.0, patch=P, mlp={"file": "mlp.json", "layers": [11, 3]}, background=BG,
-                            supersample=1, counts={"kept": 1}, source={}, sizes={})
+                            supersample=1, counts={"kept": 1}, source={}, sizes={}, texel_filter=texel_filter)
     man["version"] = version
     files["manifest.json"] = json.dumps(man).encode()
     return files
@@ -138,6 +138,51 @@ def test_supersampling_averages_features_then_shades(tmp_path):
     ys = [1 - 2 * (2 * r + j + 0.5) / 12 for j in (0, 1)]
     mean_f0 = np.mean([f0[k_of(y), k_of(x), 0] for x in xs for y in ys]) / 255
     assert abs(one["rgb"][r, c, 0].item() - 1 / (1 + np.exp(-mean_f0))) < 1e-6
+
+
+def test_bilinear_filter_by_hand(tmp_path):
+    """The manifest's bilinear filter: the four texel centres around the hit, weighted bilinearly
+    over the occupied ones (column 2 is empty: its weight goes to columns 0 and 1), kept or
+    discarded by the nearest texel."""
+    write_asset(tmp_path / "a", _files(texel_filter="bilinear"))
+    a = load_asset(tmp_path / "a")
+    assert a.texel_filter == "bilinear" and a.manifest["texture"]["filter"] == "bilinear"
+    n = 12
+    out = render_asset(a, _top_camera(n))
+    near = render_asset(a, _top_camera(n), texel_filter="nearest")
+    f0, f1 = _features()
+    sig = lambda x: 1 / (1 + np.exp(-x))  # noqa: E731
+    m = P - 1
+    for row in range(n):
+        for col in range(n):
+            x = -1 + 2 * (col + 0.5) / n
+            y = 1 - 2 * (row + 0.5) / n
+            lx, ly = (x + 1) / 2 * m, (y + 1) / 2 * m
+            if round(lx) == 2:
+                assert out["acc"][row, col].item() == 0.0
+                continue
+            k0, l0 = min(int(np.floor(lx)), m - 1), min(int(np.floor(ly)), m - 1)
+            wx, wy = lx - k0, ly - l0
+            num, den = np.zeros(2), 0.0
+            for k, l, w in ((k0, l0, (1 - wx) * (1 - wy)), (k0 + 1, l0, wx * (1 - wy)),
+                            (k0, l0 + 1, (1 - wx) * wy), (k0 + 1, l0 + 1, wx * wy)):
+                if k < 2:  # occupied
+                    num += w * np.array([f0[l, k, 0], f1[l, k, 0]]) / 255
+                    den += w
+            want = sig(np.array([*(num / den), -20.0]))
+            np.testing.assert_allclose(out["rgb"][row, col].numpy(), want, atol=1e-5)
+    assert torch.equal(out["acc"], near["acc"])  # the same fragments are kept
+    assert float((out["rgb"] - near["rgb"]).abs().max()) > 0.01
+
+
+def test_manifest_texel_filter_defaults_to_nearest_and_unknown_ones_are_refused(tmp_path):
+    files = _files()
+    man = json.loads(files["manifest.json"])
+    man["texture"].pop("filter")
+    assert mf.texel_filter(mf.check_manifest(man)) == "nearest"
+    man["texture"]["filter"] = "trilinear"
+    with pytest.raises(AssetError, match="texture filter 'trilinear'"):
+        mf.check_manifest(man)
 
 
 # 4 vertices, one quad whose last corner is vertex 9

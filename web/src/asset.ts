@@ -33,6 +33,7 @@ export interface Manifest {
   supersample: number;
   background: [number, number, number];
   mlp: { file?: string; layers?: number[] };
+  texture?: { filter?: string; [key: string]: unknown };
   cube?: { centre: number[]; half: number };
   scene_box?: number[][];
   counts?: Record<string, number>;
@@ -102,6 +103,15 @@ function parseJson(bytes: Uint8Array, where: string): Record<string, unknown> {
   }
 }
 
+/** How fragments read their texels (docs/asset-format.md, "Texel filter"). */
+export const TEXEL_FILTERS = ['nearest', 'bilinear'];
+
+/** The manifest's texel filter; `nearest` for one that names none (assets baked before it). */
+export function texelFilter(m: Manifest): string {
+  const t = m.texture;
+  return t && typeof t === 'object' && typeof t.filter === 'string' ? t.filter : 'nearest';
+}
+
 export function checkManifest(d: Record<string, unknown>, where = 'manifest.json'): Manifest {
   if (d.format !== ASSET_FORMAT) throw new AssetError(`${where} is not a ${ASSET_FORMAT} manifest`);
   if (!ASSET_READS.includes(d.version as number)) {
@@ -117,6 +127,10 @@ export function checkManifest(d: Record<string, unknown>, where = 'manifest.json
       if (!(k in p)) throw new AssetError(`${where}: page ${i} lacks "${k}"`);
     }
   });
+  const filter = texelFilter(d as unknown as Manifest);
+  if (!TEXEL_FILTERS.includes(filter)) {
+    throw new AssetError(`${where}: texture filter "${filter}" is not one this viewer reads (${TEXEL_FILTERS.join(', ')}); update the viewer, or bake again`);
+  }
   const bg = d.background;
   if (!Array.isArray(bg) || bg.length !== 3) throw new AssetError(`${where}: background must be [r, g, b]`);
   const ss = d.supersample;

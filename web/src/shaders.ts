@@ -7,6 +7,10 @@
  *   The texel is the reference renderer's: (floor(u W), floor((1 - v) H)) from the PNG's top row,
  *   read with texelFetch from a texture uploaded without flipping, so neither the sampler's
  *   sub-texel rounding nor UNPACK_FLIP_Y decide it. Empty texels (feat0.r == 0) are discarded.
+ *   With the manifest's `bilinear` filter the features written are the blend of the four texel
+ *   centres around the UV inside that texel's patch, weighted bilinearly over the occupied ones
+ *   (render/reference.texel_features, by hand with texelFetch: the sampler's LINEAR would mix
+ *   in empty texels and a neighbouring patch).
  * Pass 2 (per pixel): mean features and summed directions of the covered sub-samples, the MLP
  *   once, coverage blend with the background.
  */
@@ -125,6 +129,8 @@ uniform sampler2D feat0;
 uniform sampler2D feat1;
 uniform vec2 pageSize;
 uniform vec3 eye;
+uniform float patchSize;
+uniform int bilinear;
 in vec2 vUv;
 in vec3 vWorld;
 layout(location = 0) out vec4 g0;
@@ -133,7 +139,8 @@ layout(location = 2) out vec4 g2;
 ${CLIP_GLSL}
 void main() {
   if (clipped(vWorld)) discard;
-  vec2 xy = clamp(floor(vec2(vUv.x, 1.0 - vUv.y) * pageSize), vec2(0.0), pageSize - 1.0);
+  vec2 p = vec2(vUv.x, 1.0 - vUv.y) * pageSize;
+  vec2 xy = clamp(floor(p), vec2(0.0), pageSize - 1.0);
   ivec2 texel = ivec2(xy);
   vec4 a = texelFetch(feat0, texel, 0);
   if (a.r <= 0.0) discard;
@@ -141,6 +148,24 @@ void main() {
   float t = length(ray);
   g0 = a;
   g1 = texelFetch(feat1, texel, 0);
+  if (bilinear == 1) {
+    vec2 o = floor(xy / patchSize) * patchSize;  // the nearest texel's patch
+    vec2 l = clamp(p - 0.5 - o, vec2(0.0), vec2(patchSize - 1.0));
+    vec2 k = min(floor(l), vec2(patchSize - 2.0));
+    vec2 f = l - k;
+    ivec2 c = ivec2(o + k);
+    vec4 a0 = texelFetch(feat0, c, 0), a1 = texelFetch(feat0, c + ivec2(1, 0), 0);
+    vec4 a2 = texelFetch(feat0, c + ivec2(0, 1), 0), a3 = texelFetch(feat0, c + ivec2(1, 1), 0);
+    vec4 w = vec4((1.0 - f.x) * (1.0 - f.y), f.x * (1.0 - f.y), (1.0 - f.x) * f.y, f.x * f.y)
+      * vec4(greaterThan(vec4(a0.r, a1.r, a2.r, a3.r), vec4(0.0)));
+    float s = w.x + w.y + w.z + w.w;
+    if (s > 0.0) {
+      w /= s;
+      g0 = w.x * a0 + w.y * a1 + w.z * a2 + w.w * a3;
+      g1 = w.x * texelFetch(feat1, c, 0) + w.y * texelFetch(feat1, c + ivec2(1, 0), 0)
+        + w.z * texelFetch(feat1, c + ivec2(0, 1), 0) + w.w * texelFetch(feat1, c + ivec2(1, 1), 0);
+    }
+  }
   g2 = vec4(ray / t, t);
 }`;
 

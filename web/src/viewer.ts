@@ -14,7 +14,7 @@
 import * as THREE from 'three';
 import { OrbitControls } from 'three/examples/jsm/controls/OrbitControls.js';
 
-import type { LoadedAsset } from './asset';
+import { texelFilter, type LoadedAsset } from './asset';
 import type { Pose } from './camera-path';
 import { orthoHalfHeight, syncOrtho } from './ortho';
 import { GBUFFER_FRAG, GBUFFER_VERT, QUAD_VERT, resolveFrag } from './shaders';
@@ -90,6 +90,8 @@ export class Viewer {
   private readonly quadScene = new THREE.Scene();
   private readonly quadCamera = new THREE.Camera();
   private gbuffer: THREE.WebGLRenderTarget | null = null;
+  // the features' G-buffer targets: 8 bits hold a texel exactly, a bilinear blend needs floats
+  private featureType: THREE.TextureDataType = THREE.UnsignedByteType;
   private resolve: THREE.RawShaderMaterial | null = null;
   private pageMaterials: THREE.RawShaderMaterial[] = [];
   private readonly disposables: Array<{ dispose(): void }> = [];
@@ -132,6 +134,14 @@ export class Viewer {
     this.asset = asset;
     const man = asset.manifest;
     this.supersample = man.supersample;
+    const ftype = texelFilter(man) === 'bilinear' ? THREE.FloatType : THREE.UnsignedByteType;
+    if (ftype !== this.featureType && this.gbuffer) {
+      this.gbuffer.dispose();
+      const i = this.disposables.indexOf(this.gbuffer);
+      if (i >= 0) this.disposables.splice(i, 1);
+      this.gbuffer = null;
+    }
+    this.featureType = ftype;
     this.background.setRGB(man.background[0], man.background[1], man.background[2]);
     const box = new THREE.Box3();
     for (const page of asset.pages) {
@@ -149,6 +159,8 @@ export class Viewer {
           feat0: { value: t0 }, feat1: { value: t1 },
           pageSize: { value: new THREE.Vector2(page.info.width, page.info.height) },
           eye: { value: new THREE.Vector3() },
+          patchSize: { value: man.patch },
+          bilinear: { value: texelFilter(man) === 'bilinear' ? 1 : 0 },
           ...this.clipUniforms,
         },
         side: THREE.DoubleSide, depthFunc: THREE.LessDepth, blending: THREE.NoBlending,
@@ -327,7 +339,7 @@ export class Viewer {
     const gh = buf.y * this.supersample;
     if (!this.gbuffer) {
       this.gbuffer = new THREE.WebGLRenderTarget(gw, gh, {
-        count: 3, type: THREE.UnsignedByteType, format: THREE.RGBAFormat, depthBuffer: true,
+        count: 3, type: this.featureType, format: THREE.RGBAFormat, depthBuffer: true,
         minFilter: THREE.NearestFilter, magFilter: THREE.NearestFilter, generateMipmaps: false,
       });
       this.gbuffer.textures[2].type = THREE.FloatType; // direction + distance

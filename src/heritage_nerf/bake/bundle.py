@@ -179,7 +179,8 @@ def bake_run(run_dir, out_dir, patch: int | None = None, page: int = 4096, progr
                                 supersample=cfg.supersample, counts=counts, source=source,
                                 space=model.space.to_dict(), scale=_scene_scale(data or info.data),
                                 evidence=evidence.manifest_entry(plan, len(cams), info.downscale),
-                                sizes={k: len(v) for k, v in files.items()})
+                                sizes={k: len(v) for k, v in files.items()},
+                                texel_filter=model.texel_filter)
         files[mf.MANIFEST] = json.dumps(man, indent=2).encode()
         t0, c0 = time.monotonic(), time.process_time()
         _write_files(tmp, files, (lambda d: wprog(3 * n_pages + d)) if wprog else None)

@@ -24,6 +24,14 @@ TEXTURE_RULES = {
     "filter": "nearest", "mipmaps": False, "flip_y": True, "premultiply_alpha": False,
     "color_space": "none", "occupied": "feat0.r > 0",
 }
+TEXEL_FILTERS = {
+    "nearest": "the texel (floor(u*W), floor((1-v)*H)) alone",
+    "bilinear": ("the four texel centres around (u*W - 0.5, (1-v)*H - 0.5), clamped to the nearest texel's "
+                 "patch, weighted bilinearly where occupied (feat0.r > 0) and 0 where empty, renormalised; "
+                 "a fragment is kept or discarded by the nearest texel"),
+}
+"""How a fragment reads its features, ``texture.filter`` (docs/asset-format.md, "Texel filter");
+a manifest without one is ``nearest``."""
 UV_RULE = ("u = (x0 + 0.5 + s*(P-1)) / W, v = 1 - (y0 + 0.5 + t*(P-1)) / H; texel = "
            "(floor(u*W), floor((1-v)*H)) from the top-left of the PNG")
 
@@ -50,12 +58,15 @@ def page_file_names(page: dict) -> list[str]:
 def build_manifest(*, pages: list[dict], grid: int, scene_box, centre, half: float, patch: int,
                    mlp: dict, background, supersample: int, counts: dict, source: dict,
                    sizes: dict, space: dict | None = None, scale: dict | None = None,
-                   evidence: dict | None = None) -> dict:
+                   evidence: dict | None = None, texel_filter: str = "nearest") -> dict:
     """Assemble the manifest (see docs/asset-format.md for each key).
 
     ``pages``: ``[{"mesh", "feat0", "feat1", "quads", "vertices", "width", "height"}]``; ``sizes``:
-    ``{file name: bytes}`` of every file but the manifest itself.
+    ``{file name: bytes}`` of every file but the manifest itself; ``texel_filter``: one of
+    :data:`TEXEL_FILTERS`, the one the model was trained to be read with.
     """
+    if texel_filter not in TEXEL_FILTERS:
+        raise ValueError(f"texel_filter must be one of {', '.join(TEXEL_FILTERS)}, got {texel_filter!r}")
     return {
         "format": FORMAT,
         "version": VERSION,
@@ -66,7 +77,7 @@ def build_manifest(*, pages: list[dict], grid: int, scene_box, centre, half: flo
         "patch": int(patch),
         "triangles": "per quad: T0 = (V00, V10, V11), T1 = (V00, V11, V01); two-sided",
         "uv": UV_RULE,
-        "texture": dict(TEXTURE_RULES),
+        "texture": {**TEXTURE_RULES, "filter": texel_filter, "filter_rule": TEXEL_FILTERS[texel_filter]},
         "mlp": mlp,
         "view_dir": VIEW_DIR,
         "background": [float(x) for x in background],
@@ -81,6 +92,12 @@ def build_manifest(*, pages: list[dict], grid: int, scene_box, centre, half: flo
         "bytes": dict(sizes),
         "total_mb": round(sum(sizes.values()) / 1e6, 3),
     }
+
+
+def texel_filter(d: dict) -> str:
+    """The texel filter of manifest ``d`` (``nearest`` for one that names none)."""
+    tex = d.get("texture")
+    return tex.get("filter", "nearest") if isinstance(tex, dict) else "nearest"
 
 
 def read_manifest(root) -> dict:
@@ -105,6 +122,10 @@ def check_manifest(d: dict, where: str = "manifest.json") -> dict:
     missing = [k for k in ("pages", "grid", "patch", "mlp", "background", "supersample") if k not in d]
     if missing:
         raise AssetError(f"{where} lacks {', '.join(missing)}")
+    filt = texel_filter(d)
+    if filt not in TEXEL_FILTERS:
+        raise AssetError(f"{where}: texture filter {filt!r} is not one this hnerf reads "
+                         f"({', '.join(TEXEL_FILTERS)}); update hnerf, or bake again")
     for i, p in enumerate(d["pages"]):
         keys = ("obj",) if d["version"] == 1 else ("mesh", "vertices")
         for k in (*keys, "feat0", "feat1", "quads", "width", "height"):

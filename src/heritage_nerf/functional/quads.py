@@ -139,6 +139,21 @@ def quad_point(corners: torch.Tensor, s: torch.Tensor, t: torch.Tensor) -> torch
     return torch.where(on_t0, p0, p1)
 
 
+def patch_point(qt: torch.Tensor, s: torch.Tensor, t: torch.Tensor, offsets: torch.Tensor, res: int):
+    """Cell and in-cell position of the points at quad coordinates ``(s, t)`` ``[M]`` of the
+    quads of hit codes ``qt [M]`` (no gradients: texel points are where features are read).
+
+    Returns: ``(cell [M, 3] int64, frac [M, 3])``.
+    """
+    with torch.no_grad():
+        vc = quad_corner_cells(qt // 2, res).reshape(-1)
+        centre = unflatten_index(vc, res).to(offsets.dtype) + 0.5
+        corners = vertex_positions(offsets.detach().index_select(0, vc), centre).reshape(-1, 4, 3)
+        x = quad_point(corners, s, t)
+        cijk = x.floor().long().clamp(0, res - 1)
+        return cijk, (x - cijk).clamp(0, 1)
+
+
 def texel_point(qt: torch.Tensor, b1: torch.Tensor, b2: torch.Tensor, offsets: torch.Tensor, res: int,
                 patch: int):
     """Nearest texel centre of each hit's quad patch (what baking stores, no gradients).
@@ -151,13 +166,32 @@ def texel_point(qt: torch.Tensor, b1: torch.Tensor, b2: torch.Tensor, offsets: t
     s, t = quad_st(qt % 2, b1.detach(), b2.detach())
     s = torch.round(s.clamp(0, 1) * m) / m
     t = torch.round(t.clamp(0, 1) * m) / m
+    return patch_point(qt, s, t, offsets, res)
+
+
+def bilinear_texels(qt: torch.Tensor, b1: torch.Tensor, b2: torch.Tensor, patch: int):
+    """The four texel centres of its quad's patch around each hit, and their bilinear weights.
+
+    Texel ``k`` of a side sits at ``k / (P - 1)``; a hit at ``x = s (P - 1)`` reads texels
+    ``k0 = min(floor(x), P - 2)`` and ``k0 + 1`` with weights ``1 - (x - k0)`` and ``x - k0``
+    (the same in ``t``), so the four never leave the patch, and the nearest texel
+    (``round(x)``, what the opacity is read at) is one of them.
+
+    Args: ``qt [M]`` hit codes, ``b1, b2 [M]`` barycentrics, ``patch`` texels per side (>= 2).
+    Returns: ``(s [M, 4], t [M, 4], w [M, 4])``: quad coordinates of texels (k0, l0),
+        (k0+1, l0), (k0, l0+1), (k0+1, l0+1) and weights summing to 1 (no gradients).
+    """
+    m = patch - 1
     with torch.no_grad():
-        vc = quad_corner_cells(qt // 2, res).reshape(-1)
-        centre = unflatten_index(vc, res).to(offsets.dtype) + 0.5
-        corners = vertex_positions(offsets.detach().index_select(0, vc), centre).reshape(-1, 4, 3)
-        x = quad_point(corners, s, t)
-        cijk = x.floor().long().clamp(0, res - 1)
-        return cijk, (x - cijk).clamp(0, 1)
+        s, t = quad_st(qt % 2, b1.detach(), b2.detach())
+        x, y = s.clamp(0, 1) * m, t.clamp(0, 1) * m
+        k0 = x.floor().clamp(max=m - 1)
+        l0 = y.floor().clamp(max=m - 1)
+        wx, wy = x - k0, y - l0
+        ks = torch.stack([k0, k0 + 1, k0, k0 + 1], 1) / m
+        ls = torch.stack([l0, l0, l0 + 1, l0 + 1], 1) / m
+        w = torch.stack([(1 - wx) * (1 - wy), wx * (1 - wy), (1 - wx) * wy, wx * wy], 1)
+        return ks, ls, w
 
 
 def candidate_quads(occupancy: torch.Tensor, res: int) -> torch.Tensor:

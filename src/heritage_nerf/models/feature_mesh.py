@@ -48,6 +48,12 @@ class ModelConfig:
     """Opacity of every hit at initialisation (small, so early rays see through the grid)."""
     patch: int = 17
     """Texels per side of a quad's texture patch (quantisation-aware training and baking)."""
+    texel_filter: str = "bilinear"
+    """How the shipped model reads its texels (quantisation-aware finishing, the bake's manifest,
+    the viewer): ``"bilinear"`` blends the 8-bit features of the four texel centres around a
+    hit, over those that are occupied (docs/asset-format.md, "Texel filter"); ``"nearest"``
+    reads one texel (blocks of a texel's size on close views). Opacity is the nearest texel's
+    either way."""
     max_hits: int = 0
     """Hits kept per ray segment (nearest first); 0 = 4 N."""
     shell: float = 0.25
@@ -120,6 +126,7 @@ class FeatureMesh(nn.Module):
         # bake). Starts at cfg.patch; training may raise it for the last stage from the photos'
         # pixel footprint (training/texels), so it is saved with the state, not the config.
         self.patch = int(cfg.patch)
+        self.texel_filter = texel_filter_name(cfg.texel_filter)
         if space is None:
             space = BoxSpace(centre, half, cfg.resolution)
         self.space = space
@@ -231,10 +238,12 @@ class FeatureMesh(nn.Module):
         return Hits(ph.qt, ph.cell, seg_h, ray_h, ray_h * K + pos, K, seg, over)
 
     def get_extra_state(self) -> dict:
-        return {"patch": self.patch}
+        return {"patch": self.patch, "texel_filter": self.texel_filter}
 
     def set_extra_state(self, state: dict) -> None:
         self.set_patch(int(state["patch"]))
+        # models saved before the filter existed were trained (and baked) reading one texel
+        self.texel_filter = texel_filter_name(state.get("texel_filter", "nearest"))
 
     def set_patch(self, patch: int) -> None:
         """Texels per quad side from now on (the texture encoding keeps the layout it was
@@ -315,6 +324,44 @@ class FeatureMesh(nn.Module):
         sink = None if table is not self.fine else self.sinks.get("fine")
         enc = multires.encode(table, (pos if self.ray_gradients else pos.detach()) / self.res, lv, sink)
         return torch.cat([h, enc.to(h.dtype)], 1)
+
+    def hit_texture(self, h: torch.Tensor, pos: torch.Tensor, tex, quantize: bool = False,
+                    snap: bool = False, idx: torch.Tensor | None = None) -> torch.Tensor:
+        """``[M, 8]`` texture features of hits as :meth:`hit_fields` gave them (``h``, ``pos``,
+        ``tex``), of the hits ``idx`` only if given. With ``tex`` (quantised hits of a bilinear
+        model) the blend of the four texels around each hit (:meth:`texel_texture`), else
+        :meth:`texture_at` at ``pos``."""
+        if idx is not None:
+            h, pos = h.index_select(0, idx), pos.index_select(0, idx)
+            tex = None if tex is None else tuple(x.index_select(0, idx) for x in tex)
+        if tex is None:
+            return self.texture_at(h, quantize, snap, pos)
+        return self.texel_texture(*tex, snap=snap)
+
+    def texel_texture(self, qt: torch.Tensor, b1: torch.Tensor, b2: torch.Tensor, snap: bool = False):
+        """``[M, 8]`` bilinear texel features of hits ``qt, b1, b2 [M]`` (codes, barycentrics).
+
+        The viewer's ``bilinear`` filter: the 8-bit features of the four texel centres around
+        the hit (functional/quads.bilinear_texels), each weighted by its bilinear weight if it is
+        occupied (binary opacity at the texel) and by 0 if not, the weights renormalised --
+        so an empty texel, whose stored features are zeros, never darkens a surface's edge.
+        The nearest texel is occupied for every hit the binary model shades; if none were, the
+        nearest texel's own features are returned. Gradients reach all four texels' features."""
+        M = qt.shape[0]
+        ks, ls, w = quads.bilinear_texels(qt, b1, b2, self.patch)
+        cijk, frac = quads.patch_point(qt.repeat_interleave(4), ks.reshape(-1), ls.reshape(-1), self.offsets,
+                                       self.res)
+        h4 = self.features(cijk, frac, self.frozen_table if snap else None)
+        with torch.no_grad():
+            occ = (self.alpha_at(cijk, frac, h4.detach()) > 0.5).reshape(M, 4)
+            wo = w * occ
+            none = wo.sum(1) <= 0
+            if bool(none.any()):
+                near = torch.nn.functional.one_hot(w.argmax(1), 4).to(w.dtype)
+                wo = torch.where(none[:, None], near, wo)
+            wo = wo / wo.sum(1, keepdim=True)
+        f4 = self.texture_at(h4, True, snap, cijk.to(frac.dtype) + frac).reshape(M, 4, TEXTURE_DIM)
+        return (wo[:, :, None].to(f4.dtype) * f4).sum(1)
 
     def texture_at(self, h: torch.Tensor, quantize: bool = False, snap: bool = False,
                    pos: torch.Tensor | None = None) -> torch.Tensor:
@@ -538,8 +585,8 @@ class FeatureMesh(nn.Module):
         hits = self.trace_rays(origins, dirs, occ, near, rule, binary=binary_only)
         lin, qt_h, cell_h, over = hits.lin, hits.qt, hits.cell, hits.overflow
         seg = hits.segments
-        t_h, h, alpha_h, pos_h = self.hit_fields(qt_h, cell_h, hits.seg, seg, origins, dirs, quantize, snap,
-                                                 world=binary_only)
+        t_h, h, alpha_h, pos_h, tex_h = self.hit_fields(qt_h, cell_h, hits.seg, seg, origins, dirs, quantize,
+                                                        snap, world=binary_only)
         near_scale = None
         if grad_near > 0 and torch.is_grad_enabled():
             near_scale = (t_h.detach() / grad_near).square().clamp(0.0, 1.0)
@@ -573,7 +620,7 @@ class FeatureMesh(nn.Module):
         sel_idx = need.nonzero()[:, 0]
         ray_s = ray_h.index_select(0, sel_idx)
         dirs_s = dirs.index_select(0, ray_s)
-        f = self.texture_at(h.index_select(0, sel_idx), quantize, snap, pos_h.index_select(0, sel_idx))
+        f = self.hit_texture(h, pos_h, tex_h, quantize, snap, idx=sel_idx)
         if near_scale is not None:
             f = comp.scale_gradient(f, near_scale.index_select(0, sel_idx)[:, None])
         colour_mlp = self.snap_colour_mlp if snap else self.colour_mlp
@@ -607,7 +654,9 @@ class FeatureMesh(nn.Module):
         ray ``[M]``, features ``[M, F]``, opacity ``[M]`` and the grid point they were taken at
         ``[M, 3]`` -- the hit point, or its quad's nearest texel with ``quantize``; from the
         frozen table with ``snap``. ``world``: hits in curved cells are taken on the quads'
-        world triangles (:meth:`_world_hits`) -- the binary model as the mesh shows it."""
+        world triangles (:meth:`_world_hits`) -- the binary model as the mesh shows it. Fifth:
+        for :meth:`hit_texture`, ``(codes, b1, b2)`` ``[M]`` of quantised hits of a bilinear
+        model (its texture reads four texels, not the point), else None."""
         t_s, b1, b2, frac = quads.hit_geometry(qt_h, cell_h, seg_h, seg.og, seg.dg, self.offsets, self.res,
                                                self.sinks.get("offsets"))
         t_h = self.space.hit_distance(seg, seg_h, t_s, origins, dirs)
@@ -628,13 +677,14 @@ class FeatureMesh(nn.Module):
         if miss is not None:
             alpha = torch.where(miss, torch.zeros_like(alpha), alpha)
         pos = cijk.to(frac.dtype) + frac.detach()
+        tex = (qt_h, b1.detach(), b2.detach()) if quantize and self.texel_filter == "bilinear" else None
         if self.ray_gradients and not quantize and torch.is_grad_enabled() and seg.og.requires_grad:
             # the texture encoding's gradient with respect to the hit point goes to the rays
             # only (camera-pose refinement); the offsets learn from it no more than without
             fr = quads.hit_geometry(qt_grid, cell_h, seg_h, seg.og, seg.dg, self.offsets.detach(), self.res)[3]
             d = fr - fr.detach()
             pos = pos + torch.where(torch.isfinite(d), d, torch.zeros_like(d))
-        return t_h, h, alpha, pos
+        return t_h, h, alpha, pos, tex
 
     def _curved_cells(self) -> torch.Tensor | None:
         """``[G^3]`` bool: cells where the warp is not affine (a contracted shell), cached."""
@@ -715,6 +765,16 @@ class FeatureMesh(nn.Module):
     def _texel_points(self, qt_h, b1, b2):
         """Cell and in-cell position of the nearest texel centre of each hit's quad patch."""
         return quads.texel_point(qt_h, b1, b2, self.offsets, self.res, self.patch)
+
+
+TEXEL_FILTERS = ("bilinear", "nearest")
+
+
+def texel_filter_name(name: str) -> str:
+    """``name`` if it is one of :data:`TEXEL_FILTERS`; else a ValueError that lists them."""
+    if name not in TEXEL_FILTERS:
+        raise ValueError(f"texel_filter must be one of {', '.join(TEXEL_FILTERS)}, got {name!r}")
+    return name
 
 
 @dataclass

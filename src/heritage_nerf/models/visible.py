@@ -51,7 +51,7 @@ def first_opaque(model, origins: torch.Tensor, dirs: torch.Tensor, terminate: bo
     first = torch.full((R,), -1, dtype=torch.long, device=dev)
     if h.qt.numel() == 0:
         return first, h.qt // 2, h.overflow
-    _, _, alpha, _ = model.hit_fields(h.qt, h.cell, h.seg, h.segments, origins, dirs, True, False, world=True)
+    _, _, alpha, _, _ = model.hit_fields(h.qt, h.cell, h.seg, h.segments, origins, dirs, True, False, world=True)
     opaque = alpha > 0.5
     pos = h.lin - h.ray * h.K  # depth rank of each hit in its ray
     best = torch.full((R,), h.K, dtype=torch.long, device=dev)

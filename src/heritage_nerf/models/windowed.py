@@ -70,8 +70,8 @@ def render_windowed(model, origins: torch.Tensor, dirs: torch.Tensor, background
             ri, col = rk[:, 0], rk[:, 1]
             j = idx[ri, col + k0]
             qt_h, cell_h, seg_h = h.qt[j], h.cell[j], h.seg[j]
-            t_h, feat, alpha, pos = model.hit_fields(qt_h, cell_h, seg_h, h.segments, origins, dirs, quantize, snap,
-                                                     world=binary)
+            t_h, feat, alpha, pos, tex = model.hit_fields(qt_h, cell_h, seg_h, h.segments, origins, dirs, quantize, snap,
+                                                          world=binary)
             evaluated += int(j.shape[0])
             W = k1 - k0
             if continuous:
@@ -81,7 +81,7 @@ def render_windowed(model, origins: torch.Tensor, dirs: torch.Tensor, background
                 T_h = (T[:, None] * excl)[ri, col]
                 w_h = T_h * alpha
                 shade = (T_h > colour_eps).nonzero()[:, 0]
-                f = model.texture_at(feat[shade], quantize, snap, pos[shade])
+                f = model.hit_texture(feat, pos, tex, quantize, snap, idx=shade)
                 c = colour_mlp.rgb(f, dirs[ri[shade]])
                 rgb.index_add_(0, ri[shade], w_h[shade, None] * c)
                 depth.index_add_(0, ri, w_h * t_h)
@@ -93,7 +93,7 @@ def render_windowed(model, origins: torch.Tensor, dirs: torch.Tensor, background
                 best = best.scatter_reduce(0, ri[opaque], col[opaque], reduce="amin")
                 win = (opaque & (col == best[ri])).nonzero()[:, 0]
                 r_w = ri[win]
-                first_f[r_w] = model.texture_at(feat[win], quantize, pos=pos[win])
+                first_f[r_w] = model.hit_texture(feat, pos, tex, quantize, idx=win)
                 first_t[r_w] = t_h[win]
                 found[r_w] = True
                 open_ &= ~found

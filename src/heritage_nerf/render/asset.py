@@ -17,7 +17,7 @@ import numpy as np
 import torch
 
 from heritage_nerf.bake.atlas import Page, corner_uvs
-from heritage_nerf.bake.manifest import AssetError, geometry_file, page_file_names, read_manifest
+from heritage_nerf.bake.manifest import AssetError, geometry_file, page_file_names, read_manifest, texel_filter
 from heritage_nerf.bake.mesh import parse_mesh
 
 _V = re.compile(rb"^v[ \t]+(\S+)[ \t]+(\S+)[ \t]+(\S+)", re.M)
@@ -56,6 +56,16 @@ class Asset:
     layers: list
     background: torch.Tensor
     supersample: int
+
+    @property
+    def texel_filter(self) -> str:
+        """How fragments read their texels: ``nearest`` or ``bilinear`` (bake/manifest.TEXEL_FILTERS)."""
+        return texel_filter(self.manifest)
+
+    @property
+    def patch(self) -> int:
+        """Texels per side of a quad's patch."""
+        return int(self.manifest["patch"])
 
     def to(self, device) -> "Asset":
         """A copy with every tensor on ``device``."""

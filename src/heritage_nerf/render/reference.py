@@ -5,7 +5,9 @@ Per sub-sample ray (``s x s`` per pixel, sub-pixel centres as in functional/rays
 1. the nearest triangle hit whose texel is occupied (render/raster: depth test + discard);
    the texel is the NEAREST sample at the hit's interpolated UV,
    ``(floor(u W), floor((1 - v) H))`` of the triangle's page, occupied when ``feat0.R > 0``;
-2. its 8 features ``f = [feat0.rgba, feat1.rgba] / 255``.
+2. its 8 features ``f = [feat0.rgba, feat1.rgba] / 255``: that texel's (``nearest``), or with
+   the manifest's ``bilinear`` filter (docs/asset-format.md, "Texel filter") the blend of the
+   four texel centres around the UV inside the nearest texel's patch, over the occupied ones.
 
 Per pixel (exactly ``FeatureMesh._pixel_shade``): with ``n`` covered sub-samples,
 ``f_avg = mean of their f``, ``d = normalise(sum of their unit ray directions)``,
@@ -21,16 +23,62 @@ from heritage_nerf.render.asset import Asset
 from heritage_nerf.render.raster import cast
 
 
-def texel_index(asset: Asset, tri: torch.Tensor, b1: torch.Tensor, b2: torch.Tensor) -> torch.Tensor:
-    """``[M]`` row of ``asset.texels`` read by hits at barycentrics ``(b1, b2)`` of triangles ``tri``."""
+def _hit_uv(asset: Asset, tri: torch.Tensor, b1: torch.Tensor, b2: torch.Tensor):
+    """Page texel-space coordinates ``(X, Y)`` ``[M]`` (``u W``, ``(1 - v) H``) of hits, their
+    page's ``W, H`` and first row."""
     uv = asset.uvs[tri]  # [M, 3, 2]
     w = torch.stack([1 - b1 - b2, b1, b2], -1)
     u, v = (w[..., None] * uv).sum(1).unbind(-1)
     pg = asset.page[tri]
     W, H = asset.page_size[pg, 0], asset.page_size[pg, 1]
-    x = torch.minimum(torch.floor(u * W).long().clamp(min=0), W - 1)
-    y = torch.minimum(torch.floor((1 - v) * H).long().clamp(min=0), H - 1)
-    return asset.page_start[pg] + y * W + x
+    return u * W, (1 - v) * H, W, H, asset.page_start[pg]
+
+
+def texel_index(asset: Asset, tri: torch.Tensor, b1: torch.Tensor, b2: torch.Tensor) -> torch.Tensor:
+    """``[M]`` row of ``asset.texels`` of the nearest texel of hits at barycentrics ``(b1, b2)`` of
+    triangles ``tri`` (the texel that decides whether the hit is kept)."""
+    X, Y, W, H, start = _hit_uv(asset, tri, b1, b2)
+    x = torch.minimum(torch.floor(X).long().clamp(min=0), W - 1)
+    y = torch.minimum(torch.floor(Y).long().clamp(min=0), H - 1)
+    return start + y * W + x
+
+
+def texel_features(asset: Asset, tri: torch.Tensor, b1: torch.Tensor, b2: torch.Tensor,
+                   texel_filter: str | None = None) -> torch.Tensor:
+    """``[M, 8]`` features in [0, 1] that hits at barycentrics ``(b1, b2)`` of triangles ``tri`` read.
+
+    ``texel_filter``: the manifest's (default) or ``nearest`` / ``bilinear`` to read it
+    otherwise. Bilinear: the texel-centre lattice ``(X - 0.5, Y - 0.5)``, inside the patch of
+    the nearest texel (``P`` texels a side, its centres ``0 .. P - 1``), four texels
+    ``k0 = min(floor(x), P - 2)``, ``k0 + 1`` per axis, weights bilinear times occupied,
+    renormalised (the nearest texel alone where none is occupied)."""
+    filt = texel_filter or asset.texel_filter
+    near = texel_index(asset, tri, b1, b2)
+    if filt == "nearest":
+        return asset.texels[near].float() / 255.0
+    if filt != "bilinear":
+        raise ValueError(f"unknown texel filter {filt!r} (nearest, bilinear)")
+    P = asset.patch
+    X, Y, W, H, start = _hit_uv(asset, tri, b1, b2)
+    xn = torch.minimum(torch.floor(X).long().clamp(min=0), W - 1)
+    yn = torch.minimum(torch.floor(Y).long().clamp(min=0), H - 1)
+    x0, y0 = (xn // P) * P, (yn // P) * P  # the nearest texel's patch
+    lx = (X - 0.5 - x0).clamp(0, P - 1)
+    ly = (Y - 0.5 - y0).clamp(0, P - 1)
+    kx, ky = lx.floor().clamp(max=P - 2), ly.floor().clamp(max=P - 2)
+    wx, wy = lx - kx, ly - ky
+    kx, ky = x0 + kx.long(), y0 + ky.long()
+    rows = torch.stack([start + ky * W + kx, start + ky * W + kx + 1,
+                        start + (ky + 1) * W + kx, start + (ky + 1) * W + kx + 1], 1)  # [M, 4]
+    w = torch.stack([(1 - wx) * (1 - wy), wx * (1 - wy), (1 - wx) * wy, wx * wy], 1)
+    t = asset.texels[rows.reshape(-1)].reshape(-1, 4, 8).float() / 255.0
+    wo = w * (t[:, :, 0] > 0)
+    s = wo.sum(1, keepdim=True)
+    f = (wo[:, :, None] * t).sum(1) / s.clamp(min=1e-12)
+    none = s[:, 0] <= 0
+    if bool(none.any()):
+        f[none] = asset.texels[near[none]].float() / 255.0
+    return f
 
 
 def colour_mlp(layers: list, x: torch.Tensor) -> torch.Tensor:
@@ -69,7 +117,8 @@ def shade(layers, feats: torch.Tensor, covered: torch.Tensor, dirs: torch.Tensor
 
 @torch.no_grad()
 def render_asset(asset: Asset, camera: Camera, supersample: int | None = None,
-                 background: torch.Tensor | None = None, max_pairs: int = 1 << 21, quads: bool = False) -> dict:
+                 background: torch.Tensor | None = None, max_pairs: int = 1 << 21, quads: bool = False,
+                 texel_filter: str | None = None) -> dict:
     """Render ``asset`` from ``camera`` on the asset's device.
 
     Args:
@@ -78,6 +127,8 @@ def render_asset(asset: Asset, camera: Camera, supersample: int | None = None,
         supersample: sub-samples per pixel side (default: the asset's, i.e. the viewer's).
         background: ``[3]`` colour behind the asset (default: the manifest's).
         max_pairs: ray-triangle tests held in memory at once.
+        texel_filter: read the texels with this filter, not the manifest's (``nearest``: what
+            an exporter whose viewer reads one texel shows).
         quads: also return ``"quad" [H, W, s*s]`` int64, the quad (index in page order, as the
             manifest's pages list them) each sub-sample shows, -1 where none.
     Returns: ``{"rgb" [H, W, 3], "acc" [H, W] coverage, "depth" [H, W] mean distance of the
@@ -97,7 +148,7 @@ def render_asset(asset: Asset, camera: Camera, supersample: int | None = None,
     feats = torch.zeros(o.shape[0], 8, device=dev)
     idx = covered.nonzero()[:, 0]
     if idx.numel():
-        feats[idx] = asset.texels[texel_index(asset, tri[idx], b1[idx], b2[idx])].float() / 255.0
+        feats[idx] = texel_features(asset, tri[idx], b1[idx], b2[idx], texel_filter)
     bg = asset.background if background is None else torch.as_tensor(background, dtype=torch.float32)
     rgb, cov = shade(asset.layers, feats, covered, d, ss, bg.to(dev))
     tz = torch.where(covered, t, torch.zeros_like(t)).reshape(-1, ss).sum(1)

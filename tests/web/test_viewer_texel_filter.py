@@ -1,0 +1,99 @@
+"""The viewer's bilinear texel filter in a real Chromium against the reference renderer, on a
+hand-made one-quad asset whose 5 x 5 patch varies from texel to texel and has an empty column
+(docs/asset-format.md, "Texel filter"): the canvas must match ``render_asset`` with the
+manifest's bilinear filter, and not the nearest-texel reading (so the shader's path is the one
+drawn). Skipped without Chromium + playwright, as the other browser tests."""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+
+import numpy as np
+import pytest
+
+from heritage_nerf.viewer.browser import unavailable
+
+_WHY = unavailable()
+pytestmark = pytest.mark.skipif(_WHY is not None, reason=f"browser tests need Chromium + playwright: {_WHY}")
+
+P = 5
+SIZE = 96
+
+
+def _asset(root, texel_filter: str):
+    from heritage_nerf.bake import atlas
+    from heritage_nerf.bake import manifest as mf
+    from heritage_nerf.bake.bundle import write_asset
+    from heritage_nerf.bake.mesh import mesh_bytes
+    from heritage_nerf.bake.textures import rgba_png
+
+    pg = atlas.plan_pages(1, P, 64)[0]
+    corners = np.array([[[-1.0, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]]])
+    f0 = np.zeros((1, P, P, 4), np.uint8)
+    f1 = np.zeros((1, P, P, 4), np.uint8)
+    for l in range(P):  # noqa: E741  (texel row)
+        for k in range(P - 1):  # the last column is empty
+            f0[0, l, k] = (30 + 60 * k, 20 + 50 * l, 200 - 40 * ((k + l) % 3), 90)
+            f1[0, l, k] = (250 - 55 * k, 10 + 45 * ((k * l) % 5), 128, 40)
+    w = np.zeros((11, 3))
+    w[0, 0], w[1, 1], w[4, 2] = 5.0, 5.0, 5.0
+    mlp = {"0_weights": w.tolist(), "0_bias": [-2.5, -2.5, -2.5], "obj_num": 1}
+    mesh, n_vertices = mesh_bytes(corners)
+    pages = [{**mf.page_files(0), "quads": 1, "vertices": n_vertices, "width": pg.width, "height": pg.height}]
+    files = {"shape0.mesh.bin": mesh,
+             "shape0.pngfeat0.png": rgba_png(atlas.page_image(pg, f0)),
+             "shape0.pngfeat1.png": rgba_png(atlas.page_image(pg, f1)),
+             "mlp.json": json.dumps(mlp).encode()}
+    man = mf.build_manifest(pages=pages, grid=1, scene_box=[[-1, -1, -1], [1, 1, 1]], centre=[0, 0, 0],
+                            half=1.0, patch=P, mlp={"file": "mlp.json", "layers": [11, 3]},
+                            background=[1.0, 1.0, 1.0], supersample=2, counts={"kept": 1, "triangles": 2},
+                            source={}, sizes={k: len(v) for k, v in files.items()}, texel_filter=texel_filter)
+    files["manifest.json"] = json.dumps(man).encode()
+    return write_asset(root, files)
+
+
+def _psnr(a: np.ndarray, b: np.ndarray) -> float:
+    mse = float(((a.astype(np.float64) - b.astype(np.float64)) ** 2).mean()) / 255.0 ** 2
+    return 10 * math.log10(1 / max(mse, 1e-12))
+
+
+def test_the_viewer_blends_texels_as_the_reference_renderer(browser, tmp_path):
+    import torch
+    from PIL import Image
+
+    from heritage_nerf.files import to_uint8
+    from heritage_nerf.models.views import Camera
+    from heritage_nerf.render import load_asset, render_asset
+    from heritage_nerf.viewer import serve
+
+    root = _asset(tmp_path / "bilinear", "bilinear")
+    asset = load_asset(root)
+    # looking straight down from z = 2.6 (the quad fills the middle of the view, the background
+    # shows around it), OpenGL axes = world axes
+    c2w = torch.eye(4, dtype=torch.float64)
+    c2w[2, 3] = 2.6  # (its edges a quarter sub-pixel from any sub-sample: no rasteriser tie)
+    fov = 60.0
+    f = SIZE / 2 / math.tan(math.radians(fov) / 2)
+    cam = Camera(c2w.float(), torch.tensor([f, f, SIZE / 2, SIZE / 2]), SIZE, SIZE)
+    want = to_uint8(render_asset(asset, cam)["rgb"].clamp(0, 1))
+    near = to_uint8(render_asset(asset, cam, texel_filter="nearest")["rgb"].clamp(0, 1))
+    assert _psnr(want, near) < 30.0, "the hand-made patch must read differently with the two filters"
+    with serve(root, "127.0.0.1", 0) as s:
+        page = browser.new_page(viewport={"width": SIZE, "height": SIZE}, device_scale_factor=1)
+        errors: list[str] = []
+        page.on("pageerror", lambda e: errors.append(str(e)))
+        try:
+            page.goto(s.url + "?ui=0")
+            page.evaluate("window.heritageViewer.ready")
+            page.evaluate("([c, f]) => { heritageViewer.setCamera({c2w: c, fovY: f}); heritageViewer.renderFrame(); }",
+                          [c2w.T.reshape(-1).tolist(), fov])
+            got = np.asarray(Image.open(io.BytesIO(page.locator("canvas").screenshot())).convert("RGB"))
+        finally:
+            page.close()
+    assert not errors, errors
+    scores = {"bilinear": _psnr(got, want), "nearest": _psnr(got, near)}
+    print("viewer vs reference (dB):", {k: round(v, 2) for k, v in scores.items()})
+    assert scores["bilinear"] >= 45.0, scores  # (75 dB here: the interior within one level)
+    assert scores["nearest"] < scores["bilinear"] - 5.0, scores
