@@ -6,7 +6,8 @@ photo (PSNR), and with ``--figure OUT`` a JPEG of close-ups: per view in ``--vie
 ``--crop`` pixels square where the two readings differ most, photo | nearest | bilinear, each
 enlarged ``--zoom`` times (pixel-replicated, so a texel block is seen as it is drawn).
 
-    .venv/bin/python benchmarks/texel_filter.py runs/screen/bl/fox/asset --figure benchmarks/figures/fox_texel_filter.jpg
+    .venv/bin/python benchmarks/texel_filter.py runs/screen/bl/fox/asset \
+        --views 0,3,4 --figure benchmarks/figures/fox_texel_filter.jpg
 """
 
 from __future__ import annotations

@@ -434,8 +434,8 @@ def test_bilinear_texels_hold_the_nearest_texel_and_sum_to_one():
     m = P - 1
     s, t = quads.quad_st(qt, b1, b2)
     near_k, near_l = torch.round(s * m), torch.round(t * m)
-    k, l = torch.round(ks * m), torch.round(ls * m)
-    assert bool(((k == near_k[:, None]) & (l == near_l[:, None])).any(1).all())
-    assert int(k.min()) >= 0 and int(k.max()) <= m and int(l.max()) <= m
+    k, rows = torch.round(ks * m), torch.round(ls * m)
+    assert bool(((k == near_k[:, None]) & (rows == near_l[:, None])).any(1).all())
+    assert int(k.min()) >= 0 and int(k.max()) <= m and int(rows.max()) <= m
     # the blend of the texel coordinates is the hit itself (bilinear reproduces a linear function)
     assert torch.allclose((w * ks).sum(1), s, atol=1e-6) and torch.allclose((w * ls).sum(1), t, atol=1e-6)

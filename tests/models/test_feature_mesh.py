@@ -46,14 +46,21 @@ def make_rays(R, seed=0, spread=0.5):
     return origin.expand(R, 3).clone(), d / d.norm(dim=-1, keepdim=True)
 
 
-def first_hit_texture(m: FeatureMesh, o, d):
-    """Texture features ``[R, 8]`` at each ray's nearest hit, recomputed step by step here."""
+def first_hits(m: FeatureMesh, o, d):
+    """Each ray's nearest hit, recomputed step by step here: ``(qt, t, b1, b2)`` ``[R]`` (grid
+    distance) and the grid rays ``(og, dg)``."""
     og, dg = m.to_grid(o, d)
     tn, tf = ray_box(og, dg, torch.zeros(3), torch.full((3,), float(N)))
     qt, _, _, valid, _ = quads.trace(og, dg, tn, tf, m.offsets, m.occupancy, N)
     assert bool(valid[:, 0].all()), "every test ray must hit"
     p = m.vertices().detach()[quads.triangle_corner_cells(qt[:, 0], N)]
-    t, _, _ = quads.ray_triangle(og, dg, p[:, 0], p[:, 1], p[:, 2])
+    t, b1, b2 = quads.ray_triangle(og, dg, p[:, 0], p[:, 1], p[:, 2])
+    return qt[:, 0], t, b1, b2, og, dg
+
+
+def first_hit_texture(m: FeatureMesh, o, d):
+    """Texture features ``[R, 8]`` at each ray's nearest hit, recomputed step by step here."""
+    _, t, _, _, og, dg = first_hits(m, o, d)
     x = og + t[:, None] * dg
     cell = x.floor().long()
     h = hashgrid.interpolate_reference(m.table.detach(), cell, x - cell, N)
@@ -287,17 +294,6 @@ def test_frozen_snapshot_keeps_its_texture_encoding():
     assert torch.equal(m.render(o, d, BG, continuous=True, binary=False)["rgb"], before)
 
 
-def _first_hit_quad(m: FeatureMesh, o, d):
-    """``(qt, b1, b2)`` ``[R]`` of each ray's nearest hit, recomputed step by step here."""
-    og, dg = m.to_grid(o, d)
-    tn, tf = ray_box(og, dg, torch.zeros(3), torch.full((3,), float(N)))
-    qt, _, _, valid, _ = quads.trace(og, dg, tn, tf, m.offsets, m.occupancy, N)
-    assert bool(valid[:, 0].all()), "every test ray must hit"
-    p = m.vertices().detach()[quads.triangle_corner_cells(qt[:, 0], N)]
-    _, b1, b2 = quads.ray_triangle(og, dg, p[:, 0], p[:, 1], p[:, 2])
-    return qt[:, 0], b1, b2
-
-
 def _texel_feature(m: FeatureMesh, qt, s, t):
     """8-bit features ``[R, 8]`` of the texel at quad coordinates ``(s, t)`` (as baking stores them)."""
     cell, frac = quads.patch_point(qt, s, t, m.offsets, N)
@@ -312,7 +308,7 @@ def test_quantised_bilinear_model_blends_the_four_texels_around_each_hit():
     o, d = make_rays(24, seed=3)
     with torch.no_grad():
         got = m.render(o, d, BG, continuous=False, quantize=True)["rgb_binary"]
-        qt, b1, b2 = _first_hit_quad(m, o, d)
+        qt, _, b1, b2, _, _ = first_hits(m, o, d)
         ks, ls, w = quads.bilinear_texels(qt, b1, b2, m.patch)
         f = sum(w[:, i:i + 1] * _texel_feature(m, qt, ks[:, i], ls[:, i]) for i in range(4))
         want = m.colour_mlp.rgb(f, d)
@@ -330,7 +326,7 @@ def test_bilinear_blend_skips_empty_texels_and_renormalises(monkeypatch):
     m = make_model(opaque=True)
     o, d = make_rays(16, seed=4)
     with torch.no_grad():
-        qt, b1, b2 = _first_hit_quad(m, o, d)
+        qt, _, b1, b2, _, _ = first_hits(m, o, d)
         ks, ls, w = quads.bilinear_texels(qt, b1, b2, m.patch)
         feats = [_texel_feature(m, qt, ks[:, i], ls[:, i]) for i in range(4)]
         full = m.texel_texture(qt, b1, b2)

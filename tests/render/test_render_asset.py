@@ -36,7 +36,8 @@ def _features() -> tuple[np.ndarray, np.ndarray]:
     return f0, f1
 
 
-def _files(version: int = mf.VERSION, width_lie: int = 0, geometry: str = "mesh", texel_filter: str = "nearest") -> dict:
+def _files(version: int = mf.VERSION, width_lie: int = 0, geometry: str = "mesh",
+           texel_filter: str = "nearest") -> dict:
     """The one-quad asset's files; ``geometry="obj"`` writes format 1 (an OBJ page)."""
     pg = atlas.plan_pages(1, P, 64)[0]
     corners = np.array([[[-1.0, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]]])
@@ -164,10 +165,10 @@ def test_bilinear_filter_by_hand(tmp_path):
             k0, l0 = min(int(np.floor(lx)), m - 1), min(int(np.floor(ly)), m - 1)
             wx, wy = lx - k0, ly - l0
             num, den = np.zeros(2), 0.0
-            for k, l, w in ((k0, l0, (1 - wx) * (1 - wy)), (k0 + 1, l0, wx * (1 - wy)),
-                            (k0, l0 + 1, (1 - wx) * wy), (k0 + 1, l0 + 1, wx * wy)):
+            for k, row_l, w in ((k0, l0, (1 - wx) * (1 - wy)), (k0 + 1, l0, wx * (1 - wy)),
+                                (k0, l0 + 1, (1 - wx) * wy), (k0 + 1, l0 + 1, wx * wy)):
                 if k < 2:  # occupied
-                    num += w * np.array([f0[l, k, 0], f1[l, k, 0]]) / 255
+                    num += w * np.array([f0[row_l, k, 0], f1[row_l, k, 0]]) / 255
                     den += w
             want = sig(np.array([*(num / den), -20.0]))
             np.testing.assert_allclose(out["rgb"][row, col].numpy(), want, atol=1e-5)

@@ -9,8 +9,10 @@ import numpy as np
 import pytest
 
 
-def make_quad_asset(root, P: int = 3):
-    """A valid one-quad asset (see tests/render/test_render_asset.py for the layout)."""
+def make_quad_asset(root, P: int = 3, f0=None, f1=None, mlp=None, texel_filter: str = "nearest"):
+    """A valid one-quad asset (see tests/render/test_render_asset.py for the layout): the quad
+    over [-1, 1]^2 at z = 0, feature patches ``f0, f1 [1, P, P, 4]`` uint8 (default uniform),
+    ``mlp`` an 11 -> 3 ``mlp.json`` dict (default identity on features 0-2)."""
     from heritage_nerf.bake import atlas
     from heritage_nerf.bake import manifest as mf
     from heritage_nerf.bake.bundle import write_asset
@@ -19,9 +21,9 @@ def make_quad_asset(root, P: int = 3):
 
     pg = atlas.plan_pages(1, P, 64)[0]
     corners = np.array([[[-1.0, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]]])
-    f0 = np.full((1, P, P, 4), 100, np.uint8)
-    f1 = np.full((1, P, P, 4), 50, np.uint8)
-    mlp = {"0_weights": np.eye(11, 3).tolist(), "0_bias": [0.0, 0.0, 0.0], "obj_num": 1}
+    f0 = np.full((1, P, P, 4), 100, np.uint8) if f0 is None else f0
+    f1 = np.full((1, P, P, 4), 50, np.uint8) if f1 is None else f1
+    mlp = mlp or {"0_weights": np.eye(11, 3).tolist(), "0_bias": [0.0, 0.0, 0.0], "obj_num": 1}
     mesh, n_vertices = mesh_bytes(corners)
     pages = [{**mf.page_files(0), "quads": 1, "vertices": n_vertices, "width": pg.width, "height": pg.height}]
     files = {"shape0.mesh.bin": mesh,
@@ -31,7 +33,7 @@ def make_quad_asset(root, P: int = 3):
     man = mf.build_manifest(pages=pages, grid=1, scene_box=[[-1, -1, -1], [1, 1, 1]], centre=[0, 0, 0],
                             half=1.0, patch=P, mlp={"file": "mlp.json", "layers": [11, 3]},
                             background=[1.0, 1.0, 1.0], supersample=2, counts={"kept": 1, "triangles": 2},
-                            source={}, sizes={k: len(v) for k, v in files.items()})
+                            source={}, sizes={k: len(v) for k, v in files.items()}, texel_filter=texel_filter)
     files["manifest.json"] = json.dumps(man).encode()
     return write_asset(root, files)
 

@@ -7,7 +7,6 @@ drawn). Skipped without Chromium + playwright, as the other browser tests."""
 from __future__ import annotations
 
 import io
-import json
 import math
 
 import numpy as np
@@ -23,14 +22,15 @@ SIZE = 96
 
 
 def _asset(root, texel_filter: str):
-    from heritage_nerf.bake import atlas
-    from heritage_nerf.bake import manifest as mf
-    from heritage_nerf.bake.bundle import write_asset
-    from heritage_nerf.bake.mesh import mesh_bytes
-    from heritage_nerf.bake.textures import rgba_png
+    """The one-quad asset of conftest.make_quad_asset with a 5 x 5 patch that varies from texel to
+    texel, its last column empty, and an MLP that spreads features 0, 1 and 4 over the colours."""
+    import importlib.util
+    from pathlib import Path
 
-    pg = atlas.plan_pages(1, P, 64)[0]
-    corners = np.array([[[-1.0, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]]])
+    spec = importlib.util.spec_from_file_location("web_fixtures_tf", Path(__file__).with_name("conftest.py"))
+    fixtures = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(fixtures)
+
     f0 = np.zeros((1, P, P, 4), np.uint8)
     f1 = np.zeros((1, P, P, 4), np.uint8)
     for l in range(P):  # noqa: E741  (texel row)
@@ -40,18 +40,7 @@ def _asset(root, texel_filter: str):
     w = np.zeros((11, 3))
     w[0, 0], w[1, 1], w[4, 2] = 5.0, 5.0, 5.0
     mlp = {"0_weights": w.tolist(), "0_bias": [-2.5, -2.5, -2.5], "obj_num": 1}
-    mesh, n_vertices = mesh_bytes(corners)
-    pages = [{**mf.page_files(0), "quads": 1, "vertices": n_vertices, "width": pg.width, "height": pg.height}]
-    files = {"shape0.mesh.bin": mesh,
-             "shape0.pngfeat0.png": rgba_png(atlas.page_image(pg, f0)),
-             "shape0.pngfeat1.png": rgba_png(atlas.page_image(pg, f1)),
-             "mlp.json": json.dumps(mlp).encode()}
-    man = mf.build_manifest(pages=pages, grid=1, scene_box=[[-1, -1, -1], [1, 1, 1]], centre=[0, 0, 0],
-                            half=1.0, patch=P, mlp={"file": "mlp.json", "layers": [11, 3]},
-                            background=[1.0, 1.0, 1.0], supersample=2, counts={"kept": 1, "triangles": 2},
-                            source={}, sizes={k: len(v) for k, v in files.items()}, texel_filter=texel_filter)
-    files["manifest.json"] = json.dumps(man).encode()
-    return write_asset(root, files)
+    return fixtures.make_quad_asset(root, P, f0, f1, mlp, texel_filter)
 
 
 def _psnr(a: np.ndarray, b: np.ndarray) -> float:

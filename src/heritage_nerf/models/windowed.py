@@ -70,8 +70,8 @@ def render_windowed(model, origins: torch.Tensor, dirs: torch.Tensor, background
             ri, col = rk[:, 0], rk[:, 1]
             j = idx[ri, col + k0]
             qt_h, cell_h, seg_h = h.qt[j], h.cell[j], h.seg[j]
-            t_h, feat, alpha, pos, tex = model.hit_fields(qt_h, cell_h, seg_h, h.segments, origins, dirs, quantize, snap,
-                                                          world=binary)
+            t_h, feat, alpha, pos, tex = model.hit_fields(qt_h, cell_h, seg_h, h.segments, origins, dirs, quantize,
+                                                          snap, world=binary)
             evaluated += int(j.shape[0])
             W = k1 - k0
             if continuous:

@@ -34,12 +34,17 @@ def _hit_uv(asset: Asset, tri: torch.Tensor, b1: torch.Tensor, b2: torch.Tensor)
     return u * W, (1 - v) * H, W, H, asset.page_start[pg]
 
 
+def _nearest(X, Y, W, H):
+    """Column and row ``[M]`` of the texel holding texel-space points ``(X, Y)``."""
+    x = torch.minimum(torch.floor(X).long().clamp(min=0), W - 1)
+    return x, torch.minimum(torch.floor(Y).long().clamp(min=0), H - 1)
+
+
 def texel_index(asset: Asset, tri: torch.Tensor, b1: torch.Tensor, b2: torch.Tensor) -> torch.Tensor:
     """``[M]`` row of ``asset.texels`` of the nearest texel of hits at barycentrics ``(b1, b2)`` of
     triangles ``tri`` (the texel that decides whether the hit is kept)."""
     X, Y, W, H, start = _hit_uv(asset, tri, b1, b2)
-    x = torch.minimum(torch.floor(X).long().clamp(min=0), W - 1)
-    y = torch.minimum(torch.floor(Y).long().clamp(min=0), H - 1)
+    x, y = _nearest(X, Y, W, H)
     return start + y * W + x
 
 
@@ -53,15 +58,14 @@ def texel_features(asset: Asset, tri: torch.Tensor, b1: torch.Tensor, b2: torch.
     ``k0 = min(floor(x), P - 2)``, ``k0 + 1`` per axis, weights bilinear times occupied,
     renormalised (the nearest texel alone where none is occupied)."""
     filt = texel_filter or asset.texel_filter
-    near = texel_index(asset, tri, b1, b2)
+    if filt not in ("nearest", "bilinear"):
+        raise ValueError(f"unknown texel filter {filt!r} (nearest, bilinear)")
+    X, Y, W, H, start = _hit_uv(asset, tri, b1, b2)
+    xn, yn = _nearest(X, Y, W, H)
+    near = start + yn * W + xn
     if filt == "nearest":
         return asset.texels[near].float() / 255.0
-    if filt != "bilinear":
-        raise ValueError(f"unknown texel filter {filt!r} (nearest, bilinear)")
     P = asset.patch
-    X, Y, W, H, start = _hit_uv(asset, tri, b1, b2)
-    xn = torch.minimum(torch.floor(X).long().clamp(min=0), W - 1)
-    yn = torch.minimum(torch.floor(Y).long().clamp(min=0), H - 1)
     x0, y0 = (xn // P) * P, (yn // P) * P  # the nearest texel's patch
     lx = (X - 0.5 - x0).clamp(0, P - 1)
     ly = (Y - 0.5 - y0).clamp(0, P - 1)
