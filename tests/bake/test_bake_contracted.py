@@ -19,8 +19,8 @@ import torch
 SAMPLE = Path(__file__).resolve().parents[2] / "samples" / "lego_100"
 
 
-@pytest.fixture(scope="module")
-def contracted_run(tmp_path_factory):
+@pytest.fixture(scope="module", params=[0, 9], ids=["background", "sky"])
+def contracted_run(tmp_path_factory, request):
     from heritage_nerf.bake import bake_run
     from heritage_nerf.training import train
     from heritage_nerf.training.config import REAL_SCENE_MODEL, REAL_SCENE_SETTINGS
@@ -30,7 +30,7 @@ def contracted_run(tmp_path_factory):
     try:
         base = tmp_path_factory.mktemp("contracted")
         overrides = {**REAL_SCENE_SETTINGS, "max_rays": 1024, "hits_per_step": 8192, "holdout_views": 0,
-                     "model": dict(REAL_SCENE_MODEL)}
+                     "model": {**REAL_SCENE_MODEL, "sky": request.param}}
         train(SAMPLE, base / "run", preset="tiny", steps=240, downscale=2, device="cpu", kind="unbounded",
               overrides=overrides)
         bake_run(base / "run", base / "asset", device="cpu")
@@ -58,4 +58,7 @@ def test_contracted_asset_matches_the_binary_model_from_training_cameras(contrac
         got = render_asset(asset, cam)
         assert float(want["acc_binary"].mean()) > 0.1  # the model shows something
         worst = min(worst, psnr(got["rgb"], want["rgb_binary"]))
+        if model.sky is not None:  # the sky's quads close every ray of the asset
+            assert float(got["acc"].min()) == 1.0
     assert worst >= 35.0
+    assert (asset.manifest["counts"]["sky"] > 0) == (model.sky is not None)

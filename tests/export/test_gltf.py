@@ -152,3 +152,22 @@ def test_a_scaled_asset_exports_in_metres(glb, export_asset, tmp_path):
     for a_m, a_u in zip(doc_m["accessors"][::3], doc_u["accessors"][::3]):  # POSITION accessors
         assert np.allclose(a_m["min"], np.array(a_u["min"]) * 0.25, atol=1e-5)
         assert np.allclose(a_m["max"], np.array(a_u["max"]) * 0.25, atol=1e-5)
+
+
+def test_the_sky_is_left_out(tmp_path):
+    """A glTF viewer frames the model from outside, where the sky's cube would hide it: its pages
+    stay out of the glb, and the glb says how many quads it left out."""
+    import importlib.util
+
+    from heritage_nerf.render import load_asset
+
+    spec = importlib.util.spec_from_file_location("web_fixtures_gltf", REPO / "tests" / "web" / "conftest.py")
+    fx = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(fx)
+    faces = np.full((6, 3, 3, 4), 200, np.uint8)
+    root = fx.make_quad_asset(tmp_path / "sky", 3, sky=(4.0, faces, faces))
+    assert len(load_asset(root).manifest["pages"]) == 2
+    doc = _json_chunk(glb_bytes(root, {}))
+    assert len(doc["meshes"][0]["primitives"]) == 1  # the quad's page only
+    assert doc["asset"]["extras"]["export"]["quads"] == 1
+    assert doc["asset"]["extras"]["export"]["sky_quads_left_out"] == 6

@@ -23,6 +23,7 @@ export interface PageInfo {
   quads: number;
   width: number;
   height: number;
+  sky?: boolean; // the sky's quads (a cube where the model's grid ends): hidden when looked at from outside
 }
 
 export interface Manifest {

@@ -136,6 +136,7 @@ export class EvidenceOverlay {
       const tex = new THREE.Texture(bmp as unknown as HTMLImageElement);
       Object.assign(tex, { flipY: false, premultiplyAlpha: false, colorSpace: THREE.NoColorSpace, generateMipmaps: false,
         magFilter: THREE.NearestFilter, minFilter: THREE.NearestFilter, needsUpdate: true });
+      if (page.info.sky) return; // no photo measured the sky: nothing to show there
       const mesh = this.viewer.pageMeshes[i];
       const feat0 = (mesh.material as THREE.RawShaderMaterial).uniforms.feat0;
       const mat = new THREE.RawShaderMaterial({

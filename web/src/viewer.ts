@@ -83,6 +83,10 @@ export class Viewer {
   };
   /** One mesh per page of the asset (its geometry and G-buffer material). */
   readonly pageMeshes: THREE.Mesh[] = [];
+  /** The sky's meshes (G-buffer and plain) and their box: drawn only from inside it, in perspective
+   *  (from outside, or orthographically from far behind, its cube would hide the scene). */
+  private readonly skyMeshes: THREE.Mesh[] = [];
+  private readonly skyBox = new THREE.Box3();
 
   private readonly container: HTMLElement;
   private readonly gScene = new THREE.Scene();
@@ -151,7 +155,9 @@ export class Viewer {
       if (page.index) geo.setIndex(new THREE.BufferAttribute(page.index, 1));
       geo.computeBoundingBox();
       geo.computeBoundingSphere();
-      box.union(geo.boundingBox!);
+      const sky = page.info.sky === true;
+      // the asset's extent (framing, orthographic views, depth range) is the scene's, not the sky's
+      (sky ? this.skyBox : box).union(geo.boundingBox!);
       const [t0, t1] = [page.feat0, page.feat1].map((bmp) => this.featureTexture(bmp));
       const mat = new THREE.RawShaderMaterial({
         glslVersion: THREE.GLSL3, vertexShader: GBUFFER_VERT, fragmentShader: GBUFFER_FRAG,
@@ -169,13 +175,16 @@ export class Viewer {
       const mesh = new THREE.Mesh(geo, mat);
       this.pageMeshes.push(mesh);
       this.gScene.add(mesh);
+      if (sky) this.skyMeshes.push(mesh);
       // the benchmark ceiling: the same triangles as a plain textured mesh, one pass, no MLP
       const plainTex = t0.clone();
       plainTex.repeat.set(1, -1);
       plainTex.offset.set(0, 1);
       plainTex.needsUpdate = true;
       const plain = new THREE.MeshBasicMaterial({ map: plainTex, side: THREE.DoubleSide });
-      this.plainScene.add(new THREE.Mesh(geo, plain));
+      const plainMesh = new THREE.Mesh(geo, plain);
+      this.plainScene.add(plainMesh);
+      if (sky) this.skyMeshes.push(plainMesh);
       this.disposables.push(geo, mat, t0, t1, plainTex, plain);
     }
     this.resolve = new THREE.RawShaderMaterial({
@@ -396,14 +405,25 @@ export class Viewer {
       return [Math.max(d - this.radius, 0), d + this.radius];
     }
     const d = this.camera.position.distanceTo(this.centre);
-    const near = Math.max(d - 1.02 * this.radius, 1e-3 * this.radius);
-    const far = Math.max(d + 1.02 * this.radius, near * 2);
+    let near = Math.max(d - 1.02 * this.radius, 1e-3 * this.radius);
+    let far = Math.max(d + 1.02 * this.radius, near * 2);
+    if (this.skyVisible()) {
+      // the sky closes every ray: the planes must hold its cube too (the near plane stays the scene's)
+      far = Math.max(far, 1.02 * this.skyBox.distanceToPoint(this.camera.position) +
+        this.skyBox.getSize(new THREE.Vector3()).length());
+      near = Math.min(near, 1e-3 * far);
+    }
     if (Math.abs(this.camera.near - near) > 1e-9 || Math.abs(this.camera.far - far) > 1e-9) {
       this.camera.near = near;
       this.camera.far = far;
       this.camera.updateProjectionMatrix();
     }
     return [Math.max(d - this.radius, 0), d + this.radius];
+  }
+
+  /** Whether the sky is drawn: the asset has one, the camera is inside its cube and perspective. */
+  private skyVisible(): boolean {
+    return this.skyMeshes.length > 0 && !this.orthographic && this.skyBox.containsPoint(this.camera.position);
   }
 
   /** Draw one frame now. */
@@ -417,6 +437,8 @@ export class Viewer {
       r.clear();
       return;
     }
+    const showSky = this.skyVisible();
+    for (const m of this.skyMeshes) m.visible = showSky;
     const depthRange = this.fitClipPlanes();
     this.camera.updateMatrixWorld(true);
     const cam = this.viewCamera;

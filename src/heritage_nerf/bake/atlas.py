@@ -71,6 +71,18 @@ def plan_pages(n_quads: int, patch: int, page: int = 4096) -> list[Page]:
     return pages
 
 
+def plan_groups(counts: list[int], patch: int, page: int = 4096) -> list[Page]:
+    """:func:`plan_pages` for consecutive groups of quads (``counts [n0, n1, ...]``, in kept
+    order), each group starting a page of its own (the sky's quads, which a viewer may hide,
+    never share a page with the mesh's). Page indices and ``first`` run on across the groups."""
+    pages, first = [], 0
+    for n in counts:
+        for pg in plan_pages(n, patch, page):
+            pages.append(Page(len(pages), first + pg.first, pg.count, pg.cols, pg.rows, patch))
+        first += n
+    return pages
+
+
 def patch_origins(pg: Page) -> np.ndarray:
     """``[count, 2]`` int ``(x0, y0)`` texel origin of each of the page's patches."""
     j = np.arange(pg.count)

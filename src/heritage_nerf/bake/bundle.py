@@ -147,15 +147,29 @@ def bake_run(run_dir, out_dir, patch: int | None = None, page: int = 4096, progr
         with torch.no_grad():
             corners = model.to_world(model.vertices_of(quads.quad_corner_cells(kept, model.res)))
         corners = corners.cpu().double().numpy()
+        seen_by, px_per_unit = vis.seen_by.numpy(), vis.px_per_unit.numpy()
+        n_sky = 0
+        if model.sky is not None:
+            # the sky closes every ray: its faces bake as opaque quads after the mesh's (no photo
+            # measured them: evidence 0, so the measuring tool never picks them)
+            sky_corners, occ_s, feats_s = sky_quads(model.sky, patch)
+            n_sky = len(sky_corners)
+            corners = np.concatenate([corners, sky_corners])
+            occ, feats = torch.cat([occ, occ_s]), torch.cat([feats, feats_s])
+            seen_by = np.concatenate([seen_by, np.zeros(n_sky, seen_by.dtype)])
+            px_per_unit = np.concatenate([px_per_unit, np.zeros(n_sky, px_per_unit.dtype)])
         timings["textures"], cpu["textures"] = time.monotonic() - t0, time.process_time() - c0
         t0, c0 = time.monotonic(), time.process_time()
-        n_pages = len(atlas.plan_pages(len(corners), patch, page))
+        plan = atlas.plan_groups([len(corners) - n_sky, n_sky], patch, page)
+        n_pages = len(plan)
         # write progress: 3 files encoded per page, then every file written
         n_write = 3 * n_pages + 4 * n_pages + 2  # then mesh, feat0, feat1, evidence per page, mlp, manifest
         wprog = (lambda d: progress("write", d, n_write)) if progress else None
-        files, pages = encode_pages(corners, occ, feats, patch, page, progress=wprog)
-        plan = atlas.plan_pages(len(corners), patch, page)
-        files.update(evidence.encode(plan, vis.seen_by.numpy(), vis.px_per_unit.numpy()))
+        files, pages = encode_pages(corners, occ, feats, patch, page, progress=wprog, plan=plan)
+        for pg, entry in zip(plan, pages):
+            if pg.first >= len(corners) - n_sky:
+                entry["sky"] = True  # the viewer hides it when it looks from outside the sky
+        files.update(evidence.encode(plan, seen_by, px_per_unit))
         files[mf.MLP_FILE] = mlp_bytes(model.colour_mlp, len(pages))
         timings["encode"], cpu["encode"] = time.monotonic() - t0, time.process_time() - c0
         bg = scene.background if scene.background is not None else extra["background"]
@@ -164,8 +178,8 @@ def bake_run(run_dir, out_dir, patch: int | None = None, page: int = 4096, progr
                   "extra_only": vis.extra_only, "pruned_occluding": vis.occluding, "pruned_unseen": pr.unseen_quads,
                   "pruned_unseen_components": pr.unseen_components, "pruned_small": pr.small_quads,
                   "pruned_small_components": pr.small_components, "min_component": int(min_component),
-                  "components": pr.components, "kept": int(kept.shape[0]),
-                  "triangles": 2 * int(kept.shape[0]), "occupied_texels": int(occ.sum()),
+                  "components": pr.components, "kept": int(kept.shape[0]) + n_sky, "sky": n_sky,
+                  "triangles": 2 * (int(kept.shape[0]) + n_sky), "occupied_texels": int(occ.sum()),
                   "views": vis.views, "extra_views": n_extra, "rays": vis.rays, "rays_full": vis.rays_full,
                   "stride": _spread(vis.strides), "overflow_rays": vis.overflow}
         source = {"run": str(Path(run_dir).resolve()), "step": int(meta.get("step", 0)),
@@ -193,6 +207,19 @@ def bake_run(run_dir, out_dir, patch: int | None = None, page: int = 4096, progr
                       time.monotonic() - t_start, timings, notes, {**vis.seconds, "strides": vis.strides}, cpu)
 
 
+def sky_quads(sky, patch: int):
+    """The sky's cube as quads for the asset (models/sky): ``(corners [S, 4, 3]`` float64 world
+    array, ``occupied [S, P, P]`` all True, ``features [S, P, P, 8]`` uint8``)``, with as many quads
+    per face side as put their texel centres on the sky's lattice (exactly, where ``nodes - 1`` is
+    a multiple of ``patch - 1``)."""
+    from heritage_nerf.models import sky as sk
+
+    k = sk.quads_per_side(sky.nodes, patch)
+    corners, _ = sk.face_quads(sky, k)
+    feats = sk.bake_texels(sky, k, patch)
+    return corners.numpy(), torch.ones(feats.shape[:3], dtype=torch.bool), feats
+
+
 def _scene_scale(scene_dir) -> dict:
     """The scene's metric scale for the manifest (measure/scale; unscaled when it has none)."""
     from heritage_nerf.measure.scale import UNSCALED, ScaleError, read_scale
@@ -203,17 +230,19 @@ def _scene_scale(scene_dir) -> dict:
         return UNSCALED.to_json()
 
 
-def encode_pages(corners, occ: torch.Tensor, feats: torch.Tensor, patch: int, page: int, progress=None):
+def encode_pages(corners, occ: torch.Tensor, feats: torch.Tensor, patch: int, page: int, progress=None,
+                 plan=None):
     """Binary mesh (bake/mesh) and feature PNG bytes of every atlas page.
 
     Args: ``corners [Q, 4, 3]`` world corners V00, V10, V11, V01 of the kept quads (array),
         ``occ [Q, P, P]`` bool and ``feats [Q, P, P, 8]`` uint8 texel values (bake/textures);
-        ``progress``: optional ``progress(files_encoded)``.
+        ``progress``: optional ``progress(files_encoded)``; ``plan``: the pages (default
+        ``atlas.plan_pages`` of all quads).
     Returns: ``(files {name: bytes}, pages [manifest page entries])``.
     """
     files, pages = {}, []
     tick = progress or (lambda d: None)
-    for pg in atlas.plan_pages(len(corners), patch, page):
+    for pg in plan if plan is not None else atlas.plan_pages(len(corners), patch, page):
         names = mf.page_files(pg.index)
         sl = slice(pg.first, pg.first + pg.count)
         f0, f1 = pack_features(occ[sl], feats[sl])

@@ -68,7 +68,8 @@ def run(args) -> int:
     print(f"baked {args.run} -> {rep.out}")
     print(f"quads: {c['candidates']} candidates, {c['hit']} hit, {c['first_opaque']} first opaque, "
           f"{c['kept']} kept ({c['pruned_unseen']} only in extra views' pieces, {c['pruned_small']} in "
-          f"{c['pruned_small_components']} pieces under {c['min_component']} quads pruned)")
+          f"{c['pruned_small_components']} pieces under {c['min_component']} quads pruned"
+          + (f"; {c['sky']} of the sky" if c.get("sky") else "") + ")")
     print(f"rays: {c['rays']} of {c['rays_full']} sub-pixels ({c['views']} views incl. {c['extra_views']} extra; "
           f"lattice stride {c['stride']['min']}-{c['stride']['max']}, median {c['stride']['median']})")
     sizes = ", ".join(f"{k} {v / 1e6:.2f}" for k, v in rep.bytes.items())

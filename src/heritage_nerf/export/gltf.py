@@ -153,7 +153,10 @@ def glb_bytes(asset_dir, metadata: dict | None = None, up=(0.0, 0.0, 1.0),
     doc = {"accessors": [], "images": [], "textures": [], "materials": [], "samplers": [
         {"magFilter": _NEAREST, "minFilter": _NEAREST, "wrapS": _CLAMP, "wrapT": _CLAMP}]}
     prims = []
-    for i, p in enumerate(man["pages"]):
+    # The sky's pages close every ray of a viewer inside the scene; a glTF viewer frames the
+    # model from outside, where that cube would hide it (docs/asset-format.md, "The sky").
+    pages = [p for p in man["pages"] if not p.get("sky")]
+    for i, p in enumerate(pages):
         try:
             corners, corner_uv = page_quads(p, man["patch"], asset.files[geometry_file(p)])
         except AssetError as e:
@@ -189,7 +192,8 @@ def glb_bytes(asset_dir, metadata: dict | None = None, up=(0.0, 0.0, 1.0),
                       "world_to_gltf": world_to_gltf.tolist(),
                       "units": "metres" if mpu is not None else "scene units (unscaled)", "scale": scale,
                       "colour": f"mean of the colour MLP over {int(directions)} view directions (Fibonacci sphere)",
-                      "quads": sum(int(p["quads"]) for p in man["pages"]),
+                      "quads": sum(int(p["quads"]) for p in pages),
+                      "sky_quads_left_out": sum(int(p["quads"]) for p in man["pages"] if p.get("sky")),
                       "source_counts": man.get("counts", {}), "background": man.get("background")}}}
     if isinstance(meta.get("copyright"), str):
         asset_info["copyright"] = meta["copyright"]

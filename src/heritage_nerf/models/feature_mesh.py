@@ -23,6 +23,7 @@ from heritage_nerf.functional import hashgrid, multires, quads
 from heritage_nerf.functional.early_stop import OpacityField, StopRule
 from heritage_nerf.functional.rowgrad import RowGrad, gather_rows
 from heritage_nerf.models.mlps import MLP, ColourMLP
+from heritage_nerf.models.sky import Sky
 from heritage_nerf.models.space import BoxSpace, SceneSpace
 
 TEXTURE_DIM = 8  # features baked into two RGBA textures
@@ -62,6 +63,10 @@ class ModelConfig:
     far: float = 16.0
     """Unbounded scenes: the contracted shell reaches this many box radii from the centre
     (rooms: 4); rays beyond it see the background."""
+    sky: int = 0
+    """Contracted spaces: lattice points per face side of the sky (models/sky), an opaque cube of
+    texture features where the grid ends, on which every ray that gets through ends (baked as
+    quads); 0 = such rays see one constant background colour."""
     texture_levels: int = 0
     """Levels of the multi-resolution hash encoding the texture branch reads besides the corner
     features (functional/multires); 0 = corner features only (the seed's single-resolution
@@ -149,6 +154,8 @@ class FeatureMesh(nn.Module):
                                out_bias=math.log(cfg.init_opacity / (1 - cfg.init_opacity)))
         self.texture_mlp = MLP([tex_in, cfg.hidden, TEXTURE_DIM])
         self.colour_mlp = ColourMLP(TEXTURE_DIM, cfg.colour_hidden, cfg.colour_layers)
+        outer = space.outer_cube() if cfg.sky > 0 else None
+        self.sky = Sky(outer[0], outer[1], cfg.sky, TEXTURE_DIM) if outer is not None else None
         # Set by training with camera-pose refinement: the texture encoding passes the gradient
         # of its points on to the rays (hit_fields), not only the table's.
         self.ray_gradients = False
@@ -628,22 +635,21 @@ class FeatureMesh(nn.Module):
 
         if continuous:
             rgb_h = colour_mlp.rgb(f, dirs_s)
-            bg_c = background
-            if background is not None and background.dim() == 2 and supersample > 1:
-                bg_c = background.repeat_interleave(supersample ** 2, 0)  # per pixel -> per sub-ray
+            bg_c = self.ray_background(origins, dirs, background, supersample, quantize, snap)[1]
             # only the selected hits carry a colour (the rest are behind colour_eps)
             out["rgb"] = comp.composite_packed(w.index_select(0, sel_idx), rgb_h, ray_s, T_final, bg_c)
             out["depth"] = per_ray(w * t_h)
             out["acc"] = 1 - T_final
         if binary:
             wb_s = wb.index_select(0, sel_idx)
+            sky_f, bg_b = self.ray_background(origins, dirs, background, supersample, quantize)
             if per_pixel:
                 out.update(self._pixel_shade(per_ray(wb), per_ray(wb * t_h), wb_s, f, ray_s, dirs, supersample,
-                                             background))
+                                             background, sky_f))
             else:
                 if not continuous:
                     rgb_h = self.colour_mlp.rgb(f, dirs_s)
-                out["rgb_binary"] = comp.composite_packed(wb_s, rgb_h, ray_s, Tb_final, background)
+                out["rgb_binary"] = comp.composite_packed(wb_s, rgb_h, ray_s, Tb_final, bg_b)
                 out["depth_binary"] = per_ray(wb * t_h)
                 out["acc_binary"] = 1 - Tb_final
         return out
@@ -733,20 +739,38 @@ class FeatureMesh(nn.Module):
         frac = frac.index_put((sel,), (u - cell).clamp(0, 1))
         return qt_h, t_h, b1, b2, frac, miss
 
-    def _pixel_shade(self, wb_r, wt_r, wb_s, f_s, ray_s, dirs, s: int, background):
+    def ray_background(self, origins, dirs, background, supersample: int, quantize: bool, snap: bool = False):
+        """What each ray ends on behind the grid: ``(sky features [R, 8] or None, colour)``, the
+        colour ``[R, 3]`` (one per sub-ray) from the sky where the model has one (decoded by the
+        colour MLP, the snapshot's with ``snap``), else ``background`` as given (``[3]``, per
+        pixel ``[R / s^2, 3]`` repeated per sub-ray, or None)."""
+        if self.sky is None:
+            if background is not None and background.dim() == 2 and supersample > 1:
+                background = background.repeat_interleave(supersample ** 2, 0)  # per pixel -> sub-ray
+            return None, background
+        f = self.sky.features(origins, dirs, quantize)
+        return f, (self.snap_colour_mlp if snap else self.colour_mlp).rgb(f, dirs)
+
+    def _pixel_shade(self, wb_r, wt_r, wb_s, f_s, ray_s, dirs, s: int, background, sky_f=None):
         """Viewer shading of binary hits: per pixel, average the first-hit features and view
         directions of its covered sub-samples, run the colour MLP once, blend with the background
         by coverage (``rgb = cov * MLP(f, d) + (1 - cov) * bg``).
 
         ``wb_r, wt_r [R]``: per sub-ray sums of the binary compositing weights and of weight times
         distance; ``wb_s, f_s, ray_s`` the weight, texture features ``[M, 8]`` and ray of the hits
-        that carry features (the others weigh 0)."""
+        that carry features (the others weigh 0). ``sky_f [R, 8]``: the sky's features, on which
+        every sub-ray the mesh does not cover ends (an opaque surface like any quad: the
+        background is then never seen); ``acc_binary`` and depth stay the mesh's."""
         R = wb_r.shape[0]
         ss = s * s
         cov_r = wb_r.clamp(0, 1)  # [R] 1 where the sub-ray hits something opaque
         # [R, 8] first-hit features: summed from the packed hits (wb_s is 1 at the first opaque)
         f_r = f_s.new_zeros(R, f_s.shape[1]).index_add(0, ray_s, wb_s[:, None] * f_s)
         P = R // ss
+        if sky_f is not None:
+            mesh_cov = cov_r.reshape(P, ss).sum(1) / ss
+            f_r = f_r + (1 - cov_r)[:, None] * sky_f
+            cov_r = torch.ones_like(cov_r)
         cov_n = cov_r.reshape(P, ss).sum(1)
         f_sum = f_r.reshape(P, ss, -1).sum(1)
         d_sum = (cov_r[:, None] * dirs).reshape(P, ss, 3).sum(1)
@@ -757,8 +781,10 @@ class FeatureMesh(nn.Module):
         cov = cov_n / ss
         rgb = torch.zeros(P, 3, device=wb_r.device, dtype=rgb_hit.dtype).index_put((hit.nonzero()[:, 0],), rgb_hit)
         rgb = cov[:, None] * rgb
-        if background is not None:
+        if background is not None and sky_f is None:
             rgb = rgb + (1 - cov)[:, None] * background
+        if sky_f is not None:
+            cov, cov_n = mesh_cov, wb_r.clamp(0, 1).reshape(P, ss).sum(1)
         depth_r = wt_r.reshape(P, ss).sum(1) / cov_n.clamp(min=1)
         return {"rgb_binary": rgb, "acc_binary": cov, "depth_binary": depth_r}
 

@@ -110,6 +110,12 @@ class SceneSpace:
         """``[3 G^3]`` bool by quad id: the quads this space can use (None: all of them)."""
         return None
 
+    def outer_cube(self) -> tuple[torch.Tensor, float] | None:
+        """``(centre [3], half)`` of the world cube where the grid ends and rays leave it, if the
+        grid is a cube that encloses its cameras (there a sky can close every ray: models/sky);
+        None where rays never leave (NDC reaches infinity) or the grid is all there is."""
+        return None
+
     def deformable(self) -> torch.Tensor | None:
         """``[G^3]`` bool: cells whose vertex may move off its centre (None: all of them)."""
         return None
@@ -395,6 +401,9 @@ class ContractedSpace(SceneSpace):
         tn, tf = _clip(og, dg, tn, tf, self.res)
         ray = torch.arange(R, device=dev).repeat_interleave(P)
         return Segments(og, dg, tn, tf, ray)
+
+    def outer_cube(self):
+        return self.centre, self.far * self.half
 
     def object_entry(self, origins, dirs):
         """Where each ray enters the object cube (``inf``: it misses it; 0 from inside)."""

@@ -100,22 +100,21 @@ def render_windowed(model, origins: torch.Tensor, dirs: torch.Tensor, background
         k0, window = k1, 2 * window
     out = {"hits": evaluated, "overflow": h.overflow}
     if continuous:
-        bg = background
-        if background is not None and background.dim() == 2 and supersample > 1:
-            bg = background.repeat_interleave(supersample ** 2, 0)
+        bg = model.ray_background(origins, dirs, background, supersample, quantize, snap)[1]
         out["rgb"] = rgb if bg is None else rgb + T[:, None] * bg
         out["depth"] = depth
         out["acc"] = 1 - T
         return out
     wb = found.float()[:, None]
+    sky_f, bg = model.ray_background(origins, dirs, background, supersample, quantize)
     if supersample > 1 or model.opacity_frozen:
         out.update(model._pixel_shade(wb[:, 0], first_t * wb[:, 0], wb[:, 0], first_f, torch.arange(R, device=dev),
-                                      dirs, supersample, background))
+                                      dirs, supersample, background, sky_f))
         return out
     c = torch.zeros(R, 3, device=dev)
     hit = found.nonzero()[:, 0]
     c[hit] = model.colour_mlp.rgb(first_f[hit], dirs[hit])
-    out["rgb_binary"] = c if background is None else c + (1 - wb) * background
+    out["rgb_binary"] = c if bg is None else c + (1 - wb) * bg
     out["depth_binary"] = first_t * wb[:, 0]
     out["acc_binary"] = wb[:, 0]
     return out

@@ -90,6 +90,8 @@ def warm_start(fine: FeatureMesh, coarse: FeatureMesh, chunk: int = 1 << 18) -> 
     fine.opacity_mlp.load_state_dict(coarse.opacity_mlp.state_dict())
     fine.texture_mlp.load_state_dict(coarse.texture_mlp.state_dict())
     fine.colour_mlp.load_state_dict(coarse.colour_mlp.state_dict())
+    if fine.sky is not None and coarse.sky is not None and fine.sky.nodes == coarse.sky.nodes:
+        fine.sky.load_state_dict(coarse.sky.state_dict())  # the same cube: the grid ends at the same place
 
 
 @torch.no_grad()

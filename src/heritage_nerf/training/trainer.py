@@ -168,7 +168,8 @@ class Trainer:
             groups.append((model.fine, sinks["fine"], cfg.lr_fine))
         sparse = RowSparseAdam(groups)
         mlp = [*model.opacity_mlp.parameters(), *model.texture_mlp.parameters(),
-               *model.colour_mlp.parameters(), self.bg_logit]
+               *model.colour_mlp.parameters(), self.bg_logit,
+               *(model.sky.parameters() if model.sky is not None else ())]
         groups = [{"params": mlp, "lr": cfg.lr_mlp, "base_lr": cfg.lr_mlp}]
         if self.appearance is not None:
             groups.append({"params": list(self.appearance.parameters()), "lr": cfg.lr_appearance,
