@@ -65,6 +65,21 @@ def test_baked_texels_are_the_lattice():
     assert torch.allclose(corners[q, 0], torch.tensor([-1.5, 2.0, 0.0], dtype=torch.float64))
 
 
+def test_quads_per_side_put_the_lattice_on_texel_centres():
+    # 9 points (8 steps) per face side: P 5 -> 2 quads (8 texel steps), P 17 -> 1 (16), P 7 -> 4 (24)
+    assert [sk.quads_per_side(9, p) for p in (5, 17, 7, 10)] == [2, 1, 4, 8]
+    assert sk.quads_per_side(34, 5) == 33 // 4 + 1  # lcm too large: the fewest that hold 33 steps
+    torch.manual_seed(1)
+    sky = sk.Sky(torch.zeros(3), 1.0, nodes=9)
+    with torch.no_grad():
+        sky.logits.normal_()
+    tex = sk.bake_texels(sky, 4, 7).float() / 255  # [6 * 16, 7, 7, 8]; quad (f, a, b) = f * 16 + b * 4 + a
+    # lattice point (row 3, column 6) of face 5, at s = 3/4, t = 3/8: quad a = 2 (its right edge), b = 1,
+    # texel k = 6, l = 3
+    want = sky.lattice()[5, 3, 6]
+    assert torch.allclose(tex[5 * 16 + 1 * 4 + 2, 3, 6], want, atol=0.5 / 255)
+
+
 def _empty_model(sky: int) -> FeatureMesh:
     space = ContractedSpace(torch.zeros(3), 1.0, inner=8, shell=2, far=4.0)
     m = FeatureMesh(ModelConfig(resolution=8, sky=sky, patch=5), space=space)

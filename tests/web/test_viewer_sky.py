@@ -55,7 +55,9 @@ def _camera(x: float, y: float, z: float):
     return c2w, Camera(c2w.float(), torch.tensor([f, f, SIZE / 2, SIZE / 2]), SIZE, SIZE)
 
 
-def _shoot(browser, root, c2ws) -> list[np.ndarray]:
+def _shoot(browser, root, c2ws, picks=None) -> list[np.ndarray]:
+    """Canvas screenshots from each ``c2w``; with ``picks`` (a list), after the first view
+    ``heritageViewer.pick`` at the canvas's corner and at its centre are appended to it."""
     from PIL import Image
 
     from heritage_nerf.viewer import serve
@@ -73,6 +75,8 @@ def _shoot(browser, root, c2ws) -> list[np.ndarray]:
                 page.evaluate(show, [c2w.T.reshape(-1).tolist(), FOV])
                 png = page.locator("canvas").screenshot()
                 shots.append(np.asarray(Image.open(io.BytesIO(png)).convert("RGB")))
+                if picks is not None and len(shots) == 1:
+                    picks += [page.evaluate(f"heritageViewer.pick({x}, {y})") for x, y in ((2, 2), (48, 48))]
         finally:
             page.close()
     assert not errors, errors
@@ -98,7 +102,17 @@ def test_the_viewer_draws_the_sky_from_inside_and_hides_it_from_outside(browser,
     plain_in = to_uint8(render_asset(load_asset(without), cam_in)["rgb"].clamp(0, 1))
     assert _psnr(want_in, plain_in) < 20.0, "the sky must change the inside view"
     want_out = to_uint8(render_asset(load_asset(without), cam_out)["rgb"].clamp(0, 1))
-    got_in, got_out = _shoot(browser, with_sky, [c_in, c_out])
+    picks: list = []
+    got_in, got_out = _shoot(browser, with_sky, [c_in, c_out], picks)
+    # the sky is drawn but is no surface to measure on: the corner (sky only) picks nothing, the
+    # centre picks the quad at z = 0
+    assert picks[0] is None, picks
+    assert picks[1] is not None and abs(picks[1]["point"][2]) < 1e-3, picks
+    # and so does the Python replica
+    from heritage_nerf.measure.pick import pick_points
+
+    pts, hit = pick_points(sky_asset, cam_in, [[2.5, 2.5], [48.5, 48.5]])
+    assert hit.tolist() == [False, True] and abs(float(pts[1, 2])) < 1e-4
     scores = {"inside": _psnr(got_in, want_in), "outside": _psnr(got_out, want_out)}
     print("viewer vs reference (dB):", {k: round(v, 2) for k, v in scores.items()})
     # (edges between faces of different colours are where a rasteriser and the reference may part)

@@ -29,7 +29,7 @@ export interface Picked {
 export function pickSurface(viewer: Viewer, x: number, y: number): Picked | null {
   const gb = viewer.gbufferTarget();
   if (!gb || !viewer.asset) return null;
-  viewer.renderFrame();
+  viewer.renderFrame(false); // without the sky: a click on it finds no surface
   const rect = viewer.canvas.getBoundingClientRect();
   if (!(x >= 0 && y >= 0 && x < rect.width && y < rect.height)) return null;
   // CSS pixel -> G-buffer sub-sample: the G-buffer spans the canvas, W*s x H*s texels

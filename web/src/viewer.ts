@@ -407,7 +407,7 @@ export class Viewer {
     const d = this.camera.position.distanceTo(this.centre);
     let near = Math.max(d - 1.02 * this.radius, 1e-3 * this.radius);
     let far = Math.max(d + 1.02 * this.radius, near * 2);
-    if (this.skyVisible()) {
+    if (this.skyMeshes.some((m) => m.visible) && this.skyVisible()) {
       // the sky closes every ray: the planes must hold its cube too (the near plane stays the scene's)
       far = Math.max(far, 1.02 * this.skyBox.distanceToPoint(this.camera.position) +
         this.skyBox.getSize(new THREE.Vector3()).length());
@@ -426,8 +426,9 @@ export class Viewer {
     return this.skyMeshes.length > 0 && !this.orthographic && this.skyBox.containsPoint(this.camera.position);
   }
 
-  /** Draw one frame now. */
-  renderFrame(): void {
+  /** Draw one frame now; `withSky: false` leaves the sky out of it (picking: the sky is no
+   *  surface to measure on). */
+  renderFrame(withSky = true): void {
     const r = this.renderer;
     this.resize();
     r.info.reset();
@@ -437,7 +438,7 @@ export class Viewer {
       r.clear();
       return;
     }
-    const showSky = this.skyVisible();
+    const showSky = withSky && this.skyVisible();
     for (const m of this.skyMeshes) m.visible = showSky;
     const depthRange = this.fitClipPlanes();
     this.camera.updateMatrixWorld(true);

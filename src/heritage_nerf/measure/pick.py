@@ -23,8 +23,8 @@ def pick_points(asset: Asset, camera: Camera, pixels) -> tuple[torch.Tensor, tor
     """World points of the surface under pixel positions ``pixels [M, 2]`` (x right, y down,
     continuous: ``+0.5`` is a pixel's centre) of ``camera``.
 
-    Returns ``(points [M, 3] float64, hit [M] bool)``; a pixel on empty sky gets ``hit`` False
-    and NaN coordinates.
+    Returns ``(points [M, 3] float64, hit [M] bool)``; a pixel on empty sky (or on the sky's
+    pages, docs/asset-format.md) gets ``hit`` False and NaN coordinates.
     """
     dev = asset.device
     uv = torch.as_tensor(pixels, dtype=torch.float32, device=dev).reshape(-1, 2)
@@ -34,8 +34,11 @@ def pick_points(asset: Asset, camera: Camera, pixels) -> tuple[torch.Tensor, tor
     dist = None if camera.distortion is None else camera.distortion.to(dev).float()[None].expand(m, 4)
     o, d = camera_rays(c2w[None].expand(m, 4, 4), k, uv, dist)
 
+    # the sky's pages are drawn but are no surface to measure on (the viewer's pick leaves them out too)
+    sky = torch.tensor([bool(p.get("sky")) for p in asset.manifest["pages"]] or [False], device=dev)
+
     def accept(tri, b1, b2):
-        return asset.texels[texel_index(asset, tri, b1, b2), 0] > 0
+        return (asset.texels[texel_index(asset, tri, b1, b2), 0] > 0) & ~sky[asset.page[tri]]
 
     tri, t, _, _ = cast(asset.triangles, c2w, o, d, (camera.width, camera.height), accept)
     hit = tri >= 0

@@ -18,6 +18,8 @@ coordinates are ``s`` along axis ``(a + 1) % 3`` and ``t`` along ``(a + 2) % 3``
 
 from __future__ import annotations
 
+import math
+
 import torch
 from torch import nn
 
@@ -133,8 +135,9 @@ def face_quads(sky: Sky, per_side: int) -> tuple[torch.Tensor, torch.Tensor]:
 def bake_texels(sky: Sky, per_side: int, patch: int) -> torch.Tensor:
     """``[Q, P, P, F]`` uint8 texel features of :func:`face_quads`' quads, indexed ``[q, l, k]``
     (texel ``(k, l)`` at quad coordinates ``(k, l) / (P - 1)``, bake/textures' convention).
-    With ``per_side * (patch - 1) == nodes - 1`` the texel centres are the lattice points and the
-    asset reads exactly the model's sky; otherwise the lattice is resampled bilinearly."""
+    With ``per_side * (patch - 1)`` a multiple of ``nodes - 1`` (:func:`quads_per_side`) every
+    lattice point is a texel centre and the asset reads exactly the model's sky; otherwise the
+    lattice is resampled bilinearly."""
     _, fab = face_quads(sky, per_side)
     Q = fab.shape[0]
     r = torch.arange(patch, dtype=torch.float64) / (patch - 1)
@@ -149,7 +152,10 @@ def bake_texels(sky: Sky, per_side: int, patch: int) -> torch.Tensor:
     return q.to(torch.uint8).reshape(Q, patch, patch, -1).cpu()
 
 
-def quads_per_side(nodes: int, patch: int) -> int:
-    """Quads per face side so that their texel centres fall on the sky's lattice where they can
-    (``(nodes - 1) / (patch - 1)``), else the fewest that hold at least as many texels."""
-    return max(1, -(-(nodes - 1) // (patch - 1)))
+def quads_per_side(nodes: int, patch: int, most: int = 32) -> int:
+    """Quads per face side whose texel lattice holds the sky's lattice points, so that the asset
+    (read bilinearly between texels, as the viewer does) is exactly the model's piecewise-bilinear
+    sky: the fewest ``k`` with ``k (patch - 1)`` a multiple of ``nodes - 1``. Above ``most``, the
+    fewest that hold as many texels as the lattice has points (the lattice then resampled)."""
+    k = math.lcm(nodes - 1, patch - 1) // (patch - 1)
+    return k if k <= most else max(1, -(-(nodes - 1) // (patch - 1)))
