@@ -261,8 +261,10 @@ REAL_SCENE_SETTINGS = dict(distortion_weight=0.01, weight_cull=0.005,
                            stop_transmittance=0.01, min_hit_alpha=0.01, binarize_from=0.5,
                            free_before_object=0.05, camera_clearance_object=0.8)
 """Training settings both CPU and GPU presets use (see the measurements above)."""
-REAL_SCENE_MODEL = dict(shell_before=True)
-"""Model settings both presets use: contracted scenes trace whole rays (docs/scene-spaces.md)."""
+REAL_SCENE_MODEL = dict(shell_before=True, sky=9)
+"""Model settings both presets use: contracted scenes trace whole rays and end them on a sky
+(docs/scene-spaces.md; fox, 2,400 steps: 22.44 / 22.43 dB binary / baked with a sky of 9 points
+per face side against 21.92 / 21.93 without; the castle 13.77 / 13.69 against 13.64 / 13.60)."""
 
 
 def _fast() -> TrainConfig:
