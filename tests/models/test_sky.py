@@ -113,3 +113,33 @@ def test_sky_gets_gradients_and_only_on_contracted_spaces():
     assert m.sky.logits.grad is not None and float(m.sky.logits.grad.abs().sum()) > 0
     assert FeatureMesh(ModelConfig(resolution=8, sky=3), torch.zeros(3), 1.0).sky is None  # a box: no sky
     assert _empty_model(sky=0).sky is None
+
+
+def test_mean_colour_averages_the_decoded_lattice():
+    from heritage_nerf.models.mlps import ColourMLP
+
+    torch.manual_seed(2)
+    sky = sk.Sky(torch.zeros(3), 3.0, nodes=3)
+    mlp = ColourMLP(8, 16, 2)
+    with torch.no_grad():
+        sky.logits.normal_()
+        f = sky.lattice()
+        # lattice point (row 0, column 2) of face 0 (-x): s = 1 (y = +1), t = 0 (z = -1)
+        d = torch.nn.functional.normalize(torch.tensor([[-1.0, 1.0, -1.0]]), dim=-1)
+        one = mlp.rgb(f[0, 0, 2][None], d)[0]
+        m = sk.mean_colour(sky, mlp)
+    assert m.shape == (3,) and bool(((m >= 0) & (m <= 1)).all())
+    # face 0's lattice, row-major: its third point (row 0, column 2) is the corner above
+    s = torch.tensor([0, 0.5, 1] * 3)
+    t = torch.tensor([0.0, 0, 0, 0.5, 0.5, 0.5, 1, 1, 1])
+    pts = sk.face_point(torch.zeros(9, dtype=torch.long), s, t)
+    assert torch.allclose(pts[2], torch.tensor([-1.0, 1.0, -1.0]))
+    with torch.no_grad():
+        face0 = mlp.rgb(f[0].reshape(9, 8), torch.nn.functional.normalize(pts, dim=-1))
+    assert torch.allclose(face0[2], one)
+    # the mean over all 6 faces, each face's points in the same row-major order
+    faces = torch.arange(6).repeat_interleave(9)
+    allp = sk.face_point(faces, s.repeat(6), t.repeat(6))
+    with torch.no_grad():
+        want = mlp.rgb(f.reshape(54, 8), torch.nn.functional.normalize(allp, dim=-1)).mean(0)
+    assert torch.allclose(m, want, atol=1e-6)

@@ -173,6 +173,10 @@ def bake_run(run_dir, out_dir, patch: int | None = None, page: int = 4096, progr
         files[mf.MLP_FILE] = mlp_bytes(model.colour_mlp, len(pages))
         timings["encode"], cpu["encode"] = time.monotonic() - t0, time.process_time() - c0
         bg = scene.background if scene.background is not None else extra["background"]
+        if model.sky is not None:  # never seen behind the sky: what a viewer shows where it hides it
+            from heritage_nerf.models.sky import mean_colour
+
+            bg = mean_colour(model.sky, model.colour_mlp).cpu()
         pr = vis.pruned
         counts = {"candidates": vis.candidates, "hit": vis.hit, "first_opaque": vis.first_opaque,
                   "extra_only": vis.extra_only, "pruned_occluding": vis.occluding, "pruned_unseen": pr.unseen_quads,

@@ -116,6 +116,20 @@ class Sky(nn.Module):
         return exit_points(self.centre, self.half, origins, dirs)[3]
 
 
+@torch.no_grad()
+def mean_colour(sky: Sky, colour_mlp) -> torch.Tensor:
+    """``[3]`` the sky's mean colour: every lattice point decoded by ``colour_mlp`` (models/mlps
+    ``ColourMLP``) as seen from the cube's centre. What a viewer shows where it hides the sky
+    (orthographic views, a camera outside the cube): the asset's ``background``."""
+    n = sky.nodes
+    r = torch.linspace(0, 1, n, device=sky.logits.device)
+    tt, ss = torch.meshgrid(r, r, indexing="ij")
+    face = torch.arange(6, device=r.device).repeat_interleave(n * n)
+    p = face_point(face, ss.reshape(-1).repeat(6), tt.reshape(-1).repeat(6))
+    f = sky.lattice().reshape(6 * n * n, -1)
+    return colour_mlp.rgb(f, torch.nn.functional.normalize(p, dim=-1)).mean(0)
+
+
 def face_quads(sky: Sky, per_side: int) -> tuple[torch.Tensor, torch.Tensor]:
     """The cube as ``6 * per_side^2`` flat quads: ``(corners [Q, 4, 3]`` world V00, V10, V11, V01,
     ``(face, a, b) [Q, 3]`` int64: face, column and row of each quad on it)``, face-major, rows
