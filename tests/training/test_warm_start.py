@@ -90,3 +90,28 @@ def test_same_space_compares_numbers_with_a_tolerance():
     assert not same_space(a, {**a, "half": 1.6})
     assert not same_space(a, {**a, "res": 32})
     assert not same_space(a, {**a, "kind": "contract"})
+
+
+def test_the_sky_carries_over(tmp_path):
+    """A contracted run's sky (models/sky) starts where the previous run left it."""
+    from heritage_nerf.data import load_scene
+    from heritage_nerf.training.config import preset
+    from heritage_nerf.training.trainer import Trainer
+    from heritage_nerf.training.warm import warm_start
+
+    overrides = {**SMALL, "model": {"sky": 3}}
+    train(SAMPLE, tmp_path / "first", preset="tiny", steps=40, downscale=4, device="cpu", kind="unbounded",
+          overrides=overrides)
+    prev, info, _, extra = load_model(tmp_path / "first", "cpu")
+    assert prev.sky is not None and float(prev.sky.logits.abs().max()) > 0  # it trained
+    cfg = preset("tiny")
+    cfg.steps, cfg.minutes = 20, None
+    cfg.model = info.config.model
+    for k, v in SMALL.items():
+        setattr(cfg, k, v)
+    scene = load_scene(SAMPLE, "train", 4)
+    scene.kind = "unbounded"
+    tr = Trainer(scene, cfg, "cpu")
+    assert tr.model.sky is not None and float(tr.model.sky.logits.abs().max()) == 0.0
+    warm_start(tr, prev, extra["background"])
+    assert torch.equal(tr.model.sky.logits, prev.sky.logits)

@@ -80,6 +80,8 @@ def warm_start(trainer, prev: FeatureMesh, background: torch.Tensor | None) -> N
     except RuntimeError as e:
         raise WarmStartError(f"the previous model's MLPs have another shape ({str(e)[:80]}): train with the "
                              "previous run's preset") from None
+    if m.sky is not None and prev.sky is not None and m.sky.nodes == prev.sky.nodes:
+        m.sky.logits.copy_(prev.sky.logits.to(m.sky.logits))  # the same cube (the same space); else it learns anew
     if background is not None and trainer.fixed_bg is None:
         trainer.bg_logit.copy_(torch.logit(background.to(trainer.bg_logit).clamp(1e-4, 1 - 1e-4)))
     # the previous model knows where surfaces are: no carving, the search grid from its field
