@@ -77,6 +77,35 @@ def test_weak_regions_inside_the_object_box_only():
     assert [r.quads for r in regions] == [30] and regions[0].centre == [0.0, 0.0, 0.0]
 
 
+def test_the_sky_is_no_weak_region():
+    pts = np.array([[0.0, 0, 0]] * 30 + [[5.0, 5, 5]] * 30)
+    sky = np.array([False] * 30 + [True] * 30)
+    ev = QuadEvidence(np.zeros(60, int), np.zeros(60), pts, sky)
+    regions = weak_regions(ev, np.array([[2.0, 0, 0]]), min_quads=10)
+    assert [r.quads for r in regions] == [30] and regions[0].centre == [0.0, 0.0, 0.0]
+
+
+def test_read_evidence_marks_the_skys_pages(export_asset, tmp_path):
+    import json
+    import shutil
+
+    from heritage_nerf.measure.report import evidence_report
+    from heritage_nerf.render import load_asset
+
+    assert read_evidence(load_asset(export_asset)).sky is None
+    marked = tmp_path / "marked"
+    shutil.copytree(export_asset, marked)
+    man = json.loads((marked / "manifest.json").read_text())
+    man["pages"][-1]["sky"] = True
+    (marked / "manifest.json").write_text(json.dumps(man))
+    ev = read_evidence(load_asset(marked))
+    q = int(man["pages"][-1]["quads"])
+    assert ev.sky.sum() == q and ev.sky[-q:].all()
+    report, _ = evidence_report(load_asset(marked), [], max_views=3)
+    assert report["quads"] == len(ev.views) - q  # the shares are of the scene's quads only
+    assert sum(b["quads"] for b in report["bands"]) == len(ev.views) - q
+
+
 def test_evidence_report_of_a_baked_asset(export_asset):
     from heritage_nerf.data import load_scene
     from heritage_nerf.measure.report import THUMB_WIDTH, evidence_report

@@ -25,6 +25,9 @@ class QuadEvidence:
     """``[Q]`` float: their best sampling, pixels per scene unit (training downscale)."""
     centres: np.ndarray
     """``[Q, 3]`` world centre of each quad."""
+    sky: np.ndarray | None = None
+    """``[Q]`` bool: the quad is on one of the sky's pages (no photo measures the sky: the
+    report's shares and the weak regions leave these out); ``None``: no sky."""
 
 
 def read_evidence(asset) -> QuadEvidence:
@@ -35,7 +38,7 @@ def read_evidence(asset) -> QuadEvidence:
     ev = man.get("evidence")
     if not ev:
         raise EvidenceError(f"{asset.root} has no evidence map (baked before it existed): bake it again")
-    views, ppu = [], []
+    views, ppu, sky = [], [], []
     P = int(man["patch"])
     for page, name in zip(man["pages"], ev["pages"]):
         path = asset.root / name
@@ -49,9 +52,12 @@ def read_evidence(asset) -> QuadEvidence:
         q = int(page["quads"])
         views.append(n.reshape(-1)[:q])
         ppu.append(p.reshape(-1)[:q])
+        sky.append(np.full(q, bool(page.get("sky"))))
     t0 = asset.triangles.reshape(-1, 2, 3, 3)[:, 0]  # T0 = (V00, V10, V11): the quad's centre is mid V00..V11
     centres = 0.5 * (t0[:, 0] + t0[:, 2])
-    return QuadEvidence(np.concatenate(views), np.concatenate(ppu), centres.double().cpu().numpy())
+    sky = np.concatenate(sky)
+    return QuadEvidence(np.concatenate(views), np.concatenate(ppu), centres.double().cpu().numpy(),
+                        sky if sky.any() else None)
 
 
 def heldout_error(asset, cameras, photos) -> tuple[np.ndarray, np.ndarray]:
@@ -140,6 +146,8 @@ def weak_regions(ev: QuadEvidence, train_centres: np.ndarray, max_views: int = 1
     training camera's position, looking at the region's centre.
     """
     weak = ev.views <= max_views
+    if ev.sky is not None:
+        weak &= ~ev.sky
     if box is not None:
         c0, half = np.asarray(box[0], np.float64), float(box[1])
         weak &= (np.abs(ev.centres - c0) <= half).all(1)

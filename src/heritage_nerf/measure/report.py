@@ -31,10 +31,12 @@ def evidence_report(asset, train_cameras: list[Camera], max_views: int = 1, name
     evidence map.
     """
     ev = read_evidence(asset)
-    n = len(ev.views)
+    # the sky's quads are no surface a photo measured (evidence 0): shares are of the scene's quads
+    views = ev.views if ev.sky is None else ev.views[~ev.sky]
+    n = len(views)
     bands = []
     for lo, hi in BANDS:
-        m = int(((ev.views >= lo) & (ev.views <= hi)).sum())
+        m = int(((views >= lo) & (views <= hi)).sum())
         bands.append({"band": f"{lo}-{hi}" if hi < 10 ** 9 else f"{lo}+", "quads": m,
                       "share": round(m / n, 4) if n else 0.0})
     cube = asset.manifest["cube"]
@@ -42,6 +44,8 @@ def evidence_report(asset, train_cameras: list[Camera], max_views: int = 1, name
     regions = weak_regions(ev, centres, max_views=max_views, box=(cube["centre"], cube["half"]),
                            min_quads=min_quads) if len(centres) else []
     weak = ev.views <= max_views
+    if ev.sky is not None:
+        weak &= ~ev.sky
     files, out = {}, []
     tmpl = train_cameras[0] if train_cameras else None
     for i, r in enumerate(regions):
@@ -58,7 +62,7 @@ def evidence_report(asset, train_cameras: list[Camera], max_views: int = 1, name
             entry["thumbnail"] = name
         out.append(entry)
     report = {"quads": n, "bands": bands, "max_views": max_views,
-              "weak_share": round(float(weak.mean()), 4) if n else 0.0,
+              "weak_share": round(float(weak.sum()) / n, 4) if n else 0.0,
               "regions": out, "scale": asset.manifest.get("scale")}
     return report, files
 
