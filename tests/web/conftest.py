@@ -54,6 +54,45 @@ def make_quad_asset(root, P: int = 3, f0=None, f1=None, mlp=None, texel_filter: 
     return write_asset(root, files)
 
 
+def psnr_u8(a: np.ndarray, b: np.ndarray) -> float:
+    """PSNR (dB) between two uint8 images of one shape."""
+    mse = float(((a.astype(np.float64) - b.astype(np.float64)) ** 2).mean()) / 255.0 ** 2
+    return 10 * float(np.log10(1 / max(mse, 1e-12)))
+
+
+def viewer_shots(browser, root, c2ws, fov: float, size: int, picks: list | None = None) -> list[np.ndarray]:
+    """The viewer (``?ui=0``) serving ``root`` in ``browser``: an ``[size, size, 3]`` uint8 canvas
+    screenshot from each ``c2w`` (``[4, 4]``, OpenGL axes) at vertical ``fov`` degrees. With
+    ``picks`` (a list), after the first view ``heritageViewer.pick`` at the canvas's corner (2, 2)
+    and at its centre are appended to it. Fails on any page error."""
+    import io
+
+    from PIL import Image
+
+    from heritage_nerf.viewer import serve
+
+    shots = []
+    with serve(root, "127.0.0.1", 0) as s:
+        page = browser.new_page(viewport={"width": size, "height": size}, device_scale_factor=1)
+        errors: list[str] = []
+        page.on("pageerror", lambda e: errors.append(str(e)))
+        try:
+            page.goto(s.url + "?ui=0")
+            page.evaluate("window.heritageViewer.ready")
+            show = "([c, f]) => { heritageViewer.setCamera({c2w: c, fovY: f}); heritageViewer.renderFrame(); }"
+            for c2w in c2ws:
+                page.evaluate(show, [c2w.T.reshape(-1).tolist(), fov])
+                png = page.locator("canvas").screenshot()
+                shots.append(np.asarray(Image.open(io.BytesIO(png)).convert("RGB")))
+                if picks is not None and len(shots) == 1:
+                    c = size // 2
+                    picks += [page.evaluate(f"heritageViewer.pick({x}, {y})") for x, y in ((2, 2), (c, c))]
+        finally:
+            page.close()
+    assert not errors, errors
+    return shots
+
+
 @pytest.fixture
 def quad_asset(tmp_path):
     return make_quad_asset(tmp_path / "quad")

@@ -5,7 +5,6 @@ shut in a box. Skipped without Chromium + playwright, as the other browser tests
 from __future__ import annotations
 
 import importlib.util
-import io
 import math
 from pathlib import Path
 
@@ -38,11 +37,6 @@ def _sky_faces():
     return f0, f1
 
 
-def _psnr(a: np.ndarray, b: np.ndarray) -> float:
-    mse = float(((a.astype(np.float64) - b.astype(np.float64)) ** 2).mean()) / 255.0 ** 2
-    return 10 * math.log10(1 / max(mse, 1e-12))
-
-
 def _camera(x: float, y: float, z: float):
     """Looking straight down from (x, y, z), OpenGL axes = world axes."""
     import torch
@@ -53,34 +47,6 @@ def _camera(x: float, y: float, z: float):
     c2w[:3, 3] = torch.tensor([x, y, z], dtype=torch.float64)
     f = SIZE / 2 / math.tan(math.radians(FOV) / 2)
     return c2w, Camera(c2w.float(), torch.tensor([f, f, SIZE / 2, SIZE / 2]), SIZE, SIZE)
-
-
-def _shoot(browser, root, c2ws, picks=None) -> list[np.ndarray]:
-    """Canvas screenshots from each ``c2w``; with ``picks`` (a list), after the first view
-    ``heritageViewer.pick`` at the canvas's corner and at its centre are appended to it."""
-    from PIL import Image
-
-    from heritage_nerf.viewer import serve
-
-    shots = []
-    with serve(root, "127.0.0.1", 0) as s:
-        page = browser.new_page(viewport={"width": SIZE, "height": SIZE}, device_scale_factor=1)
-        errors: list[str] = []
-        page.on("pageerror", lambda e: errors.append(str(e)))
-        try:
-            page.goto(s.url + "?ui=0")
-            page.evaluate("window.heritageViewer.ready")
-            show = "([c, f]) => { heritageViewer.setCamera({c2w: c, fovY: f}); heritageViewer.renderFrame(); }"
-            for c2w in c2ws:
-                page.evaluate(show, [c2w.T.reshape(-1).tolist(), FOV])
-                png = page.locator("canvas").screenshot()
-                shots.append(np.asarray(Image.open(io.BytesIO(png)).convert("RGB")))
-                if picks is not None and len(shots) == 1:
-                    picks += [page.evaluate(f"heritageViewer.pick({x}, {y})") for x, y in ((2, 2), (48, 48))]
-        finally:
-            page.close()
-    assert not errors, errors
-    return shots
 
 
 def test_the_viewer_draws_the_sky_from_inside_and_hides_it_from_outside(browser, tmp_path):
@@ -100,10 +66,10 @@ def test_the_viewer_draws_the_sky_from_inside_and_hides_it_from_outside(browser,
     cov = render_asset(sky_asset, cam_in)["acc"]
     assert float(cov.min()) == 1.0  # the sky closes every ray
     plain_in = to_uint8(render_asset(load_asset(without), cam_in)["rgb"].clamp(0, 1))
-    assert _psnr(want_in, plain_in) < 20.0, "the sky must change the inside view"
+    assert fx.psnr_u8(want_in, plain_in) < 20.0, "the sky must change the inside view"
     want_out = to_uint8(render_asset(load_asset(without), cam_out)["rgb"].clamp(0, 1))
     picks: list = []
-    got_in, got_out = _shoot(browser, with_sky, [c_in, c_out], picks)
+    got_in, got_out = fx.viewer_shots(browser, with_sky, [c_in, c_out], FOV, SIZE, picks)
     # the sky is drawn but is no surface to measure on: the corner (sky only) picks nothing, the
     # centre picks the quad at z = 0
     assert picks[0] is None, picks
@@ -113,7 +79,7 @@ def test_the_viewer_draws_the_sky_from_inside_and_hides_it_from_outside(browser,
 
     pts, hit = pick_points(sky_asset, cam_in, [[2.5, 2.5], [48.5, 48.5]])
     assert hit.tolist() == [False, True] and abs(float(pts[1, 2])) < 1e-4
-    scores = {"inside": _psnr(got_in, want_in), "outside": _psnr(got_out, want_out)}
+    scores = {"inside": fx.psnr_u8(got_in, want_in), "outside": fx.psnr_u8(got_out, want_out)}
     print("viewer vs reference (dB):", {k: round(v, 2) for k, v in scores.items()})
     # (edges between faces of different colours are where a rasteriser and the reference may part)
     assert scores["inside"] >= 35.0, scores

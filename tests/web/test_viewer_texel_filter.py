@@ -6,8 +6,9 @@ drawn). Skipped without Chromium + playwright, as the other browser tests."""
 
 from __future__ import annotations
 
-import io
+import importlib.util
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -24,13 +25,7 @@ SIZE = 96
 def _asset(root, texel_filter: str):
     """The one-quad asset of conftest.make_quad_asset with a 5 x 5 patch that varies from texel to
     texel, its last column empty, and an MLP that spreads features 0, 1 and 4 over the colours."""
-    import importlib.util
-    from pathlib import Path
-
-    spec = importlib.util.spec_from_file_location("web_fixtures_tf", Path(__file__).with_name("conftest.py"))
-    fixtures = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(fixtures)
-
+    fixtures = _fixtures()
     f0 = np.zeros((1, P, P, 4), np.uint8)
     f1 = np.zeros((1, P, P, 4), np.uint8)
     for l in range(P):  # noqa: E741  (texel row)
@@ -43,20 +38,21 @@ def _asset(root, texel_filter: str):
     return fixtures.make_quad_asset(root, P, f0, f1, mlp, texel_filter)
 
 
-def _psnr(a: np.ndarray, b: np.ndarray) -> float:
-    mse = float(((a.astype(np.float64) - b.astype(np.float64)) ** 2).mean()) / 255.0 ** 2
-    return 10 * math.log10(1 / max(mse, 1e-12))
+def _fixtures():
+    spec = importlib.util.spec_from_file_location("web_fixtures_tf", Path(__file__).with_name("conftest.py"))
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
 
 
 def test_the_viewer_blends_texels_as_the_reference_renderer(browser, tmp_path):
     import torch
-    from PIL import Image
 
     from heritage_nerf.files import to_uint8
     from heritage_nerf.models.views import Camera
     from heritage_nerf.render import load_asset, render_asset
-    from heritage_nerf.viewer import serve
 
+    fx = _fixtures()
     root = _asset(tmp_path / "bilinear", "bilinear")
     asset = load_asset(root)
     # looking straight down from z = 2.6 (the quad fills the middle of the view, the background
@@ -68,21 +64,9 @@ def test_the_viewer_blends_texels_as_the_reference_renderer(browser, tmp_path):
     cam = Camera(c2w.float(), torch.tensor([f, f, SIZE / 2, SIZE / 2]), SIZE, SIZE)
     want = to_uint8(render_asset(asset, cam)["rgb"].clamp(0, 1))
     near = to_uint8(render_asset(asset, cam, texel_filter="nearest")["rgb"].clamp(0, 1))
-    assert _psnr(want, near) < 30.0, "the hand-made patch must read differently with the two filters"
-    with serve(root, "127.0.0.1", 0) as s:
-        page = browser.new_page(viewport={"width": SIZE, "height": SIZE}, device_scale_factor=1)
-        errors: list[str] = []
-        page.on("pageerror", lambda e: errors.append(str(e)))
-        try:
-            page.goto(s.url + "?ui=0")
-            page.evaluate("window.heritageViewer.ready")
-            page.evaluate("([c, f]) => { heritageViewer.setCamera({c2w: c, fovY: f}); heritageViewer.renderFrame(); }",
-                          [c2w.T.reshape(-1).tolist(), fov])
-            got = np.asarray(Image.open(io.BytesIO(page.locator("canvas").screenshot())).convert("RGB"))
-        finally:
-            page.close()
-    assert not errors, errors
-    scores = {"bilinear": _psnr(got, want), "nearest": _psnr(got, near)}
+    assert fx.psnr_u8(want, near) < 30.0, "the hand-made patch must read differently with the two filters"
+    (got,) = fx.viewer_shots(browser, root, [c2w], fov, SIZE)
+    scores = {"bilinear": fx.psnr_u8(got, want), "nearest": fx.psnr_u8(got, near)}
     print("viewer vs reference (dB):", {k: round(v, 2) for k, v in scores.items()})
     assert scores["bilinear"] >= 45.0, scores  # (75 dB here: the interior within one level)
     assert scores["nearest"] < scores["bilinear"] - 5.0, scores
