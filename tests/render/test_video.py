@@ -96,20 +96,33 @@ def test_spread_order_by_hand():
 
 
 def test_frames_rendered_spread_are_encoded_in_order(quad_asset, tmp_path, monkeypatch):
+    import av
+
     from heritage_nerf.render import video
 
+    # what the encoder is given, frame by frame (a comparison of two decoded encodes is not
+    # exact: x264 may take other decisions on the same frames)
+    given: list[np.ndarray] = []
+    from_ndarray = av.VideoFrame.from_ndarray
+
+    def record(arr, format):
+        given.append(arr.copy())
+        return from_ndarray(arr, format=format)
+
+    monkeypatch.setattr(av.VideoFrame, "from_ndarray", staticmethod(record))
     path = _path(32, 24)
     render_path_video(quad_asset, path.to_json(), tmp_path / "spread.mp4")
+    spread, given[:] = list(given), []
     monkeypatch.setattr(video, "SPREAD_BYTES", 0)  # too little memory: frames in path order
     render_path_video(quad_asset, path.to_json(), tmp_path / "seq.mp4")
+    assert len(spread) == len(given) == 12
+    # the same frames in the same order, whichever order they were rendered in
+    for i, (x, y) in enumerate(zip(spread, given)):
+        assert np.array_equal(x, y), f"frame {i} differs"
+    assert np.abs(spread[0].astype(float) - spread[-1]).mean() > 5  # (and they are not all one frame)
     a, _, _ = _decode(tmp_path / "spread.mp4")
     b, _, _ = _decode(tmp_path / "seq.mp4")
     assert len(a) == len(b) == 12
-    # the same frames in the same order (x264 may round a few pixels differently between two
-    # encodes): each frame is near its counterpart and nearer to it than to any other frame
-    d = np.array([[np.abs(x.astype(float) - y).mean() for y in b] for x in a])
-    assert np.diag(d).max() <= 2.0, np.diag(d)
-    assert all(int(np.argmin(row)) == i for i, row in enumerate(d)), d.round(1)
 
 
 def test_size_from_arguments_and_rules(quad_asset, tmp_path):
