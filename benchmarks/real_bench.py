@@ -93,13 +93,14 @@ def _processed(name: str, args: list[str]) -> str:
 
 
 def one(name: str, minutes: float | None, device: str, overrides: dict | None = None, steps: int | None = None,
-        tag: str = "", kind: str | None = None) -> dict:
+        tag: str = "", kind: str | None = None, data_dir: str | None = None) -> dict:
     """Train, evaluate, bake, evaluate the asset and draw the figure, in this process.
 
     ``overrides``: extra TrainConfig fields (screening runs, ``--set``); ``steps``: a step budget
     instead of minutes (screening side by side: the result does not depend on the machine's load);
     ``tag``: a screening run's name; its figure goes to ``runs/screen/<scene>-<tag>.png`` (the
-    table's figures stay)."""
+    table's figures stay); ``data_dir``: train on this copy of the scene instead (a screen of an
+    edited ``transforms.json``: the same photos with another ``aabb``, say)."""
     import torch
 
     from heritage_nerf.bake import bake_run
@@ -111,6 +112,7 @@ def one(name: str, minutes: float | None, device: str, overrides: dict | None = 
     from heritage_nerf.training import train
 
     data, ds, scene_over = scene_source(name)
+    data = data_dir or data
     asked = dict(overrides or {})
     figure = REPO / "runs" / "screen" / f"{name}-{tag}.png" if tag else FIGURES / f"real_{name}.png"
     keep = os.environ.get("HNERF_BENCH_KEEP")  # a folder to keep each scene's run and asset in

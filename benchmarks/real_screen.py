@@ -52,6 +52,7 @@ def main() -> int:
     ap.add_argument("--minutes", type=float)
     ap.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
     ap.add_argument("--kind", help="override the scene's kind")
+    ap.add_argument("--data", help="a copy of the scene to train on instead (an edited transforms.json)")
     ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE")
     args = ap.parse_args()
     if (args.steps is None) == (args.minutes is None):
@@ -69,7 +70,7 @@ def main() -> int:
 
     t0 = time.time()
     row = real_bench.one(args.scene, args.minutes, "cpu", overrides=parse_sets(args.set), steps=args.steps,
-                         tag=args.tag, kind=args.kind)
+                         tag=args.tag, kind=args.kind, data_dir=args.data)
     row["wall_s"] = time.time() - t0
     row["threads"] = torch.get_num_threads()
     log = REPO / "runs" / "screen" / "log.jsonl"

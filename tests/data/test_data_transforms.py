@@ -12,7 +12,7 @@ import torch
 from PIL import Image
 
 from heritage_nerf.data import SceneError, load_scene
-from heritage_nerf.data.transforms import closest_point_to_axes, load_transforms
+from heritage_nerf.data.transforms import closest_point_to_axes, estimate_box, load_transforms
 
 
 def _load(path, **kw):
@@ -61,9 +61,12 @@ def test_fox_intrinsics_distortion_box(fox_all, geom):
     # every camera looks at the estimated centre (COLMAP's fox sits near the origin) ...
     assert float(view_angles_deg := geom.view_angles_deg(s.c2w, centre).max()) < 20.0, view_angles_deg
     assert float(centre.norm()) < 0.2
-    # ... from outside the box, and the box is a sensible fraction of the camera distance
-    dist = (s.c2w[:, :3, 3] - centre).norm(dim=-1)
-    assert float(dist.min()) > half * math.sqrt(3) and 1.0 < half < 3.0
+    # ... from outside the box (grown 1.3x: an object in its surroundings), and the box is a
+    # sensible fraction of the camera distance
+    assert s.meta["scene_box_rule"].endswith("grown x1.30")
+    outside = (s.c2w[:, :3, 3] - centre).abs().max(-1).values
+    assert float(outside.min()) > 1.1 * half
+    assert 1.0 < half < 3.0
 
 
 def test_box_rule_on_a_ring(ring_scene):
@@ -72,10 +75,30 @@ def test_box_rule_on_a_ring(ring_scene):
     assert msgs == [] and s.num_images == 9
     got_c, half = s.cube()
     assert torch.allclose(got_c, centre, atol=1e-5)
-    # half = distance * sin(narrower half fov) = 4 * sqrt(1.09) * sin(atan(3 / 11))
+    # photos without alpha: an object in its surroundings, the cube grown 1.3x (the nearest camera, at
+    # 4 cos 40 deg = 3.06 (L-inf), caps it at 0.88 * 3.06 = 2.70, above 1.3 * 1.10)
+    # half = 1.3 * distance * sin(narrower half fov) = 1.3 * 4 * sqrt(1.09) * sin(atan(3 / 11))
+    assert abs(half - 1.3 * 4 * math.sqrt(1.09) * math.sin(math.atan(3 / 11))) < 1e-4
+    assert s.meta["scene_box_rule"].endswith("grown x1.30")
+    # with alpha (a masked object: a known background), the plain rule
+    _, half = load_scene(ring_scene(mode="RGBA", centre=tuple(centre.tolist())), split="all").cube()
     assert abs(half - 4 * math.sqrt(1.09) * math.sin(math.atan(3 / 11))) < 1e-4
     c, cond = closest_point_to_axes(torch.tensor([[0.0, 0, 0], [0, 2, 0]]), torch.tensor([[1.0, 0, 0], [1, 0, 0]]))
     assert cond < 1e-9  # parallel axes are detected
+
+
+def test_grown_cube_keeps_every_camera_outside(geom):
+    # six cameras 3 away on the axes, looking at the origin
+    eyes = [(3, 0, 0), (-3, 0, 0), (0, 3, 0), (0, -3, 0), (0, 0, 3), (0, 0, -3)]
+    c2w = torch.tensor(np.stack([geom.look_at(e, (0, 0, 0), (0, 1, 0) if e[1] == 0 else (1, 0, 0)) for e in eyes]),
+                       dtype=torch.float32)
+    for sin_fov, plain, grown in ((0.5, 1.5, 1.95), (0.8, 2.4, 2.64), (0.95, 2.85, 2.85)):
+        half_fov = torch.full((6,), math.asin(sin_fov))
+        box, _ = estimate_box(c2w, half_fov, "object")
+        assert abs(float(box[1, 0]) - plain) < 1e-4  # 3 sin(fov)
+        box, _ = estimate_box(c2w, half_fov, "object", surroundings=True)
+        # max(plain, min(1.3 plain, 0.88 * 3)): grown 1.3x; capped at 2.64; never below the plain cube
+        assert abs(float(box[1, 0]) - grown) < 1e-4 and torch.allclose(box.sum(0), torch.zeros(3), atol=1e-5)
 
 
 def test_holdout_split_is_sorted_every_8th(ring_scene):

@@ -120,6 +120,29 @@ def foreground(points: np.ndarray, c2w: np.ndarray, kind: str) -> np.ndarray:
     return points[keep] if keep.sum() >= 20 else points
 
 
+def _robust_box(fg: np.ndarray, cams: np.ndarray, kind: str) -> tuple[np.ndarray, np.ndarray]:
+    """``(lo, hi)`` of the 2nd-98th percentile box of foreground points ``[P, 3]``; a room's box
+    also takes in the camera centres ``[N, 3]`` (the cameras stand inside the region to model)."""
+    lo, hi = np.percentile(fg, PERCENTILES, axis=0)
+    if kind == "room":
+        lo, hi = np.minimum(lo, cams.min(0)), np.maximum(hi, cams.max(0))
+    return lo, hi
+
+
+def point_box(points: np.ndarray, c2w: np.ndarray, kind: str) -> np.ndarray:
+    """The scene box ``[2, 3]`` of SfM ``points [P, 3]`` in their own world's axes (no normalisation):
+    the robust box of the foreground points padded by ``PAD`` of its largest side on every side, as
+    :func:`compute_normalization` makes it (capture/posed: a scene whose poses were given).
+    ``c2w``: ``[N, 4, 4]`` OpenGL camera-to-world. Falls back to the camera centres with < 4 points."""
+    c2w = np.asarray(c2w, np.float64)
+    pts = np.asarray(points, np.float64).reshape(-1, 3)
+    if len(pts) < 4:
+        pts = c2w[:, :3, 3]
+    lo, hi = _robust_box(foreground(pts, c2w, kind), c2w[:, :3, 3], kind)
+    pad = PAD * float((hi - lo).max()) / 2.0
+    return np.stack([lo - pad, hi + pad])
+
+
 def compute_normalization(c2w: np.ndarray, points: np.ndarray, kind: str) -> tuple[Normalization, np.ndarray]:
     """Normalisation and the scene ``aabb`` ``[2, 3]`` (normalised world) for cameras and points.
 
@@ -135,11 +158,7 @@ def compute_normalization(c2w: np.ndarray, points: np.ndarray, kind: str) -> tup
     pts = np.asarray(points, np.float64).reshape(-1, 3)
     if len(pts) < 4:
         pts = c2w[:, :3, 3]
-    fg = foreground(pts, c2w, kind) @ rot.T
-    lo, hi = np.percentile(fg, PERCENTILES, axis=0)
-    if kind == "room":  # the cameras stand inside the region to model
-        cams = c2w[:, :3, 3] @ rot.T
-        lo, hi = np.minimum(lo, cams.min(0)), np.maximum(hi, cams.max(0))
+    lo, hi = _robust_box(foreground(pts, c2w, kind) @ rot.T, c2w[:, :3, 3] @ rot.T, kind)
     centre = 0.5 * (lo + hi)
     half = float(0.5 * (hi - lo).max())
     if not np.isfinite(half) or half <= 1e-12:

@@ -24,6 +24,10 @@ def register(subparsers) -> None:
     src.add_argument("--images", metavar="DIR", help="folder of photos (JPEG, PNG, ...)")
     src.add_argument("--video", metavar="FILE", help="video file (decoded with PyAV)")
     src.add_argument("--rgbd", metavar="DIR", help="RGB-D frames with poses (7-Scenes or ScanNet layout)")
+    src.add_argument("--posed", metavar="TRANSFORMS",
+                     help="a transforms.json whose photos already have poses (instant-ngp, nerfstudio): kept as "
+                          "given; SfM adds each photo's sparse depth and, when it has no aabb, the box from the "
+                          "points (capture/posed)")
     p.add_argument("--out", metavar="SCENE_DIR", required=True, help="scene directory to write")
     p.add_argument("--add-to", metavar="PREVIOUS_SCENE",
                    help="with --images: add these photos to a scene processed before, in its coordinate frame "
@@ -112,6 +116,10 @@ def run(args: argparse.Namespace) -> int:
             report = capture.process_images(args.images, args.out, options, progress)
         elif args.video:
             report = capture.process_video(args.video, args.out, options, progress)
+        elif args.posed:
+            from heritage_nerf.capture.posed import process_posed
+
+            report = process_posed(args.posed, args.out, options, progress)
         else:
             report = capture.process_rgbd(args.rgbd, args.out, options, progress)
     except CaptureError as e:

@@ -35,6 +35,7 @@ import torch
 from heritage_nerf.data.images import (
     crop_note,
     find_image,
+    has_alpha,
     image_size,
     load_map_batch,
     load_rgb_batch,
@@ -115,7 +116,16 @@ def closest_point_to_axes(origins: torch.Tensor, dirs: torch.Tensor) -> tuple[to
     return torch.linalg.solve(a, b), cond
 
 
-def estimate_box(c2w: torch.Tensor, half_fov: torch.Tensor, kind: str = "object") -> tuple[torch.Tensor, str]:
+OBJECT_GROWTH = 1.3
+"""An object photographed in its surroundings: the pose-estimated cube is grown by this (see
+:func:`estimate_box`)."""
+CAMERA_KEEP_OUT = 0.88
+"""... but its half-size stays below this share of the nearest camera's distance from the centre
+(L-inf), so that every camera stays outside the cube (the space in front of it is free)."""
+
+
+def estimate_box(c2w: torch.Tensor, half_fov: torch.Tensor, kind: str = "object",
+                 surroundings: bool = False) -> tuple[torch.Tensor, str]:
     """Scene box ``[2, 3]`` from camera poses alone, and the rule used (for ``meta``).
 
     ``object`` (360 degree capture): centre ``c`` = least-squares point closest to all optical axes
@@ -123,6 +133,15 @@ def estimate_box(c2w: torch.Tensor, half_fov: torch.Tensor, kind: str = "object"
     with ``theta_i`` the camera's narrower half field of view: the sphere of radius ``s`` around ``c``
     just fits in the view of a camera at the median distance, so the object a photographer framed
     fits inside the cube ``c +- s`` (which adds the cube's corners as margin).
+
+    ``surroundings`` (photos of an object in its place, no alpha): the cube grows to
+    ``max(s, min(OBJECT_GROWTH s, CAMERA_KEEP_OUT min_i |o_i - c|_inf))``. There the cells in front
+    of the cube's faces are free space (training/carve.free_before_object), so a part of the object
+    that pokes out of the cube towards the cameras cannot be modelled at all: ``c`` is where the
+    axes meet, not the object's middle, and a statue's head or a mounted fox's snout reaches
+    towards the photographer. On the instant-ngp fox the plain cube cut the head (its surfaces at
+    0.93-1.01 half-sizes, the snout missing: docs/real-captures.md); grown 1.3x, the trainer's
+    3-view check rose 2.7 dB at the end of stage 1 at equal steps.
 
     Used as well, with a warning to write ``aabb``, when the axes are nearly parallel (conditioning
     below 0.05) or ``c`` is behind most cameras — that is, a forward-facing or inside-out capture:
@@ -138,7 +157,12 @@ def estimate_box(c2w: torch.Tensor, half_fov: torch.Tensor, kind: str = "object"
         if cond >= 0.05 and in_front > 0.5:
             dist = (o - c).norm(dim=-1).median()
             s = float(dist * math.sin(float(half_fov.double().median())))
-            return torch.stack([c - s, c + s]).float(), "object: closest point to optical axes"
+            if not surroundings:
+                return torch.stack([c - s, c + s]).float(), "object: closest point to optical axes"
+            nearest = float((o - c).abs().max(-1).values.min())
+            grown = max(s, min(OBJECT_GROWTH * s, CAMERA_KEEP_OUT * nearest))
+            return (torch.stack([c - grown, c + grown]).float(),
+                    f"object in its surroundings: closest point to optical axes, grown x{grown / s:.2f}")
         kind = "forward"
         why = "camera axes do not converge on an object (forward-facing or inside-out capture?)"
     else:
@@ -268,7 +292,8 @@ def load_transforms(path: Path, split: str = "train", downscale: int = 1) -> Sce
         box, box_rule = parse_box(data["aabb"], str(jpath)), "aabb"
     else:
         half_fov = torch.minimum(torch.atan(0.5 * size[1] / k_all[:, 0]), torch.atan(0.5 * size[0] / k_all[:, 1]))
-        box, box_rule = estimate_box(c2w_all, half_fov, kind)
+        surroundings = not any(has_alpha(p) for _, p, _, _ in present)  # no alpha: a real place around it
+        box, box_rule = estimate_box(c2w_all, half_fov, kind, surroundings)
 
     paths = [t[1] for t in chosen]
     frames = [t[2] for t in chosen]
