@@ -74,16 +74,23 @@ def test_posed_statue_keeps_its_cameras_and_gains_sparse_depth(posed_statue, tmp
     src, data = posed_statue
     out = tmp_path / "scene"
     report = process_posed(src / "transforms.json", out, CaptureOptions(max_size=640, max_features=4096))
-    assert report.ok and report.images_registered == len(data["frames"])
+    # the held-out photos (every 8th by name: the 1st and 9th of 9) are kept but given to SfM no more
+    # than to training
+    assert report.ok and report.images_registered == len(data["frames"]) - 2
+    assert report.extra["held_out_not_in_sfm"] == 2
     assert report.extra["alignment"]["median_shift"] < 0.01 and abs(report.extra["alignment"]["scale"]) > 0
     written = json.loads((out / "transforms.json").read_text())
     assert written["capture_source"] == "posed" and "aabb" not in written  # an object: the trainer's estimate
+    held = sorted(f["file_path"] for f in written["frames"])[::8]
     for a, b in zip(data["frames"], written["frames"]):
         assert np.array_equal(a["transform_matrix"], b["transform_matrix"])  # the cameras as given
-        assert (out / b["file_path"]).is_file() and (out / b["sparse_depth_path"]).is_file()
-    # the depth samples agree with the given cameras (projected through them: about a pixel)
-    assert report.extra["given_pose_reprojection_px"]["median"] < 1.5
-    sample = np.load(out / written["frames"][0]["sparse_depth_path"])
+        assert (out / b["file_path"]).is_file()
+        assert ("sparse_depth_path" not in b) if b["file_path"] in held else (out / b["sparse_depth_path"]).is_file()
+    # the depth samples agree with the given cameras (projected through them: 0.9 px median when
+    # all 9 photos went to SfM, 2.0 with the 7 training ones, whose reconstruction is not the one
+    # that made the given poses)
+    assert report.extra["given_pose_reprojection_px"]["median"] < 3.0
+    sample = np.load(out / next(f["sparse_depth_path"] for f in written["frames"] if "sparse_depth_path" in f))
     assert len(sample["depth"]) > 50 and (sample["depth"] > 0).all()
     scene = load_scene(out, "train", 2)
     assert scene.depths is not None and float((scene.depths > 0).float().mean()) > 0.001
@@ -111,5 +118,5 @@ def test_bad_posed_inputs_exit_2_and_leave_nothing(tmp_path, capsys):
     assert "is not there" in capsys.readouterr().err
     (tmp_path / "t.json").write_text(json.dumps({"frames": [{"file_path": "missing.png", "transform_matrix": []}]}))
     assert main(["process", "--posed", str(tmp_path / "t.json"), "--out", str(out), "--quiet"]) == 2
-    assert "only 0 frame(s)" in capsys.readouterr().err
+    assert "none of the 1 listed image files exist" in capsys.readouterr().err
     assert not out.exists() and not list(tmp_path.glob(".scene*"))

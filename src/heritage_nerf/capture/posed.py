@@ -10,10 +10,12 @@ keeping its cameras exactly as given:
 
 1. the photos are copied at their own size (the given intrinsics are theirs) and the
    ``transforms.json`` with them, every key kept;
-2. SfM runs on downscaled copies (``capture/sfm.run_sfm``); its own poses serve only to carry its
-   points into the given world, by the similarity (Umeyama) that takes its camera centres onto the
-   given ones. A median centre residual above :data:`MAX_CENTRE_SHIFT` of the cameras' spread
-   means the photos and the poses disagree: an error, nothing written;
+2. SfM (``capture/sfm.run_sfm``) runs on downscaled copies of the training photos (the held-out
+   ones, by the scene's own split, are kept for evaluation and given to nothing else); its own
+   poses serve only to carry its points into the given world, by the similarity (Umeyama) that
+   takes its camera centres onto the given ones. A median centre residual above
+   :data:`MAX_CENTRE_SHIFT` of the cameras' spread means the photos and the poses disagree: an
+   error, nothing written;
 3. each photo's track points become its sparse depth (``capture/sparse_depth``) through the
    **given** pose and intrinsics, so an observation's weight measures how well SfM and the given
    camera agree on it;
@@ -64,6 +66,24 @@ def _key(file_path) -> str:
     """A frame's ``file_path`` as the split lists name it (no ``./``, no suffix)."""
     p = Path(str(file_path)).as_posix().removeprefix("./")
     return p[: -len(Path(p).suffix)] if Path(p).suffix.lower() in {s.lower() for s in IMAGE_SUFFIXES} else p
+
+
+def _training_photos(jpath: Path) -> set[str]:
+    """The ``_key`` of each photo the trainer's ``train`` split reads (data/transforms: the scene's
+    ``train_filenames``, or all but every 8th by name): SfM sees only these, so the held-out photos
+    stay unseen by anything the model is trained on (their points would be depth for the rest)."""
+    import warnings
+
+    from heritage_nerf.data import SceneError
+    from heritage_nerf.data.transforms import load_transforms
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # missing images are reported by the capture itself
+            scene = load_transforms(jpath, "train", 16)
+    except SceneError as e:
+        raise CaptureError(f"{jpath} cannot be read as a scene: {e}") from None
+    return {_key(f) for f in scene.meta["files"]}
 
 
 def _copy_beside(root: Path, rel: str, dest: Path) -> None:
@@ -124,6 +144,7 @@ def process_posed(transforms_path: str | Path, out_dir: str | Path, options: Cap
         frames_in = list(data["frames"])
     except (ValueError, KeyError, TypeError) as e:
         raise CaptureError(f"{jpath} is not a transforms.json with frames ({e})") from None
+    trained = _training_photos(jpath)
     stage = SceneStaging(out_dir, options.overwrite)
     report = CaptureReport("posed", str(jpath), extra=dict(options.extra))
     with stage:
@@ -148,18 +169,20 @@ def process_posed(transforms_path: str | Path, out_dir: str | Path, options: Cap
                     scale = min(1.0, options.max_size / max(im.size))
                     small = im.resize((round(im.width * scale), round(im.height * scale)), Image.LANCZOS)
                 sname = Path(name).stem + ".png"
-                small.save(work / sname, compress_level=1)
-                sfm_images.append(SfmImage(sname, small.width, small.height, cam["fl_x"] * scale,
-                                           ("given", small.width, small.height)))
+                if _key(fr["file_path"]) in trained:  # a held-out photo informs nothing the model learns
+                    small.save(work / sname, compress_level=1)
+                    sfm_images.append(SfmImage(sname, small.width, small.height, cam["fl_x"] * scale,
+                                               ("given", small.width, small.height)))
                 out = {k: v for k, v in fr.items() if k not in ("sparse_depth_path",)}
                 out["file_path"] = f"images/{name}"
                 frames.append((out, cam, scale, sname))
                 if progress:
                     progress("images", i + 1, len(frames_in))
-        report.images_in = len(frames)
-        if len(frames) < 3:
-            raise CaptureError(f"{jpath}: only {len(frames)} frame(s) with an image and a pose; SfM needs 3",
-                               ["Check the frames' file_path entries."], report)
+        report.images_in = len(sfm_images)
+        report.extra["held_out_not_in_sfm"] = len(frames) - len(sfm_images)
+        if len(sfm_images) < 3:
+            raise CaptureError(f"{jpath}: only {len(sfm_images)} training frame(s) with an image and a pose; "
+                               "SfM needs 3", ["Check the frames' file_path entries."], report)
         matcher = options.matcher or "exhaustive"
         report.matcher, report.camera_model = matcher, options.camera_model
         res = run_sfm(work, sfm_images, stage.colmap_dir, options, matcher, report, progress)
