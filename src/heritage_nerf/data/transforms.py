@@ -140,8 +140,9 @@ def estimate_box(c2w: torch.Tensor, half_fov: torch.Tensor, kind: str = "object"
     that pokes out of the cube towards the cameras cannot be modelled at all: ``c`` is where the
     axes meet, not the object's middle, and a statue's head or a mounted fox's snout reaches
     towards the photographer. On the instant-ngp fox the plain cube cut the head (its surfaces at
-    0.93-1.01 half-sizes, the snout missing: docs/real-captures.md); grown 1.3x, the trainer's
-    3-view check rose 2.7 dB at the end of stage 1 at equal steps.
+    0.93-1.01 half-sizes, the snout missing: docs/real-captures.md); grown 1.3x it scored 25.21 dB
+    held out against 22.44 at equal steps. A box from SfM points (``aabb``) already holds the
+    object and is not grown (the castle's, grown so, lost 2.7 dB).
 
     Used as well, with a warning to write ``aabb``, when the axes are nearly parallel (conditioning
     below 0.05) or ``c`` is behind most cameras — that is, a forward-facing or inside-out capture:
