@@ -130,9 +130,10 @@ def align_points(sfm_c2w: np.ndarray, given_c2w: np.ndarray, points: np.ndarray)
 
 def process_posed(transforms_path: str | Path, out_dir: str | Path, options: CaptureOptions | None = None,
                   progress=None) -> CaptureReport:
-    """A posed scene (``transforms.json`` or its folder) -> ``out_dir`` with sparse depth and a box
-    from SfM points (module docstring). Raises :class:`CaptureError` and writes nothing when the
-    photos cannot be placed or disagree with their poses."""
+    """A posed scene (``transforms.json`` or its folder) -> ``out_dir`` with sparse depth from SfM
+    points and, for a room or forward-facing scene, their box (module docstring). Raises
+    :class:`CaptureError` and writes nothing when the photos cannot be placed or disagree with
+    their poses."""
     options = options or CaptureOptions()
     options.validate()
     src = Path(transforms_path)
@@ -157,7 +158,8 @@ def process_posed(transforms_path: str | Path, out_dir: str | Path, options: Cap
                 if path is None or "transform_matrix" not in fr:
                     report.skipped.append({"file": str(fr.get("file_path")), "reason": "image or pose missing"})
                     continue
-                name = unique_name(path.stem, taken, path.suffix)
+                stem = unique_name(path.stem, taken, "")  # one stem per photo: its SfM copy and depth file
+                name = stem + path.suffix
                 shutil.copyfile(path, stage.images_dir / name)
                 renamed[_key(fr["file_path"])] = f"images/{name}"
                 for key in ("mask_path", "depth_file_path"):  # files a frame may name besides its photo
@@ -168,7 +170,7 @@ def process_posed(transforms_path: str | Path, out_dir: str | Path, options: Cap
                     cam = _intrinsics(data, fr, im.width, im.height)
                     scale = min(1.0, options.max_size / max(im.size))
                     small = im.resize((round(im.width * scale), round(im.height * scale)), Image.LANCZOS)
-                sname = Path(name).stem + ".png"
+                sname = stem + ".png"
                 if _key(fr["file_path"]) in trained:  # a held-out photo informs nothing the model learns
                     small.save(work / sname, compress_level=1)
                     sfm_images.append(SfmImage(sname, small.width, small.height, cam["fl_x"] * scale,
