@@ -85,6 +85,15 @@ def test_the_sky_is_no_weak_region():
     assert [r.quads for r in regions] == [30] and regions[0].centre == [0.0, 0.0, 0.0]
 
 
+def test_the_quads_that_count_leave_the_sky_out():
+    views = np.array([0, 1, 2, 0, 5])
+    ev = QuadEvidence(views, np.zeros(5), np.zeros((5, 3)), np.array([False, False, False, True, False]))
+    assert ev.measured().tolist() == [True, True, True, False, True]
+    assert ev.weak(1).tolist() == [True, True, False, False, False]  # quad 3 has no view, but is sky
+    plain = QuadEvidence(views, np.zeros(5), np.zeros((5, 3)))
+    assert plain.measured().all() and plain.weak(1).tolist() == [True, True, False, True, False]
+
+
 def test_read_evidence_marks_the_skys_pages(export_asset, tmp_path):
     import json
     import shutil

@@ -29,6 +29,14 @@ class QuadEvidence:
     """``[Q]`` bool: the quad is on one of the sky's pages (no photo measures the sky: the
     report's shares and the weak regions leave these out); ``None``: no sky."""
 
+    def measured(self) -> np.ndarray:
+        """``[Q]`` bool: the scene's quads, the ones a photo can measure (all but the sky's)."""
+        return np.ones(len(self.views), bool) if self.sky is None else ~self.sky
+
+    def weak(self, max_views: int) -> np.ndarray:
+        """``[Q]`` bool: the scene's quads seen by at most ``max_views`` training photos."""
+        return (self.views <= max_views) & self.measured()
+
 
 def read_evidence(asset) -> QuadEvidence:
     """The evidence of a loaded asset (``render.load_asset``)."""
@@ -145,9 +153,7 @@ def weak_regions(ev: QuadEvidence, train_centres: np.ndarray, max_views: int = 1
     are dropped. Biggest first, then the fewest views. Each region's camera is the nearest
     training camera's position, looking at the region's centre.
     """
-    weak = ev.views <= max_views
-    if ev.sky is not None:
-        weak &= ~ev.sky
+    weak = ev.weak(max_views)
     if box is not None:
         c0, half = np.asarray(box[0], np.float64), float(box[1])
         weak &= (np.abs(ev.centres - c0) <= half).all(1)

@@ -32,7 +32,7 @@ def evidence_report(asset, train_cameras: list[Camera], max_views: int = 1, name
     """
     ev = read_evidence(asset)
     # the sky's quads are no surface a photo measured (evidence 0): shares are of the scene's quads
-    views = ev.views if ev.sky is None else ev.views[~ev.sky]
+    views = ev.views[ev.measured()]
     n = len(views)
     bands = []
     for lo, hi in BANDS:
@@ -43,9 +43,7 @@ def evidence_report(asset, train_cameras: list[Camera], max_views: int = 1, name
     centres = np.stack([c.c2w[:3, 3].double().numpy() for c in train_cameras]) if train_cameras else np.zeros((0, 3))
     regions = weak_regions(ev, centres, max_views=max_views, box=(cube["centre"], cube["half"]),
                            min_quads=min_quads) if len(centres) else []
-    weak = ev.views <= max_views
-    if ev.sky is not None:
-        weak &= ~ev.sky
+    weak = ev.weak(max_views)
     files, out = {}, []
     tmpl = train_cameras[0] if train_cameras else None
     for i, r in enumerate(regions):
