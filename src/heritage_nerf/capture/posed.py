@@ -31,35 +31,28 @@ from __future__ import annotations
 
 import json
 import shutil
+import warnings
 from pathlib import Path
 
 import numpy as np
 from PIL import Image
 
 from heritage_nerf.capture import sparse_depth
-from heritage_nerf.capture.geometry import umeyama, w2c_opencv_to_c2w_opengl
+from heritage_nerf.capture.extend import align_to_previous
+from heritage_nerf.capture.geometry import w2c_opencv_to_c2w_opengl
 from heritage_nerf.capture.images import unique_name
 from heritage_nerf.capture.normalize import guess_kind, point_box
 from heritage_nerf.capture.options import CaptureError, CaptureOptions
 from heritage_nerf.capture.report import CaptureReport, check_health
 from heritage_nerf.capture.sfm import SfmImage, run_sfm
 from heritage_nerf.capture.writer import SceneStaging
+from heritage_nerf.data import SceneError
+from heritage_nerf.data.images import IMAGE_SUFFIXES, find_image
+from heritage_nerf.data.transforms import frame_intrinsics, load_transforms
 
 MAX_CENTRE_SHIFT = 0.05
 """Largest median distance (as a share of the cameras' RMS spread about their centroid) between
 the given camera centres and SfM's, once aligned, for the points to be trusted in the given world."""
-IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".JPG", ".JPEG", ".PNG")
-
-
-def _find(root: Path, file_path: str) -> Path | None:
-    p = root / file_path
-    if p.is_file():
-        return p
-    for s in IMAGE_SUFFIXES:  # instant-ngp and LLFF list some files without their suffix
-        q = p.with_name(p.name + s)
-        if q.is_file():
-            return q
-    return None
 
 
 def _key(file_path) -> str:
@@ -72,11 +65,6 @@ def _training_photos(jpath: Path) -> set[str]:
     """The ``_key`` of each photo the trainer's ``train`` split reads (data/transforms: the scene's
     ``train_filenames``, or all but every 8th by name): SfM sees only these, so the held-out photos
     stay unseen by anything the model is trained on (their points would be depth for the rest)."""
-    import warnings
-
-    from heritage_nerf.data import SceneError
-    from heritage_nerf.data.transforms import load_transforms
-
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # missing images are reported by the capture itself
@@ -96,36 +84,27 @@ def _copy_beside(root: Path, rel: str, dest: Path) -> None:
     shutil.copyfile(root / rel, target)
 
 
-def _intrinsics(top: dict, frame: dict, width: int, height: int) -> dict:
+def _intrinsics(top: dict, frame: dict, width: int, height: int, where: str) -> dict:
     """The frame's camera as ``capture/sparse_depth`` wants it (``fl_x .. p2``, ``w``, ``h``), at the
-    image file's size (per-frame keys over top-level ones; an angle when no focal is given)."""
-    def get(key, default=None):
-        for level in (frame, top):
-            if level.get(key) is not None:
-                return float(level[key])
-        return default
-
-    w0, h0 = get("w", width), get("h", height)
-    fx = get("fl_x") or (0.5 * w0 / np.tan(0.5 * get("camera_angle_x")) if get("camera_angle_x") else None)
-    fy = get("fl_y") or (0.5 * h0 / np.tan(0.5 * get("camera_angle_y")) if get("camera_angle_y") else fx)
-    if fx is None:
-        raise CaptureError("the transforms.json gives no focal length (fl_x or camera_angle_x)",
-                           ["Write the cameras' intrinsics into it (fl_x, fl_y, cx, cy, w, h)."])
-    sx, sy = width / w0, height / h0  # images resized after calibration
-    return {"fl_x": fx * sx, "fl_y": (fy or fx) * sy, "cx": get("cx", 0.5 * w0) * sx, "cy": get("cy", 0.5 * h0) * sy,
-            "w": float(width), "h": float(height), **{k: get(k, 0.0) for k in ("k1", "k2", "p1", "p2")}}
+    image file's size, resolved as the trainer resolves it (data/transforms.frame_intrinsics)."""
+    try:
+        k, dist, _ = frame_intrinsics(top, frame, (height, width), where)
+    except SceneError as e:
+        raise CaptureError(str(e), ["Write the cameras' intrinsics into it (fl_x, fl_y, cx, cy, w, h)."]) from None
+    return {"fl_x": k[0], "fl_y": k[1], "cx": k[2], "cy": k[3], "w": float(width), "h": float(height),
+            **dict(zip(("k1", "k2", "p1", "p2"), dist))}
 
 
 def align_points(sfm_c2w: np.ndarray, given_c2w: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, dict]:
     """SfM points ``[P, 3]`` carried into the given world; ``sfm_c2w``, ``given_c2w``: ``[N, 4, 4]``
     of the same photos (N >= 3). Returns the points and the fit's statistics (``scale``,
     ``median_shift`` and ``max_shift`` of the centres as a share of the given cameras' RMS spread)."""
-    src, dst = sfm_c2w[:, :3, 3], given_c2w[:, :3, 3]
-    s, r, t = umeyama(src, dst)
-    moved = np.linalg.norm(s * src @ r.T + t - dst, axis=1)
+    keys = [str(i) for i in range(len(sfm_c2w))]  # the fit of photos added to a capture, on the same photos
+    norm, moved = align_to_previous(dict(zip(keys, sfm_c2w)), dict(zip(keys, given_c2w)))
+    dst = np.asarray(given_c2w, np.float64)[:, :3, 3]
     spread = float(np.sqrt(((dst - dst.mean(0)) ** 2).sum(1).mean())) or 1.0
-    return s * np.asarray(points, np.float64) @ r.T + t, {
-        "scale": float(s), "median_shift": float(np.median(moved) / spread), "max_shift": float(moved.max() / spread)}
+    return norm.apply_points(points), {"scale": float(norm.scale), "median_shift": moved["median"] / spread,
+                                       "max_shift": moved["max"] / spread}
 
 
 def process_posed(transforms_path: str | Path, out_dir: str | Path, options: CaptureOptions | None = None,
@@ -154,7 +133,7 @@ def process_posed(transforms_path: str | Path, out_dir: str | Path, options: Cap
         work.mkdir(parents=True)
         with report.step("images"):
             for i, fr in enumerate(frames_in):
-                path = _find(jpath.parent, str(fr.get("file_path", "")))
+                path = find_image(jpath.parent / str(fr.get("file_path", "")))
                 if path is None or "transform_matrix" not in fr:
                     report.skipped.append({"file": str(fr.get("file_path")), "reason": "image or pose missing"})
                     continue
@@ -167,7 +146,7 @@ def process_posed(transforms_path: str | Path, out_dir: str | Path, options: Cap
                         _copy_beside(jpath.parent, str(fr[key]), stage.tmp)
                 with Image.open(path) as im:  # as the trainer reads it: no EXIF turn
                     im = im.convert("RGB")
-                    cam = _intrinsics(data, fr, im.width, im.height)
+                    cam = _intrinsics(data, fr, im.width, im.height, f"{jpath} frame {i}")
                     scale = min(1.0, options.max_size / max(im.size))
                     small = im.resize((round(im.width * scale), round(im.height * scale)), Image.LANCZOS)
                 sname = stem + ".png"

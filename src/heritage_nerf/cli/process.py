@@ -26,8 +26,8 @@ def register(subparsers) -> None:
     src.add_argument("--rgbd", metavar="DIR", help="RGB-D frames with poses (7-Scenes or ScanNet layout)")
     src.add_argument("--posed", metavar="TRANSFORMS",
                      help="a transforms.json whose photos already have poses (instant-ngp, nerfstudio): kept as "
-                          "given; SfM adds each photo's sparse depth and, when it has no aabb, the box from the "
-                          "points (capture/posed)")
+                          "given; SfM on the training photos adds each one's sparse depth (and, for a room or "
+                          "forward-facing scene without an aabb, the points' box; capture/posed)")
     p.add_argument("--out", metavar="SCENE_DIR", required=True, help="scene directory to write")
     p.add_argument("--add-to", metavar="PREVIOUS_SCENE",
                    help="with --images: add these photos to a scene processed before, in its coordinate frame "

@@ -184,7 +184,8 @@ def estimate_box(c2w: torch.Tensor, half_fov: torch.Tensor, kind: str = "object"
     return torch.stack([lo - pad, hi + pad]).float(), "room: padded camera bounding box"
 
 
-def _camera(top: dict, frame: dict, size: tuple[int, int], where: str) -> tuple[list[float], list[float], dict]:
+def frame_intrinsics(top: dict, frame: dict, size: tuple[int, int],
+                     where: str) -> tuple[list[float], list[float], dict]:
     """Resolve ``(fx, fy, cx, cy)``, ``(k1, k2, p1, p2)`` for one frame at its image's full size.
 
     Per-frame keys override top-level ones. ``size`` is the image file's ``(H, W)``; when the json's
@@ -284,7 +285,7 @@ def load_transforms(path: Path, split: str = "train", downscale: int = 1) -> Sce
     # Cameras of every present frame (for the split-independent scene box) and of the chosen ones.
     size = image_size(chosen[0][1])
     c2w_all = torch.stack([parse_matrix(fr, f"{jpath} frame {i}") for _, _, fr, i in present]).float()
-    cams = [_camera(data, fr, size, f"{jpath} frame {i}") for _, _, fr, i in present]
+    cams = [frame_intrinsics(data, fr, size, f"{jpath} frame {i}") for _, _, fr, i in present]
     k_all = torch.tensor([c[0] for c in cams], dtype=torch.float64)
     notes: dict = {}
     for c in cams:
