@@ -78,6 +78,7 @@ def test_posed_statue_keeps_its_cameras_and_gains_sparse_depth(posed_statue, tmp
     # than to training
     assert report.ok and report.images_registered == len(data["frames"]) - 2
     assert report.extra["held_out_not_in_sfm"] == 2
+    assert report.matcher == "poses" and report.extra["pairs_matched"] == 21  # 7 photos: all pairs by pose
     assert report.extra["alignment"]["median_shift"] < 0.01 and abs(report.extra["alignment"]["scale"]) > 0
     written = json.loads((out / "transforms.json").read_text())
     assert written["capture_source"] == "posed" and "aabb" not in written  # an object: the trainer's estimate

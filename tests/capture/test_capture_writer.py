@@ -113,3 +113,36 @@ def test_weak_registrations():
     assert weak_images({"a": 1000, "b": 900, "c": 94, "d": 1100}) == ["c"]
     assert weak_images({"a": 40, "b": 30, "c": 10}) == ["c"]  # the floor of 15 points
     assert weak_images({"a": 5, "b": 1000}) == []  # too few images to judge
+
+
+def _look_at_origin(angle_deg: float, radius: float = 4.0) -> np.ndarray:
+    """An OpenGL camera on a circle in the xz-plane looking at the origin (-z is its axis)."""
+    a = np.radians(angle_deg)
+    o = radius * np.array([np.sin(a), 0.0, np.cos(a)])
+    back = o / np.linalg.norm(o)
+    right = np.cross([0.0, 1.0, 0.0], back)
+    c2w = np.eye(4)
+    c2w[:3, 0], c2w[:3, 1], c2w[:3, 2], c2w[:3, 3] = right, np.cross(back, right), back, o
+    return c2w
+
+
+def test_pose_pairs_match_neighbours_on_a_ring():
+    from heritage_nerf.capture.sfm import pose_pairs
+
+    # 20 cameras every 18 degrees around an object: with 2 neighbours each, every camera pairs with
+    # the one on each side and nothing else (a camera across the ring is far and looks the other way)
+    ring = np.stack([_look_at_origin(18 * i) for i in range(20)])
+    pairs = pose_pairs(ring, neighbours=2)
+    assert pairs == sorted({(min(i, (i + 1) % 20), max(i, (i + 1) % 20)) for i in range(20)})
+    # few photos: every pair
+    assert pose_pairs(ring[:5], neighbours=4) == [(i, j) for i in range(5) for j in range(i + 1, 5)]
+
+
+def test_pose_pairs_forward_facing_by_distance():
+    from heritage_nerf.capture.sfm import pose_pairs
+
+    # a row of cameras 1 apart, all looking the same way: the axis term is 0, distance decides
+    row = np.tile(np.eye(4), (6, 1, 1))
+    row[:, 0, 3] = [0, 1, 2, 3, 4, 10]
+    pairs = pose_pairs(row, neighbours=1)
+    assert pairs == [(0, 1), (1, 2), (2, 3), (3, 4), (4, 5)]  # (4, 5): camera 5's nearest is camera 4

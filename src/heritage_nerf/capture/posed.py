@@ -44,7 +44,7 @@ from heritage_nerf.capture.images import unique_name
 from heritage_nerf.capture.normalize import guess_kind, point_box
 from heritage_nerf.capture.options import CaptureError, CaptureOptions
 from heritage_nerf.capture.report import CaptureReport, check_health
-from heritage_nerf.capture.sfm import SfmImage, run_sfm
+from heritage_nerf.capture.sfm import SfmImage, pose_pairs, run_sfm
 from heritage_nerf.capture.writer import SceneStaging
 from heritage_nerf.data import SceneError
 from heritage_nerf.data.images import IMAGE_SUFFIXES, find_image
@@ -128,7 +128,7 @@ def process_posed(transforms_path: str | Path, out_dir: str | Path, options: Cap
     stage = SceneStaging(out_dir, options.overwrite)
     report = CaptureReport("posed", str(jpath), extra=dict(options.extra))
     with stage:
-        frames, sfm_images, taken, renamed = [], [], set(), {}
+        frames, sfm_images, sfm_c2w, taken, renamed = [], [], [], set(), {}
         work = stage.colmap_dir / "images"
         work.mkdir(parents=True)
         with report.step("images"):
@@ -154,6 +154,7 @@ def process_posed(transforms_path: str | Path, out_dir: str | Path, options: Cap
                     small.save(work / sname, compress_level=1)
                     sfm_images.append(SfmImage(sname, small.width, small.height, cam["fl_x"] * scale,
                                                ("given", small.width, small.height)))
+                    sfm_c2w.append(fr["transform_matrix"])
                 out = {k: v for k, v in fr.items() if k not in ("sparse_depth_path",)}
                 out["file_path"] = f"images/{name}"
                 frames.append((out, cam, scale, sname))
@@ -164,9 +165,12 @@ def process_posed(transforms_path: str | Path, out_dir: str | Path, options: Cap
         if len(sfm_images) < 3:
             raise CaptureError(f"{jpath}: only {len(sfm_images)} training frame(s) with an image and a pose; "
                                "SfM needs 3", ["Check the frames' file_path entries."], report)
-        matcher = options.matcher or "exhaustive"
+        # the given poses say which photos can match: each with its nearest (exhaustive on request)
+        matcher = options.matcher or "poses"
+        pairs = pose_pairs(np.array(sfm_c2w, np.float64)) if matcher == "poses" else None
         report.matcher, report.camera_model = matcher, options.camera_model
-        res = run_sfm(work, sfm_images, stage.colmap_dir, options, matcher, report, progress)
+        res = run_sfm(work, sfm_images, stage.colmap_dir, options, "exhaustive" if pairs else matcher, report,
+                      progress, pairs=pairs)
         shutil.rmtree(work)
         report.images_registered, report.points = len(res.names), len(res.points)
         report.mean_reprojection_error = round(res.mean_reprojection_error, 4)

@@ -129,6 +129,36 @@ def image_pairs(n: int, matcher: str, overlap: int = SEQUENTIAL_OVERLAP,
     return sorted(pairs)
 
 
+POSE_NEIGHBOURS = 12
+"""Photos with given poses: each is matched against this many nearest others (:func:`pose_pairs`)."""
+
+
+def pose_pairs(c2w: np.ndarray, neighbours: int = POSE_NEIGHBOURS) -> list[tuple[int, int]]:
+    """Pairs ``(i, j)``, ``i < j``, of photos whose given cameras ``c2w [n, 4, 4]`` (OpenGL: the
+    camera looks down -z) are near each other, each photo with its ``neighbours`` nearest.
+
+    Nearness is ``|o_i - o_j| / spread + (1 - cos angle(axis_i, axis_j))``, ``spread`` the RMS
+    distance of the centres from their mean: cameras side by side looking the same way see the
+    same things (forward-facing captures: the distance decides), and around an object the angle
+    separates the near side from the far one. Exhaustive matching of 43 fox photos (903 pairs)
+    took 359 s at one thread; a pose list matches about a third of them, the ones that can match.
+    """
+    c2w = np.asarray(c2w, np.float64)
+    n = len(c2w)
+    if n <= neighbours + 1:
+        return [(i, j) for i in range(n) for j in range(i + 1, n)]
+    o = c2w[:, :3, 3]
+    fwd = -c2w[:, :3, 2] / np.linalg.norm(c2w[:, :3, 2], axis=1, keepdims=True)
+    spread = max(float(np.sqrt(((o - o.mean(0)) ** 2).sum(1).mean())), 1e-12)
+    score = np.linalg.norm(o[:, None] - o[None], axis=-1) / spread + (1 - fwd @ fwd.T)
+    np.fill_diagonal(score, np.inf)
+    pairs = set()
+    for i in range(n):
+        for j in np.argsort(score[i], kind="stable")[:neighbours]:
+            pairs.add((min(i, int(j)), max(i, int(j))))
+    return sorted(pairs)
+
+
 def extract(pycolmap, db: Path, images_dir: Path, images: list[SfmImage], options: CaptureOptions,
             progress=None, existing: dict[tuple, int] | None = None) -> int:
     """SIFT features of every image into ``db``; returns the number of cameras made.
@@ -220,8 +250,11 @@ def map_images(pycolmap, db: Path, images_dir: Path, work: Path, names: list[str
 
 
 def run_sfm(images_dir: Path, images: list[SfmImage], work: Path, options: CaptureOptions, matcher: str,
-            report=None, progress=None) -> SfmResult:
+            report=None, progress=None, pairs: list[tuple[int, int]] | None = None) -> SfmResult:
     """Features, matching and mapping of ``images`` (files in ``images_dir``); workspace in ``work``.
+
+    ``pairs``: the image pairs to match (indices into ``images``; :func:`pose_pairs`), instead of
+    those ``matcher`` names.
 
     Raises :class:`CaptureError` when no model could be made. ``report``: a CaptureReport whose
     ``step`` timer and counters are filled in.
@@ -234,7 +267,9 @@ def run_sfm(images_dir: Path, images: list[SfmImage], work: Path, options: Captu
     with timer("features"):
         n_cameras = extract(pycolmap, db, images_dir, images, options, progress)
     with timer("matching"):
-        match(pycolmap, db, work, names, matcher, options, progress)
+        n_pairs = match(pycolmap, db, work, names, matcher, options, progress, pairs=pairs)
+    if report is not None:
+        report.extra["pairs_matched"] = n_pairs
     with timer("mapping"):
         rec, n_models = map_images(pycolmap, db, images_dir, work, names, options, progress)
     if report is not None:

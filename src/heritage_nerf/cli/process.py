@@ -36,7 +36,9 @@ def register(subparsers) -> None:
     p.add_argument("--frames", type=int, metavar="N",
                    help="video: frames to keep (default 100); rgbd: frames to keep (default all)")
     p.add_argument("--max-size", type=int, default=1600, metavar="PX", help="longest image side written (default 1600)")
-    p.add_argument("--matcher", choices=MATCHERS, help="default: exhaustive for photos, sequential for video")
+    p.add_argument("--matcher", choices=MATCHERS,
+                   help="default: exhaustive for photos, sequential for video; --posed: each photo with its 12 "
+                        "nearest given cameras")
     p.add_argument("--camera-model", choices=CAMERA_MODELS, default="OPENCV",
                    help="COLMAP camera model (default OPENCV)")
     p.add_argument("--camera-sharing", choices=("auto", "single", "per_image"), default="auto",
