@@ -140,8 +140,9 @@ def pose_pairs(c2w: np.ndarray, neighbours: int = POSE_NEIGHBOURS) -> list[tuple
     Nearness is ``|o_i - o_j| / spread + (1 - cos angle(axis_i, axis_j))``, ``spread`` the RMS
     distance of the centres from their mean: cameras side by side looking the same way see the
     same things (forward-facing captures: the distance decides), and around an object the angle
-    separates the near side from the far one. Exhaustive matching of 43 fox photos (903 pairs)
-    took 359 s at one thread; a pose list matches about a third of them, the ones that can match.
+    separates the near side from the far one. On the instant-ngp fox (one thread): all 1,225 pairs
+    of its 50 photos took 359 s to match; its 43 training photos by pose, 307 pairs of 903, 96 s,
+    every photo registered.
     """
     c2w = np.asarray(c2w, np.float64)
     n = len(c2w)
