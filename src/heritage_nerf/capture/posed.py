@@ -128,7 +128,7 @@ def process_posed(transforms_path: str | Path, out_dir: str | Path, options: Cap
     stage = SceneStaging(out_dir, options.overwrite)
     report = CaptureReport("posed", str(jpath), extra=dict(options.extra))
     with stage:
-        frames, sfm_images, sfm_c2w, taken, renamed = [], [], [], set(), {}
+        frames, sfm_images, taken, renamed = [], [], set(), {}
         work = stage.colmap_dir / "images"
         work.mkdir(parents=True)
         with report.step("images"):
@@ -154,7 +154,6 @@ def process_posed(transforms_path: str | Path, out_dir: str | Path, options: Cap
                     small.save(work / sname, compress_level=1)
                     sfm_images.append(SfmImage(sname, small.width, small.height, cam["fl_x"] * scale,
                                                ("given", small.width, small.height)))
-                    sfm_c2w.append(fr["transform_matrix"])
                 out = {k: v for k, v in fr.items() if k not in ("sparse_depth_path",)}
                 out["file_path"] = f"images/{name}"
                 frames.append((out, cam, scale, sname))
@@ -165,19 +164,20 @@ def process_posed(transforms_path: str | Path, out_dir: str | Path, options: Cap
         if len(sfm_images) < 3:
             raise CaptureError(f"{jpath}: only {len(sfm_images)} training frame(s) with an image and a pose; "
                                "SfM needs 3", ["Check the frames' file_path entries."], report)
+        by_sfm = {f[3]: j for j, f in enumerate(frames)}  # SfM copy's name -> its frame
         # the given poses say which photos can match: each with its nearest (exhaustive on request)
         matcher = options.matcher or "poses"
-        pairs = pose_pairs(np.array(sfm_c2w, np.float64)) if matcher == "poses" else None
+        pairs = None
+        if matcher == "poses":
+            pairs = pose_pairs(np.array([frames[by_sfm[im.name]][0]["transform_matrix"] for im in sfm_images]))
         report.matcher, report.camera_model = matcher, options.camera_model
-        res = run_sfm(work, sfm_images, stage.colmap_dir, options, "exhaustive" if pairs else matcher, report,
-                      progress, pairs=pairs)
+        res = run_sfm(work, sfm_images, stage.colmap_dir, options, matcher, report, progress, pairs=pairs)
         shutil.rmtree(work)
         report.images_registered, report.points = len(res.names), len(res.points)
         report.mean_reprojection_error = round(res.mean_reprojection_error, 4)
         report.unregistered = res.unregistered
         check_health(report, options.min_registered, options.min_registered_ratio)
 
-        by_sfm = {f[3]: j for j, f in enumerate(frames)}
         reg = [by_sfm[n] for n in res.names]
         given = np.array([frames[j][0]["transform_matrix"] for j in reg], np.float64)
         with report.step("align"):
